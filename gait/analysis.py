@@ -1,0 +1,636 @@
+"""``analyze(params, profile) -> GaitResult``: everything about one walking cycle.
+
+The pipeline is the simulation of section 5.2-5.3: feet trajectories (Eq. 4.7 with
+harmonics) -> contact schedule -> world integration with the stance foot pinned -> foot
+poses in each hip frame -> closed-form IK (section 2.2) -> FK of every link mass ->
+COM (Eq. 5.1) -> ZMP by the LIPM (Eq. 4.5), by the concentrated masses (Eq. 4.3) and
+exactly from inverse dynamics (Eq. 4.1) -> support polygon and signed margins -> joint
+speeds, accelerations and torques (pinocchio RNEA with the ground wrench at the feet) ->
+actuator load, current, power and energy (Table 7.1 layout) -> summary and located warnings.
+
+Derivatives are central differences over the exactly periodic sampling (one sample of
+padding each side, so there is no wrap-around error); world quantities drift by a whole
+stride per cycle and are differenced in the world frame.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
+
+from ..kinematics.actuators import EnergyTable, available_torque, energy_table, joint_current
+from ..kinematics.dynamics import contact_shares, ground_wrench, leg_joint_torques
+from ..kinematics.leg_ik import solve_leg_ik
+from ..kinematics.profile import JOINTS, RobotProfile, default_profile
+from ..kinematics.robot_model import RobotModel
+from ..kinematics.zmp import support_margins_by_phase, zmp_from_wrench, zmp_lipm, zmp_multimass
+from .errors import ParamsError, params_error_from_validation
+from .params import GaitParams
+from .trajectory import LEGS, feet_trajectory
+from .world import Footprint, double_support_slip, integrate_world, stance_schedule
+
+
+class AnalysisOptions(BaseModel):
+    """How the cycle is sampled and judged."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    sample_rate_hz: float = Field(default=100.0, ge=10.0, le=20000.0, allow_inf_nan=False,
+                                  description="samples per second over the cycle [Hz]")
+    energy_window_s: float = Field(default=9.0, gt=0.0, le=3600.0, allow_inf_nan=False,
+                                   description="time the energy is integrated over, Table 7.1 uses 9 s [s]")
+    zmp_margin_threshold_m: float = Field(default=0.0, ge=-0.05, le=0.1, allow_inf_nan=False,
+                                          description="the gait is stable if the multi-mass ZMP stays this far inside the support polygon [m]")
+    slip_tolerance_m: float = Field(default=0.005, ge=0.0, le=0.1, allow_inf_nan=False,
+                                    description="feet moving relative to each other by more than this in double support is a conflict [m]")
+    min_clearance_m: float = Field(default=0.01, ge=0.0, le=0.2, allow_inf_nan=False,
+                                   description="swing feet lower than this are flagged [m]")
+
+
+@dataclass(frozen=True)
+class GaitWarning:
+    """A located problem: what, where in the cycle, which leg / joint, value vs limit."""
+
+    code: str
+    severity: str  # "error" (makes the gait not ok) or "warning"
+    message: str
+    time_s: float | None = None
+    leg: str | None = None
+    joint: str | None = None
+    value: float | None = None
+    limit: float | None = None
+
+    def to_dict(self) -> dict:
+        return dict(self.__dict__)
+
+
+@dataclass(frozen=True)
+class Summary:
+    stable: bool
+    feasible: bool
+    ok: bool
+    reasons: tuple[str, ...]
+    period_s: float
+    samples: int
+    min_zmp_margin_m: float  # multi-mass ZMP (Eq. 4.3): the stability criterion
+    min_zmp_margin_time_s: float
+    min_zmp_margin_lipm_m: float
+    min_zmp_margin_lipm_time_s: float
+    min_zmp_margin_exact_m: float
+    min_zmp_margin_exact_time_s: float
+    double_support_fraction: float
+    flight_fraction: float
+    stride_length_m: float
+    forward_speed_m_s: float
+    lateral_speed_m_s: float
+    turn_rate_rad_s: float
+    com_height_m: float
+    worst_joint_speed: dict
+    worst_joint_torque: dict
+    max_joint_limit_excess_rad: float
+    double_support_conflict: bool
+    max_double_support_slip_m: float
+    min_swing_clearance_m: float
+    min_foot_distance_m: float
+    foot_collision: bool
+    max_touchdown_speed_m_s: float
+    total_power_w: float
+    energy_per_cycle_j: float
+
+    def to_dict(self) -> dict:
+        d = dict(self.__dict__)
+        d["reasons"] = list(self.reasons)
+        return d
+
+
+@dataclass(frozen=True)
+class GaitResult:
+    """Every array of one analysed cycle (n samples at t = i dt, i = 0..n-1). SI units.
+
+    Leg axis first where there is one (0 right, 1 left); joints in ``JOINTS`` order, angles
+    in the Table 2.1 convention.
+    """
+
+    params: GaitParams
+    options: AnalysisOptions
+    profile_name: str
+    time_s: np.ndarray  # (n,)
+    dt_s: float
+    contact: np.ndarray  # (2, n) bool
+    stance: np.ndarray  # (n,) 0 right, 1 left, -1 none
+    feet_in_walk: np.ndarray  # (2, n, 4) x, y, z, yaw relative to the walking frame
+    feet_in_world: np.ndarray  # (2, n, 4)
+    walk_in_world: np.ndarray  # (n, 3) x, y, yaw of the walking frame
+    pelvis_in_world: np.ndarray  # (n, 4, 4)
+    foot_pose_in_hip: np.ndarray  # (2, n, 4, 4)
+    joint_angles: np.ndarray  # (2, n, 6) [rad]
+    joint_velocities: np.ndarray  # (2, n, 6) [rad/s]
+    joint_accelerations: np.ndarray  # (2, n, 6) [rad/s^2]
+    joint_limit_excess: np.ndarray  # (2, n, 6) [rad], 0 inside limits
+    leg_frames_in_hip: np.ndarray  # (2, n, 8, 4, 4) D-H frames 0..6 and the foot frame
+    body_positions: np.ndarray  # (n, B, 3) concentrated masses in the world
+    body_masses: np.ndarray  # (B,)
+    com: np.ndarray  # (n, 3) Eq. 5.1
+    com_acceleration: np.ndarray  # (n, 3)
+    zmp_lipm: np.ndarray  # (n, 2) Eq. 4.5
+    zmp_multimass: np.ndarray  # (n, 2) Eq. 4.3
+    zmp_exact: np.ndarray  # (n, 2) Eq. 4.1 from the inverse-dynamics ground wrench
+    support_hull: np.ndarray  # (n, 8, 2) counter-clockwise, NaN padded
+    margin_lipm: np.ndarray  # (n,) [m], inside positive
+    margin_multimass: np.ndarray
+    margin_exact: np.ndarray
+    ground_force: np.ndarray  # (n, 3) [N]
+    contact_share: np.ndarray  # (2, n)
+    joint_torques: np.ndarray  # (2, n, 6) [N m]
+    available_torque: np.ndarray  # (2, n, 6) [N m] at the joint's speed
+    joint_current: np.ndarray  # (2, n, 6) [A]
+    footprints: tuple[Footprint, ...]
+    energy: EnergyTable
+    summary: Summary
+    warnings: tuple[GaitWarning, ...]
+    joint_names: tuple[str, ...] = JOINTS
+    legs: tuple[str, ...] = LEGS
+
+    def link_frames_in_world(self) -> np.ndarray:
+        """(2, n, 8, 4, 4) world poses of every D-H frame and the foot frame."""
+        out = np.empty(self.leg_frames_in_hip.shape)
+        for leg in range(2):
+            hip = np.eye(4)
+            hip[1, 3] = self._hip_y[leg]
+            out[leg] = np.einsum("nij,jk,nlkm->nlim", self.pelvis_in_world, hip, self.leg_frames_in_hip[leg])
+        return out
+
+    _hip_y: tuple = field(default=(0.0, 0.0), repr=False)
+
+    def to_dict(self, arrays: bool = True) -> dict:
+        """JSON-ready dict (lists of floats; NaN / inf become None)."""
+        d = {
+            "profile": self.profile_name,
+            "params": self.params.model_dump(mode="json"),
+            "options": self.options.model_dump(mode="json"),
+            "summary": self.summary.to_dict(),
+            "warnings": [w.to_dict() for w in self.warnings],
+            "footprints": [f.to_dict() for f in self.footprints],
+            "energy": self.energy.to_dict(),
+            "legs": list(self.legs),
+            "joint_names": list(self.joint_names),
+        }
+        if arrays:
+            for name in ARRAY_FIELDS:
+                d[name] = getattr(self, name)
+        return to_jsonable(d)
+
+
+ARRAY_FIELDS = (
+    "time_s", "contact", "stance", "feet_in_walk", "feet_in_world", "walk_in_world", "pelvis_in_world",
+    "foot_pose_in_hip", "joint_angles", "joint_velocities", "joint_accelerations", "joint_limit_excess",
+    "com", "com_acceleration", "zmp_lipm", "zmp_multimass", "zmp_exact", "support_hull", "margin_lipm",
+    "margin_multimass", "margin_exact", "ground_force", "contact_share", "joint_torques", "available_torque",
+    "joint_current",
+)
+
+
+def to_jsonable(obj):
+    """Recursively convert numpy values to JSON types (non-finite floats -> None)."""
+    if isinstance(obj, np.ndarray):
+        if obj.dtype == bool:
+            return obj.tolist()
+        if np.issubdtype(obj.dtype, np.integer):
+            return obj.tolist()
+        if np.all(np.isfinite(obj)):
+            return obj.tolist()
+        return np.where(np.isfinite(obj), obj, None).tolist() if obj.ndim else None
+    if isinstance(obj, dict):
+        return {k: to_jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [to_jsonable(v) for v in obj]
+    if isinstance(obj, (np.floating, float)):
+        f = float(obj)
+        return f if math.isfinite(f) else None
+    if isinstance(obj, (np.integer,)):
+        return int(obj)
+    if isinstance(obj, np.bool_):
+        return bool(obj)
+    return obj
+
+
+_MODELS: dict[int, tuple[RobotProfile, RobotModel]] = {}
+
+
+def robot_model(profile: RobotProfile) -> RobotModel:
+    """The (cached) rigid-body model of a profile."""
+    hit = _MODELS.get(id(profile))
+    if hit is None or hit[0] is not profile:
+        hit = (profile, RobotModel(profile))
+        _MODELS[id(profile)] = hit
+    return hit[1]
+
+
+def coerce_params(params) -> GaitParams:
+    """A GaitParams from a GaitParams or a mapping; ParamsError names the bad field."""
+    if isinstance(params, GaitParams):
+        return params
+    if not isinstance(params, dict):
+        raise ParamsError("", f"a parameter set must be a mapping, got {type(params).__name__}")
+    try:
+        return GaitParams.model_validate(params)
+    except ValidationError as e:
+        raise params_error_from_validation(e) from e
+
+
+def _rot_z(yaw: np.ndarray) -> np.ndarray:
+    c, s = np.cos(yaw), np.sin(yaw)
+    out = np.zeros(yaw.shape + (3, 3))
+    out[..., 0, 0] = c
+    out[..., 0, 1] = -s
+    out[..., 1, 0] = s
+    out[..., 1, 1] = c
+    out[..., 2, 2] = 1.0
+    return out
+
+
+def _rot_y(pitch: float) -> np.ndarray:
+    c, s = math.cos(pitch), math.sin(pitch)
+    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+
+
+def _first_true(mask: np.ndarray) -> int:
+    return int(np.argmax(mask))
+
+
+def analyze(params, profile: RobotProfile | None = None, options: AnalysisOptions | None = None) -> GaitResult:
+    """Analyse one cycle of a gait.
+
+    Raises :class:`ParamsError` for a bad or inconsistent parameter set (field named) and
+    :class:`UnreachablePoseError` for a foot pose out of the leg's reach (leg, time, deficit).
+    Everything else (limits, speed, torque, ZMP, collisions) is reported in the result.
+    """
+    params = coerce_params(params)
+    profile = profile or default_profile()
+    options = options or AnalysisOptions()
+    model = robot_model(profile)
+    _check_consistency(params, profile)
+
+    period = params.period_s
+    n = max(8, int(round(period * options.sample_rate_hz)))
+    dt = period / n
+    # One cycle of history resolves which foot is older in double support at the window start.
+    idx = np.arange(-n - 1, n + 1)
+    feet = feet_trajectory(params, idx * dt)
+    stance_all, _ = stance_schedule(feet.contact)
+    planar_all = np.concatenate([feet.position_in_walk[..., :2], feet.yaw_in_walk[..., None]], axis=2)
+    # Integrate from the last single-support sample before the window (it needs no history).
+    single = (feet.contact[0] ^ feet.contact[1])[: n + 1]
+    first = int(np.flatnonzero(single)[-1]) if single.any() else n
+    world_all = integrate_world(planar_all, feet.position_in_walk[..., 2], feet.contact, stance_all,
+                                origin_index=n + 1, first_index=first)
+    w = slice(n, 2 * n + 2)  # samples -1 .. n
+    m = n + 2
+    pos_w = feet.position_in_walk[:, w]
+    yaw_w = feet.yaw_in_walk[:, w]
+    contact_w = feet.contact[:, w]
+    planar = planar_all[:, w]
+    world = WorldPathView(world_all.walk_in_world[w], world_all.feet_in_world[:, w], stance_all[w])
+    ds_slip, ds_slip_i = double_support_slip(planar[:, 1:-1], contact_w[:, 1:-1])
+
+    # Pelvis in the world: W o (0, 0, hip_height) with yaw then the torso pitch.
+    H = params.hip_height
+    r_pitch = _rot_y(params.torso_pitch)
+    walk = world.walk_in_world
+    pelvis = np.zeros((m, 4, 4))
+    pelvis[:, :3, :3] = _rot_z(walk[:, 2]) @ r_pitch
+    pelvis[:, 0, 3] = walk[:, 0]
+    pelvis[:, 1, 3] = walk[:, 1]
+    pelvis[:, 2, 3] = H
+    pelvis[:, 3, 3] = 1.0
+
+    # Foot poses in each hip frame 0: R = Ry(-pitch) Rz(yaw_f), p = Ry(-pitch) (foot - hip) in W.
+    hip_y = (profile.hip_origin_in_pelvis("right")[1], profile.hip_origin_in_pelvis("left")[1])
+    poses = np.zeros((2, m, 4, 4))
+    poses[..., :3, :3] = r_pitch.T @ _rot_z(yaw_w)
+    rel = pos_w - np.array([[[0.0, hip_y[0], H]], [[0.0, hip_y[1], H]]])
+    poses[..., :3, 3] = rel @ r_pitch  # row-vector form of Ry(-pitch) @ rel
+    poses[..., 3, 3] = 1.0
+    t_w = idx[w] * dt
+    q = np.empty((2, m, 6))
+    excess = np.empty((2, m, 6))
+    for leg in range(2):
+        sol = solve_leg_ik(profile, poses[leg], leg=LEGS[leg], times_s=np.mod(t_w, period))
+        q[leg] = sol.q
+        excess[leg] = sol.limit_excess_rad
+
+    inner = slice(1, m - 1)
+    dq = (q[:, 2:] - q[:, :-2]) / (2 * dt)
+    ddq = (q[:, 2:] - 2 * q[:, 1:-1] + q[:, :-2]) / (dt * dt)
+
+    frames = model.leg_frames(q)  # (2, m, 8, 4, 4)
+    bodies = model.body_positions(pelvis, frames)  # (m, B, 3)
+    masses = model.body_masses
+    body_acc = (bodies[2:] - 2 * bodies[1:-1] + bodies[:-2]) / (dt * dt)
+    com_all = model.center_of_mass(bodies)
+    com = com_all[inner]
+    com_acc = (com_all[2:] - 2 * com + com_all[:-2]) / (dt * dt)
+    zmp_l = zmp_lipm(com, com_acc)  # Eq. 4.5
+    zmp_m = zmp_multimass(bodies[inner], body_acc, masses)  # Eq. 4.3
+
+    # Free-flyer velocity / acceleration in pelvis coordinates (pinocchio's convention):
+    # v = (R^T pdot, R^T w), a = (R^T pddot - w_l x v_l, R^T wdot).
+    p_pel = pelvis[:, :3, 3]
+    pdot = (p_pel[2:] - p_pel[:-2]) / (2 * dt)
+    pddot = (p_pel[2:] - 2 * p_pel[1:-1] + p_pel[:-2]) / (dt * dt)
+    yaw_unwrapped = walk[:, 2]
+    yawdot = (yaw_unwrapped[2:] - yaw_unwrapped[:-2]) / (2 * dt)
+    yawddot = (yaw_unwrapped[2:] - 2 * yaw_unwrapped[1:-1] + yaw_unwrapped[:-2]) / (dt * dt)
+    R_in = pelvis[inner, :3, :3]
+    RT = np.swapaxes(R_in, 1, 2)
+    omega_l = RT[:, :, 2] * yawdot[:, None]  # R^T (0, 0, yawdot)
+    v_l = np.einsum("nij,nj->ni", RT, pdot)
+    a_l = np.einsum("nij,nj->ni", RT, pddot) - np.cross(omega_l, v_l)
+    alpha_l = RT[:, :, 2] * yawddot[:, None]
+    nv = model.model.nv
+    qpin = model.configuration(pelvis[inner], q[:, inner])
+    vpin = np.zeros((n, nv))
+    apin = np.zeros((n, nv))
+    vpin[:, :3], vpin[:, 3:6] = v_l, omega_l
+    apin[:, :3], apin[:, 3:6] = a_l, alpha_l
+    for leg in range(2):
+        vpin[:, model.leg_v_index[leg]] = dq[leg]
+        apin[:, model.leg_v_index[leg]] = ddq[leg]
+    tau = model.inverse_dynamics(qpin, vpin, apin)
+    force, moment_p = ground_wrench(tau[:, :6], pelvis[inner])
+    moment_o = moment_p + np.cross(p_pel[inner], force)
+    zmp_x = zmp_from_wrench(force, moment_o)  # Eq. 4.1
+
+    # Soles in the world and the support polygon.
+    feet_world = world.feet_in_world[:, inner]
+    contact = contact_w[:, inner]
+    corners_local = profile.sole_corners_in_foot()  # (4, 2)
+    c, s = np.cos(feet_world[..., 3]), np.sin(feet_world[..., 3])
+    corners = np.empty((2, n, 4, 2))
+    corners[..., 0] = feet_world[..., None, 0] + c[..., None] * corners_local[:, 0] - s[..., None] * corners_local[:, 1]
+    corners[..., 1] = feet_world[..., None, 1] + s[..., None] * corners_local[:, 0] + c[..., None] * corners_local[:, 1]
+    (margin_m, margin_l, margin_x), hull = support_margins_by_phase(corners, contact, np.stack([zmp_m, zmp_l, zmp_x]))
+
+    # Torques with the ground wrench at the feet.
+    sole_center = corners.mean(axis=2)
+    share = contact_shares(zmp_x, sole_center, contact)
+    hip_world = np.empty((2, n, 4, 4))
+    axes_w = np.empty((2, n, 6, 3))
+    origins_w = np.empty((2, n, 6, 3))
+    for leg in range(2):
+        hip = np.eye(4)
+        hip[1, 3] = hip_y[leg]
+        hip_world[leg] = pelvis[inner] @ hip
+        fr = frames[leg, inner, :6]  # frames 0..5: joint i+1 turns about z of frame i
+        axes_w[leg] = np.einsum("nij,nkj->nki", hip_world[leg, :, :3, :3], fr[..., :3, 2])
+        origins_w[leg] = np.einsum("nij,nkj->nki", hip_world[leg, :, :3, :3], fr[..., :3, 3]) + hip_world[leg, :, None, :3, 3]
+    tau_legs = np.stack([tau[:, model.leg_v_index[leg]] for leg in range(2)])
+    torques = leg_joint_torques(tau_legs, axes_w, origins_w, force, moment_p, p_pel[inner], share)
+
+    avail = available_torque(profile, dq)
+    current = joint_current(profile, torques)
+    energy = energy_table(profile, current, torques, dq, options.energy_window_s)
+
+    time = np.arange(n) * dt
+    feet_walk = np.concatenate([pos_w[:, inner], yaw_w[:, inner, None]], axis=2)
+    footprints = _footprints(world.feet_in_world, contact_w, corners_local, dt, period, n)
+
+    warnings, summary = _judge(
+        params, profile, options, time, contact, feet_walk, feet_world, world.walk_in_world, q[:, inner],
+        dq, excess[:, inner], torques, avail, margin_m, margin_l, margin_x, com, corners, footprints,
+        pos_w, dt, energy, ds_slip, ds_slip_i,
+    )
+    result = GaitResult(
+        params=params, options=options, profile_name=profile.name, time_s=time, dt_s=dt, contact=contact,
+        stance=world.stance[inner], feet_in_walk=feet_walk, feet_in_world=feet_world,
+        walk_in_world=walk[inner], pelvis_in_world=pelvis[inner], foot_pose_in_hip=poses[:, inner],
+        joint_angles=q[:, inner], joint_velocities=dq, joint_accelerations=ddq, joint_limit_excess=excess[:, inner],
+        leg_frames_in_hip=frames[:, inner], body_positions=bodies[inner], body_masses=masses, com=com,
+        com_acceleration=com_acc, zmp_lipm=zmp_l, zmp_multimass=zmp_m, zmp_exact=zmp_x, support_hull=hull,
+        margin_lipm=margin_l, margin_multimass=margin_m, margin_exact=margin_x, ground_force=force,
+        contact_share=share, joint_torques=torques, available_torque=avail, joint_current=current,
+        footprints=footprints, energy=energy, summary=summary, warnings=tuple(warnings), _hip_y=hip_y,
+    )
+    return result
+
+
+@dataclass(frozen=True)
+class WorldPathView:
+    walk_in_world: np.ndarray
+    feet_in_world: np.ndarray
+    stance: np.ndarray
+
+
+def _check_consistency(params: GaitParams, profile: RobotProfile) -> None:
+    """Refuse combinations no analysis can make sense of, naming the field."""
+    if params.hip_height >= profile.leg_length_m:
+        raise ParamsError(
+            "hip_height",
+            f"{params.hip_height:.3f} m is not below the straight-leg length {profile.leg_length_m:.3f} m "
+            f"(l3 + l4 + l6 of profile {profile.name}); the knees need some bend",
+        )
+    if params.hip_height <= profile.l6 + abs(profile.l3 - profile.l4):
+        raise ParamsError("hip_height", f"{params.hip_height:.3f} m is lower than the folded leg can reach")
+
+
+def _footprints(feet_world, contact_w, corners_local, dt, period, n) -> tuple[Footprint, ...]:
+    """One footprint per contact interval that overlaps samples 0..n-1 of the window."""
+    out = []
+    m = contact_w.shape[1]
+    for leg in range(2):
+        on = contact_w[leg]
+        edges = np.flatnonzero(np.diff(np.concatenate([[False], on, [False]]).astype(np.int8)))
+        for s, e in zip(edges[::2], edges[1::2]):  # contact over samples s .. e-1
+            if e <= 1 or s >= m - 1:
+                continue
+            s_in = max(s, 1)
+            pose = feet_world[leg, s_in]
+            c, sn = math.cos(pose[3]), math.sin(pose[3])
+            rot = np.array([[c, -sn], [sn, c]])
+            corners = corners_local @ rot.T + pose[:2]
+            seg = feet_world[leg, s_in:min(e, m - 1)]
+            slip = float(np.max(np.hypot(seg[:, 0] - pose[0], seg[:, 1] - pose[1]))) if len(seg) else 0.0
+            out.append(Footprint(
+                leg=LEGS[leg], t_on_s=(s - 1) * dt, t_off_s=(e - 1) * dt, x=float(pose[0]), y=float(pose[1]),
+                yaw=float(pose[3]), corners=corners, slip_m=slip,
+            ))
+    out.sort(key=lambda f: f.t_on_s)
+    return tuple(out)
+
+
+def _rect_distance(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(N,) distance between convex quads (N, 4, 2); negative (-penetration proxy) when they overlap."""
+    def point_seg(p, q0, q1):  # p (N,4,2) against segments q0->q1 (N,4,2): (N,4,4)
+        e = q1 - q0
+        rel = p[:, :, None, :] - q0[:, None, :, :]
+        t = np.clip((rel * e[:, None]).sum(-1) / (e * e).sum(-1)[:, None], 0.0, 1.0)
+        d = rel - t[..., None] * e[:, None]
+        return np.hypot(d[..., 0], d[..., 1])
+
+    a1, b1 = np.roll(a, -1, axis=1), np.roll(b, -1, axis=1)
+    dist = np.minimum(point_seg(a, b, b1).min(axis=(1, 2)), point_seg(b, a, a1).min(axis=(1, 2)))
+    # separating axis test on the edge normals of both rectangles
+    overlap = np.ones(a.shape[0], dtype=bool)
+    for poly in (a, b):
+        e = np.roll(poly, -1, axis=1) - poly
+        normals = np.stack([-e[..., 1], e[..., 0]], axis=-1)[:, :2]  # two edge directions suffice for rectangles
+        pa = np.einsum("nkd,nid->nki", normals, a)
+        pb = np.einsum("nkd,nid->nki", normals, b)
+        sep = (pa.max(-1) < pb.min(-1)) | (pb.max(-1) < pa.min(-1))
+        overlap &= ~np.any(sep, axis=1)
+    return np.where(overlap, -dist, dist)
+
+
+def _judge(params, profile, options, time, contact, feet_walk, feet_world, walk_all, q, dq, excess, torques,
+           avail, margin_m, margin_l, margin_x, com, corners, footprints, pos_w, dt, energy, ds_slip, ds_slip_i):
+    warnings: list[GaitWarning] = []
+    reasons: list[str] = []
+    n = time.shape[0]
+    period = params.period_s
+
+    def argmin_time(arr):
+        i = int(np.argmin(arr))
+        return float(arr[i]), float(time[i]), i
+
+    mm, mm_t, mm_i = argmin_time(margin_m)
+    ml, ml_t, _ = argmin_time(margin_l)
+    mx, mx_t, _ = argmin_time(margin_x)
+    flight = ~(contact[0] | contact[1])
+    stable = bool(mm >= options.zmp_margin_threshold_m and not flight.any())
+    if flight.any():
+        i = _first_true(flight)
+        msg = f"no foot on the ground from t = {time[i]:.3f} s ({flight.mean() * 100:.0f} % of the cycle)"
+        warnings.append(GaitWarning("no_support", "error", msg, float(time[i])))
+        reasons.append(msg)
+    if mm < options.zmp_margin_threshold_m:
+        outside = margin_m < options.zmp_margin_threshold_m
+        i0 = _first_true(outside)
+        where = "outside" if mm < 0 else "too close to the edge of"
+        msg = (f"multi-mass ZMP (Eq. 4.3) {where} the support polygon: margin {mm * 1000:.1f} mm at t = {mm_t:.3f} s "
+               f"(first at t = {time[i0]:.3f} s, {outside.mean() * 100:.0f} % of the cycle)")
+        warnings.append(GaitWarning("zmp_outside", "error", msg, mm_t, value=mm, limit=options.zmp_margin_threshold_m))
+        reasons.append(msg)
+    if ml < 0 and math.isfinite(ml):
+        warnings.append(GaitWarning("zmp_lipm_outside", "warning",
+                                    f"LIPM ZMP (Eq. 4.5) leaves the support polygon by {-ml * 1000:.1f} mm at t = {ml_t:.3f} s",
+                                    ml_t, value=ml, limit=0.0))
+
+    feasible = True
+    # joint limits
+    max_excess = float(excess.max()) if excess.size else 0.0
+    if max_excess > 0:
+        feasible = False
+        leg, i, j = np.unravel_index(int(np.argmax(excess)), excess.shape)
+        lo, hi = profile.joint_min_rad[j], profile.joint_max_rad[j]
+        val = float(q[leg, i, j])
+        lim = hi if val > hi else lo
+        msg = (f"{LEGS[leg]} {JOINTS[j]} reaches {math.degrees(val):.1f} deg at t = {time[i]:.3f} s, "
+               f"beyond its limit {math.degrees(lim):.1f} deg")
+        warnings.append(GaitWarning("joint_limit", "error", msg, float(time[i]), LEGS[leg], JOINTS[j], val, float(lim)))
+        reasons.append(msg)
+    # speed
+    wmax = profile.max_joint_speed_rad_s
+    speed_ratio = np.abs(dq) / wmax
+    leg, i, j = np.unravel_index(int(np.argmax(speed_ratio)), speed_ratio.shape)
+    worst_speed = {"leg": LEGS[leg], "joint": JOINTS[j], "time_s": float(time[i]), "value_rad_s": float(abs(dq[leg, i, j])),
+                   "limit_rad_s": float(wmax[j]), "ratio": float(speed_ratio[leg, i, j])}
+    if speed_ratio[leg, i, j] > 1:
+        feasible = False
+        msg = (f"{LEGS[leg]} {JOINTS[j]} needs {abs(dq[leg, i, j]):.2f} rad/s at t = {time[i]:.3f} s; "
+               f"its servos give {wmax[j]:.2f} rad/s")
+        warnings.append(GaitWarning("joint_speed", "error", msg, float(time[i]), LEGS[leg], JOINTS[j],
+                                    float(abs(dq[leg, i, j])), float(wmax[j])))
+        reasons.append(msg)
+    # torque against the torque-speed line
+    with np.errstate(divide="ignore", invalid="ignore"):
+        load = np.where(avail > 0, np.abs(torques) / avail, np.where(np.abs(torques) > 1e-9, np.inf, 0.0))
+    leg, i, j = np.unravel_index(int(np.argmax(load)), load.shape)
+    worst_torque = {"leg": LEGS[leg], "joint": JOINTS[j], "time_s": float(time[i]),
+                    "value_nm": float(abs(torques[leg, i, j])), "available_nm": float(avail[leg, i, j]),
+                    "stall_nm": float(profile.max_joint_torque_nm[j]), "ratio": float(load[leg, i, j])}
+    if load[leg, i, j] > 1:
+        feasible = False
+        msg = (f"{LEGS[leg]} {JOINTS[j]} needs {abs(torques[leg, i, j]):.1f} N m at t = {time[i]:.3f} s; its servos give "
+               f"{avail[leg, i, j]:.1f} N m at that speed (stall {profile.max_joint_torque_nm[j]:.1f} N m)")
+        warnings.append(GaitWarning("joint_torque", "error", msg, float(time[i]), LEGS[leg], JOINTS[j],
+                                    float(abs(torques[leg, i, j])), float(avail[leg, i, j])))
+        reasons.append(msg)
+    cont = np.abs(torques) / profile.max_joint_torque_nm
+    if cont.max() > 0.2 and load.max() <= 1:
+        leg, i, j = np.unravel_index(int(np.argmax(cont)), cont.shape)
+        warnings.append(GaitWarning(
+            "torque_above_recommended", "warning",
+            f"{LEGS[leg]} {JOINTS[j]} peaks at {cont[leg, i, j] * 100:.0f} % of stall torque at t = {time[i]:.3f} s; "
+            "ROBOTIS recommends loads under 1/5 of stall for sustained motion", float(time[i]), LEGS[leg], JOINTS[j],
+            float(abs(torques[leg, i, j])), float(0.2 * profile.max_joint_torque_nm[j])))
+
+    # double-support conflict: the second foot sliding while both are down
+    slip = ds_slip
+    conflict = slip > options.slip_tolerance_m
+    if conflict:
+        t_slip = float(time[ds_slip_i])
+        msg = (f"feet move {slip * 1000:.1f} mm relative to each other in double support (worst at t = {t_slip:.3f} s): "
+               "the legs fight each other (section 4.3)")
+        warnings.append(GaitWarning("double_support_conflict", "error", msg, t_slip, value=slip,
+                                    limit=options.slip_tolerance_m))
+        reasons.append(msg)
+        feasible = False
+
+    # swing clearance: highest lift of each swing, the lowest of those
+    lift = feet_walk[..., 2]
+    swing = ~contact
+    clearance = float(np.min([lift[leg][swing[leg]].max() for leg in range(2) if swing[leg].any()], initial=np.inf))
+    if not swing.any():
+        clearance = 0.0
+    if clearance < options.min_clearance_m:
+        warnings.append(GaitWarning("low_clearance", "warning",
+                                    f"swing foot lifts only {clearance * 1000:.1f} mm", value=clearance,
+                                    limit=options.min_clearance_m))
+    # foot-foot collision (soles as boxes of the foot height)
+    d = _rect_distance(corners[0], corners[1])
+    dz = np.abs(feet_world[0, :, 2] - feet_world[1, :, 2])
+    relevant = dz < profile.foot_height_m
+    dmin = float(d[relevant].min()) if relevant.any() else float(d.min())
+    collision = bool(np.any((d < 0) & relevant))
+    if collision:
+        i = _first_true((d < 0) & relevant)
+        msg = f"the feet overlap at t = {time[i]:.3f} s (penetration proxy {-d[i] * 1000:.1f} mm)"
+        warnings.append(GaitWarning("foot_collision", "error", msg, float(time[i]), value=float(d[i]), limit=0.0))
+        reasons.append(msg)
+        feasible = False
+    elif dmin < 0.01:
+        warnings.append(GaitWarning("feet_close", "warning", f"the soles pass within {dmin * 1000:.1f} mm of each other",
+                                    value=dmin, limit=0.01))
+    # touchdown speed: vertical speed of the raw lift just before contact
+    raw = pos_w[..., 2]
+    vz = (raw[:, 1:-1] - raw[:, :-2]) / dt
+    td = contact & ~np.concatenate([contact[:, -1:], contact[:, :-1]], axis=1)
+    max_td = float(np.abs(vz[td]).max()) if td.any() else 0.0
+    if max_td > 0.1:
+        warnings.append(GaitWarning("hard_touchdown", "warning",
+                                    f"feet strike the ground at up to {max_td:.2f} m/s (Fig. 4.11's harmonics soften this)",
+                                    value=max_td, limit=0.1))
+
+    # progress per cycle from the walking frame
+    w0, w1 = walk_all[1], walk_all[-1]  # samples 0 and n
+    c0, s0 = math.cos(w0[2]), math.sin(w0[2])
+    dxy = w1[:2] - w0[:2]
+    fwd = c0 * dxy[0] + s0 * dxy[1]
+    lat = -s0 * dxy[0] + c0 * dxy[1]
+    both = contact[0] & contact[1]
+    summary = Summary(
+        stable=stable, feasible=feasible, ok=stable and feasible, reasons=tuple(reasons), period_s=period, samples=n,
+        min_zmp_margin_m=mm, min_zmp_margin_time_s=mm_t, min_zmp_margin_lipm_m=ml, min_zmp_margin_lipm_time_s=ml_t,
+        min_zmp_margin_exact_m=mx, min_zmp_margin_exact_time_s=mx_t,
+        double_support_fraction=float(both.mean()), flight_fraction=float(flight.mean()),
+        stride_length_m=float(math.hypot(*dxy)), forward_speed_m_s=float(fwd / period), lateral_speed_m_s=float(lat / period),
+        turn_rate_rad_s=float((w1[2] - w0[2]) / period), com_height_m=float(com[:, 2].mean()),
+        worst_joint_speed=worst_speed, worst_joint_torque=worst_torque, max_joint_limit_excess_rad=max_excess,
+        double_support_conflict=conflict, max_double_support_slip_m=slip, min_swing_clearance_m=clearance,
+        min_foot_distance_m=dmin, foot_collision=collision, max_touchdown_speed_m_s=max_td,
+        total_power_w=2 * energy.total_power_w, energy_per_cycle_j=2 * energy.total_power_w * period,
+    )
+    return warnings, summary

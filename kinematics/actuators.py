@@ -1,0 +1,90 @@
+"""Actuator model: what each joint's servos can do, and what the gait costs them.
+
+Section 6.2: hip roll, hip pitch and knee are driven by two synchronized EX-106+ through
+1:3 gears, the other joints by one servo directly; the joint torque is servos x servo
+torque x ratio. A servo is modelled as a DC motor at the supply voltage: it can give
+tau_stall (1 - |w_servo| / w_no_load) (the linear torque-speed line), and draws
+standby + |tau_servo| / k_t, with k_t = stall torque / stall current (datasheet). Power is
+supply voltage x current and energy its integral, laid out like Table 7.1.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .profile import JOINTS, RobotProfile
+
+
+def available_torque(profile: RobotProfile, speed_rad_s: np.ndarray) -> np.ndarray:
+    """(..., 6) torque the joint can give at that joint speed [N m] (torque-speed line)."""
+    tmax = profile.max_joint_torque_nm
+    wmax = profile.max_joint_speed_rad_s
+    return tmax * np.clip(1.0 - np.abs(speed_rad_s) / wmax, 0.0, 1.0)
+
+
+def joint_current(profile: RobotProfile, torque_nm: np.ndarray) -> np.ndarray:
+    """(..., 6) current drawn by all servos of each joint [A]."""
+    n = np.array([a.servos for a in profile.actuators], dtype=float)
+    ratio = np.array([a.gear_ratio for a in profile.actuators])
+    kt = np.array([a.servo.torque_constant_nm_per_a for a in profile.actuators])
+    standby = np.array([a.servo.standby_current_a for a in profile.actuators])
+    # each servo gives tau / (n ratio) and draws standby + that / k_t
+    return n * standby + np.abs(torque_nm) / (ratio * kt)
+
+
+@dataclass(frozen=True)
+class EnergyRow:
+    joint: str
+    current_a: float
+    power_w: float
+    energy_j: float
+
+
+@dataclass(frozen=True)
+class EnergyTable:
+    """Table 7.1 layout: average current, power and energy per joint of one leg.
+
+    ``rows`` average the two legs; ``per_leg`` keeps them apart. ``window_s`` is the time
+    the energy is integrated over (Table 7.1 uses 9 s); the averages are over one cycle.
+    """
+
+    window_s: float
+    supply_voltage_v: float
+    rows: tuple[EnergyRow, ...]
+    per_leg: dict
+    total_current_a: float
+    total_power_w: float
+    total_energy_j: float
+    mechanical_power_w: float  # both legs, mean of |tau . omega|
+
+    def to_dict(self) -> dict:
+        return {
+            "window_s": self.window_s,
+            "supply_voltage_v": self.supply_voltage_v,
+            "rows": [r.__dict__ for r in self.rows],
+            "per_leg": self.per_leg,
+            "total": {"current_a": self.total_current_a, "power_w": self.total_power_w, "energy_j": self.total_energy_j},
+            "mechanical_power_w": self.mechanical_power_w,
+        }
+
+
+def energy_table(profile: RobotProfile, current_a: np.ndarray, torque_nm: np.ndarray, speed_rad_s: np.ndarray,
+                 window_s: float) -> EnergyTable:
+    """Build the Table 7.1 layout from (2, N, 6) currents, torques and speeds over one cycle."""
+    v = profile.supply_voltage_v
+    mean_i = current_a.mean(axis=1)  # (2, 6)
+    per_leg = {}
+    for li, leg in enumerate(("right", "left")):
+        per_leg[leg] = [
+            {"joint": j, "current_a": float(mean_i[li, k]), "power_w": float(v * mean_i[li, k]),
+             "energy_j": float(v * mean_i[li, k] * window_s)}
+            for k, j in enumerate(JOINTS)
+        ]
+    one_leg = mean_i.mean(axis=0)
+    rows = tuple(EnergyRow(j, float(one_leg[k]), float(v * one_leg[k]), float(v * one_leg[k] * window_s))
+                 for k, j in enumerate(JOINTS))
+    total_i = float(one_leg.sum())
+    mech = float(np.abs(torque_nm * speed_rad_s).sum(axis=(0, 2)).mean())
+    return EnergyTable(window_s, v, rows, per_leg, total_i, v * total_i, v * total_i * window_s, mech)

@@ -1,0 +1,52 @@
+"""Errors of the robot side of the computation.
+
+One base class, subclasses that carry their data (leg, time, value and bound), so the CLI,
+the API and the bridge can say exactly what is wrong and where.
+"""
+
+from __future__ import annotations
+
+
+class GaitdeckError(Exception):
+    """Base of every error gaitdeck raises on purpose."""
+
+
+class InputError(GaitdeckError, ValueError):
+    """A field of an input (profile, parameter set, request) is wrong.
+
+    ``field`` is a dotted path (``links.l3.value``, ``x.terms.0.amplitude``); ``reason`` says why.
+    """
+
+    def __init__(self, field: str, reason: str):
+        self.field = field
+        self.reason = reason
+        super().__init__(f"{field}: {reason}" if field else reason)
+
+    def to_dict(self) -> dict:
+        return {"field": self.field, "reason": self.reason}
+
+
+class ProfileError(InputError):
+    """A robot profile file is malformed or physically inconsistent."""
+
+
+class UnreachablePoseError(GaitdeckError):
+    """A foot pose that no joint configuration of the leg reaches (section 2.2).
+
+    ``deficit_m`` is how far the ankle is out of the leg's reach: positive when the ankle
+    is farther from the hip than ``l3 + l4``, and when it is closer than ``|l3 - l4|``
+    the amount it is too close.
+    """
+
+    def __init__(self, leg: str, time_s: float | None, deficit_m: float, detail: str = ""):
+        self.leg = leg
+        self.time_s = time_s
+        self.deficit_m = float(deficit_m)
+        where = f" at t = {time_s:.3f} s" if time_s is not None else ""
+        msg = f"{leg} foot pose unreachable{where}: out of reach by {self.deficit_m * 1000:.1f} mm"
+        if detail:
+            msg += f" ({detail})"
+        super().__init__(msg)
+
+    def to_dict(self) -> dict:
+        return {"leg": self.leg, "time_s": self.time_s, "deficit_m": self.deficit_m, "message": str(self)}

@@ -1,0 +1,478 @@
+"""Robot profile: the file format and the validated, SI-unit value object built from it.
+
+A profile holds the leg's D-H table (Table 2.1), link lengths, hip spacing, the sole
+rectangle, masses (Table 5.1), inertias (Table 5.2), joint limits and the actuator model
+(section 6.2). Every number in the file carries a ``source``: a table or section of the
+dissertation, or ``assumed: ...``. The default profile is ``profiles/charli2.yaml``.
+
+Conventions used everywhere: pelvis frame x forward, y left, z up; leg order
+``LEGS = ("right", "left")``; joint order ``JOINTS`` (Table 2.1); angles in rad inside the
+package (deg only in the file).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Annotated, Literal, Union
+
+import numpy as np
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+
+from .errors import ProfileError
+
+LEGS: tuple[str, str] = ("right", "left")
+JOINTS: tuple[str, ...] = ("hip_yaw", "hip_roll", "hip_pitch", "knee", "ankle_pitch", "ankle_roll")
+LINK_SYMBOLS = ("l3", "l4", "l6")
+#: Lateral side of each leg's hip in the pelvis frame (+1 is +y, left).
+LEG_SIDE = {"right": -1.0, "left": 1.0}
+
+Source = Annotated[str, Field(min_length=1, description="where the value comes from, or 'assumed: ...'")]
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class Scalar(_Strict):
+    value: float = Field(allow_inf_nan=False)
+    source: Source
+
+
+class PositiveScalar(_Strict):
+    value: float = Field(gt=0, allow_inf_nan=False)
+    source: Source
+
+
+class Vec3(_Strict):
+    value: tuple[float, float, float]
+    source: Source
+
+    @field_validator("value")
+    @classmethod
+    def _finite(cls, v):
+        if not all(math.isfinite(x) for x in v):
+            raise ValueError("must be finite numbers")
+        return v
+
+
+class Vec2(_Strict):
+    value: tuple[float, float]
+    source: Source
+
+    @field_validator("value")
+    @classmethod
+    def _finite(cls, v):
+        if not all(math.isfinite(x) for x in v):
+            raise ValueError("must be finite numbers")
+        return v
+
+
+class PositiveVec3(Vec3):
+    @field_validator("value")
+    @classmethod
+    def _positive(cls, v):
+        if any(x <= 0 for x in v):
+            raise ValueError("every component must be > 0")
+        return v
+
+
+LengthRef = Union[Literal["l3", "l4", "l6"], float]
+
+
+class DHRow(_Strict):
+    theta_offset_deg: float = Field(allow_inf_nan=False)
+    alpha_deg: float = Field(allow_inf_nan=False)
+    a: LengthRef
+    d: LengthRef
+
+
+class DHTable(_Strict):
+    source: Source
+    rows: list[DHRow] = Field(min_length=6, max_length=6)
+    foot_rotation: tuple[tuple[float, float, float], tuple[float, float, float], tuple[float, float, float]]
+
+    @field_validator("foot_rotation")
+    @classmethod
+    def _rotation(cls, v):
+        r = np.asarray(v, dtype=float)
+        if not np.all(np.isfinite(r)) or not np.allclose(r @ r.T, np.eye(3), atol=1e-9) or np.linalg.det(r) < 0:
+            raise ValueError("must be a proper rotation matrix (orthonormal, det +1)")
+        return v
+
+
+class Links(_Strict):
+    l3: PositiveScalar
+    l4: PositiveScalar
+    l6: PositiveScalar
+
+
+class Sole(_Strict):
+    length: PositiveScalar
+    width: PositiveScalar
+    center_offset: Vec2
+    height: PositiveScalar
+
+
+class JointLimit(_Strict):
+    min_deg: float = Field(allow_inf_nan=False)
+    max_deg: float = Field(allow_inf_nan=False)
+    source: Source
+
+    @model_validator(mode="after")
+    def _order(self):
+        if not self.min_deg < self.max_deg:
+            raise ValueError(f"min_deg ({self.min_deg}) must be below max_deg ({self.max_deg})")
+        return self
+
+
+class Joints(_Strict):
+    hip_yaw: JointLimit
+    hip_roll: JointLimit
+    hip_pitch: JointLimit
+    knee: JointLimit
+    ankle_pitch: JointLimit
+    ankle_roll: JointLimit
+
+
+class Body(_Strict):
+    mass: PositiveScalar
+    inertia: PositiveVec3
+    com: Vec3
+
+
+class LegBody(Body):
+    joint: Literal["hip_yaw", "hip_roll", "hip_pitch", "knee", "ankle_pitch", "ankle_roll"]
+
+
+class ServoModelSpec(_Strict):
+    stall_torque: PositiveScalar
+    stall_current: PositiveScalar
+    rated_voltage: PositiveScalar
+    no_load_speed_rpm: PositiveScalar
+    standby_current: Scalar
+    range_deg: PositiveScalar
+    resolution_deg: PositiveScalar
+
+
+class JointDrive(_Strict):
+    model: str = Field(min_length=1)
+    servos: int = Field(ge=1, le=4)
+    gear_ratio: float = Field(gt=0, allow_inf_nan=False)
+    source: Source
+
+
+class JointDrives(_Strict):
+    hip_yaw: JointDrive
+    hip_roll: JointDrive
+    hip_pitch: JointDrive
+    knee: JointDrive
+    ankle_pitch: JointDrive
+    ankle_roll: JointDrive
+
+
+class Actuators(_Strict):
+    supply_voltage: PositiveScalar
+    models: dict[str, ServoModelSpec] = Field(min_length=1)
+    joints: JointDrives
+
+
+class ProfileFile(_Strict):
+    """The profile file as written (YAML or JSON)."""
+
+    schema_version: Literal[1]
+    name: str = Field(min_length=1)
+    description: str = ""
+    dh: DHTable
+    links: Links
+    hip_spacing: PositiveScalar
+    sole: Sole
+    joints: Joints
+    bodies: dict[str, LegBody] = Field(min_length=1)
+    upper_body: dict[str, Body] = Field(min_length=1)
+    actuators: Actuators
+
+    @model_validator(mode="after")
+    def _cross_checks(self):
+        for joint in JOINTS:
+            drive = getattr(self.actuators.joints, joint)
+            if drive.model not in self.actuators.models:
+                raise ValueError(
+                    f"actuators.joints.{joint}.model: unknown servo model {drive.model!r}; "
+                    f"known: {sorted(self.actuators.models)}"
+                )
+            servo = self.actuators.models[drive.model]
+            lim = getattr(self.joints, joint)
+            joint_range = lim.max_deg - lim.min_deg
+            allowed = servo.range_deg.value / drive.gear_ratio
+            if joint_range > allowed + 1e-9:
+                raise ValueError(
+                    f"joints.{joint}: range {joint_range:.1f} deg exceeds what the {drive.model} "
+                    f"can travel through a 1:{drive.gear_ratio:g} gear ({servo.range_deg.value:g} deg / "
+                    f"{drive.gear_ratio:g} = {allowed:.1f} deg)"
+                )
+        return self
+
+
+@dataclass(frozen=True)
+class ServoModel:
+    """One servo type at the profile's supply voltage (datasheet scaled linearly in V)."""
+
+    name: str
+    stall_torque_nm: float  # at supply voltage [N m]
+    no_load_speed_rad_s: float  # at supply voltage [rad/s]
+    torque_constant_nm_per_a: float  # stall torque / stall current [N m / A]
+    standby_current_a: float
+    range_rad: float
+    resolution_rad: float
+
+
+@dataclass(frozen=True)
+class JointActuator:
+    """The drive of one leg joint: ``servos`` identical servos through a 1:``gear_ratio`` gear."""
+
+    joint: str
+    servo: ServoModel
+    servos: int
+    gear_ratio: float
+
+    @property
+    def max_torque_nm(self) -> float:
+        """Stall torque at the joint [N m]: servos x stall x ratio (section 6.2.1)."""
+        return self.servos * self.servo.stall_torque_nm * self.gear_ratio
+
+    @property
+    def max_speed_rad_s(self) -> float:
+        """No-load speed at the joint [rad/s]."""
+        return self.servo.no_load_speed_rad_s / self.gear_ratio
+
+
+@dataclass(frozen=True)
+class RigidBody:
+    name: str
+    mass_kg: float
+    inertia_diag_kg_m2: np.ndarray  # (3,) about the COM
+    com_m: np.ndarray  # (3,) leg bodies: in frame 0 at zero pose; upper body: in the pelvis frame
+    joint_index: int | None  # index into JOINTS for leg bodies, None for upper-body parts
+
+
+@dataclass(frozen=True)
+class RobotProfile:
+    """Validated robot description in SI units. Build with :func:`load_profile`."""
+
+    name: str
+    description: str
+    dh_theta_offset_rad: np.ndarray  # (6,)
+    dh_alpha_rad: np.ndarray  # (6,)
+    dh_a_m: np.ndarray  # (6,)
+    dh_d_m: np.ndarray  # (6,)
+    foot_rotation: np.ndarray  # (3, 3) Eq. 2.8
+    l3: float
+    l4: float
+    l6: float
+    hip_spacing_m: float
+    sole_length_m: float
+    sole_width_m: float
+    sole_center_offset_m: np.ndarray  # (2,) in the foot frame
+    foot_height_m: float
+    joint_min_rad: np.ndarray  # (6,)
+    joint_max_rad: np.ndarray  # (6,)
+    leg_bodies: tuple[RigidBody, ...]
+    upper_bodies: tuple[RigidBody, ...]
+    actuators: tuple[JointActuator, ...]  # per joint, JOINTS order
+    supply_voltage_v: float
+    source_file: ProfileFile = field(repr=False, compare=False)
+
+    @property
+    def total_mass_kg(self) -> float:
+        return 2 * sum(b.mass_kg for b in self.leg_bodies) + sum(b.mass_kg for b in self.upper_bodies)
+
+    @property
+    def leg_length_m(self) -> float:
+        """Hip origin to sole with the leg straight [m]."""
+        return self.l3 + self.l4 + self.l6
+
+    def hip_origin_in_pelvis(self, leg: str) -> np.ndarray:
+        """(3,) position of a leg's hip origin frame 0 in the pelvis frame [m]."""
+        return np.array([0.0, LEG_SIDE[leg] * self.hip_spacing_m / 2, 0.0])
+
+    @property
+    def max_joint_torque_nm(self) -> np.ndarray:
+        return np.array([a.max_torque_nm for a in self.actuators])
+
+    @property
+    def max_joint_speed_rad_s(self) -> np.ndarray:
+        return np.array([a.max_speed_rad_s for a in self.actuators])
+
+    def sole_corners_in_foot(self) -> np.ndarray:
+        """(4, 2) sole rectangle corners in the foot frame, counter-clockwise [m]."""
+        cx, cy = self.sole_center_offset_m
+        hl, hw = self.sole_length_m / 2, self.sole_width_m / 2
+        return np.array([[cx + hl, cy + hw], [cx - hl, cy + hw], [cx - hl, cy - hw], [cx + hl, cy - hw]])
+
+    def summary(self) -> dict:
+        """JSON-ready description for the API and the dashboard."""
+        return {
+            "name": self.name,
+            "description": self.description,
+            "links_m": {"l3": self.l3, "l4": self.l4, "l6": self.l6},
+            "hip_spacing_m": self.hip_spacing_m,
+            "sole_m": {
+                "length": self.sole_length_m,
+                "width": self.sole_width_m,
+                "center_offset": self.sole_center_offset_m.tolist(),
+                "height": self.foot_height_m,
+            },
+            "legs": list(LEGS),
+            "joints": [
+                {
+                    "name": j,
+                    "min_rad": float(self.joint_min_rad[i]),
+                    "max_rad": float(self.joint_max_rad[i]),
+                    "max_speed_rad_s": self.actuators[i].max_speed_rad_s,
+                    "max_torque_nm": self.actuators[i].max_torque_nm,
+                    "servo": self.actuators[i].servo.name,
+                    "servos": self.actuators[i].servos,
+                    "gear_ratio": self.actuators[i].gear_ratio,
+                }
+                for i, j in enumerate(JOINTS)
+            ],
+            "masses_kg": {
+                **{f"{b.name} (x2)": b.mass_kg for b in self.leg_bodies},
+                **{b.name: b.mass_kg for b in self.upper_bodies},
+                "total": self.total_mass_kg,
+            },
+            "supply_voltage_v": self.supply_voltage_v,
+        }
+
+
+def _validation_error(e: ValidationError, prefix: str = "") -> ProfileError:
+    err = e.errors()[0]
+    loc = ".".join(str(p) for p in err["loc"])
+    msg = err["msg"]
+    if msg.startswith("Value error, "):
+        msg = msg[len("Value error, "):]
+    return ProfileError(prefix + loc, msg)
+
+
+def _length(ref, links: Links) -> float:
+    return float(getattr(links, ref).value) if isinstance(ref, str) else float(ref)
+
+
+def profile_from_dict(data: dict) -> RobotProfile:
+    """Validate a parsed profile document and build the SI value object.
+
+    Raises :class:`ProfileError` naming the field and the reason.
+    """
+    if not isinstance(data, dict):
+        raise ProfileError("", "a profile must be a mapping at the top level")
+    try:
+        pf = ProfileFile.model_validate(data)
+    except ValidationError as e:
+        raise _validation_error(e) from e
+
+    models = {}
+    for name, m in pf.actuators.models.items():
+        scale = pf.actuators.supply_voltage.value / m.rated_voltage.value  # DC motor: torque, speed ~ V
+        models[name] = ServoModel(
+            name=name,
+            stall_torque_nm=m.stall_torque.value * scale,
+            no_load_speed_rad_s=m.no_load_speed_rpm.value * 2 * math.pi / 60 * scale,
+            torque_constant_nm_per_a=m.stall_torque.value / m.stall_current.value,
+            standby_current_a=m.standby_current.value,
+            range_rad=math.radians(m.range_deg.value),
+            resolution_rad=math.radians(m.resolution_deg.value),
+        )
+    actuators = tuple(
+        JointActuator(j, models[getattr(pf.actuators.joints, j).model], getattr(pf.actuators.joints, j).servos,
+                      getattr(pf.actuators.joints, j).gear_ratio)
+        for j in JOINTS
+    )
+
+    def body(name: str, b, joint_index):
+        return RigidBody(name, b.mass.value, np.array(b.inertia.value), np.array(b.com.value), joint_index)
+
+    rows = pf.dh.rows
+    profile = RobotProfile(
+        name=pf.name,
+        description=pf.description,
+        dh_theta_offset_rad=np.radians([r.theta_offset_deg for r in rows]),
+        dh_alpha_rad=np.radians([r.alpha_deg for r in rows]),
+        dh_a_m=np.array([_length(r.a, pf.links) for r in rows]),
+        dh_d_m=np.array([_length(r.d, pf.links) for r in rows]),
+        foot_rotation=np.array(pf.dh.foot_rotation, dtype=float),
+        l3=pf.links.l3.value,
+        l4=pf.links.l4.value,
+        l6=pf.links.l6.value,
+        hip_spacing_m=pf.hip_spacing.value,
+        sole_length_m=pf.sole.length.value,
+        sole_width_m=pf.sole.width.value,
+        sole_center_offset_m=np.array(pf.sole.center_offset.value),
+        foot_height_m=pf.sole.height.value,
+        joint_min_rad=np.radians([getattr(pf.joints, j).min_deg for j in JOINTS]),
+        joint_max_rad=np.radians([getattr(pf.joints, j).max_deg for j in JOINTS]),
+        leg_bodies=tuple(body(n, b, JOINTS.index(b.joint)) for n, b in pf.bodies.items()),
+        upper_bodies=tuple(body(n, b, None) for n, b in pf.upper_body.items()),
+        actuators=actuators,
+        supply_voltage_v=pf.actuators.supply_voltage.value,
+        source_file=pf,
+    )
+    _check_structure(profile)
+    return profile
+
+
+def _check_structure(profile: RobotProfile) -> None:
+    """The closed-form IK of section 2.2 assumes Table 2.1's structure: check it numerically.
+
+    A D-H table of another shape is refused rather than solved wrongly.
+    """
+    from .leg_fk import foot_pose_in_hip
+    from .leg_ik import solve_leg_ik_candidates
+
+    rng = np.random.default_rng(7)
+    q = rng.uniform(-0.4, 0.4, size=(8, 6))
+    q[:, 3] = rng.uniform(0.2, 1.0, size=8)
+    poses = foot_pose_in_hip(profile, q)
+    cand, ok = solve_leg_ik_candidates(profile, poses)
+    back = foot_pose_in_hip(profile, cand.reshape(-1, 6)).reshape(cand.shape[:2] + (4, 4))
+    err = np.abs(back - poses[:, None]).max(axis=(2, 3))
+    if not np.all(np.any((err < 1e-8) & ok, axis=1)):
+        raise ProfileError(
+            "dh.rows",
+            "this D-H table is not the hip-yaw/roll/pitch, knee, ankle-pitch/roll chain of Table 2.1 "
+            "that the closed-form IK of section 2.2 solves",
+        )
+
+
+def load_profile(path: str | Path | None = None) -> RobotProfile:
+    """Load a profile from a YAML or JSON file; ``None`` loads the default CHARLI-2 profile."""
+    if path is None:
+        text = resources.files("gaitdeck.kinematics.profiles").joinpath("charli2.yaml").read_text()
+        where = "charli2.yaml"
+    else:
+        p = Path(path)
+        try:
+            text = p.read_text()
+        except OSError as e:
+            raise ProfileError("", f"cannot read profile {p}: {e.strerror or e}") from e
+        where = str(p)
+    try:
+        data = json.loads(text) if str(where).endswith(".json") else yaml.safe_load(text)
+    except (yaml.YAMLError, json.JSONDecodeError) as e:
+        raise ProfileError("", f"{where} is not valid YAML/JSON: {e}") from e
+    return profile_from_dict(data)
+
+
+_DEFAULT: RobotProfile | None = None
+
+
+def default_profile() -> RobotProfile:
+    """The shipped CHARLI-2 profile, loaded once."""
+    global _DEFAULT
+    if _DEFAULT is None:
+        _DEFAULT = load_profile(None)
+    return _DEFAULT

@@ -1,0 +1,234 @@
+"""The whole robot as a rigid-body model: URDF generated from the profile, pinocchio model
+built from that URDF, and vectorised numpy kinematics of the link masses.
+
+Layout: a free-flyer pelvis carrying the upper body (torso, arms, head as fixed masses,
+Table 5.1) and two 6-joint legs. Each leg joint sits at the D-H frame origin o_{i-1} of
+Table 2.1 and turns about z_{i-1}, both read off the D-H chain at zero angles; URDF link
+frames are parallel to the pelvis at zero angles, which is the frame the profile gives link
+COMs and Table 5.2 inertias in. The leg FK of Eq. 2.9 and pinocchio's FK of this URDF are
+independent computations of the same foot pose (the tests compare them).
+
+Configuration order (pinocchio, nq = 19, nv = 18): free-flyer (x, y, z, qx, qy, qz, qw),
+then the right leg's six joints, then the left leg's, each in ``JOINTS`` order.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from xml.sax.saxutils import escape
+
+import numpy as np
+
+from .leg_fk import leg_frames_in_hip, zero_pose_frames
+from .profile import JOINTS, LEGS, RobotProfile
+
+PELVIS = "pelvis"
+
+
+def quaternion_xyzw(R: np.ndarray) -> np.ndarray:
+    """(N, 4) unit quaternions (x, y, z, w: pinocchio's order) of (N, 3, 3) rotations."""
+    tr = R[:, 0, 0] + R[:, 1, 1] + R[:, 2, 2]
+    cand = np.stack([
+        np.stack([R[:, 2, 1] - R[:, 1, 2], R[:, 0, 2] - R[:, 2, 0], R[:, 1, 0] - R[:, 0, 1], 1 + tr], 1),
+        np.stack([1 + 2 * R[:, 0, 0] - tr, R[:, 0, 1] + R[:, 1, 0], R[:, 0, 2] + R[:, 2, 0], R[:, 2, 1] - R[:, 1, 2]], 1),
+        np.stack([R[:, 0, 1] + R[:, 1, 0], 1 + 2 * R[:, 1, 1] - tr, R[:, 1, 2] + R[:, 2, 1], R[:, 0, 2] - R[:, 2, 0]], 1),
+        np.stack([R[:, 0, 2] + R[:, 2, 0], R[:, 1, 2] + R[:, 2, 1], 1 + 2 * R[:, 2, 2] - tr, R[:, 1, 0] - R[:, 0, 1]], 1),
+    ], 1)  # (N, 4 candidates, 4): each is 4 q_k times q, pick the largest-norm one (Shepperd)
+    best = np.argmax(np.stack([tr, R[:, 0, 0], R[:, 1, 1], R[:, 2, 2]], 1), axis=1)
+    q = cand[np.arange(R.shape[0]), best]
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    return q * np.where(q[:, 3:4] < 0, -1.0, 1.0)
+
+
+def joint_name(leg: str, joint: str) -> str:
+    return f"{leg}_{joint}"
+
+
+def link_name(leg: str, index: int) -> str:
+    """URDF link carried by joint ``index`` of ``leg`` (0..5)."""
+    return f"{leg}_{JOINTS[index]}_link"
+
+
+def foot_frame_name(leg: str) -> str:
+    return f"{leg}_foot"
+
+
+def _fmt(v) -> str:
+    return " ".join(f"{float(x):.9g}" for x in np.atleast_1d(v))
+
+
+def urdf_from_profile(profile: RobotProfile) -> str:
+    """URDF text of the whole robot (pelvis + upper body fixed masses + two legs)."""
+    zero = zero_pose_frames(profile)  # (8, 4, 4) in frame 0
+    lines = ['<?xml version="1.0"?>', f'<robot name="{escape(profile.name)}">']
+
+    def inertial(mass, com, inertia):
+        ixx, iyy, izz = inertia
+        return (
+            f"    <inertial><origin xyz=\"{_fmt(com)}\" rpy=\"0 0 0\"/><mass value=\"{mass:.9g}\"/>"
+            f"<inertia ixx=\"{ixx:.9g}\" ixy=\"0\" ixz=\"0\" iyy=\"{iyy:.9g}\" iyz=\"0\" izz=\"{izz:.9g}\"/></inertial>"
+        )
+
+    lines.append(f'  <link name="{PELVIS}"/>')
+    for body in profile.upper_bodies:
+        lines.append(f'  <link name="{body.name}">')
+        lines.append(inertial(body.mass_kg, [0, 0, 0], body.inertia_diag_kg_m2))
+        lines.append("  </link>")
+        lines.append(
+            f'  <joint name="{body.name}_mount" type="fixed"><parent link="{PELVIS}"/><child link="{body.name}"/>'
+            f'<origin xyz="{_fmt(body.com_m)}" rpy="0 0 0"/></joint>'
+        )
+    bodies_on = {b.joint_index: b for b in profile.leg_bodies}
+    lo, hi = profile.joint_min_rad, profile.joint_max_rad
+    for leg in LEGS:
+        hip = profile.hip_origin_in_pelvis(leg)
+        parent, parent_origin = PELVIS, -hip  # position of the parent link frame in frame 0
+        for i, joint in enumerate(JOINTS):
+            origin = zero[i, :3, 3]  # o_{i-1}
+            axis = zero[i, :3, 2]  # z_{i-1}
+            child = link_name(leg, i)
+            lines.append(f'  <link name="{child}">')
+            body = bodies_on.get(i)
+            if body is not None:
+                lines.append(inertial(body.mass_kg, body.com_m - origin, body.inertia_diag_kg_m2))
+            lines.append("  </link>")
+            act = profile.actuators[i]
+            lines.append(
+                f'  <joint name="{joint_name(leg, joint)}" type="revolute"><parent link="{parent}"/>'
+                f'<child link="{child}"/><origin xyz="{_fmt(origin - parent_origin)}" rpy="0 0 0"/>'
+                f'<axis xyz="{_fmt(axis)}"/><limit lower="{lo[i]:.9g}" upper="{hi[i]:.9g}" '
+                f'effort="{act.max_torque_nm:.9g}" velocity="{act.max_speed_rad_s:.9g}"/></joint>'
+            )
+            parent, parent_origin = child, origin
+        foot = zero[7]
+        lines.append(f'  <link name="{foot_frame_name(leg)}"/>')
+        lines.append(
+            f'  <joint name="{leg}_sole" type="fixed"><parent link="{parent}"/><child link="{foot_frame_name(leg)}"/>'
+            f'<origin xyz="{_fmt(foot[:3, 3] - parent_origin)}" rpy="0 0 0"/></joint>'
+        )
+    lines.append("</robot>")
+    return "\n".join(lines) + "\n"
+
+
+@dataclass(frozen=True)
+class MassPoints:
+    """The concentrated masses of Fig. 5.1 in a vectorisable layout.
+
+    leg_mass_kg: (L,) masses on each leg; leg_frame_index: (L,) index into the frames of
+    :func:`leg_frames_in_hip` (the D-H frame the body rides on); leg_com_local: (L, 4)
+    homogeneous COM in that frame; upper_mass_kg: (U,); upper_com_in_pelvis: (U, 3).
+    """
+
+    leg_mass_kg: np.ndarray
+    leg_frame_index: np.ndarray
+    leg_com_local: np.ndarray
+    leg_inertia_diag: np.ndarray
+    upper_mass_kg: np.ndarray
+    upper_com_in_pelvis: np.ndarray
+    upper_inertia_diag: np.ndarray
+
+    @property
+    def total_mass_kg(self) -> float:
+        return float(2 * self.leg_mass_kg.sum() + self.upper_mass_kg.sum())
+
+
+class RobotModel:
+    """Profile + pinocchio model + precomputed mass layout. Build once, reuse."""
+
+    def __init__(self, profile: RobotProfile, threads: int = 1):
+        import pinocchio as pin
+
+        self.threads = threads  # RNEA batch threads; 1 leaves the other core to the dashboard
+        self._pool = None
+
+        self.profile = profile
+        self.urdf = urdf_from_profile(profile)
+        self.model = pin.buildModelFromXML(self.urdf, pin.JointModelFreeFlyer())
+        self.data = self.model.createData()
+        self.foot_frame_ids = tuple(self.model.getFrameId(foot_frame_name(leg)) for leg in LEGS)
+        self.leg_q_index = np.array(
+            [[self.model.joints[self.model.getJointId(joint_name(leg, j))].idx_q for j in JOINTS] for leg in LEGS]
+        )
+        self.leg_v_index = np.array(
+            [[self.model.joints[self.model.getJointId(joint_name(leg, j))].idx_v for j in JOINTS] for leg in LEGS]
+        )
+        zero = zero_pose_frames(profile)
+        frame_index, com_local, masses, inertias = [], [], [], []
+        for b in profile.leg_bodies:
+            k = b.joint_index + 1  # D-H frame i rides on joint i (1-based); frames[k]
+            frame_index.append(k)
+            com_local.append(np.linalg.inv(zero[k]) @ np.append(b.com_m, 1.0))
+            masses.append(b.mass_kg)
+            inertias.append(b.inertia_diag_kg_m2)
+        self.mass_points = MassPoints(
+            leg_mass_kg=np.array(masses),
+            leg_frame_index=np.array(frame_index),
+            leg_com_local=np.array(com_local),
+            leg_inertia_diag=np.array(inertias),
+            upper_mass_kg=np.array([b.mass_kg for b in profile.upper_bodies]),
+            upper_com_in_pelvis=np.array([b.com_m for b in profile.upper_bodies]),
+            upper_inertia_diag=np.array([b.inertia_diag_kg_m2 for b in profile.upper_bodies]),
+        )
+
+    # --- configuration ---------------------------------------------------------------
+    def configuration(self, pelvis_in_world: np.ndarray, q_legs: np.ndarray) -> np.ndarray:
+        """(N, nq) pinocchio configurations from (N, 4, 4) pelvis poses and (2, N, 6) angles."""
+
+        n = pelvis_in_world.shape[0]
+        q = np.zeros((n, self.model.nq))
+        q[:, :3] = pelvis_in_world[:, :3, 3]
+        q[:, 3:7] = quaternion_xyzw(pelvis_in_world[:, :3, :3])
+        for leg in range(2):
+            q[:, self.leg_q_index[leg]] = q_legs[leg]
+        return q
+
+    # --- vectorised mass kinematics ------------------------------------------------------
+    def body_positions(self, pelvis_in_world: np.ndarray, leg_frames: np.ndarray) -> np.ndarray:
+        """World positions of every concentrated mass.
+
+        pelvis_in_world: (N, 4, 4); leg_frames: (2, N, 8, 4, 4) from :func:`leg_frames_in_hip`.
+        Returns (N, B, 3) with B = 2 L + U ordered right-leg bodies, left-leg bodies, upper body.
+        """
+        mp = self.mass_points
+        out = []
+        for leg_i, leg in enumerate(LEGS):
+            hip = np.eye(4)
+            hip[:3, 3] = self.profile.hip_origin_in_pelvis(leg)
+            hip_in_world = pelvis_in_world @ hip  # (N, 4, 4)
+            frames = leg_frames[leg_i][:, mp.leg_frame_index]  # (N, L, 4, 4)
+            local = np.einsum("nlij,lj->nli", frames, mp.leg_com_local)  # in frame 0
+            out.append(np.einsum("nij,nlj->nli", hip_in_world, local)[..., :3])
+        upper = np.einsum("nij,uj->nui", pelvis_in_world[:, :3, :3], mp.upper_com_in_pelvis) + pelvis_in_world[:, None, :3, 3]
+        out.append(upper)
+        return np.concatenate(out, axis=1)
+
+    @property
+    def body_masses(self) -> np.ndarray:
+        mp = self.mass_points
+        return np.concatenate([mp.leg_mass_kg, mp.leg_mass_kg, mp.upper_mass_kg])
+
+    def center_of_mass(self, body_positions: np.ndarray) -> np.ndarray:
+        """Eq. 5.1: (N, 3) mass-weighted mean of (N, B, 3) body positions [m]."""
+        m = self.body_masses
+        return np.einsum("b,nbi->ni", m, body_positions) / m.sum()
+
+    def leg_frames(self, q_legs: np.ndarray) -> np.ndarray:
+        """(2, N, 8, 4, 4) D-H frames of both legs in their hip frames (one batched call)."""
+        n = q_legs.shape[1]
+        return leg_frames_in_hip(self.profile, q_legs.reshape(2 * n, 6)).reshape(2, n, 8, 4, 4)
+
+    # --- pinocchio ----------------------------------------------------------------------
+    def inverse_dynamics(self, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
+        """(N, nv) generalized forces by RNEA with no contact forces (pinocchio).
+
+        The first six entries are the wrench the free-flyer would need (linear, angular,
+        in the pelvis frame, about its origin): the ground must supply it through the feet.
+        """
+        import pinocchio as pin
+
+        if self._pool is None:
+            self._pool = pin.ModelPool(self.model, self.threads)
+        tau = np.zeros((self.model.nv, q.shape[0]), order="F")
+        pin.rneaInParallel(self.threads, self._pool, np.asfortranarray(q.T), np.asfortranarray(v.T),
+                           np.asfortranarray(a.T), tau)
+        return tau.T
