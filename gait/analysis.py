@@ -22,15 +22,16 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from ..kinematics.actuators import EnergyTable, available_torque, energy_table, joint_current
-from ..kinematics.dynamics import contact_shares, ground_wrench, leg_joint_torques
+from ..kinematics.dynamics import contact_shares, cross, ground_wrench, leg_joint_torques
 from ..kinematics.leg_ik import solve_leg_ik
 from ..kinematics.profile import JOINTS, RobotProfile, default_profile
 from ..kinematics.robot_model import RobotModel
-from ..kinematics.zmp import support_margins_by_phase, zmp_from_wrench, zmp_lipm, zmp_multimass
+from ..kinematics import _kernels
+from ..kinematics.zmp import zmp_from_wrench, zmp_lipm, zmp_multimass
 from .errors import ParamsError, params_error_from_validation
 from .params import GaitParams
 from .trajectory import LEGS, feet_trajectory
-from .world import Footprint, double_support_slip, integrate_world, stance_schedule
+from .world import Footprint, double_support_slip, se2_compose, se2_inverse, stance_schedule
 
 
 class AnalysisOptions(BaseModel):
@@ -277,29 +278,34 @@ def analyze(params, profile: RobotProfile | None = None, options: AnalysisOption
     period = params.period_s
     n = max(8, int(round(period * options.sample_rate_hz)))
     dt = period / n
-    # One cycle of history resolves which foot is older in double support at the window start.
-    idx = np.arange(-n - 1, n + 1)
+    # Samples -1 .. n of the cycle (one of padding each side for central differences).
+    idx = np.arange(-1, n + 1)
     feet = feet_trajectory(params, idx * dt)
-    stance_all, _ = stance_schedule(feet.contact)
-    planar_all = np.concatenate([feet.position_in_walk[..., :2], feet.yaw_in_walk[..., None]], axis=2)
-    # Integrate from the last single-support sample before the window (it needs no history).
-    single = (feet.contact[0] ^ feet.contact[1])[: n + 1]
-    first = int(np.flatnonzero(single)[-1]) if single.any() else n
-    world_all = integrate_world(planar_all, feet.position_in_walk[..., 2], feet.contact, stance_all,
-                                origin_index=n + 1, first_index=first)
-    w = slice(n, 2 * n + 2)  # samples -1 .. n
     m = n + 2
-    pos_w = feet.position_in_walk[:, w]
-    yaw_w = feet.yaw_in_walk[:, w]
-    contact_w = feet.contact[:, w]
-    planar = planar_all[:, w]
-    world = WorldPathView(world_all.walk_in_world[w], world_all.feet_in_world[:, w], stance_all[w])
+    pos_w = feet.position_in_walk
+    yaw_w = feet.yaw_in_walk
+    contact_w = feet.contact
+    planar = np.concatenate([pos_w[..., :2], yaw_w[..., None]], axis=2)
+    # One cycle of history (the same samples, by periodicity) resolves which foot is older in
+    # double support at the window start: extended samples -n-1 .. n.
+    contact_all = np.concatenate([contact_w[:, :n], contact_w], axis=1)
+    planar_all = np.ascontiguousarray(np.concatenate([planar[:, :n], planar], axis=1))
+    stance_all, _ = stance_schedule(contact_all)
+    code = (contact_all[0].astype(np.int8) + 2 * contact_all[1].astype(np.int8))
+    # Integrate from the last single-support sample before the window (it needs no history).
+    single = (code == 1) | (code == 2)
+    first = int(np.flatnonzero(single[: n + 1])[-1]) if single[: n + 1].any() else n
+    walk_all = np.empty((2 * n + 2, 3))
+    _kernels.integrate_walk(planar_all, code, stance_all.astype(np.int64), first, walk_all)
+    walk = se2_compose(se2_inverse(walk_all[n + 1]), walk_all[n:])  # identity at t = 0
+    feet_xy_yaw = se2_compose(walk[None], planar)
+    feet_world_all = np.concatenate([feet_xy_yaw[..., :2], pos_w[..., 2:3], feet_xy_yaw[..., 2:3]], axis=2)
+    world = WorldPathView(walk, feet_world_all, stance_all[n:])
     ds_slip, ds_slip_i = double_support_slip(planar[:, 1:-1], contact_w[:, 1:-1])
 
     # Pelvis in the world: W o (0, 0, hip_height) with yaw then the torso pitch.
     H = params.hip_height
     r_pitch = _rot_y(params.torso_pitch)
-    walk = world.walk_in_world
     pelvis = np.zeros((m, 4, 4))
     pelvis[:, :3, :3] = _rot_z(walk[:, 2]) @ r_pitch
     pelvis[:, 0, 3] = walk[:, 0]
@@ -314,7 +320,7 @@ def analyze(params, profile: RobotProfile | None = None, options: AnalysisOption
     rel = pos_w - np.array([[[0.0, hip_y[0], H]], [[0.0, hip_y[1], H]]])
     poses[..., :3, 3] = rel @ r_pitch  # row-vector form of Ry(-pitch) @ rel
     poses[..., 3, 3] = 1.0
-    t_w = idx[w] * dt
+    t_w = idx * dt
     q = np.empty((2, m, 6))
     excess = np.empty((2, m, 6))
     for leg in range(2):
@@ -327,7 +333,7 @@ def analyze(params, profile: RobotProfile | None = None, options: AnalysisOption
     ddq = (q[:, 2:] - 2 * q[:, 1:-1] + q[:, :-2]) / (dt * dt)
 
     frames = model.leg_frames(q)  # (2, m, 8, 4, 4)
-    bodies = model.body_positions(pelvis, frames)  # (m, B, 3)
+    bodies = model.body_positions_fast(pelvis, frames)  # (m, B, 3)
     masses = model.body_masses
     body_acc = (bodies[2:] - 2 * bodies[1:-1] + bodies[:-2]) / (dt * dt)
     com_all = model.center_of_mass(bodies)
@@ -347,11 +353,15 @@ def analyze(params, profile: RobotProfile | None = None, options: AnalysisOption
     R_in = pelvis[inner, :3, :3]
     RT = np.swapaxes(R_in, 1, 2)
     omega_l = RT[:, :, 2] * yawdot[:, None]  # R^T (0, 0, yawdot)
-    v_l = np.einsum("nij,nj->ni", RT, pdot)
-    a_l = np.einsum("nij,nj->ni", RT, pddot) - np.cross(omega_l, v_l)
+    v_l = (RT @ pdot[:, :, None])[..., 0]
+    a_l = (RT @ pddot[:, :, None])[..., 0] - cross(omega_l, v_l)
     alpha_l = RT[:, :, 2] * yawddot[:, None]
     nv = model.model.nv
-    qpin = model.configuration(pelvis[inner], q[:, inner])
+    # Rz(yaw) Ry(pitch) as a quaternion (x, y, z, w) = (-s_y s_p, c_y s_p, s_y c_p, c_y c_p) of half angles
+    hy, hp = walk[inner, 2] / 2, params.torso_pitch / 2
+    quat = np.stack([-np.sin(hy) * math.sin(hp), np.cos(hy) * math.sin(hp), np.sin(hy) * math.cos(hp),
+                     np.cos(hy) * math.cos(hp)], axis=1)
+    qpin = model.configuration(pelvis[inner], q[:, inner], quat_xyzw=quat)
     vpin = np.zeros((n, nv))
     apin = np.zeros((n, nv))
     vpin[:, :3], vpin[:, 3:6] = v_l, omega_l
@@ -361,7 +371,7 @@ def analyze(params, profile: RobotProfile | None = None, options: AnalysisOption
         apin[:, model.leg_v_index[leg]] = ddq[leg]
     tau = model.inverse_dynamics(qpin, vpin, apin)
     force, moment_p = ground_wrench(tau[:, :6], pelvis[inner])
-    moment_o = moment_p + np.cross(p_pel[inner], force)
+    moment_o = moment_p + cross(p_pel[inner], force)
     zmp_x = zmp_from_wrench(force, moment_o)  # Eq. 4.1
 
     # Soles in the world and the support polygon.
@@ -372,21 +382,18 @@ def analyze(params, profile: RobotProfile | None = None, options: AnalysisOption
     corners = np.empty((2, n, 4, 2))
     corners[..., 0] = feet_world[..., None, 0] + c[..., None] * corners_local[:, 0] - s[..., None] * corners_local[:, 1]
     corners[..., 1] = feet_world[..., None, 1] + s[..., None] * corners_local[:, 0] + c[..., None] * corners_local[:, 1]
-    (margin_m, margin_l, margin_x), hull = support_margins_by_phase(corners, contact, np.stack([zmp_m, zmp_l, zmp_x]))
+    margins = np.empty((3, n))
+    hull = np.empty((n, 8, 2))
+    _kernels.support_margins(corners, np.ascontiguousarray(contact).view(np.uint8), np.stack([zmp_m, zmp_l, zmp_x]), margins, hull)
+    margin_m, margin_l, margin_x = margins
 
     # Torques with the ground wrench at the feet.
     sole_center = corners.mean(axis=2)
     share = contact_shares(zmp_x, sole_center, contact)
-    hip_world = np.empty((2, n, 4, 4))
     axes_w = np.empty((2, n, 6, 3))
     origins_w = np.empty((2, n, 6, 3))
-    for leg in range(2):
-        hip = np.eye(4)
-        hip[1, 3] = hip_y[leg]
-        hip_world[leg] = pelvis[inner] @ hip
-        fr = frames[leg, inner, :6]  # frames 0..5: joint i+1 turns about z of frame i
-        axes_w[leg] = np.einsum("nij,nkj->nki", hip_world[leg, :, :3, :3], fr[..., :3, 2])
-        origins_w[leg] = np.einsum("nij,nkj->nki", hip_world[leg, :, :3, :3], fr[..., :3, 3]) + hip_world[leg, :, None, :3, 3]
+    _kernels.joint_axes_world(np.ascontiguousarray(pelvis[inner]), model._hip_y,
+                              np.ascontiguousarray(frames[:, inner]), axes_w, origins_w)
     tau_legs = np.stack([tau[:, model.leg_v_index[leg]] for leg in range(2)])
     torques = leg_joint_torques(tau_legs, axes_w, origins_w, force, moment_p, p_pel[inner], share)
 
@@ -437,51 +444,34 @@ def _check_consistency(params: GaitParams, profile: RobotProfile) -> None:
 
 
 def _footprints(feet_world, contact_w, corners_local, dt, period, n) -> tuple[Footprint, ...]:
-    """One footprint per contact interval that overlaps samples 0..n-1 of the window."""
+    """One footprint per contact interval that overlaps samples 0..n-1 of the window.
+
+    feet_world: (2, n+2, 4) over samples -1..n; a footprint is where the foot stood at its
+    first sample in the window; slip_m is how far it moved while down.
+    """
     out = []
     m = contact_w.shape[1]
     for leg in range(2):
-        on = contact_w[leg]
-        edges = np.flatnonzero(np.diff(np.concatenate([[False], on, [False]]).astype(np.int8)))
-        for s, e in zip(edges[::2], edges[1::2]):  # contact over samples s .. e-1
-            if e <= 1 or s >= m - 1:
-                continue
-            s_in = max(s, 1)
-            pose = feet_world[leg, s_in]
-            c, sn = math.cos(pose[3]), math.sin(pose[3])
-            rot = np.array([[c, -sn], [sn, c]])
-            corners = corners_local @ rot.T + pose[:2]
-            seg = feet_world[leg, s_in:min(e, m - 1)]
-            slip = float(np.max(np.hypot(seg[:, 0] - pose[0], seg[:, 1] - pose[1]))) if len(seg) else 0.0
-            out.append(Footprint(
-                leg=LEGS[leg], t_on_s=(s - 1) * dt, t_off_s=(e - 1) * dt, x=float(pose[0]), y=float(pose[1]),
-                yaw=float(pose[3]), corners=corners, slip_m=slip,
-            ))
+        on = contact_w[leg].tolist()
+        s = None
+        for i, c in enumerate(on + [False]):
+            if c and s is None:
+                s = i
+            elif not c and s is not None:
+                e, s0 = i, s
+                s = None
+                if e <= 1 or s0 >= m - 1:
+                    continue
+                s_in = max(s0, 1)
+                x, y, _, yaw = feet_world[leg, s_in].tolist()
+                c_, sn = math.cos(yaw), math.sin(yaw)
+                corners = corners_local @ np.array([[c_, sn], [-sn, c_]]) + (x, y)
+                seg = feet_world[leg, s_in:min(e, m - 1), :2]
+                slip = float(np.hypot(seg[:, 0] - x, seg[:, 1] - y).max()) if len(seg) else 0.0
+                out.append(Footprint(leg=LEGS[leg], t_on_s=(s0 - 1) * dt, t_off_s=(e - 1) * dt, x=x, y=y, yaw=yaw,
+                                     corners=corners, slip_m=slip))
     out.sort(key=lambda f: f.t_on_s)
     return tuple(out)
-
-
-def _rect_distance(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """(N,) distance between convex quads (N, 4, 2); negative (-penetration proxy) when they overlap."""
-    def point_seg(p, q0, q1):  # p (N,4,2) against segments q0->q1 (N,4,2): (N,4,4)
-        e = q1 - q0
-        rel = p[:, :, None, :] - q0[:, None, :, :]
-        t = np.clip((rel * e[:, None]).sum(-1) / (e * e).sum(-1)[:, None], 0.0, 1.0)
-        d = rel - t[..., None] * e[:, None]
-        return np.hypot(d[..., 0], d[..., 1])
-
-    a1, b1 = np.roll(a, -1, axis=1), np.roll(b, -1, axis=1)
-    dist = np.minimum(point_seg(a, b, b1).min(axis=(1, 2)), point_seg(b, a, a1).min(axis=(1, 2)))
-    # separating axis test on the edge normals of both rectangles
-    overlap = np.ones(a.shape[0], dtype=bool)
-    for poly in (a, b):
-        e = np.roll(poly, -1, axis=1) - poly
-        normals = np.stack([-e[..., 1], e[..., 0]], axis=-1)[:, :2]  # two edge directions suffice for rectangles
-        pa = np.einsum("nkd,nid->nki", normals, a)
-        pb = np.einsum("nkd,nid->nki", normals, b)
-        sep = (pa.max(-1) < pb.min(-1)) | (pb.max(-1) < pa.min(-1))
-        overlap &= ~np.any(sep, axis=1)
-    return np.where(overlap, -dist, dist)
 
 
 def _judge(params, profile, options, time, contact, feet_walk, feet_world, walk_all, q, dq, excess, torques,
@@ -590,7 +580,8 @@ def _judge(params, profile, options, time, contact, feet_walk, feet_world, walk_
                                     f"swing foot lifts only {clearance * 1000:.1f} mm", value=clearance,
                                     limit=options.min_clearance_m))
     # foot-foot collision (soles as boxes of the foot height)
-    d = _rect_distance(corners[0], corners[1])
+    d = np.empty(n)
+    _kernels.quad_distance(np.ascontiguousarray(corners[0]), np.ascontiguousarray(corners[1]), d)
     dz = np.abs(feet_world[0, :, 2] - feet_world[1, :, 2])
     relevant = dz < profile.foot_height_m
     dmin = float(d[relevant].min()) if relevant.any() else float(d.min())

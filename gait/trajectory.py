@@ -43,9 +43,11 @@ def axis_sum(params: GaitParams, axis: str, times_s: np.ndarray) -> np.ndarray:
         return out
     omega = 2 * np.pi * params.frequency * mult  # (K,)
     arg = omega[None, :] * times_s[:, None] + phase[None, :]  # (N, K)
-    out[0] = np.sin(arg) @ amp
-    # half a cycle later for anti-phase terms: a term of multiple m shifts its phase by m pi
-    out[1] = np.sin(arg + left_shift) @ amp if left_shift.any() else out[0]
+    sin_arg = np.sin(arg)
+    out[0] = sin_arg @ amp
+    # half a cycle later for anti-phase terms: a term of multiple m shifts its phase by m pi,
+    # i.e. sin(arg + m pi) = (-1)^m sin(arg)
+    out[1] = sin_arg @ (amp * np.cos(left_shift)) if left_shift.any() else out[0]
     return out
 
 
@@ -65,16 +67,39 @@ class FeetTrajectory:
     contact: np.ndarray
 
 
+def _term_table(params: GaitParams) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """All terms of all axes at once: angular frequencies (K,) [rad/s], phases (K,) [rad]
+    and the (K, 8) weights mapping sin(w t + phi) to (axis, leg) columns x_R, x_L, y_R, ...
+
+    The left foot's weight of an anti-phase term is (-1)^m A: half a cycle later,
+    sin(arg + m pi) = (-1)^m sin(arg).
+    """
+    omega, phase, rows = [], [], []
+    two_pi_f = 2 * np.pi * params.frequency
+    for a, axis in enumerate(AXES):
+        spec = params.axis(axis)
+        for t in spec.terms:
+            omega.append(two_pi_f * t.multiple)
+            phase.append(t.phase)
+            w = np.zeros(8)
+            w[2 * a] = t.amplitude
+            anti = (t.legs or spec.legs) == "anti_phase"
+            w[2 * a + 1] = -t.amplitude if (anti and t.multiple % 2) else t.amplitude
+            rows.append(w)
+    return np.array(omega), np.array(phase), np.array(rows).reshape(-1, 8)
+
+
 def feet_trajectory(params: GaitParams, times_s: np.ndarray) -> FeetTrajectory:
     """Evaluate both feet at ``times_s`` (vectorised over samples)."""
     times_s = np.asarray(times_s, dtype=float)
-    s = {a: axis_sum(params, a, times_s) for a in AXES}
-    raw_lift = s["z"] + params.z_ground_offset
+    omega, phase, weights = _term_table(params)
+    s = (np.sin(times_s[:, None] * omega + phase) @ weights).T.reshape(4, 2, -1)  # (axis, leg, N)
+    raw_lift = s[2] + params.z_ground_offset
     pos = np.empty((2, times_s.shape[0], 3))
-    pos[..., 0] = s["x"] + params.x_offset
-    pos[..., 1] = s["y"] + (FOOT_SIDE * params.stance_width / 2)[:, None]
+    pos[..., 0] = s[0] + params.x_offset
+    pos[..., 1] = s[1] + (FOOT_SIDE * params.stance_width / 2)[:, None]
     pos[..., 2] = np.maximum(raw_lift, 0.0)  # z clipped at the ground
-    return FeetTrajectory(times_s, pos, s["yaw"], raw_lift, raw_lift <= 0.0)
+    return FeetTrajectory(times_s, pos, s[3], raw_lift, raw_lift <= 0.0)
 
 
 def cycle_times(params: GaitParams, sample_rate_hz: float, cycles: int = 1) -> tuple[np.ndarray, float]:

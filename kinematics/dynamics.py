@@ -19,6 +19,15 @@ from __future__ import annotations
 import numpy as np
 
 
+def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a x b over the last axis (of length 3); several times cheaper than np.cross on small arrays."""
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    out[..., 0] = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
+    out[..., 1] = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
+    out[..., 2] = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+    return out
+
+
 def ground_wrench(tau_base: np.ndarray, pelvis_in_world: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """World force and moment (about the pelvis origin) the ground must apply.
 
@@ -26,8 +35,8 @@ def ground_wrench(tau_base: np.ndarray, pelvis_in_world: np.ndarray) -> tuple[np
     (force (N, 3) [N], moment (N, 3) [N m]).
     """
     R = pelvis_in_world[:, :3, :3]
-    force = np.einsum("nij,nj->ni", R, tau_base[:, :3])
-    moment = np.einsum("nij,nj->ni", R, tau_base[:, 3:])
+    force = (R @ tau_base[:, :3, None])[..., 0]
+    moment = (R @ tau_base[:, 3:, None])[..., 0]
     return force, moment
 
 
@@ -37,13 +46,13 @@ def contact_shares(zmp: np.ndarray, sole_centers: np.ndarray, contact: np.ndarra
     zmp: (N, 2); sole_centers: (2, N, 2) world x-y of each sole centre; contact: (2, N).
     """
     d = sole_centers[0] - sole_centers[1]  # left -> right
-    dd = np.einsum("ni,ni->n", d, d)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        lam = np.einsum("ni,ni->n", np.nan_to_num(zmp) - sole_centers[1], d) / dd
-    lam = np.clip(np.nan_to_num(lam, nan=0.5), 0.0, 1.0)
-    share = np.empty(contact.shape)
-    share[0] = np.where(contact[0] & contact[1], lam, contact[0].astype(float))
-    share[1] = np.where(contact[0] & contact[1], 1.0 - lam, contact[1].astype(float))
+    dd = d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1]
+    rel = np.nan_to_num(zmp) - sole_centers[1]
+    both = contact[0] & contact[1]
+    lam = np.clip((rel[:, 0] * d[:, 0] + rel[:, 1] * d[:, 1]) / np.where(dd > 0, dd, 1.0), 0.0, 1.0)
+    share = contact.astype(float)
+    share[0, both] = lam[both]
+    share[1, both] = 1.0 - lam[both]
     return share
 
 
@@ -64,5 +73,5 @@ def leg_joint_torques(
     lever = pelvis_position[None, :, None, :] - joint_origins_world  # (2, N, 6, 3): p - o_j
     f = share[..., None] * force[None]  # (2, N, 3)
     m = share[..., None] * moment_about_pelvis[None]
-    moment_about_joint = m[:, :, None, :] + np.cross(lever, f[:, :, None, :])
-    return tau_legs - np.einsum("lnjk,lnjk->lnj", joint_axes_world, moment_about_joint)
+    moment_about_joint = m[:, :, None, :] + cross(lever, f[:, :, None, :])
+    return tau_legs - (joint_axes_world * moment_about_joint).sum(axis=-1)

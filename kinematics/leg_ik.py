@@ -20,6 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import _kernels
 from .errors import UnreachablePoseError
 from .profile import RobotProfile
 
@@ -170,19 +171,24 @@ def solve_leg_ik(
         bad = int(np.argmax(~np.all(np.isfinite(poses), axis=(1, 2))))
         raise UnreachablePoseError(leg, None if times_s is None else float(times_s[bad]), float("nan"),
                                    "the pose is not finite")
-    R, ankle, deficit, knee, roll0 = _prepare(profile, poses)
+    # Compiled principal branch (the loop form of _branches with no flips; tests compare them).
+    poses_c = np.ascontiguousarray(poses)
+    q = np.empty((poses.shape[0], 6))
+    deficit = np.empty(poses.shape[0])
+    _kernels.leg_ik_principal(profile.l3, profile.l4, profile.l6, poses_c, q, deficit)
     if np.any(deficit > REACH_TOL_M):
         worst = int(np.argmax(deficit))
         t = None if times_s is None else float(times_s[worst])
-        far = np.linalg.norm(ankle[worst]) > profile.l3 + profile.l4
+        ankle_w = poses[worst, :3, 3] + profile.l6 * poses[worst, :3, 2]
+        far = np.linalg.norm(ankle_w) > profile.l3 + profile.l4
         raise UnreachablePoseError(leg, t, float(deficit[worst]),
                                    "ankle too far from the hip" if far else "ankle too close to the hip")
-    if _principal_suffices(profile, roll0):
-        q = _wrap(_branches(profile, R, ankle, knee, roll0[:, None], _ONE, _ONE)[:, 0])
+    if _principal_suffices(profile, q[:, 5]):
         lo, hi = profile.joint_min_rad, profile.joint_max_rad
         excess = np.maximum(0.0, np.maximum(lo - q, q - hi))
         excess[excess < LIMIT_TOL_RAD] = 0.0
         return IKSolution(q=q, limit_excess_rad=excess)
+    R, ankle, _, knee, roll0 = _prepare(profile, poses)
     cand = _wrap(_branches(profile, R, ankle, knee, roll0[:, None] + _ALL_ROLL, _ALL_FLIP, _ALL_KNEE))
 
     lo, hi = profile.joint_min_rad, profile.joint_max_rad

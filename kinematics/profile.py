@@ -15,6 +15,7 @@ from __future__ import annotations
 import json
 import math
 from dataclasses import dataclass, field
+from functools import cached_property
 from importlib import resources
 from pathlib import Path
 from typing import Annotated, Literal, Union
@@ -300,12 +301,14 @@ class RobotProfile:
         """(3,) position of a leg's hip origin frame 0 in the pelvis frame [m]."""
         return np.array([0.0, LEG_SIDE[leg] * self.hip_spacing_m / 2, 0.0])
 
-    @property
+    @cached_property
     def max_joint_torque_nm(self) -> np.ndarray:
+        """(6,) stall torque at each joint [N m]."""
         return np.array([a.max_torque_nm for a in self.actuators])
 
-    @property
+    @cached_property
     def max_joint_speed_rad_s(self) -> np.ndarray:
+        """(6,) no-load speed at each joint [rad/s]."""
         return np.array([a.max_speed_rad_s for a in self.actuators])
 
     def sole_corners_in_foot(self) -> np.ndarray:

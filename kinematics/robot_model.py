@@ -19,6 +19,7 @@ from xml.sax.saxutils import escape
 
 import numpy as np
 
+from . import _kernels
 from .leg_fk import leg_frames_in_hip, zero_pose_frames
 from .profile import JOINTS, LEGS, RobotProfile
 
@@ -135,10 +136,10 @@ class MassPoints:
 class RobotModel:
     """Profile + pinocchio model + precomputed mass layout. Build once, reuse."""
 
-    def __init__(self, profile: RobotProfile, threads: int = 1):
+    def __init__(self, profile: RobotProfile, threads: int = 2):
         import pinocchio as pin
 
-        self.threads = threads  # RNEA batch threads; 1 leaves the other core to the dashboard
+        self.threads = threads  # RNEA batch threads (pinocchio rneaInParallel); 2 = the cores of this machine
         self._pool = None
 
         self.profile = profile
@@ -152,6 +153,7 @@ class RobotModel:
         self.leg_v_index = np.array(
             [[self.model.joints[self.model.getJointId(joint_name(leg, j))].idx_v for j in JOINTS] for leg in LEGS]
         )
+        self._hip_y = np.array([profile.hip_origin_in_pelvis(leg)[1] for leg in LEGS])
         zero = zero_pose_frames(profile)
         frame_index, com_local, masses, inertias = [], [], [], []
         for b in profile.leg_bodies:
@@ -171,13 +173,16 @@ class RobotModel:
         )
 
     # --- configuration ---------------------------------------------------------------
-    def configuration(self, pelvis_in_world: np.ndarray, q_legs: np.ndarray) -> np.ndarray:
-        """(N, nq) pinocchio configurations from (N, 4, 4) pelvis poses and (2, N, 6) angles."""
+    def configuration(self, pelvis_in_world: np.ndarray, q_legs: np.ndarray,
+                      quat_xyzw: np.ndarray | None = None) -> np.ndarray:
+        """(N, nq) pinocchio configurations from (N, 4, 4) pelvis poses and (2, N, 6) angles.
 
+        ``quat_xyzw`` may pass the pelvis orientation when the caller has it already.
+        """
         n = pelvis_in_world.shape[0]
         q = np.zeros((n, self.model.nq))
         q[:, :3] = pelvis_in_world[:, :3, 3]
-        q[:, 3:7] = quaternion_xyzw(pelvis_in_world[:, :3, :3])
+        q[:, 3:7] = quaternion_xyzw(pelvis_in_world[:, :3, :3]) if quat_xyzw is None else quat_xyzw
         for leg in range(2):
             q[:, self.leg_q_index[leg]] = q_legs[leg]
         return q
@@ -213,9 +218,25 @@ class RobotModel:
         return np.einsum("b,nbi->ni", m, body_positions) / m.sum()
 
     def leg_frames(self, q_legs: np.ndarray) -> np.ndarray:
-        """(2, N, 8, 4, 4) D-H frames of both legs in their hip frames (one batched call)."""
+        """(2, N, 8, 4, 4) D-H frames of both legs in their hip frames (Eq. 2.1-2.9).
+
+        Compiled loop form of :func:`leg_frames_in_hip` (the tests compare the two).
+        """
         n = q_legs.shape[1]
-        return leg_frames_in_hip(self.profile, q_legs.reshape(2 * n, 6)).reshape(2, n, 8, 4, 4)
+        p = self.profile
+        out = np.empty((2 * n, 8, 4, 4))
+        _kernels.dh_frames(p.dh_theta_offset_rad, p.dh_alpha_rad, p.dh_a_m, p.dh_d_m,
+                           np.ascontiguousarray(p.foot_rotation), np.ascontiguousarray(q_legs.reshape(2 * n, 6)), out)
+        return out.reshape(2, n, 8, 4, 4)
+
+    def body_positions_fast(self, pelvis_in_world: np.ndarray, leg_frames: np.ndarray) -> np.ndarray:
+        """Compiled :meth:`body_positions` (same layout; the tests compare the two)."""
+        mp = self.mass_points
+        out = np.empty((pelvis_in_world.shape[0], len(self.body_masses), 3))
+        _kernels.body_positions(np.ascontiguousarray(pelvis_in_world), self._hip_y, np.ascontiguousarray(leg_frames),
+                                mp.leg_frame_index.astype(np.int64), np.ascontiguousarray(mp.leg_com_local),
+                                np.ascontiguousarray(mp.upper_com_in_pelvis), out)
+        return out
 
     # --- pinocchio ----------------------------------------------------------------------
     def inverse_dynamics(self, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:

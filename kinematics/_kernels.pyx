@@ -1,0 +1,411 @@
+# cython: language_level=3, boundscheck=False, wraparound=False, cdivision=True, initializedcheck=False
+"""Compiled per-sample loops of the hot path (one cycle in about a millisecond).
+
+Each function is the loop form of a numpy reference implementation that stays in the
+package and that the tests compare it with:
+
+- ``leg_ik_principal``: the principal branch of the closed-form IK of section 2.2
+  (``leg_ik._branches`` with no flips), Eq. 2.11-2.35.
+- ``dh_frames``: the D-H chain of Eq. 2.1-2.9 (``leg_fk.leg_frames_in_hip``).
+- ``body_positions``: world positions of the concentrated masses of Fig. 5.1.
+- ``support_margins``: signed distance of ZMP points to the convex hull of the soles in
+  contact (``zmp.support_margin``).
+- ``quad_distance``: distance between two sole rectangles, negative when they overlap.
+
+Arrays are C-contiguous float64; shapes are given per function. No Python objects are
+touched inside the loops.
+"""
+
+from libc.math cimport sin, cos, atan2, asin, acos, sqrt, fabs, hypot, INFINITY, NAN, M_PI
+
+
+cdef inline double _clip(double x, double lo, double hi) nogil:
+    return lo if x < lo else (hi if x > hi else x)
+
+
+cdef inline double _wrap(double a) nogil:
+    while a > M_PI:
+        a -= 2.0 * M_PI
+    while a < -M_PI:
+        a += 2.0 * M_PI
+    return a
+
+
+def leg_ik_principal(double l3, double l4, double l6, const double[:, :, ::1] poses,
+                     double[:, ::1] q, double[::1] deficit):
+    """Principal IK branch for (M, 4, 4) foot poses in the hip frame 0.
+
+    Writes q (M, 6) [rad] (knee >= 0, |hip roll| <= pi/2, ankle roll = atan2(w_y, w_z)) and
+    deficit (M,) [m], how far each ankle is outside the reachable annulus (<= 0: reachable).
+    """
+    cdef Py_ssize_t i, n = poses.shape[0]
+    cdef double ax, ay, az, l05, c4, knee, wx, wy, wz, roll, c6, s6
+    cdef double m01, m11, m21, m22, m20, hr, hy, ps, c1, s1, bx, bz, th3, th5
+    cdef double r00, r01, r02, r10, r11, r12, r20, r21, r22
+    with nogil:
+        for i in range(n):
+            r00 = poses[i, 0, 0]; r01 = poses[i, 0, 1]; r02 = poses[i, 0, 2]
+            r10 = poses[i, 1, 0]; r11 = poses[i, 1, 1]; r12 = poses[i, 1, 2]
+            r20 = poses[i, 2, 0]; r21 = poses[i, 2, 1]; r22 = poses[i, 2, 2]
+            # Eq. 2.11: ankle origin; Eq. 2.12: its distance to the hip
+            ax = poses[i, 0, 3] + l6 * r02
+            ay = poses[i, 1, 3] + l6 * r12
+            az = poses[i, 2, 3] + l6 * r22
+            l05 = sqrt(ax * ax + ay * ay + az * az)
+            deficit[i] = l05 - (l3 + l4)
+            if fabs(l3 - l4) - l05 > deficit[i]:
+                deficit[i] = fabs(l3 - l4) - l05
+            c4 = (l05 * l05 - l3 * l3 - l4 * l4) / (2.0 * l3 * l4)  # Eq. 2.13
+            knee = acos(_clip(c4, -1.0, 1.0))
+            # Eq. 2.14-2.17: the hip seen from the ankle in foot axes, w = -R^T ankle
+            wx = -(r00 * ax + r10 * ay + r20 * az)
+            wy = -(r01 * ax + r11 * ay + r21 * az)
+            wz = -(r02 * ax + r12 * ay + r22 * az)
+            roll = atan2(wy, wz)
+            c6 = cos(roll)
+            s6 = sin(roll)
+            # M = R Rx(-theta6) = Rz(theta1) Rx(theta2) Ry(theta_pitch)
+            m01 = r01 * c6 - r02 * s6
+            m11 = r11 * c6 - r12 * s6
+            m21 = r21 * c6 - r22 * s6
+            m22 = r21 * s6 + r22 * c6
+            m20 = r20
+            hr = asin(_clip(m21, -1.0, 1.0))  # Eq. 2.21
+            hy = atan2(-m01, m11)  # Eq. 2.22
+            ps = atan2(-m20, m22)  # Eq. 2.34
+            c1 = cos(hy)
+            s1 = sin(hy)
+            bx = c1 * ax + s1 * ay
+            bz = cos(hr) * az - sin(hr) * (c1 * ay - s1 * ax)
+            th3 = atan2(-bx, -bz) - atan2(l4 * sin(knee), l3 + l4 * cos(knee))  # Eq. 2.30
+            th5 = ps - th3 - knee  # Eq. 2.35
+            q[i, 0] = _wrap(hy)
+            q[i, 1] = _wrap(hr)
+            q[i, 2] = _wrap(th3)
+            q[i, 3] = knee
+            q[i, 4] = _wrap(th5)
+            q[i, 5] = roll
+
+
+def dh_frames(const double[::1] theta_offset, const double[::1] alpha, const double[::1] a,
+              const double[::1] d, const double[:, ::1] foot_rotation, const double[:, ::1] q,
+              double[:, :, :, ::1] out):
+    """D-H frames 0..6 and the foot frame in frame 0 (Eq. 2.1, 2.8, 2.9).
+
+    q: (M, 6) [rad]; out: (M, 8, 4, 4).
+    """
+    cdef Py_ssize_t s, k, r, c, n = q.shape[0]
+    cdef double ct, st, ca, sa, h[4][4], acc
+    with nogil:
+        for s in range(n):
+            for r in range(4):
+                for c in range(4):
+                    out[s, 0, r, c] = 1.0 if r == c else 0.0
+            for k in range(6):
+                ct = cos(q[s, k] + theta_offset[k])
+                st = sin(q[s, k] + theta_offset[k])
+                ca = cos(alpha[k])
+                sa = sin(alpha[k])
+                h[0][0] = ct; h[0][1] = -ca * st; h[0][2] = sa * st; h[0][3] = a[k] * ct
+                h[1][0] = st; h[1][1] = ca * ct; h[1][2] = -sa * ct; h[1][3] = a[k] * st
+                h[2][0] = 0.0; h[2][1] = sa; h[2][2] = ca; h[2][3] = d[k]
+                for r in range(3):
+                    for c in range(4):
+                        acc = (out[s, k, r, 0] * h[0][c] + out[s, k, r, 1] * h[1][c]
+                               + out[s, k, r, 2] * h[2][c])
+                        if c == 3:
+                            acc = acc + out[s, k, r, 3]
+                        out[s, k + 1, r, c] = acc
+                out[s, k + 1, 3, 0] = 0.0; out[s, k + 1, 3, 1] = 0.0
+                out[s, k + 1, 3, 2] = 0.0; out[s, k + 1, 3, 3] = 1.0
+            for r in range(3):
+                for c in range(3):
+                    out[s, 7, r, c] = (out[s, 6, r, 0] * foot_rotation[0, c] + out[s, 6, r, 1] * foot_rotation[1, c]
+                                       + out[s, 6, r, 2] * foot_rotation[2, c])
+                out[s, 7, r, 3] = out[s, 6, r, 3]
+            out[s, 7, 3, 0] = 0.0; out[s, 7, 3, 1] = 0.0; out[s, 7, 3, 2] = 0.0; out[s, 7, 3, 3] = 1.0
+
+
+def body_positions(const double[:, :, ::1] pelvis, const double[::1] hip_y, const double[:, :, :, :, ::1] frames,
+                   const long[::1] frame_index, const double[:, ::1] com_local, const double[:, ::1] upper_com,
+                   double[:, :, ::1] out):
+    """World positions of the concentrated masses.
+
+    pelvis: (M, 4, 4); hip_y: (2,) hip origin y in the pelvis frame; frames: (2, M, 8, 4, 4);
+    frame_index: (L,); com_local: (L, 4) homogeneous; upper_com: (U, 3) in the pelvis frame;
+    out: (M, 2 L + U, 3) ordered right-leg bodies, left-leg bodies, upper body.
+    """
+    cdef Py_ssize_t s, leg, b, r, f, nl = com_local.shape[0], nu = upper_com.shape[0], n = pelvis.shape[0]
+    cdef double p0[3]
+    cdef double x, y, z
+    with nogil:
+        for s in range(n):
+            for leg in range(2):
+                for b in range(nl):
+                    f = frame_index[b]
+                    for r in range(3):
+                        p0[r] = (frames[leg, s, f, r, 0] * com_local[b, 0] + frames[leg, s, f, r, 1] * com_local[b, 1]
+                                 + frames[leg, s, f, r, 2] * com_local[b, 2] + frames[leg, s, f, r, 3])
+                    x = p0[0]
+                    y = p0[1] + hip_y[leg]
+                    z = p0[2]
+                    for r in range(3):
+                        out[s, leg * nl + b, r] = (pelvis[s, r, 0] * x + pelvis[s, r, 1] * y + pelvis[s, r, 2] * z
+                                                   + pelvis[s, r, 3])
+            for b in range(nu):
+                for r in range(3):
+                    out[s, 2 * nl + b, r] = (pelvis[s, r, 0] * upper_com[b, 0] + pelvis[s, r, 1] * upper_com[b, 1]
+                                             + pelvis[s, r, 2] * upper_com[b, 2] + pelvis[s, r, 3])
+
+
+cdef inline double _cross(double ox, double oy, double ax, double ay, double bx, double by) nogil:
+    return (ax - ox) * (by - oy) - (ay - oy) * (bx - ox)
+
+
+cdef int _hull(double* px, double* py, int n, double* hx, double* hy) nogil:
+    """Monotone chain on n <= 8 points (sorted in place); writes the CCW hull, returns its size."""
+    cdef int i, j, k = 0, lower
+    cdef double tx, ty
+    for i in range(1, n):  # insertion sort by (x, y)
+        tx = px[i]; ty = py[i]; j = i - 1
+        while j >= 0 and (px[j] > tx or (px[j] == tx and py[j] > ty)):
+            px[j + 1] = px[j]; py[j + 1] = py[j]; j -= 1
+        px[j + 1] = tx; py[j + 1] = ty
+    for i in range(n):
+        while k >= 2 and _cross(hx[k - 2], hy[k - 2], hx[k - 1], hy[k - 1], px[i], py[i]) <= 1e-15:
+            k -= 1
+        hx[k] = px[i]; hy[k] = py[i]; k += 1
+    lower = k + 1
+    for i in range(n - 2, -1, -1):
+        while k >= lower and _cross(hx[k - 2], hy[k - 2], hx[k - 1], hy[k - 1], px[i], py[i]) <= 1e-15:
+            k -= 1
+        hx[k] = px[i]; hy[k] = py[i]; k += 1
+    return k - 1
+
+
+cdef double _signed_distance(double* hx, double* hy, int nv, double qx, double qy) nogil:
+    cdef int i, j
+    cdef double ex, ey, length, line, t, dx, dy, seg, inside_d = INFINITY, outside_d = INFINITY
+    cdef bint inside = True
+    for i in range(nv):
+        j = i + 1 if i + 1 < nv else 0
+        ex = hx[j] - hx[i]; ey = hy[j] - hy[i]
+        length = sqrt(ex * ex + ey * ey)
+        if length < 1e-12:
+            continue
+        line = (ex * (qy - hy[i]) - ey * (qx - hx[i])) / length
+        if line < 0:
+            inside = False
+        if line < inside_d:
+            inside_d = line
+        t = _clip(((qx - hx[i]) * ex + (qy - hy[i]) * ey) / (length * length), 0.0, 1.0)
+        dx = qx - hx[i] - t * ex; dy = qy - hy[i] - t * ey
+        seg = sqrt(dx * dx + dy * dy)
+        if seg < outside_d:
+            outside_d = seg
+    return inside_d if inside else -outside_d
+
+
+def support_margins(const double[:, :, :, ::1] corners, const unsigned char[:, ::1] contact,
+                    const double[:, :, ::1] queries, double[:, ::1] margins, double[:, :, ::1] hull):
+    """Signed distance of K query tracks to the convex hull of the soles in contact.
+
+    corners: (2, N, 4, 2) world sole corners; contact: (2, N) 0/1; queries: (K, N, 2);
+    margins: (K, N) out [m], inside positive, -inf where no foot is down or the query is NaN;
+    hull: (N, 8, 2) out, CCW vertices padded with NaN.
+    """
+    cdef Py_ssize_t s, k, leg, c, nk = queries.shape[0], n = contact.shape[1]
+    cdef double px[8], py[8], hx[9], hy[9]
+    cdef int m, nv, v
+    with nogil:
+        for s in range(n):
+            m = 0
+            for leg in range(2):
+                if contact[leg, s]:
+                    for c in range(4):
+                        px[m] = corners[leg, s, c, 0]; py[m] = corners[leg, s, c, 1]; m += 1
+            for v in range(8):
+                hull[s, v, 0] = NAN; hull[s, v, 1] = NAN
+            if m == 0:
+                for k in range(nk):
+                    margins[k, s] = -INFINITY
+                continue
+            nv = _hull(px, py, m, hx, hy)
+            for v in range(nv):
+                hull[s, v, 0] = hx[v]; hull[s, v, 1] = hy[v]
+            for k in range(nk):
+                if queries[k, s, 0] != queries[k, s, 0] or queries[k, s, 1] != queries[k, s, 1]:
+                    margins[k, s] = -INFINITY
+                else:
+                    margins[k, s] = _signed_distance(hx, hy, nv, queries[k, s, 0], queries[k, s, 1])
+
+
+cdef double _point_segment(double px, double py, double ax, double ay, double bx, double by) nogil:
+    cdef double ex = bx - ax, ey = by - ay, t, dx, dy
+    t = _clip(((px - ax) * ex + (py - ay) * ey) / (ex * ex + ey * ey), 0.0, 1.0)
+    dx = px - ax - t * ex; dy = py - ay - t * ey
+    return sqrt(dx * dx + dy * dy)
+
+
+def quad_distance(const double[:, :, ::1] a, const double[:, :, ::1] b, double[::1] out):
+    """(N,) distance between convex quads a, b: (N, 4, 2); minus the closest boundary
+    distance when they overlap (separating-axis test on all eight edge normals)."""
+    cdef Py_ssize_t s, i, j, k, n = a.shape[0]
+    cdef double d, best, nx, ny, amin, amax, bmin, bmax, pa, pb
+    cdef bint overlap
+    with nogil:
+        for s in range(n):
+            best = INFINITY
+            for i in range(4):
+                for j in range(4):
+                    k = j + 1 if j < 3 else 0
+                    d = _point_segment(a[s, i, 0], a[s, i, 1], b[s, j, 0], b[s, j, 1], b[s, k, 0], b[s, k, 1])
+                    if d < best:
+                        best = d
+                    d = _point_segment(b[s, i, 0], b[s, i, 1], a[s, j, 0], a[s, j, 1], a[s, k, 0], a[s, k, 1])
+                    if d < best:
+                        best = d
+            overlap = True
+            for j in range(8):
+                k = (j % 4) + 1 if (j % 4) < 3 else 0
+                if j < 4:
+                    nx = -(a[s, k, 1] - a[s, j, 1]); ny = a[s, k, 0] - a[s, j, 0]
+                else:
+                    nx = -(b[s, k, 1] - b[s, j - 4, 1]); ny = b[s, k, 0] - b[s, j - 4, 0]
+                amin = INFINITY; amax = -INFINITY; bmin = INFINITY; bmax = -INFINITY
+                for i in range(4):
+                    pa = nx * a[s, i, 0] + ny * a[s, i, 1]
+                    pb = nx * b[s, i, 0] + ny * b[s, i, 1]
+                    if pa < amin: amin = pa
+                    if pa > amax: amax = pa
+                    if pb < bmin: bmin = pb
+                    if pb > bmax: bmax = pb
+                if amax < bmin or bmax < amin:
+                    overlap = False
+                    break
+            out[s] = -best if overlap else best
+
+
+def joint_axes_world(const double[:, :, ::1] pelvis, const double[::1] hip_y, const double[:, :, :, :, ::1] frames,
+                     double[:, :, :, ::1] axes, double[:, :, :, ::1] origins):
+    """World axis u_j and origin o_j of every leg joint: joint i+1 turns about z of D-H frame i.
+
+    pelvis: (N, 4, 4); frames: (2, N, 8, 4, 4) in the hip frames; axes, origins: (2, N, 6, 3) out.
+    """
+    cdef Py_ssize_t s, leg, j, r, n = pelvis.shape[0]
+    cdef double x, y, z
+    with nogil:
+        for leg in range(2):
+            for s in range(n):
+                for j in range(6):
+                    x = frames[leg, s, j, 0, 2]; y = frames[leg, s, j, 1, 2]; z = frames[leg, s, j, 2, 2]
+                    for r in range(3):
+                        axes[leg, s, j, r] = pelvis[s, r, 0] * x + pelvis[s, r, 1] * y + pelvis[s, r, 2] * z
+                    x = frames[leg, s, j, 0, 3]; y = frames[leg, s, j, 1, 3] + hip_y[leg]; z = frames[leg, s, j, 2, 3]
+                    for r in range(3):
+                        origins[leg, s, j, r] = pelvis[s, r, 0] * x + pelvis[s, r, 1] * y + pelvis[s, r, 2] * z + pelvis[s, r, 3]
+
+
+cdef inline void _compose(double ax, double ay, double ath, double bx, double by, double bth, double* o) nogil:
+    cdef double c = cos(ath), s = sin(ath)
+    o[0] = ax + c * bx - s * by
+    o[1] = ay + s * bx + c * by
+    o[2] = ath + bth
+
+
+cdef inline void _compose_inv(double ax, double ay, double ath, double bx, double by, double bth, double* o) nogil:
+    """a o b^-1 for planar poses."""
+    cdef double c = cos(bth), s = sin(bth)
+    cdef double ix = -c * bx - s * by, iy = s * bx - c * by
+    _compose(ax, ay, ath, ix, iy, -bth, o)
+
+
+def integrate_walk(const double[:, :, ::1] feet, const signed char[::1] code, const long[::1] stance,
+                   Py_ssize_t first, double[:, ::1] walk):
+    """The walking frame's world pose with stance feet pinned (loop form of world.integrate_world).
+
+    feet: (2, M, 3) foot poses (x, y, yaw) in the walking frame; code: (M,) contact code
+    (1 right, 2 left, 3 both, 0 none); stance: (M,) the older foot in double support;
+    walk: (M, 3) out, starting from the identity at ``first`` (samples before it copy it).
+    Single support: W = F o foot^-1. Double support: smoothstep hand-over from the old foot's
+    constraint to the new one's over the run. Flight: constant velocity.
+    """
+    cdef Py_ssize_t m = code.shape[0], s = first, e, i, leg, old, new
+    cdef double cur[3], pin_r[3], pin_l[3], wo[3], wn[3], vel[3], d
+    cdef bint has_r = False, has_l = False
+    cdef double* pinned
+    cdef double w, frac
+    cdef int c
+    cur[0] = 0.0; cur[1] = 0.0; cur[2] = 0.0
+    with nogil:
+        while s < m:
+            c = code[s]
+            e = s + 1
+            while e < m and code[e] == c:
+                e += 1
+            if c == 0:
+                if s - first >= 2:
+                    for i in range(3):
+                        vel[i] = walk[s - 1, i] - walk[s - 2, i]
+                else:
+                    vel[0] = 0.0; vel[1] = 0.0; vel[2] = 0.0
+                for i in range(s, e):
+                    walk[i, 0] = cur[0] + vel[0] * (i - s)
+                    walk[i, 1] = cur[1] + vel[1] * (i - s)
+                    walk[i, 2] = cur[2] + vel[2] * (i - s)
+                for i in range(3):
+                    cur[i] = walk[e - 1, i] + vel[i]
+                has_r = False; has_l = False
+            elif c == 1 or c == 2:
+                leg = c - 1
+                if leg == 0:
+                    if not has_r:
+                        _compose(cur[0], cur[1], cur[2], feet[0, s, 0], feet[0, s, 1], feet[0, s, 2], pin_r); has_r = True
+                    has_l = False
+                    pinned = pin_r
+                else:
+                    if not has_l:
+                        _compose(cur[0], cur[1], cur[2], feet[1, s, 0], feet[1, s, 1], feet[1, s, 2], pin_l); has_l = True
+                    has_r = False
+                    pinned = pin_l
+                for i in range(s, e):
+                    _compose_inv(pinned[0], pinned[1], pinned[2], feet[leg, i, 0], feet[leg, i, 1], feet[leg, i, 2], wo)
+                    walk[i, 0] = wo[0]; walk[i, 1] = wo[1]; walk[i, 2] = wo[2]
+                if e < m:
+                    _compose_inv(pinned[0], pinned[1], pinned[2], feet[leg, e, 0], feet[leg, e, 1], feet[leg, e, 2], cur)
+            else:
+                old = stance[s]
+                new = 1 - old
+                if not has_r:
+                    _compose(cur[0], cur[1], cur[2], feet[0, s, 0], feet[0, s, 1], feet[0, s, 2], pin_r); has_r = True
+                if not has_l:
+                    _compose(cur[0], cur[1], cur[2], feet[1, s, 0], feet[1, s, 1], feet[1, s, 2], pin_l); has_l = True
+                for i in range(s, e + 1 if e < m else e):
+                    if old == 0:
+                        _compose_inv(pin_r[0], pin_r[1], pin_r[2], feet[0, i, 0], feet[0, i, 1], feet[0, i, 2], wo)
+                        _compose_inv(pin_l[0], pin_l[1], pin_l[2], feet[1, i, 0], feet[1, i, 1], feet[1, i, 2], wn)
+                    else:
+                        _compose_inv(pin_l[0], pin_l[1], pin_l[2], feet[1, i, 0], feet[1, i, 1], feet[1, i, 2], wo)
+                        _compose_inv(pin_r[0], pin_r[1], pin_r[2], feet[0, i, 0], feet[0, i, 1], feet[0, i, 2], wn)
+                    frac = _clip((i - s + 1.0) / (e - s + 1.0), 0.0, 1.0)
+                    w = frac * frac * (3.0 - 2.0 * frac)
+                    d = wn[2] - wo[2]
+                    while d > M_PI:
+                        d -= 2.0 * M_PI
+                    while d < -M_PI:
+                        d += 2.0 * M_PI
+                    if i < e:
+                        walk[i, 0] = wo[0] + w * (wn[0] - wo[0])
+                        walk[i, 1] = wo[1] + w * (wn[1] - wo[1])
+                        walk[i, 2] = wo[2] + w * d
+                    else:
+                        cur[0] = wo[0] + w * (wn[0] - wo[0])
+                        cur[1] = wo[1] + w * (wn[1] - wo[1])
+                        cur[2] = wo[2] + w * d
+                if old == 0:
+                    has_r = False
+                else:
+                    has_l = False
+            s = e
+        for i in range(first):
+            walk[i, 0] = walk[first, 0]; walk[i, 1] = walk[first, 1]; walk[i, 2] = walk[first, 2]
