@@ -22,8 +22,8 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from ..kinematics.actuators import EnergyTable, available_torque, energy_table, joint_current
-from ..kinematics.dynamics import contact_shares, cross, ground_wrench, leg_joint_torques
-from ..kinematics.leg_ik import solve_leg_ik
+from ..kinematics.dynamics import contact_shares, cross, ground_wrench
+from ..kinematics.leg_ik import solve_legs_ik
 from ..kinematics.profile import JOINTS, RobotProfile, default_profile
 from ..kinematics.robot_model import RobotModel
 from ..kinematics import _kernels
@@ -242,22 +242,6 @@ def coerce_params(params) -> GaitParams:
         raise params_error_from_validation(e) from e
 
 
-def _rot_z(yaw: np.ndarray) -> np.ndarray:
-    c, s = np.cos(yaw), np.sin(yaw)
-    out = np.zeros(yaw.shape + (3, 3))
-    out[..., 0, 0] = c
-    out[..., 0, 1] = -s
-    out[..., 1, 0] = s
-    out[..., 1, 1] = c
-    out[..., 2, 2] = 1.0
-    return out
-
-
-def _rot_y(pitch: float) -> np.ndarray:
-    c, s = math.cos(pitch), math.sin(pitch)
-    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
-
-
 def _first_true(mask: np.ndarray) -> int:
     return int(np.argmax(mask))
 
@@ -303,30 +287,15 @@ def analyze(params, profile: RobotProfile | None = None, options: AnalysisOption
     world = WorldPathView(walk, feet_world_all, stance_all[n:])
     ds_slip, ds_slip_i = double_support_slip(planar[:, 1:-1], contact_w[:, 1:-1])
 
-    # Pelvis in the world: W o (0, 0, hip_height) with yaw then the torso pitch.
-    H = params.hip_height
-    r_pitch = _rot_y(params.torso_pitch)
-    pelvis = np.zeros((m, 4, 4))
-    pelvis[:, :3, :3] = _rot_z(walk[:, 2]) @ r_pitch
-    pelvis[:, 0, 3] = walk[:, 0]
-    pelvis[:, 1, 3] = walk[:, 1]
-    pelvis[:, 2, 3] = H
-    pelvis[:, 3, 3] = 1.0
-
-    # Foot poses in each hip frame 0: R = Ry(-pitch) Rz(yaw_f), p = Ry(-pitch) (foot - hip) in W.
-    hip_y = (profile.hip_origin_in_pelvis("right")[1], profile.hip_origin_in_pelvis("left")[1])
-    poses = np.zeros((2, m, 4, 4))
-    poses[..., :3, :3] = r_pitch.T @ _rot_z(yaw_w)
-    rel = pos_w - np.array([[[0.0, hip_y[0], H]], [[0.0, hip_y[1], H]]])
-    poses[..., :3, 3] = rel @ r_pitch  # row-vector form of Ry(-pitch) @ rel
-    poses[..., 3, 3] = 1.0
+    # Pelvis in the world, W o (0, 0, hip_height) o Ry(torso_pitch), and each foot in its hip
+    # frame 0 (compiled form of world.pelvis_and_foot_poses; the tests compare them).
+    hip_y = model._hip_y
+    pelvis = np.empty((m, 4, 4))
+    poses = np.empty((2, m, 4, 4))
+    _kernels.pelvis_and_foot_poses(np.ascontiguousarray(walk), np.ascontiguousarray(pos_w), np.ascontiguousarray(yaw_w),
+                                   params.hip_height, params.torso_pitch, hip_y, pelvis, poses)
     t_w = idx * dt
-    q = np.empty((2, m, 6))
-    excess = np.empty((2, m, 6))
-    for leg in range(2):
-        sol = solve_leg_ik(profile, poses[leg], leg=LEGS[leg], times_s=np.mod(t_w, period))
-        q[leg] = sol.q
-        excess[leg] = sol.limit_excess_rad
+    q, excess = solve_legs_ik(profile, poses, np.mod(t_w, period), LEGS)
 
     inner = slice(1, m - 1)
     dq = (q[:, 2:] - q[:, :-2]) / (2 * dt)
@@ -378,24 +347,21 @@ def analyze(params, profile: RobotProfile | None = None, options: AnalysisOption
     feet_world = world.feet_in_world[:, inner]
     contact = contact_w[:, inner]
     corners_local = profile.sole_corners_in_foot()  # (4, 2)
-    c, s = np.cos(feet_world[..., 3]), np.sin(feet_world[..., 3])
     corners = np.empty((2, n, 4, 2))
-    corners[..., 0] = feet_world[..., None, 0] + c[..., None] * corners_local[:, 0] - s[..., None] * corners_local[:, 1]
-    corners[..., 1] = feet_world[..., None, 1] + s[..., None] * corners_local[:, 0] + c[..., None] * corners_local[:, 1]
+    sole_center = np.empty((2, n, 2))
+    _kernels.sole_corners(np.ascontiguousarray(feet_world), corners_local, corners, sole_center)
     margins = np.empty((3, n))
     hull = np.empty((n, 8, 2))
     _kernels.support_margins(corners, np.ascontiguousarray(contact).view(np.uint8), np.stack([zmp_m, zmp_l, zmp_x]), margins, hull)
     margin_m, margin_l, margin_x = margins
 
     # Torques with the ground wrench at the feet.
-    sole_center = corners.mean(axis=2)
     share = contact_shares(zmp_x, sole_center, contact)
-    axes_w = np.empty((2, n, 6, 3))
-    origins_w = np.empty((2, n, 6, 3))
-    _kernels.joint_axes_world(np.ascontiguousarray(pelvis[inner]), model._hip_y,
-                              np.ascontiguousarray(frames[:, inner]), axes_w, origins_w)
-    tau_legs = np.stack([tau[:, model.leg_v_index[leg]] for leg in range(2)])
-    torques = leg_joint_torques(tau_legs, axes_w, origins_w, force, moment_p, p_pel[inner], share)
+    # compiled form of dynamics.leg_joint_torques (the tests compare them)
+    torques = np.empty((2, n, 6))
+    _kernels.leg_torques(np.ascontiguousarray(pelvis[inner]), hip_y, np.ascontiguousarray(frames[:, inner]),
+                         np.ascontiguousarray(tau), model.leg_v_index.astype(np.int64), np.ascontiguousarray(force),
+                         np.ascontiguousarray(moment_p), share, torques)
 
     avail = available_torque(profile, dq)
     current = joint_current(profile, torques)
@@ -419,7 +385,7 @@ def analyze(params, profile: RobotProfile | None = None, options: AnalysisOption
         com_acceleration=com_acc, zmp_lipm=zmp_l, zmp_multimass=zmp_m, zmp_exact=zmp_x, support_hull=hull,
         margin_lipm=margin_l, margin_multimass=margin_m, margin_exact=margin_x, ground_force=force,
         contact_share=share, joint_torques=torques, available_torque=avail, joint_current=current,
-        footprints=footprints, energy=energy, summary=summary, warnings=tuple(warnings), _hip_y=hip_y,
+        footprints=footprints, energy=energy, summary=summary, warnings=tuple(warnings), _hip_y=tuple(hip_y),
     )
     return result
 
@@ -451,25 +417,21 @@ def _footprints(feet_world, contact_w, corners_local, dt, period, n) -> tuple[Fo
     """
     out = []
     m = contact_w.shape[1]
-    for leg in range(2):
-        on = contact_w[leg].tolist()
-        s = None
-        for i, c in enumerate(on + [False]):
-            if c and s is None:
-                s = i
-            elif not c and s is not None:
-                e, s0 = i, s
-                s = None
-                if e <= 1 or s0 >= m - 1:
-                    continue
-                s_in = max(s0, 1)
-                x, y, _, yaw = feet_world[leg, s_in].tolist()
-                c_, sn = math.cos(yaw), math.sin(yaw)
-                corners = corners_local @ np.array([[c_, sn], [-sn, c_]]) + (x, y)
-                seg = feet_world[leg, s_in:min(e, m - 1), :2]
-                slip = float(np.hypot(seg[:, 0] - x, seg[:, 1] - y).max()) if len(seg) else 0.0
-                out.append(Footprint(leg=LEGS[leg], t_on_s=(s0 - 1) * dt, t_off_s=(e - 1) * dt, x=x, y=y, yaw=yaw,
-                                     corners=corners, slip_m=slip))
+    padded = np.zeros((2, m + 2), dtype=np.int8)
+    padded[:, 1:-1] = contact_w
+    legs, edges = np.nonzero(np.diff(padded, axis=1))  # starts and ends alternate per leg
+    for k in range(0, len(edges), 2):
+        leg, s0, e = int(legs[k]), int(edges[k]), int(edges[k + 1])  # contact over samples s0 .. e-1
+        if e <= 1 or s0 >= m - 1:
+            continue
+        s_in = max(s0, 1)
+        x, y, _, yaw = feet_world[leg, s_in].tolist()
+        c_, sn = math.cos(yaw), math.sin(yaw)
+        corners = corners_local @ np.array([[c_, sn], [-sn, c_]]) + (x, y)
+        seg = feet_world[leg, s_in:min(e, m - 1), :2]
+        slip = float(np.hypot(seg[:, 0] - x, seg[:, 1] - y).max()) if len(seg) else 0.0
+        out.append(Footprint(leg=LEGS[leg], t_on_s=(s0 - 1) * dt, t_off_s=(e - 1) * dt, x=x, y=y, yaw=yaw,
+                             corners=corners, slip_m=slip))
     out.sort(key=lambda f: f.t_on_s)
     return tuple(out)
 

@@ -11,6 +11,7 @@ a double-support conflict, never hidden. With no foot down (flight), W keeps its
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -184,3 +185,40 @@ class Footprint:
             "leg": self.leg, "t_on_s": self.t_on_s, "t_off_s": self.t_off_s, "x": self.x, "y": self.y,
             "yaw": self.yaw, "corners": self.corners.tolist(), "slip_m": self.slip_m,
         }
+
+
+def pelvis_and_foot_poses(walk: np.ndarray, feet_in_walk: np.ndarray, feet_yaw: np.ndarray, hip_height: float,
+                          torso_pitch: float, hip_y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Pelvis pose in the world and each foot's pose in its hip frame 0 (numpy reference).
+
+    walk: (M, 3) walking frame (x, y, yaw); feet_in_walk: (2, M, 3) [m] (z = lift);
+    feet_yaw: (2, M) [rad]; hip_y: (2,) hip origin y in the pelvis frame [m].
+    Returns pelvis (M, 4, 4) = W o T(0, 0, H) o Ry(pitch) and poses (2, M, 4, 4) with
+    R = Ry(-pitch) Rz(yaw_foot), p = Ry(-pitch) (foot - hip) expressed in W.
+    """
+    c, s = math.cos(torso_pitch), math.sin(torso_pitch)
+    ry = np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+
+    def rot_z(yaw):
+        out = np.zeros(yaw.shape + (3, 3))
+        out[..., 0, 0] = np.cos(yaw)
+        out[..., 0, 1] = -np.sin(yaw)
+        out[..., 1, 0] = np.sin(yaw)
+        out[..., 1, 1] = np.cos(yaw)
+        out[..., 2, 2] = 1.0
+        return out
+
+    m = walk.shape[0]
+    pelvis = np.zeros((m, 4, 4))
+    pelvis[:, :3, :3] = rot_z(walk[:, 2]) @ ry
+    pelvis[:, :2, 3] = walk[:, :2]
+    pelvis[:, 2, 3] = hip_height
+    pelvis[:, 3, 3] = 1.0
+    poses = np.zeros((2, m, 4, 4))
+    poses[..., :3, :3] = ry.T @ rot_z(feet_yaw)
+    hips = np.zeros((2, 1, 3))
+    hips[:, 0, 1] = hip_y
+    hips[:, 0, 2] = hip_height
+    poses[..., :3, 3] = (feet_in_walk - hips) @ ry  # row-vector form of Ry(-pitch) @ (foot - hip)
+    poses[..., 3, 3] = 1.0
+    return pelvis, poses

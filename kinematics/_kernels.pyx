@@ -409,3 +409,83 @@ def integrate_walk(const double[:, :, ::1] feet, const signed char[::1] code, co
             s = e
         for i in range(first):
             walk[i, 0] = walk[first, 0]; walk[i, 1] = walk[first, 1]; walk[i, 2] = walk[first, 2]
+
+
+def pelvis_and_foot_poses(const double[:, ::1] walk, const double[:, :, ::1] feet_in_walk, const double[:, ::1] feet_yaw,
+                          double hip_height, double torso_pitch, const double[::1] hip_y,
+                          double[:, :, ::1] pelvis, double[:, :, :, ::1] poses):
+    """Pelvis in the world and each foot in its hip frame 0.
+
+    walk: (M, 3) walking frame (x, y, yaw) in the world; feet_in_walk: (2, M, 3) foot
+    positions in W (z = lift); feet_yaw: (2, M); pelvis: (M, 4, 4) out = W o T(0, 0, H) o Ry(pitch);
+    poses: (2, M, 4, 4) out, R = Ry(-pitch) Rz(yaw_foot), p = Ry(-pitch) (foot - hip) in W.
+    """
+    cdef Py_ssize_t s, leg, m = walk.shape[0]
+    cdef double cp = cos(torso_pitch), sp = sin(torso_pitch), cy, sy, cf, sf, rx, ry, rz
+    with nogil:
+        for s in range(m):
+            cy = cos(walk[s, 2]); sy = sin(walk[s, 2])
+            # Rz(yaw) Ry(pitch)
+            pelvis[s, 0, 0] = cy * cp; pelvis[s, 0, 1] = -sy; pelvis[s, 0, 2] = cy * sp; pelvis[s, 0, 3] = walk[s, 0]
+            pelvis[s, 1, 0] = sy * cp; pelvis[s, 1, 1] = cy; pelvis[s, 1, 2] = sy * sp; pelvis[s, 1, 3] = walk[s, 1]
+            pelvis[s, 2, 0] = -sp; pelvis[s, 2, 1] = 0.0; pelvis[s, 2, 2] = cp; pelvis[s, 2, 3] = hip_height
+            pelvis[s, 3, 0] = 0.0; pelvis[s, 3, 1] = 0.0; pelvis[s, 3, 2] = 0.0; pelvis[s, 3, 3] = 1.0
+            for leg in range(2):
+                cf = cos(feet_yaw[leg, s]); sf = sin(feet_yaw[leg, s])
+                # Ry(-pitch) = [[cp, 0, -sp], [0, 1, 0], [sp, 0, cp]]
+                poses[leg, s, 0, 0] = cp * cf; poses[leg, s, 0, 1] = -cp * sf; poses[leg, s, 0, 2] = -sp
+                poses[leg, s, 1, 0] = sf; poses[leg, s, 1, 1] = cf; poses[leg, s, 1, 2] = 0.0
+                poses[leg, s, 2, 0] = sp * cf; poses[leg, s, 2, 1] = -sp * sf; poses[leg, s, 2, 2] = cp
+                rx = feet_in_walk[leg, s, 0]
+                ry = feet_in_walk[leg, s, 1] - hip_y[leg]
+                rz = feet_in_walk[leg, s, 2] - hip_height
+                poses[leg, s, 0, 3] = cp * rx - sp * rz
+                poses[leg, s, 1, 3] = ry
+                poses[leg, s, 2, 3] = sp * rx + cp * rz
+                poses[leg, s, 3, 0] = 0.0; poses[leg, s, 3, 1] = 0.0; poses[leg, s, 3, 2] = 0.0; poses[leg, s, 3, 3] = 1.0
+
+
+def leg_torques(const double[:, :, ::1] pelvis, const double[::1] hip_y, const double[:, :, :, :, ::1] frames,
+                const double[:, ::1] tau, const long[:, ::1] leg_v_index, const double[:, ::1] force,
+                const double[:, ::1] moment_p, const double[:, ::1] share, double[:, :, ::1] out):
+    """Leg joint torques with each foot's share of the ground wrench (dynamics.leg_joint_torques).
+
+    pelvis: (N, 4, 4); frames: (2, N, 8, 4, 4); tau: (N, nv) RNEA; leg_v_index: (2, 6);
+    force, moment_p: (N, 3) ground wrench about the pelvis origin; share: (2, N); out: (2, N, 6).
+    tau_j = tau_rnea_j - u_j . (share M_p + (p - o_j) x share F).
+    """
+    cdef Py_ssize_t s, leg, j, r, n = pelvis.shape[0]
+    cdef double u[3], o[3], lx, ly, lz, fx, fy, fz, mx, my, mz, x, y, z, w
+    with nogil:
+        for leg in range(2):
+            for s in range(n):
+                w = share[leg, s]
+                fx = w * force[s, 0]; fy = w * force[s, 1]; fz = w * force[s, 2]
+                mx = w * moment_p[s, 0]; my = w * moment_p[s, 1]; mz = w * moment_p[s, 2]
+                for j in range(6):
+                    x = frames[leg, s, j, 0, 2]; y = frames[leg, s, j, 1, 2]; z = frames[leg, s, j, 2, 2]
+                    for r in range(3):
+                        u[r] = pelvis[s, r, 0] * x + pelvis[s, r, 1] * y + pelvis[s, r, 2] * z
+                    x = frames[leg, s, j, 0, 3]; y = frames[leg, s, j, 1, 3] + hip_y[leg]; z = frames[leg, s, j, 2, 3]
+                    for r in range(3):
+                        o[r] = pelvis[s, r, 0] * x + pelvis[s, r, 1] * y + pelvis[s, r, 2] * z + pelvis[s, r, 3]
+                    lx = pelvis[s, 0, 3] - o[0]; ly = pelvis[s, 1, 3] - o[1]; lz = pelvis[s, 2, 3] - o[2]
+                    out[leg, s, j] = tau[s, leg_v_index[leg, j]] - (
+                        u[0] * (mx + ly * fz - lz * fy) + u[1] * (my + lz * fx - lx * fz) + u[2] * (mz + lx * fy - ly * fx))
+
+
+def sole_corners(const double[:, :, ::1] feet_world, const double[:, ::1] corners_local,
+                 double[:, :, :, ::1] corners, double[:, :, ::1] centers):
+    """World sole corners (2, N, 4, 2) and centres (2, N, 2) from feet (2, N, 4) = x, y, z, yaw."""
+    cdef Py_ssize_t s, leg, k, n = feet_world.shape[1]
+    cdef double c, sn, cx, cy
+    with nogil:
+        for leg in range(2):
+            for s in range(n):
+                c = cos(feet_world[leg, s, 3]); sn = sin(feet_world[leg, s, 3])
+                cx = 0.0; cy = 0.0
+                for k in range(4):
+                    corners[leg, s, k, 0] = feet_world[leg, s, 0] + c * corners_local[k, 0] - sn * corners_local[k, 1]
+                    corners[leg, s, k, 1] = feet_world[leg, s, 1] + sn * corners_local[k, 0] + c * corners_local[k, 1]
+                    cx += corners[leg, s, k, 0]; cy += corners[leg, s, k, 1]
+                centers[leg, s, 0] = cx / 4.0; centers[leg, s, 1] = cy / 4.0

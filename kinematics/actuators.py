@@ -46,18 +46,43 @@ class EnergyRow:
 class EnergyTable:
     """Table 7.1 layout: average current, power and energy per joint of one leg.
 
-    ``rows`` average the two legs; ``per_leg`` keeps them apart. ``window_s`` is the time
-    the energy is integrated over (Table 7.1 uses 9 s); the averages are over one cycle.
+    ``mean_current_a`` (2, 6) keeps the legs apart; ``rows`` average them like the table's
+    "one leg". ``window_s`` is the time the energy is integrated over (Table 7.1 uses 9 s);
+    the averages are over the analysed cycle.
     """
 
     window_s: float
     supply_voltage_v: float
-    rows: tuple[EnergyRow, ...]
-    per_leg: dict
-    total_current_a: float
-    total_power_w: float
-    total_energy_j: float
-    mechanical_power_w: float  # both legs, mean of |tau . omega|
+    mean_current_a: np.ndarray  # (2, 6) [A]
+    mechanical_power_w: float  # both legs, mean of sum |tau . omega|
+
+    @property
+    def rows(self) -> tuple[EnergyRow, ...]:
+        one_leg = self.mean_current_a.mean(axis=0)
+        v, w = self.supply_voltage_v, self.window_s
+        return tuple(EnergyRow(j, float(one_leg[k]), float(v * one_leg[k]), float(v * one_leg[k] * w))
+                     for k, j in enumerate(JOINTS))
+
+    @property
+    def total_current_a(self) -> float:
+        return float(self.mean_current_a.mean(axis=0).sum())
+
+    @property
+    def total_power_w(self) -> float:
+        return self.supply_voltage_v * self.total_current_a
+
+    @property
+    def total_energy_j(self) -> float:
+        return self.total_power_w * self.window_s
+
+    @property
+    def per_leg(self) -> dict:
+        v, w = self.supply_voltage_v, self.window_s
+        return {
+            leg: [{"joint": j, "current_a": float(self.mean_current_a[li, k]), "power_w": float(v * self.mean_current_a[li, k]),
+                   "energy_j": float(v * self.mean_current_a[li, k] * w)} for k, j in enumerate(JOINTS)]
+            for li, leg in enumerate(("right", "left"))
+        }
 
     def to_dict(self) -> dict:
         return {
@@ -73,18 +98,5 @@ class EnergyTable:
 def energy_table(profile: RobotProfile, current_a: np.ndarray, torque_nm: np.ndarray, speed_rad_s: np.ndarray,
                  window_s: float) -> EnergyTable:
     """Build the Table 7.1 layout from (2, N, 6) currents, torques and speeds over one cycle."""
-    v = profile.supply_voltage_v
-    mean_i = current_a.mean(axis=1)  # (2, 6)
-    per_leg = {}
-    for li, leg in enumerate(("right", "left")):
-        per_leg[leg] = [
-            {"joint": j, "current_a": float(mean_i[li, k]), "power_w": float(v * mean_i[li, k]),
-             "energy_j": float(v * mean_i[li, k] * window_s)}
-            for k, j in enumerate(JOINTS)
-        ]
-    one_leg = mean_i.mean(axis=0)
-    rows = tuple(EnergyRow(j, float(one_leg[k]), float(v * one_leg[k]), float(v * one_leg[k] * window_s))
-                 for k, j in enumerate(JOINTS))
-    total_i = float(one_leg.sum())
     mech = float(np.abs(torque_nm * speed_rad_s).sum(axis=(0, 2)).mean())
-    return EnergyTable(window_s, v, rows, per_leg, total_i, v * total_i, v * total_i * window_s, mech)
+    return EnergyTable(window_s, profile.supply_voltage_v, current_a.mean(axis=1), mech)

@@ -26,8 +26,10 @@ from .profile import RobotProfile
 
 #: Tolerance on the reach test [m]: poses this close to full extension are clipped, not refused.
 REACH_TOL_M = 1e-9
-#: Tolerance on joint limits [rad].
-LIMIT_TOL_RAD = 1e-9
+#: Tolerance on joint limits [rad]. Near a straight knee the angle split between hip pitch,
+#: knee and ankle pitch is ill-conditioned (the foot moves with the square of the knee angle),
+#: so round-off of ~1e-8 rad is normal there; 1e-6 rad is far below a servo step (0.06 deg).
+LIMIT_TOL_RAD = 1e-6
 
 
 _ROLL_BRANCH = np.array([0.0, np.pi])
@@ -187,7 +189,9 @@ def solve_leg_ik(
         lo, hi = profile.joint_min_rad, profile.joint_max_rad
         excess = np.maximum(0.0, np.maximum(lo - q, q - hi))
         excess[excess < LIMIT_TOL_RAD] = 0.0
-        return IKSolution(q=q, limit_excess_rad=excess)
+        if not excess.any():  # inside the limits: no other branch can be (see _principal_suffices)
+            return IKSolution(q=q, limit_excess_rad=excess)
+        # outside: another branch may be less outside, so compare them all
     R, ankle, _, knee, roll0 = _prepare(profile, poses)
     cand = _wrap(_branches(profile, R, ankle, knee, roll0[:, None] + _ALL_ROLL, _ALL_FLIP, _ALL_KNEE))
 
@@ -199,13 +203,14 @@ def solve_leg_ik(
     n_valid = valid.sum(axis=1)
 
     # A sample is ambiguous only if its valid solutions really differ.
-    big = np.where(valid[:, :, None], cand, np.nan)
-    spread = np.nanmax(big, axis=1) - np.nanmin(big, axis=1) if np.any(n_valid > 1) else None
     choice = np.where(n_valid > 0, np.argmax(valid, axis=1), np.argmin(total_excess, axis=1))
-    if spread is not None:
-        ambiguous = np.flatnonzero((n_valid > 1) & (np.nanmax(spread, axis=1) > 1e-9))
+    multi = np.flatnonzero(n_valid > 1)
+    if multi.size:
+        big = np.where(valid[multi, :, None], cand[multi], np.nan)
+        spread = (np.nanmax(big, axis=1) - np.nanmin(big, axis=1)).max(axis=1)
+        ambiguous = multi[spread > 1e-9]
     else:
-        ambiguous = np.empty(0, dtype=int)
+        ambiguous = multi
     if ambiguous.size:
         prev_q = np.zeros(6) if seed is None else np.asarray(seed, dtype=float)
         last = -1
@@ -221,3 +226,27 @@ def solve_leg_ik(
             last = i
     idx = np.arange(poses.shape[0])
     return IKSolution(q=cand[idx, choice], limit_excess_rad=excess[idx, choice])
+
+
+def solve_legs_ik(profile: RobotProfile, poses: np.ndarray, times_s: np.ndarray,
+                  legs: tuple[str, str] = ("right", "left")) -> tuple[np.ndarray, np.ndarray]:
+    """Both legs at once: (2, N, 4, 4) poses -> q (2, N, 6) [rad], limit excess (2, N, 6) [rad].
+
+    One compiled pass for the principal branch of both legs; a leg whose samples need
+    another branch goes through :func:`solve_leg_ik`. Errors name the leg as there.
+    """
+    n = poses.shape[1]
+    flat = np.ascontiguousarray(poses.reshape(2 * n, 4, 4))
+    q = np.empty((2 * n, 6))
+    deficit = np.empty(2 * n)
+    _kernels.leg_ik_principal(profile.l3, profile.l4, profile.l6, flat, q, deficit)
+    q = q.reshape(2, n, 6)
+    bad = ~np.isfinite(deficit) | (deficit > REACH_TOL_M)
+    lo, hi = profile.joint_min_rad, profile.joint_max_rad
+    excess = np.maximum(0.0, np.maximum(lo - q, q - hi))
+    excess[excess < LIMIT_TOL_RAD] = 0.0
+    for leg in range(2):
+        if bad[leg * n:(leg + 1) * n].any() or excess[leg].any() or not _principal_suffices(profile, q[leg, :, 5]):
+            sol = solve_leg_ik(profile, poses[leg], leg=legs[leg], times_s=times_s)
+            q[leg], excess[leg] = sol.q, sol.limit_excess_rad
+    return q, excess

@@ -359,6 +359,11 @@ def _validation_error(e: ValidationError, prefix: str = "") -> ProfileError:
     msg = err["msg"]
     if msg.startswith("Value error, "):
         msg = msg[len("Value error, "):]
+    # cross-field checks name their field at the start of the message ("joints.knee: ...")
+    head, sep, rest = msg.partition(": ")
+    if sep and " " not in head and "." in head:
+        loc = f"{loc}.{head}" if loc else head
+        msg = rest
     return ProfileError(prefix + loc, msg)
 
 
@@ -428,26 +433,48 @@ def profile_from_dict(data: dict) -> RobotProfile:
     return profile
 
 
-def _check_structure(profile: RobotProfile) -> None:
-    """The closed-form IK of section 2.2 assumes Table 2.1's structure: check it numerically.
+def _table_2_1_chain(profile: RobotProfile, q: np.ndarray) -> np.ndarray:
+    """(N, 4, 4) foot pose of the Table 2.1 leg built joint by joint (axes z, x, y, y, y, x;
+    l3 and l4 straight down, the sole l6 below the ankle), for the structure check."""
+    def rot(axis, a):
+        c, s = np.cos(a), np.sin(a)
+        r = np.zeros(a.shape + (3, 3))
+        i, j = {"x": (1, 2), "y": (2, 0), "z": (0, 1)}[axis]
+        k = 3 - i - j
+        r[..., k, k] = 1.0
+        r[..., i, i] = c
+        r[..., j, j] = c
+        r[..., j, i] = s
+        r[..., i, j] = -s
+        return r
 
-    A D-H table of another shape is refused rather than solved wrongly.
+    out = np.tile(np.eye(4), (q.shape[0], 1, 1))
+    drops = (0.0, 0.0, 0.0, profile.l3, profile.l4, 0.0)
+    for i, axis in enumerate("zxyyyx"):
+        step = np.tile(np.eye(4), (q.shape[0], 1, 1))
+        step[:, :3, :3] = rot(axis, q[:, i])
+        step[:, 2, 3] = -drops[i]
+        out = out @ step
+    sole = np.eye(4)
+    sole[2, 3] = -profile.l6
+    return out @ sole
+
+
+def _check_structure(profile: RobotProfile) -> None:
+    """The closed-form IK of section 2.2 assumes Table 2.1's chain: check the D-H table is it.
+
+    The profile's D-H FK must equal the Table 2.1 leg built joint by joint at random angles;
+    a D-H table of another shape is refused rather than solved wrongly.
     """
     from .leg_fk import foot_pose_in_hip
-    from .leg_ik import solve_leg_ik_candidates
 
-    rng = np.random.default_rng(7)
-    q = rng.uniform(-0.4, 0.4, size=(8, 6))
-    q[:, 3] = rng.uniform(0.2, 1.0, size=8)
-    poses = foot_pose_in_hip(profile, q)
-    cand, ok = solve_leg_ik_candidates(profile, poses)
-    back = foot_pose_in_hip(profile, cand.reshape(-1, 6)).reshape(cand.shape[:2] + (4, 4))
-    err = np.abs(back - poses[:, None]).max(axis=(2, 3))
-    if not np.all(np.any((err < 1e-8) & ok, axis=1)):
+    q = np.random.default_rng(7).uniform(-1.0, 1.0, size=(16, 6))
+    err = np.abs(foot_pose_in_hip(profile, q) - _table_2_1_chain(profile, q)).max()
+    if not err < 1e-9:
         raise ProfileError(
             "dh.rows",
-            "this D-H table is not the hip-yaw/roll/pitch, knee, ankle-pitch/roll chain of Table 2.1 "
-            "that the closed-form IK of section 2.2 solves",
+            "this D-H table is not the chain of Table 2.1 (hip yaw z, hip roll x, hip pitch y, knee y, ankle pitch y, "
+            f"ankle roll x with the l3, l4, l6 links) that the closed-form IK of section 2.2 solves (FK differs by {err:.3g})",
         )
 
 

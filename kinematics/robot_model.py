@@ -15,6 +15,7 @@ then the right leg's six joints, then the left leg's, each in ``JOINTS`` order.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 from xml.sax.saxutils import escape
 
 import numpy as np
@@ -207,8 +208,9 @@ class RobotModel:
         out.append(upper)
         return np.concatenate(out, axis=1)
 
-    @property
+    @cached_property
     def body_masses(self) -> np.ndarray:
+        """(B,) masses in the order of :meth:`body_positions` [kg]."""
         mp = self.mass_points
         return np.concatenate([mp.leg_mass_kg, mp.leg_mass_kg, mp.upper_mass_kg])
 

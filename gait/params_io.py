@@ -1,0 +1,85 @@
+"""Reading and writing parameter files (JSON or YAML).
+
+A file holds either the bare parameter set or the envelope gaitdeck exports::
+
+    {"gaitdeck": "gait-params", "schema_version": 1, "name": "...", "units": {...}, "params": {...}}
+
+Both load the same way; a bad document raises :class:`ParamsError` naming the field.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import yaml
+from pydantic import ValidationError
+
+from .errors import ParamsError, params_error_from_validation
+from .params import AXIS_UNITS, SCHEMA_VERSION, GaitParams
+
+KIND = "gait-params"
+
+
+def parse_params_document(data) -> GaitParams:
+    """Validate a parsed document (bare set or envelope)."""
+    if not isinstance(data, dict):
+        raise ParamsError("", f"a parameter document must be a mapping, got {type(data).__name__}")
+    prefix = ""
+    if "params" in data and data.get("gaitdeck") == KIND:
+        version = data.get("schema_version")
+        if version != SCHEMA_VERSION:
+            raise ParamsError("schema_version", f"file is schema version {version!r}; this gaitdeck reads version {SCHEMA_VERSION}")
+        data = data["params"]
+        prefix = "params."
+        if not isinstance(data, dict):
+            raise ParamsError("params", "must be a mapping of parameter fields")
+    try:
+        return GaitParams.model_validate(data)
+    except ValidationError as e:
+        raise params_error_from_validation(e, prefix) from e
+
+
+def parse_params_text(text: str, fmt: str = "auto") -> GaitParams:
+    """Parse JSON or YAML text (``fmt`` 'json', 'yaml' or 'auto')."""
+    try:
+        if fmt == "json" or (fmt == "auto" and text.lstrip().startswith("{")):
+            data = json.loads(text)
+        else:
+            data = yaml.safe_load(text)
+    except (json.JSONDecodeError, yaml.YAMLError) as e:
+        raise ParamsError("", f"not valid {'JSON' if fmt == 'json' else 'JSON or YAML'}: {e}") from e
+    return parse_params_document(data)
+
+
+def load_params(path: str | Path) -> GaitParams:
+    p = Path(path)
+    try:
+        text = p.read_text()
+    except OSError as e:
+        raise ParamsError("", f"cannot read {p}: {e.strerror or e}") from e
+    fmt = "json" if p.suffix.lower() == ".json" else ("yaml" if p.suffix.lower() in (".yaml", ".yml") else "auto")
+    return parse_params_text(text, fmt)
+
+
+def params_document(params: GaitParams, name: str | None = None) -> dict:
+    """The export envelope: the set, its schema version and the unit of every field."""
+    units = {"frequency": "Hz", "stance_width": "m", "x_offset": "m", "z_ground_offset": "m", "hip_height": "m",
+             "torso_pitch": "rad"}
+    for axis, unit in AXIS_UNITS.items():
+        units[f"{axis}.terms[].amplitude"] = unit
+        units[f"{axis}.terms[].phase"] = "rad"
+        units[f"{axis}.terms[].multiple"] = "multiple of frequency"
+    doc = {"gaitdeck": KIND, "schema_version": SCHEMA_VERSION}
+    if name:
+        doc["name"] = name
+    doc["units"] = units
+    doc["params"] = params.model_dump(mode="json")
+    return doc
+
+
+def dump_params(params: GaitParams, fmt: str = "json", name: str | None = None) -> str:
+    doc = params_document(params, name)
+    if fmt == "yaml":
+        return yaml.safe_dump(doc, sort_keys=False)
+    return json.dumps(doc, indent=2) + "\n"

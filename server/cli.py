@@ -1,0 +1,194 @@
+"""The ``gaitdeck`` command line.
+
+    gaitdeck analyze PARAMS.json|yaml|PRESET [--profile FILE] [--rate HZ] [--json]
+    gaitdeck presets [NAME] [--format json|yaml]
+    gaitdeck urdf [--profile FILE] [-o FILE]
+    gaitdeck bench [--repeat N] [--json] [--quick]
+
+``analyze`` exits 0 when the gait is stable and feasible, 1 when it is not (reasons
+printed), 2 on bad input (the field and the reason printed).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+
+EXIT_OK, EXIT_NOT_OK, EXIT_BAD_INPUT = 0, 1, 2
+
+
+def _load_profile(path):
+    from ..kinematics.profile import default_profile, load_profile
+
+    return default_profile() if path is None else load_profile(path)
+
+
+def _load_params(arg: str):
+    from ..gait.params_io import load_params
+    from ..gait.presets import get_preset, preset_names
+
+    if Path(arg).exists() or any(arg.endswith(s) for s in (".json", ".yaml", ".yml")):
+        return load_params(arg)
+    if arg in preset_names():
+        return get_preset(arg)
+    from ..gait.errors import ParamsError
+
+    raise ParamsError("", f"{arg!r} is neither a parameter file nor a preset (presets: {', '.join(preset_names())})")
+
+
+def _fmt_mm(v: float) -> str:
+    return "n/a" if v is None or not math.isfinite(v) else f"{v * 1000:.1f} mm"
+
+
+def format_summary(result) -> str:
+    """The human summary printed by ``gaitdeck analyze``."""
+    s = result.summary
+    verdict = "OK: stable and feasible" if s.ok else "NOT OK: " + ", ".join(
+        w for w, flag in (("unstable", not s.stable), ("infeasible", not s.feasible)) if flag)
+    lines = [
+        f"gaitdeck analysis, profile {result.profile_name}: {verdict}",
+        f"  cycle            {s.period_s:.3f} s, {s.samples} samples; double support {s.double_support_fraction * 100:.0f} %"
+        + (f", flight {s.flight_fraction * 100:.0f} %" if s.flight_fraction else ""),
+        f"  motion           {s.forward_speed_m_s:.3f} m/s forward, {s.lateral_speed_m_s:.3f} m/s left, "
+        f"{s.turn_rate_rad_s:.3f} rad/s turning; stride {s.stride_length_m:.3f} m",
+        f"  COM height       {s.com_height_m:.3f} m",
+        f"  ZMP margin       multi-mass (Eq. 4.3) {_fmt_mm(s.min_zmp_margin_m)} at t = {s.min_zmp_margin_time_s:.3f} s; "
+        f"LIPM (Eq. 4.5) {_fmt_mm(s.min_zmp_margin_lipm_m)}; exact (Eq. 4.1) {_fmt_mm(s.min_zmp_margin_exact_m)}",
+        f"  worst speed      {s.worst_joint_speed['leg']} {s.worst_joint_speed['joint']} "
+        f"{s.worst_joint_speed['value_rad_s']:.2f} / {s.worst_joint_speed['limit_rad_s']:.2f} rad/s "
+        f"({s.worst_joint_speed['ratio'] * 100:.0f} %) at t = {s.worst_joint_speed['time_s']:.3f} s",
+        f"  worst torque     {s.worst_joint_torque['leg']} {s.worst_joint_torque['joint']} "
+        f"{s.worst_joint_torque['value_nm']:.1f} / {s.worst_joint_torque['available_nm']:.1f} N m available "
+        f"({s.worst_joint_torque['ratio'] * 100:.0f} % of the torque-speed line) at t = {s.worst_joint_torque['time_s']:.3f} s",
+        f"  double support   max slip {_fmt_mm(s.max_double_support_slip_m)}"
+        + (" (CONFLICT: the legs fight)" if s.double_support_conflict else ""),
+        f"  feet             swing clearance {_fmt_mm(s.min_swing_clearance_m)}, closest soles {_fmt_mm(s.min_foot_distance_m)}"
+        + (" (COLLISION)" if s.foot_collision else "") + f", touchdown {s.max_touchdown_speed_m_s:.2f} m/s",
+        f"  power            {s.total_power_w:.1f} W electrical (both legs), {s.energy_per_cycle_j:.1f} J per cycle",
+        "",
+        f"  Energy, one leg (Table 7.1 layout, {result.energy.window_s:g} s at {result.energy.supply_voltage_v:g} V):",
+        f"    {'joint':<12} {'current (A)':>12} {'power (W)':>10} {'energy (J)':>11}",
+    ]
+    for row in result.energy.rows:
+        lines.append(f"    {row.joint:<12} {row.current_a:>12.3f} {row.power_w:>10.3f} {row.energy_j:>11.3f}")
+    e = result.energy
+    lines.append(f"    {'total':<12} {e.total_current_a:>12.3f} {e.total_power_w:>10.3f} {e.total_energy_j:>11.3f}")
+    if result.warnings:
+        lines.append("")
+        lines.append("  Warnings:")
+        for w in result.warnings:
+            lines.append(f"    [{w.severity}] {w.code}: {w.message}")
+    return "\n".join(lines)
+
+
+def cmd_analyze(args) -> int:
+    from ..gait.analysis import AnalysisOptions, analyze
+    from ..kinematics.errors import InputError, UnreachablePoseError
+
+    try:
+        profile = _load_profile(args.profile)
+        params = _load_params(args.params)
+        options = AnalysisOptions(sample_rate_hz=args.rate)
+    except InputError as e:
+        print(f"gaitdeck: bad input: {e}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except ValueError as e:  # pydantic errors of the options
+        print(f"gaitdeck: bad input: {e}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    try:
+        result = analyze(params, profile, options)
+    except InputError as e:
+        print(f"gaitdeck: bad input: {e}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except UnreachablePoseError as e:
+        if args.json:
+            print(json.dumps({"ok": False, "error": "unreachable_pose", **e.to_dict()}))
+        else:
+            print(f"gaitdeck analysis: NOT OK: {e}")
+        return EXIT_NOT_OK
+    if args.json:
+        print(json.dumps(result.to_dict(arrays=True), allow_nan=False))
+    else:
+        print(format_summary(result))
+    return EXIT_OK if result.summary.ok else EXIT_NOT_OK
+
+
+def cmd_presets(args) -> int:
+    from ..gait.errors import ParamsError
+    from ..gait.params_io import dump_params
+    from ..gait.presets import PRESET_DESCRIPTIONS, get_preset, preset_names
+
+    if args.name is None:
+        width = max(len(n) for n in preset_names())
+        for name in preset_names():
+            print(f"{name:<{width}}  {PRESET_DESCRIPTIONS.get(name, '')}")
+        return EXIT_OK
+    try:
+        params = get_preset(args.name)
+    except ParamsError as e:
+        print(f"gaitdeck: bad input: {e}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    sys.stdout.write(dump_params(params, args.format, args.name))
+    return EXIT_OK
+
+
+def cmd_urdf(args) -> int:
+    from ..kinematics.errors import InputError
+    from ..kinematics.robot_model import urdf_from_profile
+
+    try:
+        text = urdf_from_profile(_load_profile(args.profile))
+    except InputError as e:
+        print(f"gaitdeck: bad input: {e}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    if args.output:
+        Path(args.output).write_text(text)
+    else:
+        sys.stdout.write(text)
+    return EXIT_OK
+
+
+def cmd_bench(args) -> int:
+    from .benchmark import main as bench_main
+
+    return bench_main(args.rest)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="gaitdeck", description="Tune sinusoidal humanoid gaits (J. Han's method, CHARLI-2).")
+    sub = p.add_subparsers(dest="command", required=True)
+
+    a = sub.add_parser("analyze", help="analyse one cycle of a parameter set (file or preset name)")
+    a.add_argument("params", help="parameter file (.json / .yaml) or a preset name")
+    a.add_argument("--profile", help="robot profile file (default: CHARLI-2)")
+    a.add_argument("--rate", type=float, default=100.0, help="samples per second over the cycle [Hz] (default 100)")
+    a.add_argument("--json", action="store_true", help="print the full result as JSON")
+    a.set_defaults(func=cmd_analyze)
+
+    pr = sub.add_parser("presets", help="list the built-in presets, or print one as a parameter file")
+    pr.add_argument("name", nargs="?")
+    pr.add_argument("--format", choices=("json", "yaml"), default="json")
+    pr.set_defaults(func=cmd_presets)
+
+    u = sub.add_parser("urdf", help="print the URDF of the robot profile")
+    u.add_argument("--profile", help="robot profile file (default: CHARLI-2)")
+    u.add_argument("-o", "--output", help="write to this file instead of stdout")
+    u.set_defaults(func=cmd_urdf)
+
+    b = sub.add_parser("bench", help="benchmark the analysis against a per-sample pinocchio baseline",
+                       add_help=False)
+    b.add_argument("rest", nargs=argparse.REMAINDER)
+    b.set_defaults(func=cmd_bench)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    return args.func(args)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
