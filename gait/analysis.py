@@ -31,7 +31,7 @@ from ..kinematics.zmp import zmp_from_wrench, zmp_lipm, zmp_multimass
 from .errors import ParamsError, params_error_from_validation
 from .params import GaitParams
 from .trajectory import LEGS, feet_trajectory
-from .world import Footprint, double_support_slip, se2_compose, se2_inverse, stance_schedule
+from .world import Footprint, double_support_slip_track, se2_compose, se2_inverse, stance_schedule
 
 
 class AnalysisOptions(BaseModel):
@@ -49,6 +49,10 @@ class AnalysisOptions(BaseModel):
                                     description="feet moving relative to each other by more than this in double support is a conflict [m]")
     min_clearance_m: float = Field(default=0.01, ge=0.0, le=0.2, allow_inf_nan=False,
                                    description="swing feet lower than this are flagged [m]")
+    derivative_step_s: float = Field(default=0.01, ge=0.0, le=0.05, allow_inf_nan=False,
+                                     description="time step of the central differences for speeds and accelerations [s]; "
+                                                 "an impact at touchdown is spread over it (sole and servo compliance), "
+                                                 "so results converge as the sample rate rises")
 
 
 @dataclass(frozen=True)
@@ -262,30 +266,44 @@ def analyze(params, profile: RobotProfile | None = None, options: AnalysisOption
     period = params.period_s
     n = max(8, int(round(period * options.sample_rate_hz)))
     dt = period / n
-    # Samples -1 .. n of the cycle (one of padding each side for central differences).
-    idx = np.arange(-1, n + 1)
+    # Derivatives are central differences over +/- k samples: k dt ~ derivative_step_s, so an
+    # impact at touchdown is spread over that time whatever the sample rate.
+    k = max(1, int(round(options.derivative_step_s / dt)))
+    k = min(k, n // 2)
+    # Samples -k .. n+k-1 of the cycle (k of padding each side).
+    idx = np.arange(-k, n + k)
     feet = feet_trajectory(params, idx * dt)
-    m = n + 2
+    m = n + 2 * k
     pos_w = feet.position_in_walk
     yaw_w = feet.yaw_in_walk
     contact_w = feet.contact
     planar = np.concatenate([pos_w[..., :2], yaw_w[..., None]], axis=2)
-    # One cycle of history (the same samples, by periodicity) resolves which foot is older in
-    # double support at the window start: extended samples -n-1 .. n.
-    contact_all = np.concatenate([contact_w[:, :n], contact_w], axis=1)
-    planar_all = np.ascontiguousarray(np.concatenate([planar[:, :n], planar], axis=1))
+    # One cycle before and after (the same samples, by periodicity): which foot is older in
+    # double support at the window start, and how long the double support at its end lasts.
+    # Extended samples -n-k .. 2n+k-1; the window starts at n.
+    pre = np.arange(-n - k, -k) % n
+    post = np.arange(n + k, 2 * n + k) % n
+    ext = np.concatenate([pre + k, np.arange(m), post + k])
+    contact_all = contact_w[:, ext]
+    planar_all = np.ascontiguousarray(planar[:, ext])
     stance_all, _ = stance_schedule(contact_all)
     code = (contact_all[0].astype(np.int8) + 2 * contact_all[1].astype(np.int8))
     # Integrate from the last single-support sample before the window (it needs no history).
     single = (code == 1) | (code == 2)
     first = int(np.flatnonzero(single[: n + 1])[-1]) if single[: n + 1].any() else n
-    walk_all = np.empty((2 * n + 2, 3))
+    walk_all = np.empty((ext.shape[0], 3))
     _kernels.integrate_walk(planar_all, code, stance_all.astype(np.int64), first, walk_all)
-    walk = se2_compose(se2_inverse(walk_all[n + 1]), walk_all[n:])  # identity at t = 0
+    walk = se2_compose(se2_inverse(walk_all[n + k]), walk_all[n:n + m])  # identity at t = 0
     feet_xy_yaw = se2_compose(walk[None], planar)
     feet_world_all = np.concatenate([feet_xy_yaw[..., :2], pos_w[..., 2:3], feet_xy_yaw[..., 2:3]], axis=2)
-    world = WorldPathView(walk, feet_world_all, stance_all[n:])
-    ds_slip, ds_slip_i = double_support_slip(planar[:, 1:-1], contact_w[:, 1:-1])
+    world = WorldPathView(walk, feet_world_all, stance_all[n:n + m])
+    inner = slice(k, k + n)
+    one = slice(k - 1, k + n + 1)  # samples -1 .. n, for the helpers that want one of padding
+    # relative foot motion in double support, over the extended samples so a double support
+    # that began before t = 0 is measured from its real start
+    slip_track = double_support_slip_track(planar_all, contact_all)[n + k:2 * n + k]
+    ds_slip_i = int(np.argmax(slip_track))
+    ds_slip = float(slip_track[ds_slip_i])
 
     # Pelvis in the world, W o (0, 0, hip_height) o Ry(torso_pitch), and each foot in its hip
     # frame 0 (compiled form of world.pelvis_and_foot_poses; the tests compare them).
@@ -297,28 +315,39 @@ def analyze(params, profile: RobotProfile | None = None, options: AnalysisOption
     t_w = idx * dt
     q, excess = solve_legs_ik(profile, poses, np.mod(t_w, period), LEGS)
 
-    inner = slice(1, m - 1)
-    dq = (q[:, 2:] - q[:, :-2]) / (2 * dt)
-    ddq = (q[:, 2:] - 2 * q[:, 1:-1] + q[:, :-2]) / (dt * dt)
+    def d1(x, axis):  # central first difference over +/- k samples, on samples 0 .. n-1
+        hi = [slice(None)] * x.ndim
+        lo = [slice(None)] * x.ndim
+        hi[axis], lo[axis] = slice(2 * k, None), slice(None, m - 2 * k)
+        return (x[tuple(hi)] - x[tuple(lo)]) / (2 * k * dt)
+
+    def d2(x, axis):
+        hi = [slice(None)] * x.ndim
+        mid = [slice(None)] * x.ndim
+        lo = [slice(None)] * x.ndim
+        hi[axis], mid[axis], lo[axis] = slice(2 * k, None), slice(k, m - k), slice(None, m - 2 * k)
+        return (x[tuple(hi)] - 2 * x[tuple(mid)] + x[tuple(lo)]) / (k * dt) ** 2
+
+    dq = d1(q, 1)
+    ddq = d2(q, 1)
 
     frames = model.leg_frames(q)  # (2, m, 8, 4, 4)
     bodies = model.body_positions_fast(pelvis, frames)  # (m, B, 3)
     masses = model.body_masses
-    body_acc = (bodies[2:] - 2 * bodies[1:-1] + bodies[:-2]) / (dt * dt)
+    body_acc = d2(bodies, 0)
     com_all = model.center_of_mass(bodies)
     com = com_all[inner]
-    com_acc = (com_all[2:] - 2 * com + com_all[:-2]) / (dt * dt)
+    com_acc = d2(com_all, 0)
     zmp_l = zmp_lipm(com, com_acc)  # Eq. 4.5
     zmp_m = zmp_multimass(bodies[inner], body_acc, masses)  # Eq. 4.3
 
     # Free-flyer velocity / acceleration in pelvis coordinates (pinocchio's convention):
     # v = (R^T pdot, R^T w), a = (R^T pddot - w_l x v_l, R^T wdot).
     p_pel = pelvis[:, :3, 3]
-    pdot = (p_pel[2:] - p_pel[:-2]) / (2 * dt)
-    pddot = (p_pel[2:] - 2 * p_pel[1:-1] + p_pel[:-2]) / (dt * dt)
-    yaw_unwrapped = walk[:, 2]
-    yawdot = (yaw_unwrapped[2:] - yaw_unwrapped[:-2]) / (2 * dt)
-    yawddot = (yaw_unwrapped[2:] - 2 * yaw_unwrapped[1:-1] + yaw_unwrapped[:-2]) / (dt * dt)
+    pdot = d1(p_pel, 0)
+    pddot = d2(p_pel, 0)
+    yawdot = d1(walk[:, 2], 0)
+    yawddot = d2(walk[:, 2], 0)
     R_in = pelvis[inner, :3, :3]
     RT = np.swapaxes(R_in, 1, 2)
     omega_l = RT[:, :, 2] * yawdot[:, None]  # R^T (0, 0, yawdot)
@@ -359,9 +388,8 @@ def analyze(params, profile: RobotProfile | None = None, options: AnalysisOption
     share = contact_shares(zmp_x, sole_center, contact)
     # compiled form of dynamics.leg_joint_torques (the tests compare them)
     torques = np.empty((2, n, 6))
-    _kernels.leg_torques(np.ascontiguousarray(pelvis[inner]), hip_y, np.ascontiguousarray(frames[:, inner]),
-                         np.ascontiguousarray(tau), model.leg_v_index.astype(np.int64), np.ascontiguousarray(force),
-                         np.ascontiguousarray(moment_p), share, torques)
+    _kernels.leg_torques(pelvis, hip_y, frames, np.ascontiguousarray(tau), model.leg_v_index.astype(np.int64),
+                         np.ascontiguousarray(force), np.ascontiguousarray(moment_p), share, torques, k)
 
     avail = available_torque(profile, dq)
     current = joint_current(profile, torques)
@@ -369,12 +397,12 @@ def analyze(params, profile: RobotProfile | None = None, options: AnalysisOption
 
     time = np.arange(n) * dt
     feet_walk = np.concatenate([pos_w[:, inner], yaw_w[:, inner, None]], axis=2)
-    footprints = _footprints(world.feet_in_world, contact_w, corners_local, dt, period, n)
+    footprints = _footprints(world.feet_in_world[:, one], contact_w[:, one], corners_local, dt, period, n)
 
     warnings, summary = _judge(
-        params, profile, options, time, contact, feet_walk, feet_world, world.walk_in_world, q[:, inner],
+        params, profile, options, time, contact, feet_walk, feet_world, world.walk_in_world[one], q[:, inner],
         dq, excess[:, inner], torques, avail, margin_m, margin_l, margin_x, com, corners, footprints,
-        pos_w, dt, energy, ds_slip, ds_slip_i,
+        feet.raw_lift[:, one], dt, energy, ds_slip, ds_slip_i,
     )
     result = GaitResult(
         params=params, options=options, profile_name=profile.name, time_s=time, dt_s=dt, contact=contact,
@@ -437,7 +465,7 @@ def _footprints(feet_world, contact_w, corners_local, dt, period, n) -> tuple[Fo
 
 
 def _judge(params, profile, options, time, contact, feet_walk, feet_world, walk_all, q, dq, excess, torques,
-           avail, margin_m, margin_l, margin_x, com, corners, footprints, pos_w, dt, energy, ds_slip, ds_slip_i):
+           avail, margin_m, margin_l, margin_x, com, corners, footprints, raw_lift, dt, energy, ds_slip, ds_slip_i):
     warnings: list[GaitWarning] = []
     reasons: list[str] = []
     n = time.shape[0]
@@ -497,8 +525,8 @@ def _judge(params, profile, options, time, contact, feet_walk, feet_world, walk_
                                     float(abs(dq[leg, i, j])), float(wmax[j])))
         reasons.append(msg)
     # torque against the torque-speed line
-    with np.errstate(divide="ignore", invalid="ignore"):
-        load = np.where(avail > 0, np.abs(torques) / avail, np.where(np.abs(torques) > 1e-9, np.inf, 0.0))
+    abs_tau = np.abs(torques)
+    load = abs_tau / np.maximum(avail, 1e-9)  # at or past no-load speed any torque is over the line
     leg, i, j = np.unravel_index(int(np.argmax(load)), load.shape)
     worst_torque = {"leg": LEGS[leg], "joint": JOINTS[j], "time_s": float(time[i]),
                     "value_nm": float(abs(torques[leg, i, j])), "available_nm": float(avail[leg, i, j]),
@@ -510,7 +538,7 @@ def _judge(params, profile, options, time, contact, feet_walk, feet_world, walk_
         warnings.append(GaitWarning("joint_torque", "error", msg, float(time[i]), LEGS[leg], JOINTS[j],
                                     float(abs(torques[leg, i, j])), float(avail[leg, i, j])))
         reasons.append(msg)
-    cont = np.abs(torques) / profile.max_joint_torque_nm
+    cont = abs_tau / profile.max_joint_torque_nm
     if cont.max() > 0.2 and load.max() <= 1:
         leg, i, j = np.unravel_index(int(np.argmax(cont)), cont.shape)
         warnings.append(GaitWarning(
@@ -532,15 +560,15 @@ def _judge(params, profile, options, time, contact, feet_walk, feet_world, walk_
         feasible = False
 
     # swing clearance: highest lift of each swing, the lowest of those
-    lift = feet_walk[..., 2]
     swing = ~contact
-    clearance = float(np.min([lift[leg][swing[leg]].max() for leg in range(2) if swing[leg].any()], initial=np.inf))
-    if not swing.any():
-        clearance = 0.0
+    clearance = float(np.where(swing, feet_walk[..., 2], -np.inf).max(axis=1).min()) if swing.any(axis=1).all() else 0.0
     if clearance < options.min_clearance_m:
+        peak = np.where(swing, feet_walk[..., 2], -np.inf)
+        leg = int(np.argmin(peak.max(axis=1))) if swing.any(axis=1).all() else int(np.argmin(swing.sum(axis=1)))
+        i = int(np.argmax(peak[leg])) if swing[leg].any() else 0
         warnings.append(GaitWarning("low_clearance", "warning",
-                                    f"swing foot lifts only {clearance * 1000:.1f} mm", value=clearance,
-                                    limit=options.min_clearance_m))
+                                    f"the {LEGS[leg]} swing foot lifts only {clearance * 1000:.1f} mm (highest at t = {time[i]:.3f} s)",
+                                    float(time[i]), LEGS[leg], value=clearance, limit=options.min_clearance_m))
     # foot-foot collision (soles as boxes of the foot height)
     d = np.empty(n)
     _kernels.quad_distance(np.ascontiguousarray(corners[0]), np.ascontiguousarray(corners[1]), d)
@@ -550,22 +578,26 @@ def _judge(params, profile, options, time, contact, feet_walk, feet_world, walk_
     collision = bool(np.any((d < 0) & relevant))
     if collision:
         i = _first_true((d < 0) & relevant)
-        msg = f"the feet overlap at t = {time[i]:.3f} s (penetration proxy {-d[i] * 1000:.1f} mm)"
+        msg = f"the soles overlap at t = {time[i]:.3f} s by {-d[i] * 1000:.1f} mm (push needed to separate them)"
         warnings.append(GaitWarning("foot_collision", "error", msg, float(time[i]), value=float(d[i]), limit=0.0))
         reasons.append(msg)
         feasible = False
     elif dmin < 0.01:
-        warnings.append(GaitWarning("feet_close", "warning", f"the soles pass within {dmin * 1000:.1f} mm of each other",
-                                    value=dmin, limit=0.01))
+        i = int(np.argmin(np.where(relevant, d, np.inf)))
+        warnings.append(GaitWarning("feet_close", "warning",
+                                    f"the soles pass within {dmin * 1000:.1f} mm of each other at t = {time[i]:.3f} s",
+                                    float(time[i]), value=dmin, limit=0.01))
     # touchdown speed: vertical speed of the raw lift just before contact
-    raw = pos_w[..., 2]
-    vz = (raw[:, 1:-1] - raw[:, :-2]) / dt
+    # touchdown speed: slope of the unclipped lift where it crosses the ground
+    vz = (raw_lift[:, 1:-1] - raw_lift[:, :-2]) / dt  # backward difference at samples 0..n-1
     td = contact & ~np.concatenate([contact[:, -1:], contact[:, :-1]], axis=1)
-    max_td = float(np.abs(vz[td]).max()) if td.any() else 0.0
+    speeds = np.where(td, np.abs(vz), 0.0)
+    max_td = float(speeds.max())
     if max_td > 0.1:
+        leg, i = np.unravel_index(int(np.argmax(speeds)), speeds.shape)
         warnings.append(GaitWarning("hard_touchdown", "warning",
-                                    f"feet strike the ground at up to {max_td:.2f} m/s (Fig. 4.11's harmonics soften this)",
-                                    value=max_td, limit=0.1))
+                                    f"the {LEGS[leg]} foot strikes the ground at {max_td:.2f} m/s at t = {time[i]:.3f} s "
+                                    "(Fig. 4.11's harmonics soften this)", float(time[i]), LEGS[leg], value=max_td, limit=0.1))
 
     # progress per cycle from the walking frame
     w0, w1 = walk_all[1], walk_all[-1]  # samples 0 and n
@@ -574,16 +606,17 @@ def _judge(params, profile, options, time, contact, feet_walk, feet_world, walk_
     fwd = c0 * dxy[0] + s0 * dxy[1]
     lat = -s0 * dxy[0] + c0 * dxy[1]
     both = contact[0] & contact[1]
+    total_power = 2 * energy.total_power_w
     summary = Summary(
         stable=stable, feasible=feasible, ok=stable and feasible, reasons=tuple(reasons), period_s=period, samples=n,
         min_zmp_margin_m=mm, min_zmp_margin_time_s=mm_t, min_zmp_margin_lipm_m=ml, min_zmp_margin_lipm_time_s=ml_t,
         min_zmp_margin_exact_m=mx, min_zmp_margin_exact_time_s=mx_t,
-        double_support_fraction=float(both.mean()), flight_fraction=float(flight.mean()),
+        double_support_fraction=np.count_nonzero(both) / n, flight_fraction=np.count_nonzero(flight) / n,
         stride_length_m=float(math.hypot(*dxy)), forward_speed_m_s=float(fwd / period), lateral_speed_m_s=float(lat / period),
         turn_rate_rad_s=float((w1[2] - w0[2]) / period), com_height_m=float(com[:, 2].mean()),
         worst_joint_speed=worst_speed, worst_joint_torque=worst_torque, max_joint_limit_excess_rad=max_excess,
         double_support_conflict=conflict, max_double_support_slip_m=slip, min_swing_clearance_m=clearance,
         min_foot_distance_m=dmin, foot_collision=collision, max_touchdown_speed_m_s=max_td,
-        total_power_w=2 * energy.total_power_w, energy_per_cycle_j=2 * energy.total_power_w * period,
+        total_power_w=total_power, energy_per_cycle_j=total_power * period,
     )
     return warnings, summary

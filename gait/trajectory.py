@@ -81,9 +81,9 @@ def _term_table(params: GaitParams) -> tuple[np.ndarray, np.ndarray, np.ndarray]
         for t in spec.terms:
             omega.append(two_pi_f * t.multiple)
             phase.append(t.phase)
-            w = np.zeros(8)
-            w[2 * a] = t.amplitude
             anti = (t.legs or spec.legs) == "anti_phase"
+            w = [0.0] * 8
+            w[2 * a] = t.amplitude
             w[2 * a + 1] = -t.amplitude if (anti and t.multiple % 2) else t.amplitude
             rows.append(w)
     return np.array(omega), np.array(phase), np.array(rows).reshape(-1, 8)

@@ -154,17 +154,22 @@ def double_support_slip(feet_planar: np.ndarray, contact: np.ndarray) -> tuple[f
     the two soles must stay fixed in double support (section 4.3). Returns (slip, sample
     index where it is largest; -1 if there is no double support).
     """
-    both = contact[0] & contact[1]
-    if not both.any():
+    d = double_support_slip_track(feet_planar, contact)
+    if not d.any():
         return 0.0, -1
-    rel = feet_planar[0, :, :2] - feet_planar[1, :, :2]
-    m = both.shape[0]
-    idx = np.arange(m)
-    prev = np.concatenate([[False], both[:-1]])
-    start = np.maximum.accumulate(np.where(both & ~prev, idx, 0))
-    d = np.where(both, np.hypot(*(rel - rel[start]).T), 0.0)
     i = int(np.argmax(d))
     return float(d[i]), i
+
+
+def double_support_slip_track(feet_planar: np.ndarray, contact: np.ndarray) -> np.ndarray:
+    """(M,) per sample: how far the feet have moved relative to each other since the current
+    double support began [m] (0 outside double support)."""
+    both = contact[0] & contact[1]
+    rel = feet_planar[0, :, :2] - feet_planar[1, :, :2]
+    idx = np.arange(both.shape[0])
+    prev = np.concatenate([[False], both[:-1]])
+    start = np.maximum.accumulate(np.where(both & ~prev, idx, 0))
+    return np.where(both, np.hypot(*(rel - rel[start]).T), 0.0)
 
 
 @dataclass(frozen=True)

@@ -10,7 +10,7 @@ package and that the tests compare it with:
 - ``body_positions``: world positions of the concentrated masses of Fig. 5.1.
 - ``support_margins``: signed distance of ZMP points to the convex hull of the soles in
   contact (``zmp.support_margin``).
-- ``quad_distance``: distance between two sole rectangles, negative when they overlap.
+- ``quad_distance``: distance between two sole rectangles, minus the penetration depth when they overlap.
 
 Arrays are C-contiguous float64; shapes are given per function. No Python objects are
 touched inside the loops.
@@ -248,30 +248,26 @@ cdef double _point_segment(double px, double py, double ax, double ay, double bx
 
 
 def quad_distance(const double[:, :, ::1] a, const double[:, :, ::1] b, double[::1] out):
-    """(N,) distance between convex quads a, b: (N, 4, 2); minus the closest boundary
-    distance when they overlap (separating-axis test on all eight edge normals)."""
+    """(N,) distance between convex quads a, b: (N, 4, 2) [m]. When they overlap it is minus
+    the penetration depth: the shortest push along an edge normal that separates them
+    (separating-axis theorem)."""
     cdef Py_ssize_t s, i, j, k, n = a.shape[0]
-    cdef double d, best, nx, ny, amin, amax, bmin, bmax, pa, pb
+    cdef double d, best, nx, ny, nl, amin, amax, bmin, bmax, pa, pb, depth, ov
     cdef bint overlap
     with nogil:
         for s in range(n):
-            best = INFINITY
-            for i in range(4):
-                for j in range(4):
-                    k = j + 1 if j < 3 else 0
-                    d = _point_segment(a[s, i, 0], a[s, i, 1], b[s, j, 0], b[s, j, 1], b[s, k, 0], b[s, k, 1])
-                    if d < best:
-                        best = d
-                    d = _point_segment(b[s, i, 0], b[s, i, 1], a[s, j, 0], a[s, j, 1], a[s, k, 0], a[s, k, 1])
-                    if d < best:
-                        best = d
             overlap = True
+            depth = INFINITY
             for j in range(8):
                 k = (j % 4) + 1 if (j % 4) < 3 else 0
                 if j < 4:
                     nx = -(a[s, k, 1] - a[s, j, 1]); ny = a[s, k, 0] - a[s, j, 0]
                 else:
                     nx = -(b[s, k, 1] - b[s, j - 4, 1]); ny = b[s, k, 0] - b[s, j - 4, 0]
+                nl = sqrt(nx * nx + ny * ny)
+                if nl < 1e-12:
+                    continue
+                nx = nx / nl; ny = ny / nl
                 amin = INFINITY; amax = -INFINITY; bmin = INFINITY; bmax = -INFINITY
                 for i in range(4):
                     pa = nx * a[s, i, 0] + ny * a[s, i, 1]
@@ -283,7 +279,23 @@ def quad_distance(const double[:, :, ::1] a, const double[:, :, ::1] b, double[:
                 if amax < bmin or bmax < amin:
                     overlap = False
                     break
-            out[s] = -best if overlap else best
+                ov = (amax if amax < bmax else bmax) - (amin if amin > bmin else bmin)
+                if ov < depth:
+                    depth = ov
+            if overlap:
+                out[s] = -depth
+                continue
+            best = INFINITY
+            for i in range(4):
+                for j in range(4):
+                    k = j + 1 if j < 3 else 0
+                    d = _point_segment(a[s, i, 0], a[s, i, 1], b[s, j, 0], b[s, j, 1], b[s, k, 0], b[s, k, 1])
+                    if d < best:
+                        best = d
+                    d = _point_segment(b[s, i, 0], b[s, i, 1], a[s, j, 0], a[s, j, 1], a[s, k, 0], a[s, k, 1])
+                    if d < best:
+                        best = d
+            out[s] = best
 
 
 def joint_axes_world(const double[:, :, ::1] pelvis, const double[::1] hip_y, const double[:, :, :, :, ::1] frames,
@@ -447,14 +459,15 @@ def pelvis_and_foot_poses(const double[:, ::1] walk, const double[:, :, ::1] fee
 
 def leg_torques(const double[:, :, ::1] pelvis, const double[::1] hip_y, const double[:, :, :, :, ::1] frames,
                 const double[:, ::1] tau, const long[:, ::1] leg_v_index, const double[:, ::1] force,
-                const double[:, ::1] moment_p, const double[:, ::1] share, double[:, :, ::1] out):
+                const double[:, ::1] moment_p, const double[:, ::1] share, double[:, :, ::1] out, Py_ssize_t offset=0):
     """Leg joint torques with each foot's share of the ground wrench (dynamics.leg_joint_torques).
 
     pelvis: (N, 4, 4); frames: (2, N, 8, 4, 4); tau: (N, nv) RNEA; leg_v_index: (2, 6);
     force, moment_p: (N, 3) ground wrench about the pelvis origin; share: (2, N); out: (2, N, 6).
-    tau_j = tau_rnea_j - u_j . (share M_p + (p - o_j) x share F).
+    tau_j = tau_rnea_j - u_j . (share M_p + (p - o_j) x share F). Sample s of tau, force,
+    share and out is sample s + offset of pelvis and frames (no copy of a padded window).
     """
-    cdef Py_ssize_t s, leg, j, r, n = pelvis.shape[0]
+    cdef Py_ssize_t s, t, leg, j, r, n = out.shape[1]
     cdef double u[3], o[3], lx, ly, lz, fx, fy, fz, mx, my, mz, x, y, z, w
     with nogil:
         for leg in range(2):
@@ -462,14 +475,15 @@ def leg_torques(const double[:, :, ::1] pelvis, const double[::1] hip_y, const d
                 w = share[leg, s]
                 fx = w * force[s, 0]; fy = w * force[s, 1]; fz = w * force[s, 2]
                 mx = w * moment_p[s, 0]; my = w * moment_p[s, 1]; mz = w * moment_p[s, 2]
+                t = s + offset
                 for j in range(6):
-                    x = frames[leg, s, j, 0, 2]; y = frames[leg, s, j, 1, 2]; z = frames[leg, s, j, 2, 2]
+                    x = frames[leg, t, j, 0, 2]; y = frames[leg, t, j, 1, 2]; z = frames[leg, t, j, 2, 2]
                     for r in range(3):
-                        u[r] = pelvis[s, r, 0] * x + pelvis[s, r, 1] * y + pelvis[s, r, 2] * z
-                    x = frames[leg, s, j, 0, 3]; y = frames[leg, s, j, 1, 3] + hip_y[leg]; z = frames[leg, s, j, 2, 3]
+                        u[r] = pelvis[t, r, 0] * x + pelvis[t, r, 1] * y + pelvis[t, r, 2] * z
+                    x = frames[leg, t, j, 0, 3]; y = frames[leg, t, j, 1, 3] + hip_y[leg]; z = frames[leg, t, j, 2, 3]
                     for r in range(3):
-                        o[r] = pelvis[s, r, 0] * x + pelvis[s, r, 1] * y + pelvis[s, r, 2] * z + pelvis[s, r, 3]
-                    lx = pelvis[s, 0, 3] - o[0]; ly = pelvis[s, 1, 3] - o[1]; lz = pelvis[s, 2, 3] - o[2]
+                        o[r] = pelvis[t, r, 0] * x + pelvis[t, r, 1] * y + pelvis[t, r, 2] * z + pelvis[t, r, 3]
+                    lx = pelvis[t, 0, 3] - o[0]; ly = pelvis[t, 1, 3] - o[1]; lz = pelvis[t, 2, 3] - o[2]
                     out[leg, s, j] = tau[s, leg_v_index[leg, j]] - (
                         u[0] * (mx + ly * fz - lz * fy) + u[1] * (my + lz * fx - lx * fz) + u[2] * (mz + lx * fy - ly * fx))
 

@@ -49,7 +49,8 @@ def contact_shares(zmp: np.ndarray, sole_centers: np.ndarray, contact: np.ndarra
     dd = d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1]
     rel = np.nan_to_num(zmp) - sole_centers[1]
     both = contact[0] & contact[1]
-    lam = np.clip((rel[:, 0] * d[:, 0] + rel[:, 1] * d[:, 1]) / np.where(dd > 0, dd, 1.0), 0.0, 1.0)
+    # coincident sole centres give no line to project on: split evenly
+    lam = np.where(dd > 0, np.clip((rel[:, 0] * d[:, 0] + rel[:, 1] * d[:, 1]) / np.where(dd > 0, dd, 1.0), 0.0, 1.0), 0.5)
     share = np.ascontiguousarray(contact, dtype=float)
     share[0, both] = lam[both]
     share[1, both] = 1.0 - lam[both]

@@ -9,7 +9,8 @@ COMs and Table 5.2 inertias in. The leg FK of Eq. 2.9 and pinocchio's FK of this
 independent computations of the same foot pose (the tests compare them).
 
 Configuration order (pinocchio, nq = 19, nv = 18): free-flyer (x, y, z, qx, qy, qz, qw),
-then the right leg's six joints, then the left leg's, each in ``JOINTS`` order.
+then the six joints of each leg in ``JOINTS`` order; pinocchio orders the legs as the URDF
+parser meets them (left first), so always index through ``leg_q_index`` / ``leg_v_index``.
 """
 
 from __future__ import annotations

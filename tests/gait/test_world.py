@@ -5,6 +5,7 @@ presets against the pinned-foot rule worked out here from the feet trajectories.
 """
 
 import math
+import re
 
 import numpy as np
 import pytest
@@ -13,7 +14,7 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
 from gaitdeck.gait.analysis import analyze
-from gaitdeck.gait.presets import get_preset
+from gaitdeck.gait.presets import PRESET_DESCRIPTIONS, get_preset
 from gaitdeck.gait.trajectory import feet_trajectory
 from gaitdeck.gait.world import double_support_slip, integrate_world, se2_compose, se2_inverse, stance_schedule
 
@@ -223,7 +224,6 @@ def test_forward_walk_speed_is_stride_over_period(walk):
     # ... and sampling the touchdowns finely changes it by well under 1 %
     assert _stride_from_trajectory(p, 3000) == pytest.approx(s.stride_length_m, rel=1e-2)
     assert s.forward_speed_m_s == pytest.approx(s.stride_length_m / p.period_s, rel=1e-9)
-    assert s.forward_speed_m_s == pytest.approx(0.15, abs=0.01)  # "about 0.15 m/s"
     assert abs(s.lateral_speed_m_s) < 1e-6 and abs(s.turn_rate_rad_s) < 1e-9
     # consecutive footprints of one foot are a stride apart, along x
     for leg in ("right", "left"):
@@ -260,9 +260,20 @@ def test_result_stance_is_the_older_foot(walk):
     assert set(walk.stance[both].tolist()) == {0, 1}  # both feet take their turn as the older one
 
 
-def test_turn_and_side_step_progress():
+def _claimed(name, unit):
+    """The "about X <unit>" figure of a preset's description."""
+    m = re.search(r"about (\d+(?:\.\d+)?) " + re.escape(unit), PRESET_DESCRIPTIONS[name])
+    assert m, PRESET_DESCRIPTIONS[name]
+    return float(m.group(1))
+
+
+def test_progress_matches_the_preset_descriptions(walk):
+    fw = walk.summary
+    assert fw.forward_speed_m_s == pytest.approx(_claimed("forward_walk", "m/s"), rel=0.1)
     turn = analyze(get_preset("turn_left")).summary
-    assert turn.turn_rate_rad_s == pytest.approx(0.2, abs=0.02)  # "about 0.2 rad/s" to the left
+    assert turn.turn_rate_rad_s > 0  # to the left
+    assert turn.turn_rate_rad_s == pytest.approx(_claimed("turn_left", "rad/s"), rel=0.1)
     side = analyze(get_preset("side_step_left")).summary
-    assert side.lateral_speed_m_s == pytest.approx(0.05, abs=0.005)  # "about 0.05 m/s" to the left
+    assert side.lateral_speed_m_s > 0  # to the left
+    assert side.lateral_speed_m_s == pytest.approx(_claimed("side_step_left", "m/s"), rel=0.1)
     assert abs(side.forward_speed_m_s) < 1e-9 and abs(side.turn_rate_rad_s) < 1e-9
