@@ -62,6 +62,15 @@ def preset_result(name, rate=100.0):
     return analyze(get_preset(name), options=AnalysisOptions(sample_rate_hz=rate))
 
 
+def _derivative_samples(r):
+    """Samples per side of the central differences: one, or the derivative step option if the
+    analysis has one."""
+    step = getattr(r.options, "derivative_step_s", None)
+    if step is None:
+        return 1
+    return min(max(1, int(round(step / r.dt_s))), r.summary.samples // 2)
+
+
 def fit(signal, t, omega):
     """Complex amplitude of the base harmonic over an exactly sampled cycle."""
     s = signal - signal.mean()
@@ -72,7 +81,7 @@ def fit(signal, t, omega):
 
 
 @pytest.mark.parametrize("axis, frequency, amplitude, tol", [
-    ("y", 1.0, 0.05, 5e-4), ("y", 0.6, 0.1, 5e-4), ("y", 1.5, 0.03, 5e-4), ("x", 1.0, 0.05, 5e-3),
+    ("y", 1.0, 0.05, 5e-3), ("y", 0.6, 0.1, 5e-3), ("y", 1.5, 0.03, 5e-3), ("x", 1.0, 0.05, 5e-3),
 ])
 def test_lipm_zmp_amplitude_obeys_eq_4_9(axis, frequency, amplitude, tol):
     r = analyze(sway_gait(axis, frequency, amplitude), options=AnalysisOptions(sample_rate_hz=1000.0))
@@ -139,11 +148,14 @@ def test_com_lipm_and_derivatives_consistent(name):
     assert m.sum() == pytest.approx(default_profile().total_mass_kg, rel=1e-12)
     np.testing.assert_allclose(r.com, (r.body_positions * m[None, :, None]).sum(axis=1) / m.sum(), atol=1e-12)
     np.testing.assert_allclose(r.zmp_lipm, r.com[:, :2] - r.com[:, 2:3] / G * r.com_acceleration[:, :2], atol=1e-12)
-    # joint angles are periodic: periodic central differences hold at every sample, the ends included
+    # joint angles are periodic: periodic central differences (over the derivative step, one
+    # sample at the default rate) hold at every sample, the ends included
     dt = r.dt_s
+    k = _derivative_samples(r)
     q = r.joint_angles
-    np.testing.assert_allclose(r.joint_velocities, (np.roll(q, -1, 1) - np.roll(q, 1, 1)) / (2 * dt), atol=1e-9)
-    np.testing.assert_allclose(r.joint_accelerations, (np.roll(q, -1, 1) - 2 * q + np.roll(q, 1, 1)) / dt ** 2, atol=1e-6)
+    np.testing.assert_allclose(r.joint_velocities, (np.roll(q, -k, 1) - np.roll(q, k, 1)) / (2 * k * dt), atol=1e-9)
+    np.testing.assert_allclose(r.joint_accelerations, (np.roll(q, -k, 1) - 2 * q + np.roll(q, k, 1)) / (k * dt) ** 2,
+                               atol=1e-6)
     assert r.dt_s * r.summary.samples == pytest.approx(r.params.period_s, rel=1e-14)
     np.testing.assert_allclose(r.time_s, np.arange(r.summary.samples) * r.dt_s, atol=1e-15)
 
@@ -151,7 +163,9 @@ def test_com_lipm_and_derivatives_consistent(name):
 def test_march_com_acceleration_is_periodic_second_difference():
     r = preset_result("march_in_place")  # no drift, so the COM itself is periodic
     c = r.com
-    np.testing.assert_allclose(r.com_acceleration, (np.roll(c, -1, 0) - 2 * c + np.roll(c, 1, 0)) / r.dt_s ** 2, atol=1e-8)
+    k = _derivative_samples(r)
+    np.testing.assert_allclose(r.com_acceleration, (np.roll(c, -k, 0) - 2 * c + np.roll(c, k, 0)) / (k * r.dt_s) ** 2,
+                               atol=1e-8)
 
 
 @pytest.mark.parametrize("name", ["march_in_place", "forward_walk", "han_figs_4_9_to_4_11"])

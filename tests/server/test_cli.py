@@ -1,0 +1,148 @@
+"""The ``gaitdeck`` command line: exit codes, human and JSON output, presets, URDF.
+
+The commands run in-process through ``main(argv)`` (the same code the console script
+calls) and once as a real subprocess, so the installed entry point is covered too.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import yaml
+
+from gaitdeck.gait.analysis import analyze
+from gaitdeck.gait.params_io import load_params, parse_params_document
+from gaitdeck.gait.presets import get_preset, preset_names
+from gaitdeck.server.cli import EXIT_BAD_INPUT, EXIT_NOT_OK, EXIT_OK, main
+
+
+def run(capsys, *argv):
+    code = main(list(argv))
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+@pytest.mark.parametrize("name", preset_names())
+def test_every_preset_analyses_with_the_right_exit_code(capsys, name):
+    code, out, _ = run(capsys, "analyze", name)
+    ok = analyze(get_preset(name)).summary.ok
+    assert code == (EXIT_OK if ok else EXIT_NOT_OK)
+    assert out.startswith("gaitdeck analysis, profile CHARLI-2: " + ("OK" if ok else "NOT OK"))
+    for heading in ("ZMP margin", "worst torque", "Table 7.1 layout", "total"):
+        assert heading in out
+
+
+def test_not_ok_prints_the_reasons(capsys):
+    code, out, _ = run(capsys, "analyze", "han_figs_4_9_to_4_11")
+    assert code == EXIT_NOT_OK
+    assert "[error] double_support_conflict" in out and "legs fight" in out
+
+
+def test_json_output_is_the_full_result(capsys):
+    code, out, _ = run(capsys, "analyze", "forward_walk", "--json")
+    assert code == EXIT_OK
+    data = json.loads(out)
+    ref = analyze(get_preset("forward_walk"))
+    np.testing.assert_allclose(np.array(data["joint_angles"]), ref.joint_angles, atol=1e-12)
+    assert data["summary"]["ok"] is True
+    assert len(data["time_s"]) == ref.summary.samples
+    assert {"zmp_lipm", "zmp_multimass", "margin_multimass", "joint_torques", "footprints", "energy"} <= set(data)
+
+
+def test_parameter_files_json_and_yaml_round_trip(capsys, tmp_path):
+    for fmt in ("json", "yaml"):
+        code, text, _ = run(capsys, "presets", "turn_left", "--format", fmt)
+        assert code == EXIT_OK
+        path = tmp_path / f"turn.{fmt}"
+        path.write_text(text)
+        assert load_params(path) == get_preset("turn_left")
+        code, out, _ = run(capsys, "analyze", str(path))
+        assert code == EXIT_OK and "OK: stable and feasible" in out
+    doc = yaml.safe_load(text)
+    assert doc["units"]["yaw.terms[].amplitude"] == "rad" and doc["schema_version"] == 1
+
+
+@pytest.mark.parametrize("content, field", [
+    ('{"frequency": "fast"}', "frequency"),
+    ("frequency: [1, 2\n", ""),  # malformed YAML
+    ("- just\n- a list\n", ""),
+    ('{"gaitdeck": "gait-params", "schema_version": 99, "params": {}}', "schema_version"),
+])
+def test_bad_files_exit_2_naming_the_field(capsys, tmp_path, content, field):
+    path = tmp_path / "bad.yaml"
+    path.write_text(content)
+    code, out, err = run(capsys, "analyze", str(path))
+    assert code == EXIT_BAD_INPUT and out == ""
+    assert err.startswith("gaitdeck: bad input: ")
+    if field:
+        assert f"{field}:" in err
+
+
+def test_bad_values_exit_2_with_field_path(capsys, tmp_path):
+    doc = get_preset("forward_walk").model_dump(mode="json")
+    doc["x"]["terms"][0]["amplitude"] = 0.2
+    doc["frequency"] = float("nan")
+    path = tmp_path / "bad.json"
+    path.write_text(json.dumps(doc))  # json writes NaN; the schema refuses it
+    code, _, err = run(capsys, "analyze", str(path))
+    assert code == EXIT_BAD_INPUT
+    assert "frequency" in err and "finite" in err
+
+
+def test_missing_file_and_unknown_preset_exit_2(capsys, tmp_path):
+    code, _, err = run(capsys, "analyze", str(tmp_path / "nope.json"))
+    assert code == EXIT_BAD_INPUT and "cannot read" in err
+    code, _, err = run(capsys, "analyze", "moonwalk")
+    assert code == EXIT_BAD_INPUT and "forward_walk" in err  # lists the known presets
+    code, _, err = run(capsys, "presets", "moonwalk")
+    assert code == EXIT_BAD_INPUT and "unknown preset" in err
+
+
+def test_bad_profile_and_rate_exit_2(capsys, tmp_path):
+    bad = tmp_path / "robot.yaml"
+    bad.write_text("schema_version: 1\nname: x\n")
+    code, _, err = run(capsys, "analyze", "forward_walk", "--profile", str(bad))
+    assert code == EXIT_BAD_INPUT and "dh" in err
+    code, _, err = run(capsys, "analyze", "forward_walk", "--rate", "1")
+    assert code == EXIT_BAD_INPUT and "sample_rate_hz" in err
+
+
+def test_unreachable_pose_exits_1_with_leg_time_and_deficit(capsys, tmp_path):
+    doc = get_preset("march_in_place").model_dump(mode="json")
+    doc["hip_height"] = 0.675  # nearly straight legs...
+    doc["z"]["terms"] = [{"amplitude": 0.12, "multiple": 1, "phase": 0.0}]  # ...and a big lift
+    doc["z_ground_offset"] = 0.0
+    doc["x"]["terms"] = [{"amplitude": 0.15, "multiple": 1, "phase": 0.0}]
+    path = tmp_path / "far.json"
+    path.write_text(json.dumps(doc))
+    code, out, _ = run(capsys, "analyze", str(path))
+    assert code == EXIT_NOT_OK
+    assert "unreachable" in out and " mm" in out and "t = " in out
+    code, out, _ = run(capsys, "analyze", str(path), "--json")
+    data = json.loads(out)
+    assert data["error"] == "unreachable_pose" and data["leg"] in ("right", "left") and data["deficit_m"] > 0
+
+
+def test_presets_list_and_urdf(capsys, tmp_path):
+    code, out, _ = run(capsys, "presets")
+    assert code == EXIT_OK
+    assert [line.split()[0] for line in out.splitlines()] == preset_names()
+    import pinocchio as pin
+
+    target = tmp_path / "charli2.urdf"
+    code, _, _ = run(capsys, "urdf", "-o", str(target))
+    assert code == EXIT_OK
+    model = pin.buildModelFromUrdf(str(target))
+    assert model.nq == 12 and abs(sum(i.mass for i in model.inertias) - 12.139) < 1e-9
+
+
+def test_installed_console_script_runs():
+    proc = subprocess.run([sys.executable, "-m", "gaitdeck.server.cli", "analyze", "march_in_place"],
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == EXIT_OK, proc.stderr
+    assert "OK: stable and feasible" in proc.stdout
+    assert parse_params_document(get_preset("march_in_place").model_dump(mode="json")) == get_preset("march_in_place")
