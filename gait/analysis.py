@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
@@ -152,7 +153,6 @@ class GaitResult:
     joint_torques: np.ndarray  # (2, n, 6) [N m]
     available_torque: np.ndarray  # (2, n, 6) [N m] at the joint's speed
     joint_current: np.ndarray  # (2, n, 6) [A]
-    footprints: tuple[Footprint, ...]
     energy: EnergyTable
     summary: Summary
     warnings: tuple[GaitWarning, ...]
@@ -169,6 +169,12 @@ class GaitResult:
         return out
 
     _hip_y: tuple = field(default=(0.0, 0.0), repr=False)
+    _footprint_args: tuple = field(default=(), repr=False, compare=False)
+
+    @cached_property
+    def footprints(self) -> tuple[Footprint, ...]:
+        """Where each foot stood, one per contact that overlaps the cycle (built on first use)."""
+        return _footprints(*self._footprint_args)
 
     def to_dict(self, arrays: bool = True) -> dict:
         """JSON-ready dict (lists of floats; NaN / inf become None)."""
@@ -397,11 +403,11 @@ def analyze(params, profile: RobotProfile | None = None, options: AnalysisOption
 
     time = np.arange(n) * dt
     feet_walk = np.concatenate([pos_w[:, inner], yaw_w[:, inner, None]], axis=2)
-    footprints = _footprints(world.feet_in_world[:, one], contact_w[:, one], corners_local, dt, period, n)
+    footprint_args = (world.feet_in_world[:, one], contact_w[:, one], corners_local, dt, period, n)
 
     warnings, summary = _judge(
         params, profile, options, time, contact, feet_walk, feet_world, world.walk_in_world[one], q[:, inner],
-        dq, excess[:, inner], torques, avail, margin_m, margin_l, margin_x, com, corners, footprints,
+        dq, excess[:, inner], torques, avail, margin_m, margin_l, margin_x, com, corners,
         feet.raw_lift[:, one], dt, energy, ds_slip, ds_slip_i,
     )
     result = GaitResult(
@@ -413,7 +419,7 @@ def analyze(params, profile: RobotProfile | None = None, options: AnalysisOption
         com_acceleration=com_acc, zmp_lipm=zmp_l, zmp_multimass=zmp_m, zmp_exact=zmp_x, support_hull=hull,
         margin_lipm=margin_l, margin_multimass=margin_m, margin_exact=margin_x, ground_force=force,
         contact_share=share, joint_torques=torques, available_torque=avail, joint_current=current,
-        footprints=footprints, energy=energy, summary=summary, warnings=tuple(warnings), _hip_y=tuple(hip_y),
+        energy=energy, summary=summary, warnings=tuple(warnings), _hip_y=tuple(hip_y), _footprint_args=footprint_args,
     )
     return result
 
@@ -465,7 +471,7 @@ def _footprints(feet_world, contact_w, corners_local, dt, period, n) -> tuple[Fo
 
 
 def _judge(params, profile, options, time, contact, feet_walk, feet_world, walk_all, q, dq, excess, torques,
-           avail, margin_m, margin_l, margin_x, com, corners, footprints, raw_lift, dt, energy, ds_slip, ds_slip_i):
+           avail, margin_m, margin_l, margin_x, com, corners, raw_lift, dt, energy, ds_slip, ds_slip_i):
     warnings: list[GaitWarning] = []
     reasons: list[str] = []
     n = time.shape[0]

@@ -35,7 +35,8 @@ AMPLITUDE_BOUND = {"x": 0.15, "y": 0.12, "z": 0.12, "yaw": 0.6}
 
 
 class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    # strict: "1.0" is not a frequency and True is not a multiple (ints still pass as floats)
+    model_config = ConfigDict(extra="forbid", frozen=True, strict=True)
 
 
 class SineTerm(_Strict):

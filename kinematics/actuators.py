@@ -10,7 +10,7 @@ supply voltage x current and energy its integral, laid out like Table 7.1.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -54,7 +54,13 @@ class EnergyTable:
     window_s: float
     supply_voltage_v: float
     mean_current_a: np.ndarray  # (2, 6) [A]
-    mechanical_power_w: float  # both legs, mean of sum |tau . omega|
+    torque_nm: np.ndarray = field(repr=False)  # (2, N, 6), kept for the mechanical power
+    speed_rad_s: np.ndarray = field(repr=False)
+
+    @property
+    def mechanical_power_w(self) -> float:
+        """Both legs, mean over the cycle of sum |tau . omega| [W]."""
+        return float(np.abs(self.torque_nm * self.speed_rad_s).sum(axis=(0, 2)).mean())
 
     @property
     def rows(self) -> tuple[EnergyRow, ...]:
@@ -98,5 +104,4 @@ class EnergyTable:
 def energy_table(profile: RobotProfile, current_a: np.ndarray, torque_nm: np.ndarray, speed_rad_s: np.ndarray,
                  window_s: float) -> EnergyTable:
     """Build the Table 7.1 layout from (2, N, 6) currents, torques and speeds over one cycle."""
-    mech = float(np.abs(torque_nm * speed_rad_s).sum(axis=(0, 2)).mean())
-    return EnergyTable(window_s, profile.supply_voltage_v, current_a.mean(axis=1), mech)
+    return EnergyTable(window_s, profile.supply_voltage_v, current_a.mean(axis=1), torque_nm, speed_rad_s)

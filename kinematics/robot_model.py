@@ -138,10 +138,10 @@ class MassPoints:
 class RobotModel:
     """Profile + pinocchio model + precomputed mass layout. Build once, reuse."""
 
-    def __init__(self, profile: RobotProfile, threads: int = 2):
+    def __init__(self, profile: RobotProfile, threads: int = 1):
         import pinocchio as pin
 
-        self.threads = threads  # RNEA batch threads (pinocchio rneaInParallel); 2 = the cores of this machine
+        self.threads = threads  # RNEA batch threads (pinocchio rneaInParallel); more threads stall when the other core is busy
         self._pool = None
 
         self.profile = profile
