@@ -23,16 +23,16 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from ..kinematics.actuators import EnergyTable, available_torque, energy_table, joint_current
-from ..kinematics.dynamics import contact_shares, cross, ground_wrench
+from ..kinematics.dynamics import cross, ground_wrench
 from ..kinematics.leg_ik import solve_legs_ik
 from ..kinematics.profile import JOINTS, RobotProfile, default_profile
 from ..kinematics.robot_model import RobotModel
 from ..kinematics import _kernels
-from ..kinematics.zmp import zmp_from_wrench, zmp_lipm, zmp_multimass
+from ..kinematics.zmp import GRAVITY, zmp_from_wrench, zmp_lipm
 from .errors import ParamsError, params_error_from_validation
 from .params import GaitParams
 from .trajectory import LEGS, feet_trajectory
-from .world import Footprint, double_support_slip_track, se2_compose, se2_inverse, stance_schedule
+from .world import Footprint
 
 
 class AnalysisOptions(BaseModel):
@@ -284,32 +284,20 @@ def analyze(params, profile: RobotProfile | None = None, options: AnalysisOption
     yaw_w = feet.yaw_in_walk
     contact_w = feet.contact
     planar = np.concatenate([pos_w[..., :2], yaw_w[..., None]], axis=2)
-    # One cycle before and after (the same samples, by periodicity): which foot is older in
-    # double support at the window start, and how long the double support at its end lasts.
-    # Extended samples -n-k .. 2n+k-1; the window starts at n.
-    pre = np.arange(-n - k, -k) % n
-    post = np.arange(n + k, 2 * n + k) % n
-    ext = np.concatenate([pre + k, np.arange(m), post + k])
-    contact_all = contact_w[:, ext]
-    planar_all = np.ascontiguousarray(planar[:, ext])
-    stance_all, _ = stance_schedule(contact_all)
-    code = (contact_all[0].astype(np.int8) + 2 * contact_all[1].astype(np.int8))
-    # Integrate from the last single-support sample before the window (it needs no history).
-    single = (code == 1) | (code == 2)
-    first = int(np.flatnonzero(single[: n + 1])[-1]) if single[: n + 1].any() else n
-    walk_all = np.empty((ext.shape[0], 3))
-    _kernels.integrate_walk(planar_all, code, stance_all.astype(np.int64), first, walk_all)
-    walk = se2_compose(se2_inverse(walk_all[n + k]), walk_all[n:n + m])  # identity at t = 0
-    feet_xy_yaw = se2_compose(walk[None], planar)
-    feet_world_all = np.concatenate([feet_xy_yaw[..., :2], pos_w[..., 2:3], feet_xy_yaw[..., 2:3]], axis=2)
-    world = WorldPathView(walk, feet_world_all, stance_all[n:n + m])
+    # World integration with the stance foot pinned (compiled; the numpy forms are
+    # world.stance_schedule, world.integrate_world and world.double_support_slip_track, and
+    # the tests compare them). The cycle is extended by periodicity so a double support that
+    # straddles t = 0 or the end is handled from its real start and end.
+    walk = np.empty((m, 3))
+    feet_world_all = np.empty((2, m, 4))
+    stance_w = np.empty(m, dtype=np.int64)
+    slip = np.empty(2)
+    _kernels.walk_cycle(np.ascontiguousarray(planar), np.ascontiguousarray(contact_w).view(np.uint8),
+                        np.ascontiguousarray(pos_w[..., 2]), n, k, walk, feet_world_all, stance_w, slip)
+    world = WorldPathView(walk, feet_world_all, stance_w)
     inner = slice(k, k + n)
     one = slice(k - 1, k + n + 1)  # samples -1 .. n, for the helpers that want one of padding
-    # relative foot motion in double support, over the extended samples so a double support
-    # that began before t = 0 is measured from its real start
-    slip_track = double_support_slip_track(planar_all, contact_all)[n + k:2 * n + k]
-    ds_slip_i = int(np.argmax(slip_track))
-    ds_slip = float(slip_track[ds_slip_i])
+    ds_slip, ds_slip_i = float(slip[0]), int(slip[1])
 
     # Pelvis in the world, W o (0, 0, hip_height) o Ry(torso_pitch), and each foot in its hip
     # frame 0 (compiled form of world.pelvis_and_foot_poses; the tests compare them).
@@ -321,58 +309,28 @@ def analyze(params, profile: RobotProfile | None = None, options: AnalysisOption
     t_w = idx * dt
     q, excess = solve_legs_ik(profile, poses, np.mod(t_w, period), LEGS)
 
-    def d1(x, axis):  # central first difference over +/- k samples, on samples 0 .. n-1
-        hi = [slice(None)] * x.ndim
-        lo = [slice(None)] * x.ndim
-        hi[axis], lo[axis] = slice(2 * k, None), slice(None, m - 2 * k)
-        return (x[tuple(hi)] - x[tuple(lo)]) / (2 * k * dt)
-
-    def d2(x, axis):
-        hi = [slice(None)] * x.ndim
-        mid = [slice(None)] * x.ndim
-        lo = [slice(None)] * x.ndim
-        hi[axis], mid[axis], lo[axis] = slice(2 * k, None), slice(k, m - k), slice(None, m - 2 * k)
-        return (x[tuple(hi)] - 2 * x[tuple(mid)] + x[tuple(lo)]) / (k * dt) ** 2
-
-    dq = d1(q, 1)
-    ddq = d2(q, 1)
+    # Joint speeds / accelerations and pinocchio's q, v, a over samples 0..n-1 (compiled form
+    # of rnea_inputs_reference below; the tests compare them).
+    nv = model.model.nv
+    qpin = np.empty((n, model.model.nq))
+    vpin = np.empty((n, nv))
+    apin = np.empty((n, nv))
+    dq = np.empty((2, n, 6))
+    ddq = np.empty((2, n, 6))
+    _kernels.rnea_inputs(pelvis, np.ascontiguousarray(walk[:, 2]), params.torso_pitch, q, model.leg_q_index_c,
+                         model.leg_v_index_c, k, dt, qpin, vpin, apin, dq, ddq)
 
     frames = model.leg_frames(q)  # (2, m, 8, 4, 4)
     bodies = model.body_positions_fast(pelvis, frames)  # (m, B, 3)
     masses = model.body_masses
-    body_acc = d2(bodies, 0)
+    body_acc = central_differences(bodies, k, dt)[1]
     com_all = model.center_of_mass(bodies)
     com = com_all[inner]
-    com_acc = d2(com_all, 0)
+    com_acc = central_differences(com_all, k, dt)[1]
     zmp_l = zmp_lipm(com, com_acc)  # Eq. 4.5
-    zmp_m = zmp_multimass(bodies[inner], body_acc, masses)  # Eq. 4.3
-
-    # Free-flyer velocity / acceleration in pelvis coordinates (pinocchio's convention):
-    # v = (R^T pdot, R^T w), a = (R^T pddot - w_l x v_l, R^T wdot).
+    zmp_m = np.empty((n, 2))  # Eq. 4.3 (compiled form of zmp.zmp_multimass; the tests compare them)
+    _kernels.zmp_multimass(bodies, body_acc, masses, GRAVITY, k, zmp_m)
     p_pel = pelvis[:, :3, 3]
-    pdot = d1(p_pel, 0)
-    pddot = d2(p_pel, 0)
-    yawdot = d1(walk[:, 2], 0)
-    yawddot = d2(walk[:, 2], 0)
-    R_in = pelvis[inner, :3, :3]
-    RT = np.swapaxes(R_in, 1, 2)
-    omega_l = RT[:, :, 2] * yawdot[:, None]  # R^T (0, 0, yawdot)
-    v_l = (RT @ pdot[:, :, None])[..., 0]
-    a_l = (RT @ pddot[:, :, None])[..., 0] - cross(omega_l, v_l)
-    alpha_l = RT[:, :, 2] * yawddot[:, None]
-    nv = model.model.nv
-    # Rz(yaw) Ry(pitch) as a quaternion (x, y, z, w) = (-s_y s_p, c_y s_p, s_y c_p, c_y c_p) of half angles
-    hy, hp = walk[inner, 2] / 2, params.torso_pitch / 2
-    quat = np.stack([-np.sin(hy) * math.sin(hp), np.cos(hy) * math.sin(hp), np.sin(hy) * math.cos(hp),
-                     np.cos(hy) * math.cos(hp)], axis=1)
-    qpin = model.configuration(pelvis[inner], q[:, inner], quat_xyzw=quat)
-    vpin = np.zeros((n, nv))
-    apin = np.zeros((n, nv))
-    vpin[:, :3], vpin[:, 3:6] = v_l, omega_l
-    apin[:, :3], apin[:, 3:6] = a_l, alpha_l
-    for leg in range(2):
-        vpin[:, model.leg_v_index[leg]] = dq[leg]
-        apin[:, model.leg_v_index[leg]] = ddq[leg]
     tau = model.inverse_dynamics(qpin, vpin, apin)
     force, moment_p = ground_wrench(tau[:, :6], pelvis[inner])
     moment_o = moment_p + cross(p_pel[inner], force)
@@ -387,14 +345,16 @@ def analyze(params, profile: RobotProfile | None = None, options: AnalysisOption
     _kernels.sole_corners(np.ascontiguousarray(feet_world), corners_local, corners, sole_center)
     margins = np.empty((3, n))
     hull = np.empty((n, 8, 2))
-    _kernels.support_margins(corners, np.ascontiguousarray(contact).view(np.uint8), np.stack([zmp_m, zmp_l, zmp_x]), margins, hull)
+    contact_u8 = np.ascontiguousarray(contact).view(np.uint8)
+    _kernels.support_margins(corners, contact_u8, np.stack([zmp_m, zmp_l, zmp_x]), margins, hull)
     margin_m, margin_l, margin_x = margins
 
     # Torques with the ground wrench at the feet.
-    share = contact_shares(zmp_x, sole_center, contact)
+    share = np.empty((2, n))  # compiled form of dynamics.contact_shares (the tests compare them)
+    _kernels.contact_shares(np.ascontiguousarray(zmp_x), sole_center, contact_u8, share)
     # compiled form of dynamics.leg_joint_torques (the tests compare them)
     torques = np.empty((2, n, 6))
-    _kernels.leg_torques(pelvis, hip_y, frames, np.ascontiguousarray(tau), model.leg_v_index.astype(np.int64),
+    _kernels.leg_torques(pelvis, hip_y, frames, np.ascontiguousarray(tau), model.leg_v_index_c,
                          np.ascontiguousarray(force), np.ascontiguousarray(moment_p), share, torques, k)
 
     avail = available_torque(profile, dq)
@@ -422,6 +382,46 @@ def analyze(params, profile: RobotProfile | None = None, options: AnalysisOption
         energy=energy, summary=summary, warnings=tuple(warnings), _hip_y=tuple(hip_y), _footprint_args=footprint_args,
     )
     return result
+
+
+def central_differences(x: np.ndarray, k: int, dt: float, axis: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """First and second central differences over +/- k samples along ``axis`` [per s, per s^2];
+    the result drops k samples at each end."""
+    m = x.shape[axis]
+    hi = [slice(None)] * x.ndim
+    mid = [slice(None)] * x.ndim
+    lo = [slice(None)] * x.ndim
+    hi[axis], mid[axis], lo[axis] = slice(2 * k, None), slice(k, m - k), slice(None, m - 2 * k)
+    xh, xm, xl = x[tuple(hi)], x[tuple(mid)], x[tuple(lo)]
+    return (xh - xl) / (2 * k * dt), (xh - 2 * xm + xl) / (k * dt) ** 2
+
+
+def rnea_inputs_reference(model: RobotModel, pelvis: np.ndarray, yaw: np.ndarray, torso_pitch: float, q: np.ndarray,
+                          k: int, dt: float):
+    """numpy reference of ``_kernels.rnea_inputs``: (qpin, vpin, apin, dq, ddq) over samples
+    0..n-1 of a window padded by k samples.
+
+    Free-flyer velocity / acceleration in pelvis coordinates (pinocchio's convention):
+    v = (R^T pdot, R^T w), a = (R^T pddot - w_l x v_l, R^T wdot) with w = (0, 0, yawdot).
+    """
+    dq, ddq = central_differences(q, k, dt, axis=1)
+    pdot, pddot = central_differences(pelvis[:, :3, 3], k, dt)
+    yawdot, yawddot = central_differences(yaw, k, dt)
+    inner = slice(k, pelvis.shape[0] - k)
+    RT = np.swapaxes(pelvis[inner, :3, :3], 1, 2)
+    omega_l = RT[:, :, 2] * yawdot[:, None]
+    v_l = (RT @ pdot[:, :, None])[..., 0]
+    a_l = (RT @ pddot[:, :, None])[..., 0] - cross(omega_l, v_l)
+    n, nv = RT.shape[0], model.model.nv
+    qpin = model.configuration(pelvis[inner], q[:, inner])
+    vpin = np.zeros((n, nv))
+    apin = np.zeros((n, nv))
+    vpin[:, :3], vpin[:, 3:6] = v_l, omega_l
+    apin[:, :3], apin[:, 3:6] = a_l, RT[:, :, 2] * yawddot[:, None]
+    for leg in range(2):
+        vpin[:, model.leg_v_index[leg]] = dq[leg]
+        apin[:, model.leg_v_index[leg]] = ddq[leg]
+    return qpin, vpin, apin, dq, ddq
 
 
 @dataclass(frozen=True)
@@ -477,13 +477,9 @@ def _judge(params, profile, options, time, contact, feet_walk, feet_world, walk_
     n = time.shape[0]
     period = params.period_s
 
-    def argmin_time(arr):
-        i = int(np.argmin(arr))
-        return float(arr[i]), float(time[i]), i
-
-    mm, mm_t, mm_i = argmin_time(margin_m)
-    ml, ml_t, _ = argmin_time(margin_l)
-    mx, mx_t, _ = argmin_time(margin_x)
+    worst_i = np.argmin(np.stack([margin_m, margin_l, margin_x]), axis=1).tolist()
+    (mm, mm_t), (ml, ml_t), (mx, mx_t) = (
+        (float(arr[i]), float(time[i])) for arr, i in zip((margin_m, margin_l, margin_x), worst_i))
     flight = ~(contact[0] | contact[1])
     stable = bool(mm >= options.zmp_margin_threshold_m and not flight.any())
     if flight.any():
@@ -505,11 +501,21 @@ def _judge(params, profile, options, time, contact, feet_walk, feet_world, walk_
                                     ml_t, value=ml, limit=0.0))
 
     feasible = True
+    n_t = time.shape[0]
+    where = np.empty(4, dtype=np.int64)
+    worst = np.empty(4)
+    _kernels.joint_load_stats(np.ascontiguousarray(dq), torques, avail, profile.max_joint_speed_rad_s,
+                              profile.max_joint_torque_nm, np.ascontiguousarray(excess), where, worst)
+
+    def lij(k):  # (leg, sample, joint) of the worst entry k
+        flat = int(where[k])
+        return flat // (6 * n_t), (flat // 6) % n_t, flat % 6
+
     # joint limits
-    max_excess = float(excess.max()) if excess.size else 0.0
+    max_excess = float(worst[3])
     if max_excess > 0:
         feasible = False
-        leg, i, j = np.unravel_index(int(np.argmax(excess)), excess.shape)
+        leg, i, j = lij(3)
         lo, hi = profile.joint_min_rad[j], profile.joint_max_rad[j]
         val = float(q[leg, i, j])
         lim = hi if val > hi else lo
@@ -519,39 +525,34 @@ def _judge(params, profile, options, time, contact, feet_walk, feet_world, walk_
         reasons.append(msg)
     # speed
     wmax = profile.max_joint_speed_rad_s
-    speed_ratio = np.abs(dq) / wmax
-    leg, i, j = np.unravel_index(int(np.argmax(speed_ratio)), speed_ratio.shape)
-    worst_speed = {"leg": LEGS[leg], "joint": JOINTS[j], "time_s": float(time[i]), "value_rad_s": float(abs(dq[leg, i, j])),
-                   "limit_rad_s": float(wmax[j]), "ratio": float(speed_ratio[leg, i, j])}
-    if speed_ratio[leg, i, j] > 1:
+    leg, i, j = lij(0)
+    speed = abs(float(dq[leg, i, j]))
+    worst_speed = {"leg": LEGS[leg], "joint": JOINTS[j], "time_s": float(time[i]), "value_rad_s": speed,
+                   "limit_rad_s": float(wmax[j]), "ratio": float(worst[0])}
+    if worst[0] > 1:
         feasible = False
-        msg = (f"{LEGS[leg]} {JOINTS[j]} needs {abs(dq[leg, i, j]):.2f} rad/s at t = {time[i]:.3f} s; "
-               f"its servos give {wmax[j]:.2f} rad/s")
-        warnings.append(GaitWarning("joint_speed", "error", msg, float(time[i]), LEGS[leg], JOINTS[j],
-                                    float(abs(dq[leg, i, j])), float(wmax[j])))
+        msg = f"{LEGS[leg]} {JOINTS[j]} needs {speed:.2f} rad/s at t = {time[i]:.3f} s; its servos give {wmax[j]:.2f} rad/s"
+        warnings.append(GaitWarning("joint_speed", "error", msg, float(time[i]), LEGS[leg], JOINTS[j], speed, float(wmax[j])))
         reasons.append(msg)
-    # torque against the torque-speed line
-    abs_tau = np.abs(torques)
-    load = abs_tau / np.maximum(avail, 1e-9)  # at or past no-load speed any torque is over the line
-    leg, i, j = np.unravel_index(int(np.argmax(load)), load.shape)
-    worst_torque = {"leg": LEGS[leg], "joint": JOINTS[j], "time_s": float(time[i]),
-                    "value_nm": float(abs(torques[leg, i, j])), "available_nm": float(avail[leg, i, j]),
-                    "stall_nm": float(profile.max_joint_torque_nm[j]), "ratio": float(load[leg, i, j])}
-    if load[leg, i, j] > 1:
+    # torque against the torque-speed line (at or past no-load speed any torque is over it)
+    tmax = profile.max_joint_torque_nm
+    leg, i, j = lij(1)
+    value, available = abs(float(torques[leg, i, j])), float(avail[leg, i, j])
+    worst_torque = {"leg": LEGS[leg], "joint": JOINTS[j], "time_s": float(time[i]), "value_nm": value,
+                    "available_nm": available, "stall_nm": float(tmax[j]), "ratio": float(worst[1])}
+    if worst[1] > 1:
         feasible = False
-        msg = (f"{LEGS[leg]} {JOINTS[j]} needs {abs(torques[leg, i, j]):.1f} N m at t = {time[i]:.3f} s; its servos give "
-               f"{avail[leg, i, j]:.1f} N m at that speed (stall {profile.max_joint_torque_nm[j]:.1f} N m)")
-        warnings.append(GaitWarning("joint_torque", "error", msg, float(time[i]), LEGS[leg], JOINTS[j],
-                                    float(abs(torques[leg, i, j])), float(avail[leg, i, j])))
+        msg = (f"{LEGS[leg]} {JOINTS[j]} needs {value:.1f} N m at t = {time[i]:.3f} s; its servos give "
+               f"{available:.1f} N m at that speed (stall {tmax[j]:.1f} N m)")
+        warnings.append(GaitWarning("joint_torque", "error", msg, float(time[i]), LEGS[leg], JOINTS[j], value, available))
         reasons.append(msg)
-    cont = abs_tau / profile.max_joint_torque_nm
-    if cont.max() > 0.2 and load.max() <= 1:
-        leg, i, j = np.unravel_index(int(np.argmax(cont)), cont.shape)
+    if worst[2] > 0.2 and worst[1] <= 1:
+        leg, i, j = lij(2)
         warnings.append(GaitWarning(
             "torque_above_recommended", "warning",
-            f"{LEGS[leg]} {JOINTS[j]} peaks at {cont[leg, i, j] * 100:.0f} % of stall torque at t = {time[i]:.3f} s; "
+            f"{LEGS[leg]} {JOINTS[j]} peaks at {worst[2] * 100:.0f} % of stall torque at t = {time[i]:.3f} s; "
             "ROBOTIS recommends loads under 1/5 of stall for sustained motion", float(time[i]), LEGS[leg], JOINTS[j],
-            float(abs(torques[leg, i, j])), float(0.2 * profile.max_joint_torque_nm[j])))
+            abs(float(torques[leg, i, j])), float(0.2 * tmax[j])))
 
     # double-support conflict: the second foot sliding while both are down
     slip = ds_slip
@@ -565,42 +566,34 @@ def _judge(params, profile, options, time, contact, feet_walk, feet_world, walk_
         reasons.append(msg)
         feasible = False
 
-    # swing clearance: highest lift of each swing, the lowest of those
-    swing = ~contact
-    clearance = float(np.where(swing, feet_walk[..., 2], -np.inf).max(axis=1).min()) if swing.any(axis=1).all() else 0.0
+    # foot geometry in one compiled pass: closest soles, collision (soles as boxes of the foot
+    # height), lowest swing peak, hardest touchdown (slope of the unclipped lift at contact)
+    fi = np.empty(6, dtype=np.int64)
+    fv = np.empty(6)
+    _kernels.feet_stats(corners, np.ascontiguousarray(feet_walk[..., 2]), profile.foot_height_m,
+                        np.ascontiguousarray(contact).view(np.uint8), np.ascontiguousarray(raw_lift), dt, fi, fv)
+    clearance = float(fv[2])
     if clearance < options.min_clearance_m:
-        peak = np.where(swing, feet_walk[..., 2], -np.inf)
-        leg = int(np.argmin(peak.max(axis=1))) if swing.any(axis=1).all() else int(np.argmin(swing.sum(axis=1)))
-        i = int(np.argmax(peak[leg])) if swing[leg].any() else 0
+        leg, i = int(fi[2]), int(fi[3])
         warnings.append(GaitWarning("low_clearance", "warning",
                                     f"the {LEGS[leg]} swing foot lifts only {clearance * 1000:.1f} mm (highest at t = {time[i]:.3f} s)",
                                     float(time[i]), LEGS[leg], value=clearance, limit=options.min_clearance_m))
-    # foot-foot collision (soles as boxes of the foot height)
-    d = np.empty(n)
-    _kernels.quad_distance(np.ascontiguousarray(corners[0]), np.ascontiguousarray(corners[1]), d)
-    dz = np.abs(feet_world[0, :, 2] - feet_world[1, :, 2])
-    relevant = dz < profile.foot_height_m
-    dmin = float(d[relevant].min()) if relevant.any() else float(d.min())
-    collision = bool(np.any((d < 0) & relevant))
+    dmin = float(fv[0])
+    collision = bool(fi[1] >= 0)
     if collision:
-        i = _first_true((d < 0) & relevant)
-        msg = f"the soles overlap at t = {time[i]:.3f} s by {-d[i] * 1000:.1f} mm (push needed to separate them)"
-        warnings.append(GaitWarning("foot_collision", "error", msg, float(time[i]), value=float(d[i]), limit=0.0))
+        i, depth = int(fi[1]), float(fv[1])
+        msg = f"the soles overlap at t = {time[i]:.3f} s by {-depth * 1000:.1f} mm (push needed to separate them)"
+        warnings.append(GaitWarning("foot_collision", "error", msg, float(time[i]), value=depth, limit=0.0))
         reasons.append(msg)
         feasible = False
     elif dmin < 0.01:
-        i = int(np.argmin(np.where(relevant, d, np.inf)))
+        i = int(fi[0])
         warnings.append(GaitWarning("feet_close", "warning",
                                     f"the soles pass within {dmin * 1000:.1f} mm of each other at t = {time[i]:.3f} s",
                                     float(time[i]), value=dmin, limit=0.01))
-    # touchdown speed: vertical speed of the raw lift just before contact
-    # touchdown speed: slope of the unclipped lift where it crosses the ground
-    vz = (raw_lift[:, 1:-1] - raw_lift[:, :-2]) / dt  # backward difference at samples 0..n-1
-    td = contact & ~np.concatenate([contact[:, -1:], contact[:, :-1]], axis=1)
-    speeds = np.where(td, np.abs(vz), 0.0)
-    max_td = float(speeds.max())
+    max_td = float(fv[4])
     if max_td > 0.1:
-        leg, i = np.unravel_index(int(np.argmax(speeds)), speeds.shape)
+        leg, i = int(fi[4]), int(fi[5])
         warnings.append(GaitWarning("hard_touchdown", "warning",
                                     f"the {LEGS[leg]} foot strikes the ground at {max_td:.2f} m/s at t = {time[i]:.3f} s "
                                     "(Fig. 4.11's harmonics soften this)", float(time[i]), LEGS[leg], value=max_td, limit=0.1))

@@ -247,75 +247,107 @@ cdef double _point_segment(double px, double py, double ax, double ay, double bx
     return sqrt(dx * dx + dy * dy)
 
 
+cdef double _quad_dist(const double[:, :, ::1] a, const double[:, :, ::1] b, Py_ssize_t s) nogil:
+    cdef Py_ssize_t i, j, k
+    cdef double d, best, nx, ny, nl, amin, amax, bmin, bmax, pa, pb, depth = INFINITY, ov
+    for j in range(8):
+        k = (j % 4) + 1 if (j % 4) < 3 else 0
+        if j < 4:
+            nx = -(a[s, k, 1] - a[s, j, 1]); ny = a[s, k, 0] - a[s, j, 0]
+        else:
+            nx = -(b[s, k, 1] - b[s, j - 4, 1]); ny = b[s, k, 0] - b[s, j - 4, 0]
+        nl = sqrt(nx * nx + ny * ny)
+        if nl < 1e-12:
+            continue
+        nx = nx / nl; ny = ny / nl
+        amin = INFINITY; amax = -INFINITY; bmin = INFINITY; bmax = -INFINITY
+        for i in range(4):
+            pa = nx * a[s, i, 0] + ny * a[s, i, 1]
+            pb = nx * b[s, i, 0] + ny * b[s, i, 1]
+            if pa < amin: amin = pa
+            if pa > amax: amax = pa
+            if pb < bmin: bmin = pb
+            if pb > bmax: bmax = pb
+        if amax < bmin or bmax < amin:
+            depth = -1.0  # separated
+            break
+        ov = (amax if amax < bmax else bmax) - (amin if amin > bmin else bmin)
+        if ov < depth:
+            depth = ov
+    if depth >= 0.0:
+        return -depth
+    best = INFINITY
+    for i in range(4):
+        for j in range(4):
+            k = j + 1 if j < 3 else 0
+            d = _point_segment(a[s, i, 0], a[s, i, 1], b[s, j, 0], b[s, j, 1], b[s, k, 0], b[s, k, 1])
+            if d < best:
+                best = d
+            d = _point_segment(b[s, i, 0], b[s, i, 1], a[s, j, 0], a[s, j, 1], a[s, k, 0], a[s, k, 1])
+            if d < best:
+                best = d
+    return best
+
+
 def quad_distance(const double[:, :, ::1] a, const double[:, :, ::1] b, double[::1] out):
     """(N,) distance between convex quads a, b: (N, 4, 2) [m]. When they overlap it is minus
     the penetration depth: the shortest push along an edge normal that separates them
     (separating-axis theorem)."""
-    cdef Py_ssize_t s, i, j, k, n = a.shape[0]
-    cdef double d, best, nx, ny, nl, amin, amax, bmin, bmax, pa, pb, depth, ov
-    cdef bint overlap
+    cdef Py_ssize_t s
     with nogil:
-        for s in range(n):
-            overlap = True
-            depth = INFINITY
-            for j in range(8):
-                k = (j % 4) + 1 if (j % 4) < 3 else 0
-                if j < 4:
-                    nx = -(a[s, k, 1] - a[s, j, 1]); ny = a[s, k, 0] - a[s, j, 0]
-                else:
-                    nx = -(b[s, k, 1] - b[s, j - 4, 1]); ny = b[s, k, 0] - b[s, j - 4, 0]
-                nl = sqrt(nx * nx + ny * ny)
-                if nl < 1e-12:
-                    continue
-                nx = nx / nl; ny = ny / nl
-                amin = INFINITY; amax = -INFINITY; bmin = INFINITY; bmax = -INFINITY
-                for i in range(4):
-                    pa = nx * a[s, i, 0] + ny * a[s, i, 1]
-                    pb = nx * b[s, i, 0] + ny * b[s, i, 1]
-                    if pa < amin: amin = pa
-                    if pa > amax: amax = pa
-                    if pb < bmin: bmin = pb
-                    if pb > bmax: bmax = pb
-                if amax < bmin or bmax < amin:
-                    overlap = False
-                    break
-                ov = (amax if amax < bmax else bmax) - (amin if amin > bmin else bmin)
-                if ov < depth:
-                    depth = ov
-            if overlap:
-                out[s] = -depth
-                continue
-            best = INFINITY
-            for i in range(4):
-                for j in range(4):
-                    k = j + 1 if j < 3 else 0
-                    d = _point_segment(a[s, i, 0], a[s, i, 1], b[s, j, 0], b[s, j, 1], b[s, k, 0], b[s, k, 1])
-                    if d < best:
-                        best = d
-                    d = _point_segment(b[s, i, 0], b[s, i, 1], a[s, j, 0], a[s, j, 1], a[s, k, 0], a[s, k, 1])
-                    if d < best:
-                        best = d
-            out[s] = best
+        for s in range(a.shape[0]):
+            out[s] = _quad_dist(a, b, s)
 
 
-def joint_axes_world(const double[:, :, ::1] pelvis, const double[::1] hip_y, const double[:, :, :, :, ::1] frames,
-                     double[:, :, :, ::1] axes, double[:, :, :, ::1] origins):
-    """World axis u_j and origin o_j of every leg joint: joint i+1 turns about z of D-H frame i.
+def feet_stats(const double[:, :, :, ::1] corners, const double[:, ::1] lift, double foot_height,
+               const unsigned char[:, ::1] contact, const double[:, ::1] raw_lift, double dt,
+               long[::1] where, double[::1] value):
+    """Foot-foot distance, collision, swing clearance and touchdown speed in one pass.
 
-    pelvis: (N, 4, 4); frames: (2, N, 8, 4, 4) in the hip frames; axes, origins: (2, N, 6, 3) out.
+    corners: (2, N, 4, 2) world soles; lift: (2, N) [m]; contact: (2, N); raw_lift: (2, N + 2)
+    unclipped lift over samples -1..N. Soles only meet when their heights differ by less than
+    the foot height. Outputs (index, value):
+    0: closest soles (sample, distance; over all samples if they never share a height),
+    1: first collision (sample or -1, distance), 2: lowest swing peak (leg, height; 0 if a leg
+    never swings), 3: that peak's sample, 4: hardest touchdown (leg, speed), 5: its sample.
     """
-    cdef Py_ssize_t s, leg, j, r, n = pelvis.shape[0]
-    cdef double x, y, z
+    cdef Py_ssize_t s, leg, n = contact.shape[1]
+    cdef double d, dmin_rel = INFINITY, dmin_all = INFINITY, peak, vz
+    cdef long i_rel = -1, i_all = 0, i_peak
+    cdef bint relevant
     with nogil:
+        where[1] = -1; value[1] = 0.0
+        for s in range(n):
+            d = _quad_dist(corners[0], corners[1], s)
+            relevant = fabs(lift[0, s] - lift[1, s]) < foot_height
+            if d < dmin_all:
+                dmin_all = d; i_all = s
+            if relevant and d < dmin_rel:
+                dmin_rel = d; i_rel = s
+            if relevant and d < 0 and where[1] < 0:
+                where[1] = s; value[1] = d
+        if i_rel >= 0:
+            where[0] = i_rel; value[0] = dmin_rel
+        else:
+            where[0] = i_all; value[0] = dmin_all
+        value[2] = INFINITY; where[2] = 0; where[3] = 0
+        for leg in range(2):
+            peak = -INFINITY; i_peak = -1
+            for s in range(n):
+                if not contact[leg, s] and lift[leg, s] > peak:
+                    peak = lift[leg, s]; i_peak = s
+            if i_peak < 0:
+                peak = 0.0; i_peak = 0
+            if peak < value[2]:
+                value[2] = peak; where[2] = leg; where[3] = i_peak
+        value[4] = 0.0; where[4] = 0; where[5] = 0
         for leg in range(2):
             for s in range(n):
-                for j in range(6):
-                    x = frames[leg, s, j, 0, 2]; y = frames[leg, s, j, 1, 2]; z = frames[leg, s, j, 2, 2]
-                    for r in range(3):
-                        axes[leg, s, j, r] = pelvis[s, r, 0] * x + pelvis[s, r, 1] * y + pelvis[s, r, 2] * z
-                    x = frames[leg, s, j, 0, 3]; y = frames[leg, s, j, 1, 3] + hip_y[leg]; z = frames[leg, s, j, 2, 3]
-                    for r in range(3):
-                        origins[leg, s, j, r] = pelvis[s, r, 0] * x + pelvis[s, r, 1] * y + pelvis[s, r, 2] * z + pelvis[s, r, 3]
+                # a touchdown: in contact now, not at the previous sample (cyclically)
+                if contact[leg, s] and not contact[leg, s - 1 if s > 0 else n - 1]:
+                    vz = fabs(raw_lift[leg, s + 1] - raw_lift[leg, s]) / dt
+                    if vz > value[4]:
+                        value[4] = vz; where[4] = leg; where[5] = s
 
 
 cdef inline void _compose(double ax, double ay, double ath, double bx, double by, double bth, double* o) nogil:
@@ -332,8 +364,8 @@ cdef inline void _compose_inv(double ax, double ay, double ath, double bx, doubl
     _compose(ax, ay, ath, ix, iy, -bth, o)
 
 
-def integrate_walk(const double[:, :, ::1] feet, const signed char[::1] code, const long[::1] stance,
-                   Py_ssize_t first, double[:, ::1] walk):
+cdef void _integrate(const double[:, :, ::1] feet, const signed char[::1] code, const long[::1] stance,
+                     Py_ssize_t first, double[:, ::1] walk) noexcept nogil:
     """The walking frame's world pose with stance feet pinned (loop form of world.integrate_world).
 
     feet: (2, M, 3) foot poses (x, y, yaw) in the walking frame; code: (M,) contact code
@@ -349,78 +381,166 @@ def integrate_walk(const double[:, :, ::1] feet, const signed char[::1] code, co
     cdef double w, frac
     cdef int c
     cur[0] = 0.0; cur[1] = 0.0; cur[2] = 0.0
-    with nogil:
-        while s < m:
-            c = code[s]
-            e = s + 1
-            while e < m and code[e] == c:
-                e += 1
-            if c == 0:
-                if s - first >= 2:
-                    for i in range(3):
-                        vel[i] = walk[s - 1, i] - walk[s - 2, i]
-                else:
-                    vel[0] = 0.0; vel[1] = 0.0; vel[2] = 0.0
-                for i in range(s, e):
-                    walk[i, 0] = cur[0] + vel[0] * (i - s)
-                    walk[i, 1] = cur[1] + vel[1] * (i - s)
-                    walk[i, 2] = cur[2] + vel[2] * (i - s)
+    while s < m:
+        c = code[s]
+        e = s + 1
+        while e < m and code[e] == c:
+            e += 1
+        if c == 0:
+            if s - first >= 2:
                 for i in range(3):
-                    cur[i] = walk[e - 1, i] + vel[i]
-                has_r = False; has_l = False
-            elif c == 1 or c == 2:
-                leg = c - 1
-                if leg == 0:
-                    if not has_r:
-                        _compose(cur[0], cur[1], cur[2], feet[0, s, 0], feet[0, s, 1], feet[0, s, 2], pin_r); has_r = True
-                    has_l = False
-                    pinned = pin_r
-                else:
-                    if not has_l:
-                        _compose(cur[0], cur[1], cur[2], feet[1, s, 0], feet[1, s, 1], feet[1, s, 2], pin_l); has_l = True
-                    has_r = False
-                    pinned = pin_l
-                for i in range(s, e):
-                    _compose_inv(pinned[0], pinned[1], pinned[2], feet[leg, i, 0], feet[leg, i, 1], feet[leg, i, 2], wo)
-                    walk[i, 0] = wo[0]; walk[i, 1] = wo[1]; walk[i, 2] = wo[2]
-                if e < m:
-                    _compose_inv(pinned[0], pinned[1], pinned[2], feet[leg, e, 0], feet[leg, e, 1], feet[leg, e, 2], cur)
+                    vel[i] = walk[s - 1, i] - walk[s - 2, i]
             else:
-                old = stance[s]
-                new = 1 - old
+                vel[0] = 0.0; vel[1] = 0.0; vel[2] = 0.0
+            for i in range(s, e):
+                walk[i, 0] = cur[0] + vel[0] * (i - s)
+                walk[i, 1] = cur[1] + vel[1] * (i - s)
+                walk[i, 2] = cur[2] + vel[2] * (i - s)
+            for i in range(3):
+                cur[i] = walk[e - 1, i] + vel[i]
+            has_r = False; has_l = False
+        elif c == 1 or c == 2:
+            leg = c - 1
+            if leg == 0:
                 if not has_r:
                     _compose(cur[0], cur[1], cur[2], feet[0, s, 0], feet[0, s, 1], feet[0, s, 2], pin_r); has_r = True
+                has_l = False
+                pinned = pin_r
+            else:
                 if not has_l:
                     _compose(cur[0], cur[1], cur[2], feet[1, s, 0], feet[1, s, 1], feet[1, s, 2], pin_l); has_l = True
-                for i in range(s, e + 1 if e < m else e):
-                    if old == 0:
-                        _compose_inv(pin_r[0], pin_r[1], pin_r[2], feet[0, i, 0], feet[0, i, 1], feet[0, i, 2], wo)
-                        _compose_inv(pin_l[0], pin_l[1], pin_l[2], feet[1, i, 0], feet[1, i, 1], feet[1, i, 2], wn)
-                    else:
-                        _compose_inv(pin_l[0], pin_l[1], pin_l[2], feet[1, i, 0], feet[1, i, 1], feet[1, i, 2], wo)
-                        _compose_inv(pin_r[0], pin_r[1], pin_r[2], feet[0, i, 0], feet[0, i, 1], feet[0, i, 2], wn)
-                    frac = _clip((i - s + 1.0) / (e - s + 1.0), 0.0, 1.0)
-                    w = frac * frac * (3.0 - 2.0 * frac)
-                    d = wn[2] - wo[2]
-                    while d > M_PI:
-                        d -= 2.0 * M_PI
-                    while d < -M_PI:
-                        d += 2.0 * M_PI
-                    if i < e:
-                        walk[i, 0] = wo[0] + w * (wn[0] - wo[0])
-                        walk[i, 1] = wo[1] + w * (wn[1] - wo[1])
-                        walk[i, 2] = wo[2] + w * d
-                    else:
-                        cur[0] = wo[0] + w * (wn[0] - wo[0])
-                        cur[1] = wo[1] + w * (wn[1] - wo[1])
-                        cur[2] = wo[2] + w * d
+                has_r = False
+                pinned = pin_l
+            for i in range(s, e):
+                _compose_inv(pinned[0], pinned[1], pinned[2], feet[leg, i, 0], feet[leg, i, 1], feet[leg, i, 2], wo)
+                walk[i, 0] = wo[0]; walk[i, 1] = wo[1]; walk[i, 2] = wo[2]
+            if e < m:
+                _compose_inv(pinned[0], pinned[1], pinned[2], feet[leg, e, 0], feet[leg, e, 1], feet[leg, e, 2], cur)
+        else:
+            old = stance[s]
+            new = 1 - old
+            if not has_r:
+                _compose(cur[0], cur[1], cur[2], feet[0, s, 0], feet[0, s, 1], feet[0, s, 2], pin_r); has_r = True
+            if not has_l:
+                _compose(cur[0], cur[1], cur[2], feet[1, s, 0], feet[1, s, 1], feet[1, s, 2], pin_l); has_l = True
+            for i in range(s, e + 1 if e < m else e):
                 if old == 0:
-                    has_r = False
+                    _compose_inv(pin_r[0], pin_r[1], pin_r[2], feet[0, i, 0], feet[0, i, 1], feet[0, i, 2], wo)
+                    _compose_inv(pin_l[0], pin_l[1], pin_l[2], feet[1, i, 0], feet[1, i, 1], feet[1, i, 2], wn)
                 else:
-                    has_l = False
-            s = e
-        for i in range(first):
-            walk[i, 0] = walk[first, 0]; walk[i, 1] = walk[first, 1]; walk[i, 2] = walk[first, 2]
+                    _compose_inv(pin_l[0], pin_l[1], pin_l[2], feet[1, i, 0], feet[1, i, 1], feet[1, i, 2], wo)
+                    _compose_inv(pin_r[0], pin_r[1], pin_r[2], feet[0, i, 0], feet[0, i, 1], feet[0, i, 2], wn)
+                frac = _clip((i - s + 1.0) / (e - s + 1.0), 0.0, 1.0)
+                w = frac * frac * (3.0 - 2.0 * frac)
+                d = wn[2] - wo[2]
+                while d > M_PI:
+                    d -= 2.0 * M_PI
+                while d < -M_PI:
+                    d += 2.0 * M_PI
+                if i < e:
+                    walk[i, 0] = wo[0] + w * (wn[0] - wo[0])
+                    walk[i, 1] = wo[1] + w * (wn[1] - wo[1])
+                    walk[i, 2] = wo[2] + w * d
+                else:
+                    cur[0] = wo[0] + w * (wn[0] - wo[0])
+                    cur[1] = wo[1] + w * (wn[1] - wo[1])
+                    cur[2] = wo[2] + w * d
+            if old == 0:
+                has_r = False
+            else:
+                has_l = False
+        s = e
+    for i in range(first):
+        walk[i, 0] = walk[first, 0]; walk[i, 1] = walk[first, 1]; walk[i, 2] = walk[first, 2]
+
+
+def walk_cycle(const double[:, :, ::1] planar, const unsigned char[:, ::1] contact, const double[:, ::1] lift,
+               Py_ssize_t n, Py_ssize_t k, double[:, ::1] walk, double[:, :, ::1] feet_world, long[::1] stance_out,
+               double[::1] slip):
+    """World integration of one cycle sampled over -k .. n+k-1 (a window of m = n + 2k).
+
+    planar: (2, m, 3) feet (x, y, yaw) in the walking frame; contact: (2, m); lift: (2, m).
+    The cycle is extended by periodicity to samples -n-k .. 2n+k-1 so that the double
+    support at either end of the window is resolved from its real start and end (no copy:
+    sample j reads window index j + k inside the window, (j mod n) + k outside). Then:
+    stance schedule (the older foot in double support), integration from the last single
+    support before t = 0 (_integrate), re-origin so the walking frame is the identity at
+    t = 0, feet in the world, and the largest relative foot motion in double support over
+    samples 0..n-1 (world.double_support_slip_track). Outputs walk (m, 3), feet_world
+    (2, m, 4), stance_out (m,), slip = [largest slip, its sample].
+    """
+    cdef Py_ssize_t m = planar.shape[1], E = 3 * n + 2 * k, e, j, w, leg, first = -1, ds_start = 0
+    cdef long td0 = -1, td1 = -1
+    cdef bint c0, c1, p0 = False, p1 = False, pboth = False
+    cdef double c, s_, x0, y0, th0, bx, by, rx, ry, d, best = 0.0
+    cdef long best_i = 0
+    import numpy as np
+    feet_e = np.empty((2, E, 3))
+    code_e = np.empty(E, dtype=np.int8)
+    stance_e = np.empty(E, dtype=np.int64)
+    walk_e = np.empty((E, 3))
+    cdef double[:, :, ::1] fe = feet_e
+    cdef signed char[::1] ce = code_e
+    cdef long[::1] se = stance_e
+    cdef double[:, ::1] we = walk_e
+    with nogil:
+        for e in range(E):
+            j = e - n - k
+            w = j + k if (j >= -k and j < n + k) else (j % n + n) % n + k
+            for leg in range(2):
+                fe[leg, e, 0] = planar[leg, w, 0]; fe[leg, e, 1] = planar[leg, w, 1]; fe[leg, e, 2] = planar[leg, w, 2]
+            c0 = contact[0, w] != 0
+            c1 = contact[1, w] != 0
+            ce[e] = (1 if c0 else 0) + (2 if c1 else 0)
+            if c0 and not p0:
+                td0 = e
+            if c1 and not p1:
+                td1 = e
+            if c0 and c1:
+                se[e] = 0 if td0 <= td1 else 1
+            elif c0:
+                se[e] = 0
+            elif c1:
+                se[e] = 1
+            else:
+                se[e] = -1
+            if (c0 != c1) and e <= n:
+                first = e
+            p0 = c0; p1 = c1
+        if first < 0:
+            first = n
+        _integrate(fe, ce, se, first, we)
+        # re-origin: W0^-1 o W for the window samples e = n .. n+m-1 (j = -k .. n+k-1)
+        x0 = we[n + k, 0]; y0 = we[n + k, 1]; th0 = we[n + k, 2]
+        c = cos(th0); s_ = sin(th0)
+        for w in range(m):
+            e = n + w
+            bx = we[e, 0] - x0; by = we[e, 1] - y0
+            walk[w, 0] = c * bx + s_ * by
+            walk[w, 1] = -s_ * bx + c * by
+            walk[w, 2] = we[e, 2] - th0
+            stance_out[w] = se[e]
+        for leg in range(2):
+            for w in range(m):
+                c = cos(walk[w, 2]); s_ = sin(walk[w, 2])
+                feet_world[leg, w, 0] = walk[w, 0] + c * planar[leg, w, 0] - s_ * planar[leg, w, 1]
+                feet_world[leg, w, 1] = walk[w, 1] + s_ * planar[leg, w, 0] + c * planar[leg, w, 1]
+                feet_world[leg, w, 2] = lift[leg, w]
+                feet_world[leg, w, 3] = walk[w, 2] + planar[leg, w, 2]
+        # relative foot motion since the current double support began, worst over 0..n-1
+        for e in range(E):
+            c0 = ce[e] == 3
+            if c0 and not pboth:
+                ds_start = e
+            pboth = c0
+            if c0 and e >= n + k and e < 2 * n + k:
+                rx = (fe[0, e, 0] - fe[1, e, 0]) - (fe[0, ds_start, 0] - fe[1, ds_start, 0])
+                ry = (fe[0, e, 1] - fe[1, e, 1]) - (fe[0, ds_start, 1] - fe[1, ds_start, 1])
+                d = sqrt(rx * rx + ry * ry)
+                if d > best:
+                    best = d; best_i = e - n - k
+        slip[0] = best
+        slip[1] = best_i
 
 
 def pelvis_and_foot_poses(const double[:, ::1] walk, const double[:, :, ::1] feet_in_walk, const double[:, ::1] feet_yaw,
@@ -503,3 +623,127 @@ def sole_corners(const double[:, :, ::1] feet_world, const double[:, ::1] corner
                     corners[leg, s, k, 1] = feet_world[leg, s, 1] + sn * corners_local[k, 0] + c * corners_local[k, 1]
                     cx += corners[leg, s, k, 0]; cy += corners[leg, s, k, 1]
                 centers[leg, s, 0] = cx / 4.0; centers[leg, s, 1] = cy / 4.0
+
+
+def zmp_multimass(const double[:, :, ::1] pos, const double[:, :, ::1] acc, const double[::1] masses, double g,
+                  Py_ssize_t offset, double[:, ::1] out):
+    """Eq. 4.3 (loop form of zmp.zmp_multimass): pos (M, B, 3) sampled with ``offset`` samples
+    of padding before acc (N, B, 3); out (N, 2) [m]."""
+    cdef Py_ssize_t s, b, n = acc.shape[0], nb = masses.shape[0]
+    cdef double w, den, nx, ny
+    with nogil:
+        for s in range(n):
+            den = 0.0; nx = 0.0; ny = 0.0
+            for b in range(nb):
+                w = masses[b] * (acc[s, b, 2] + g)
+                den += w
+                nx += w * pos[s + offset, b, 0] - masses[b] * acc[s, b, 0] * pos[s + offset, b, 2]
+                ny += w * pos[s + offset, b, 1] - masses[b] * acc[s, b, 1] * pos[s + offset, b, 2]
+            out[s, 0] = nx / den
+            out[s, 1] = ny / den
+
+
+def joint_load_stats(const double[:, :, ::1] dq, const double[:, :, ::1] tau, const double[:, :, ::1] avail,
+                     const double[::1] wmax, const double[::1] tmax, const double[:, :, ::1] excess,
+                     long[::1] where, double[::1] worst):
+    """Worst joint speed ratio |w| / w_max, torque load |tau| / available, torque / stall and
+    limit excess over (2, N, 6) arrays, in one pass. ``where`` gets the flat (leg, sample,
+    joint) index of each, ``worst`` the value: [speed ratio, load, stall fraction, excess]."""
+    cdef Py_ssize_t leg, s, j, n = dq.shape[1], flat
+    cdef double v, a
+    cdef int k
+    with nogil:
+        for k in range(4):
+            worst[k] = -1.0
+            where[k] = 0
+        for leg in range(2):
+            for s in range(n):
+                for j in range(6):
+                    flat = (leg * n + s) * 6 + j
+                    v = fabs(dq[leg, s, j]) / wmax[j]
+                    if v > worst[0]:
+                        worst[0] = v; where[0] = flat
+                    a = avail[leg, s, j]
+                    v = fabs(tau[leg, s, j]) / (a if a > 1e-9 else 1e-9)
+                    if v > worst[1]:
+                        worst[1] = v; where[1] = flat
+                    v = fabs(tau[leg, s, j]) / tmax[j]
+                    if v > worst[2]:
+                        worst[2] = v; where[2] = flat
+                    v = excess[leg, s, j]
+                    if v > worst[3]:
+                        worst[3] = v; where[3] = flat
+
+
+def rnea_inputs(const double[:, :, ::1] pelvis, const double[::1] yaw, double torso_pitch, const double[:, :, ::1] q,
+                const long[:, ::1] leg_q_index, const long[:, ::1] leg_v_index, Py_ssize_t k, double dt,
+                double[:, ::1] qpin, double[:, ::1] vpin, double[:, ::1] apin, double[:, :, ::1] dq, double[:, :, ::1] ddq):
+    """Pinocchio configurations, velocities and accelerations over samples 0..n-1 of a window
+    padded by k samples, by central differences over +/- k samples.
+
+    pelvis: (M, 4, 4) = Rz(yaw) Ry(pitch) at (x, y, H); yaw: (M,) unwrapped; q: (2, M, 6).
+    Free flyer (pinocchio's convention, pelvis coordinates): v = (R^T pdot, R^T w),
+    a = (R^T pddot - w_l x v_l, R^T wdot), with w = (0, 0, yawdot); the quaternion (x, y, z, w)
+    of Rz(yaw) Ry(pitch) is (-s_y s_p, c_y s_p, s_y c_p, c_y c_p) of the half angles.
+    Outputs: qpin (N, nq), vpin, apin (N, nv), dq, ddq (2, N, 6).
+    """
+    cdef Py_ssize_t s, t, i, r, leg, j, n = qpin.shape[0]
+    cdef double h1 = 1.0 / (2.0 * k * dt), h2 = 1.0 / ((k * dt) * (k * dt))
+    cdef double pd[3], pdd[3], vl[3], wl[3], yd, ydd, hp = 0.5 * torso_pitch, hy
+    with nogil:
+        for s in range(n):
+            t = s + k
+            for r in range(3):
+                pd[r] = (pelvis[t + k, r, 3] - pelvis[t - k, r, 3]) * h1
+                pdd[r] = (pelvis[t + k, r, 3] - 2.0 * pelvis[t, r, 3] + pelvis[t - k, r, 3]) * h2
+            yd = (yaw[t + k] - yaw[t - k]) * h1
+            ydd = (yaw[t + k] - 2.0 * yaw[t] + yaw[t - k]) * h2
+            for i in range(3):
+                wl[i] = pelvis[t, 2, i] * yd  # R^T (0, 0, yd)
+                vl[i] = pelvis[t, 0, i] * pd[0] + pelvis[t, 1, i] * pd[1] + pelvis[t, 2, i] * pd[2]
+            vpin[s, 0] = vl[0]; vpin[s, 1] = vl[1]; vpin[s, 2] = vl[2]
+            vpin[s, 3] = wl[0]; vpin[s, 4] = wl[1]; vpin[s, 5] = wl[2]
+            for i in range(3):
+                apin[s, i] = pelvis[t, 0, i] * pdd[0] + pelvis[t, 1, i] * pdd[1] + pelvis[t, 2, i] * pdd[2]
+                apin[s, 3 + i] = pelvis[t, 2, i] * ydd
+            apin[s, 0] -= wl[1] * vl[2] - wl[2] * vl[1]
+            apin[s, 1] -= wl[2] * vl[0] - wl[0] * vl[2]
+            apin[s, 2] -= wl[0] * vl[1] - wl[1] * vl[0]
+            qpin[s, 0] = pelvis[t, 0, 3]; qpin[s, 1] = pelvis[t, 1, 3]; qpin[s, 2] = pelvis[t, 2, 3]
+            hy = 0.5 * yaw[t]
+            qpin[s, 3] = -sin(hy) * sin(hp)
+            qpin[s, 4] = cos(hy) * sin(hp)
+            qpin[s, 5] = sin(hy) * cos(hp)
+            qpin[s, 6] = cos(hy) * cos(hp)
+            for leg in range(2):
+                for j in range(6):
+                    dq[leg, s, j] = (q[leg, t + k, j] - q[leg, t - k, j]) * h1
+                    ddq[leg, s, j] = (q[leg, t + k, j] - 2.0 * q[leg, t, j] + q[leg, t - k, j]) * h2
+                    qpin[s, leg_q_index[leg, j]] = q[leg, t, j]
+                    vpin[s, leg_v_index[leg, j]] = dq[leg, s, j]
+                    apin[s, leg_v_index[leg, j]] = ddq[leg, s, j]
+
+
+def contact_shares(const double[:, ::1] zmp, const double[:, :, ::1] centers, const unsigned char[:, ::1] contact,
+                   double[:, ::1] share):
+    """Loop form of dynamics.contact_shares: (2, N) share of the ground wrench per foot."""
+    cdef Py_ssize_t s, n = zmp.shape[0]
+    cdef double dx, dy, dd, lam, zx, zy
+    with nogil:
+        for s in range(n):
+            if contact[0, s] and contact[1, s]:
+                dx = centers[0, s, 0] - centers[1, s, 0]
+                dy = centers[0, s, 1] - centers[1, s, 1]
+                dd = dx * dx + dy * dy
+                zx = zmp[s, 0]; zy = zmp[s, 1]
+                if zx != zx or zy != zy:
+                    zx = 0.0; zy = 0.0
+                if dd > 0:
+                    lam = _clip(((zx - centers[1, s, 0]) * dx + (zy - centers[1, s, 1]) * dy) / dd, 0.0, 1.0)
+                else:
+                    lam = 0.5
+                share[0, s] = lam
+                share[1, s] = 1.0 - lam
+            else:
+                share[0, s] = 1.0 if contact[0, s] else 0.0
+                share[1, s] = 1.0 if contact[1, s] else 0.0

@@ -11,6 +11,7 @@ supply voltage x current and energy its integral, laid out like Table 7.1.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 
@@ -57,31 +58,31 @@ class EnergyTable:
     torque_nm: np.ndarray = field(repr=False)  # (2, N, 6), kept for the mechanical power
     speed_rad_s: np.ndarray = field(repr=False)
 
-    @property
+    @cached_property
     def mechanical_power_w(self) -> float:
         """Both legs, mean over the cycle of sum |tau . omega| [W]."""
         return float(np.abs(self.torque_nm * self.speed_rad_s).sum(axis=(0, 2)).mean())
 
-    @property
+    @cached_property
     def rows(self) -> tuple[EnergyRow, ...]:
         one_leg = self.mean_current_a.mean(axis=0)
         v, w = self.supply_voltage_v, self.window_s
         return tuple(EnergyRow(j, float(one_leg[k]), float(v * one_leg[k]), float(v * one_leg[k] * w))
                      for k, j in enumerate(JOINTS))
 
-    @property
+    @cached_property
     def total_current_a(self) -> float:
         return float(self.mean_current_a.mean(axis=0).sum())
 
-    @property
+    @cached_property
     def total_power_w(self) -> float:
         return self.supply_voltage_v * self.total_current_a
 
-    @property
+    @cached_property
     def total_energy_j(self) -> float:
         return self.total_power_w * self.window_s
 
-    @property
+    @cached_property
     def per_leg(self) -> dict:
         v, w = self.supply_voltage_v, self.window_s
         return {

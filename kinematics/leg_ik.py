@@ -241,10 +241,15 @@ def solve_legs_ik(profile: RobotProfile, poses: np.ndarray, times_s: np.ndarray,
     deficit = np.empty(2 * n)
     _kernels.leg_ik_principal(profile.l3, profile.l4, profile.l6, flat, q, deficit)
     q = q.reshape(2, n, 6)
-    bad = ~np.isfinite(deficit) | (deficit > REACH_TOL_M)
     lo, hi = profile.joint_min_rad, profile.joint_max_rad
     excess = np.maximum(0.0, np.maximum(lo - q, q - hi))
     excess[excess < LIMIT_TOL_RAD] = 0.0
+    # All reachable and inside the limits (the ankle roll too): with a profile whose limits
+    # admit no other branch (see _principal_suffices) this is the answer.
+    if not (deficit > REACH_TOL_M).any() and np.isfinite(deficit).all() and not excess.any() \
+            and _principal_suffices(profile, q[0, :1, 5]):
+        return q, excess
+    bad = ~np.isfinite(deficit) | (deficit > REACH_TOL_M)
     for leg in range(2):
         if bad[leg * n:(leg + 1) * n].any() or excess[leg].any() or not _principal_suffices(profile, q[leg, :, 5]):
             sol = solve_leg_ik(profile, poses[leg], leg=legs[leg], times_s=times_s)

@@ -155,6 +155,8 @@ class RobotModel:
         self.leg_v_index = np.array(
             [[self.model.joints[self.model.getJointId(joint_name(leg, j))].idx_v for j in JOINTS] for leg in LEGS]
         )
+        self.leg_q_index_c = np.ascontiguousarray(self.leg_q_index, dtype=np.int64)  # for the kernels
+        self.leg_v_index_c = np.ascontiguousarray(self.leg_v_index, dtype=np.int64)
         self._hip_y = np.array([profile.hip_origin_in_pelvis(leg)[1] for leg in LEGS])
         zero = zero_pose_frames(profile)
         frame_index, com_local, masses, inertias = [], [], [], []

@@ -126,37 +126,3 @@ def polygon_signed_distance(polygon: np.ndarray, query: np.ndarray) -> np.ndarra
     seg = np.hypot(qa[..., 0] - t * e[:, 0], qa[..., 1] - t * e[:, 1])
     inside = np.all(line >= 0, axis=1)
     return np.where(inside, line.min(axis=1), -seg.min(axis=1))
-
-
-def support_margins_by_phase(corners: np.ndarray, contact: np.ndarray, queries: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Signed margins of several ZMP tracks against the support polygon, phase by phase.
-
-    corners: (2, N, 4, 2) sole corners in the world; contact: (2, N); queries: (K, N, 2).
-    Within a run of constant contact whose soles do not move (pinned feet) the polygon is
-    one convex hull; runs where a sole slides fall back to the per-sample hull.
-    Returns (margins (K, N) [m], hull (N, 8, 2) NaN padded).
-    """
-    n = contact.shape[1]
-    k = queries.shape[0]
-    margins = np.full((k, n), -np.inf)
-    hull = np.full((n, 8, 2), np.nan)
-    code = contact[0].astype(np.int8) + 2 * contact[1].astype(np.int8)
-    cut = np.flatnonzero(np.diff(code)) + 1
-    for s, e in zip(np.concatenate([[0], cut]), np.concatenate([cut, [n]])):
-        c = code[s]
-        if c == 0:
-            continue
-        legs = [leg for leg in (0, 1) if (c >> leg) & 1]
-        pts = corners[legs, s:e].transpose(1, 0, 2, 3).reshape(e - s, 4 * len(legs), 2)
-        q = queries[:, s:e]
-        finite = np.isfinite(q).all(axis=2)
-        if np.abs(pts - pts[:1]).max() < 1e-9:
-            poly = convex_hull(pts[0])
-            d = polygon_signed_distance(poly, np.nan_to_num(q.reshape(-1, 2))).reshape(k, e - s)
-            hull[s:e, : len(poly)] = poly
-        else:
-            if len(legs) == 1:
-                pts = np.concatenate([pts, pts], axis=1)
-            d, hull[s:e] = support_margin(pts, np.ones(e - s, dtype=bool), np.nan_to_num(q))
-        margins[:, s:e] = np.where(finite, d, -np.inf)
-    return margins, hull

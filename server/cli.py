@@ -151,12 +151,6 @@ def cmd_urdf(args) -> int:
     return EXIT_OK
 
 
-def cmd_bench(args) -> int:
-    from .benchmark import main as bench_main
-
-    return bench_main(args.rest)
-
-
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="gaitdeck", description="Tune sinusoidal humanoid gaits (J. Han's method, CHARLI-2).")
     sub = p.add_subparsers(dest="command", required=True)
@@ -178,14 +172,17 @@ def build_parser() -> argparse.ArgumentParser:
     u.add_argument("-o", "--output", help="write to this file instead of stdout")
     u.set_defaults(func=cmd_urdf)
 
-    b = sub.add_parser("bench", help="benchmark the analysis against a per-sample pinocchio baseline",
-                       add_help=False)
-    b.add_argument("rest", nargs=argparse.REMAINDER)
-    b.set_defaults(func=cmd_bench)
+    sub.add_parser("bench", help="benchmark the analysis against a per-sample pinocchio baseline "
+                                 "(gaitdeck bench --help for its options)")
     return p
 
 
 def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if argv[:1] == ["bench"]:  # the benchmark parses its own options
+        from .benchmark import main as bench_main
+
+        return bench_main(argv[1:])
     args = build_parser().parse_args(argv)
     return args.func(args)
 

@@ -13,12 +13,12 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from gaitdeck.kinematics import _kernels
 from gaitdeck.kinematics.zmp import (
     GRAVITY,
     convex_hull,
     polygon_signed_distance,
     support_margin,
-    support_margins_by_phase,
     zmp_from_wrench,
     zmp_lipm,
     zmp_multimass,
@@ -307,12 +307,15 @@ def _moving_feet_case(rng):
     return corners, contact, queries
 
 
-def test_support_margins_by_phase_equals_per_sample(rng):
-    """Phase-wise margins equal support_margin sample by sample (single soles as repeated corners),
-    -inf with no foot down or a NaN query; the hulls cover the same area."""
+def test_compiled_support_margins_equal_per_sample(rng):
+    """The compiled per-sample hull (_kernels.support_margins, what analyze uses) equals the numpy
+    support_margin sample by sample (single soles as repeated corners), -inf with no foot down or
+    a NaN query; the hulls cover the same area."""
     corners, contact, queries = _moving_feet_case(rng)
     n = contact.shape[1]
-    margins, hull = support_margins_by_phase(corners, contact, queries)
+    margins, hull = np.empty((queries.shape[0], n)), np.empty((n, 8, 2))
+    _kernels.support_margins(np.ascontiguousarray(corners), np.ascontiguousarray(contact).view(np.uint8),
+                             np.ascontiguousarray(queries), margins, hull)
     assert margins.shape == (3, n) and hull.shape == (n, 8, 2)
     for i in range(n):
         legs = [leg for leg in range(2) if contact[leg, i]]
