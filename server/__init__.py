@@ -1,1 +1,1 @@
-"""placeholder"""
+"""The dashboard side: command line, benchmark; the FastAPI + viser dashboard comes with issue 3."""
