@@ -138,6 +138,7 @@ class GaitResult:
     joint_limit_excess: np.ndarray  # (2, n, 6) [rad], 0 inside limits
     leg_frames_in_hip: np.ndarray  # (2, n, 8, 4, 4) D-H frames 0..6 and the foot frame
     body_positions: np.ndarray  # (n, B, 3) concentrated masses in the world
+    body_accelerations: np.ndarray  # (n, B, 3) their accelerations [m/s^2] (the inputs of Eq. 4.3)
     body_masses: np.ndarray  # (B,)
     com: np.ndarray  # (n, 3) Eq. 5.1
     com_acceleration: np.ndarray  # (n, 3)
@@ -198,7 +199,7 @@ class GaitResult:
 ARRAY_FIELDS = (
     "time_s", "contact", "stance", "feet_in_walk", "feet_in_world", "walk_in_world", "pelvis_in_world",
     "foot_pose_in_hip", "joint_angles", "joint_velocities", "joint_accelerations", "joint_limit_excess",
-    "com", "com_acceleration", "zmp_lipm", "zmp_multimass", "zmp_exact", "support_hull", "margin_lipm",
+    "body_positions", "body_accelerations", "com", "com_acceleration", "zmp_lipm", "zmp_multimass", "zmp_exact", "support_hull", "margin_lipm",
     "margin_multimass", "margin_exact", "ground_force", "contact_share", "joint_torques", "available_torque",
     "joint_current",
 )
@@ -375,7 +376,8 @@ def analyze(params, profile: RobotProfile | None = None, options: AnalysisOption
         stance=world.stance[inner], feet_in_walk=feet_walk, feet_in_world=feet_world,
         walk_in_world=walk[inner], pelvis_in_world=pelvis[inner], foot_pose_in_hip=poses[:, inner],
         joint_angles=q[:, inner], joint_velocities=dq, joint_accelerations=ddq, joint_limit_excess=excess[:, inner],
-        leg_frames_in_hip=frames[:, inner], body_positions=bodies[inner], body_masses=masses, com=com,
+        leg_frames_in_hip=frames[:, inner], body_positions=bodies[inner], body_accelerations=body_acc,
+        body_masses=masses, com=com,
         com_acceleration=com_acc, zmp_lipm=zmp_l, zmp_multimass=zmp_m, zmp_exact=zmp_x, support_hull=hull,
         margin_lipm=margin_l, margin_multimass=margin_m, margin_exact=margin_x, ground_force=force,
         contact_share=share, joint_torques=torques, available_torque=avail, joint_current=current,

@@ -361,7 +361,7 @@ def _expected_shapes(n, b):
         "time_s": (n,), "contact": (2, n), "stance": (n,), "feet_in_walk": (2, n, 4), "feet_in_world": (2, n, 4),
         "walk_in_world": (n, 3), "pelvis_in_world": (n, 4, 4), "foot_pose_in_hip": (2, n, 4, 4),
         "joint_angles": (2, n, 6), "joint_velocities": (2, n, 6), "joint_accelerations": (2, n, 6),
-        "joint_limit_excess": (2, n, 6), "leg_frames_in_hip": (2, n, 8, 4, 4), "body_positions": (n, b, 3),
+        "joint_limit_excess": (2, n, 6), "leg_frames_in_hip": (2, n, 8, 4, 4), "body_positions": (n, b, 3), "body_accelerations": (n, b, 3),
         "body_masses": (b,), "com": (n, 3), "com_acceleration": (n, 3), "zmp_lipm": (n, 2), "zmp_multimass": (n, 2),
         "zmp_exact": (n, 2), "support_hull": (n, 8, 2), "margin_lipm": (n,), "margin_multimass": (n,),
         "margin_exact": (n,), "ground_force": (n, 3), "contact_share": (2, n), "joint_torques": (2, n, 6),
