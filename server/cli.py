@@ -1,5 +1,6 @@
 """The ``gaitdeck`` command line.
 
+    gaitdeck serve [--host H] [--port P] [--profile FILE] [--data-dir DIR]
     gaitdeck analyze PARAMS.json|yaml|PRESET [--profile FILE] [--rate HZ] [--json]
     gaitdeck presets [NAME] [--format json|yaml]
     gaitdeck urdf [--profile FILE] [-o FILE]
@@ -151,6 +152,12 @@ def cmd_urdf(args) -> int:
     return EXIT_OK
 
 
+def cmd_serve(args) -> int:
+    from .main import run_server
+
+    return run_server(args.host, args.port, args.profile, args.data_dir)
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="gaitdeck", description="Tune sinusoidal humanoid gaits (J. Han's method, CHARLI-2).")
     sub = p.add_subparsers(dest="command", required=True)
@@ -166,6 +173,13 @@ def build_parser() -> argparse.ArgumentParser:
     pr.add_argument("name", nargs="?")
     pr.add_argument("--format", choices=("json", "yaml"), default="json")
     pr.set_defaults(func=cmd_presets)
+
+    s = sub.add_parser("serve", help="run the dashboard (3D view, sliders, API) and print its URL")
+    s.add_argument("--host", default="127.0.0.1", help="address to listen on (default 127.0.0.1)")
+    s.add_argument("--port", type=int, default=8080, help="port of the dashboard URL (default 8080)")
+    s.add_argument("--profile", help="robot profile file (default: CHARLI-2)")
+    s.add_argument("--data-dir", help="where saved parameter sets live (default $XDG_DATA_HOME/gaitdeck)")
+    s.set_defaults(func=cmd_serve)
 
     u = sub.add_parser("urdf", help="print the URDF of the robot profile")
     u.add_argument("--profile", help="robot profile file (default: CHARLI-2)")

@@ -1,0 +1,76 @@
+"""``gaitdeck serve``: FastAPI (uvicorn) and the viser dashboard in one process, one URL."""
+
+from __future__ import annotations
+
+import errno
+import socket
+import sys
+from pathlib import Path
+
+from ..kinematics.errors import InputError
+
+
+def default_data_dir() -> Path:
+    """$XDG_DATA_HOME/gaitdeck, or ~/.local/share/gaitdeck."""
+    import os
+
+    base = os.environ.get("XDG_DATA_HOME") or str(Path.home() / ".local" / "share")
+    return Path(base) / "gaitdeck"
+
+
+def port_is_free(host: str, port: int) -> tuple[bool, str]:
+    """Try to bind the port; a busy port is an error for the user, never silently moved."""
+    with socket.socket(socket.AF_INET6 if ":" in host else socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            s.bind((host, port))
+        except OSError as e:
+            return False, (e.strerror or str(e)) if e.errno != errno.EADDRINUSE else "address already in use"
+    return True, ""
+
+
+def build(host: str, profile_path: str | None, data_dir: str | None, dashboard: bool = True):
+    """The app and its context (also used by the tests)."""
+    from ..kinematics.profile import default_profile, load_profile
+    from .app import create_app
+    from .context import AppContext
+    from .session import TuningSession
+
+    profile = default_profile() if profile_path is None else load_profile(profile_path)
+    ddir = Path(data_dir) if data_dir else default_data_dir()
+    ctx = AppContext(profile=profile, session=TuningSession(profile), data_dir=ddir)
+    try:
+        from .store import PresetStore
+
+        ctx.store = PresetStore(ddir)
+    except ImportError:  # the store comes with the presets API
+        ctx.store = None
+    if dashboard:
+        from .dashboard import Dashboard
+
+        ctx.dashboard = Dashboard(ctx, host=host)
+    return create_app(ctx), ctx
+
+
+def run_server(host: str, port: int, profile_path: str | None, data_dir: str | None) -> int:
+    import uvicorn
+
+    free, why = port_is_free(host, port)
+    if not free:
+        print(f"gaitdeck: cannot serve on {host}:{port}: {why}; choose another with --port", file=sys.stderr)
+        return 1
+    try:
+        app, ctx = build(host, profile_path, data_dir)
+    except InputError as e:
+        print(f"gaitdeck: bad input: {e}", file=sys.stderr)
+        return 2
+    config = uvicorn.Config(app, host=host, port=port, log_level="warning")
+    server = uvicorn.Server(config)
+    shown = f"[{host}]" if ":" in host else host
+    print(f"gaitdeck: dashboard at http://{shown}:{port}/  (API at /api, OpenAPI at /openapi.json; Ctrl-C stops)",
+          flush=True)
+    try:
+        server.run()
+    finally:
+        ctx.session.close()
+    return 0
