@@ -49,28 +49,24 @@ class PositiveScalar(_Strict):
     source: Source
 
 
+def _all_finite(v):
+    if not all(math.isfinite(x) for x in v):
+        raise ValueError("must be finite numbers")
+    return v
+
+
 class Vec3(_Strict):
     value: tuple[float, float, float]
     source: Source
 
-    @field_validator("value")
-    @classmethod
-    def _finite(cls, v):
-        if not all(math.isfinite(x) for x in v):
-            raise ValueError("must be finite numbers")
-        return v
+    _finite = field_validator("value")(_all_finite)
 
 
 class Vec2(_Strict):
     value: tuple[float, float]
     source: Source
 
-    @field_validator("value")
-    @classmethod
-    def _finite(cls, v):
-        if not all(math.isfinite(x) for x in v):
-            raise ValueError("must be finite numbers")
-        return v
+    _finite = field_validator("value")(_all_finite)
 
 
 class PositiveVec3(Vec3):

@@ -22,7 +22,7 @@ from xml.sax.saxutils import escape
 import numpy as np
 
 from . import _kernels
-from .leg_fk import leg_frames_in_hip, zero_pose_frames
+from .leg_fk import zero_pose_frames
 from .profile import JOINTS, LEGS, RobotProfile
 
 PELVIS = "pelvis"

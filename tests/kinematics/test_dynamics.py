@@ -7,7 +7,6 @@ Static poses are checked two independent ways:
   body after it and of its foot's ground wrench.
 """
 
-import math
 
 import numpy as np
 import pinocchio as pin
@@ -18,6 +17,8 @@ from gaitdeck.kinematics.leg_fk import foot_pose_in_hip, leg_frames_in_hip
 from gaitdeck.kinematics.profile import JOINTS, LEGS
 from gaitdeck.kinematics.zmp import zmp_from_wrench
 
+from .pinocchio_ref import pin_configuration
+
 G = 9.81
 
 
@@ -25,15 +26,6 @@ def random_rotations(rng, n):
     q = rng.normal(size=(n, 4))
     q /= np.linalg.norm(q, axis=1, keepdims=True)
     return np.stack([pin.Quaternion(w, x, y, z).toRotationMatrix() for w, x, y, z in q])
-
-
-def pin_q(model, pelvis, q_legs_k):
-    q = np.zeros(model.nq)
-    q[:7] = pin.SE3ToXYZQUAT(pin.SE3(pelvis[:3, :3].copy(), pelvis[:3, 3].copy()))
-    for li, leg in enumerate(LEGS):
-        for j, joint in enumerate(JOINTS):
-            q[model.joints[model.getJointId(f"{leg}_{joint}")].idx_q] = q_legs_k[li, j]
-    return q
 
 
 def gaitdeck_static_torques(profile, robot, pelvis, q_legs, share):
@@ -103,7 +95,7 @@ def test_static_ground_wrench_holds_up_the_weight(profile, robot, rng):
     tau = robot.inverse_dynamics(q, np.zeros((20, 18)), np.zeros((20, 18)))
     force, moment = ground_wrench(tau[:, :6], pelvis)
     for k in range(20):
-        com = pin.centerOfMass(model, data, pin_q(model, pelvis[k], q_legs[:, k]))
+        com = pin.centerOfMass(model, data, pin_configuration(model, pelvis[k], q_legs[:, k]))
         F = np.array([0.0, 0.0, 12.139 * G])
         np.testing.assert_allclose(force[k], F, atol=1e-9)
         np.testing.assert_allclose(moment[k], np.cross(com - pelvis[k, :3, 3], F), atol=1e-9)
@@ -138,7 +130,7 @@ def test_single_support_torques_equal_pinocchio_gravity_torques(profile, robot, 
     torques, force, moment = gaitdeck_static_torques(profile, robot, pelvis, q_legs, share)
     fid = robot.foot_frame_ids[0]
     for k in range(n):
-        q = pin_q(model, pelvis[k], q_legs[:, k])
+        q = pin_configuration(model, pelvis[k], q_legs[:, k])
         Gq = pin.computeGeneralizedGravity(model, data, q)
         pin.computeJointJacobians(model, data, q)
         pin.updateFramePlacements(model, data)
@@ -168,7 +160,7 @@ def test_left_single_support(profile, robot, rng):
     torques, _, _ = gaitdeck_static_torques(profile, robot, pelvis, q_legs, share)
     fid = robot.foot_frame_ids[1]
     for k in range(n):
-        q = pin_q(model, pelvis[k], q_legs[:, k])
+        q = pin_configuration(model, pelvis[k], q_legs[:, k])
         Gq = pin.computeGeneralizedGravity(model, data, q)
         J = pin.computeFrameJacobian(model, data, q, fid, pin.LOCAL)
         tau_ref = Gq[6:] - J[:, 6:].T @ np.linalg.solve(J[:, :6].T, Gq[:6])
@@ -206,7 +198,7 @@ def test_double_support_static_balance(profile, robot, rng):
     assert np.all((share >= 0) & (share <= 1))
     torques, force, moment = gaitdeck_static_torques(profile, robot, pelvis, q_legs, share)
     for k in range(n):
-        q = pin_q(model, pelvis[k], q_legs[:, k])
+        q = pin_configuration(model, pelvis[k], q_legs[:, k])
         Gq = pin.computeGeneralizedGravity(model, data, q)
         pin.framesForwardKinematics(model, data, q)
         base = np.zeros(6)

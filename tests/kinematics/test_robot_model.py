@@ -16,6 +16,8 @@ from gaitdeck.kinematics.leg_fk import leg_frames_in_hip
 from gaitdeck.kinematics.profile import JOINTS, LEGS
 from gaitdeck.kinematics.robot_model import quaternion_xyzw, urdf_from_profile
 
+from .pinocchio_ref import pin_configuration
+
 
 def random_rotations(rng, n):
     q = rng.normal(size=(n, 4))
@@ -30,16 +32,6 @@ def random_state(profile, rng, n):
     pelvis[:, :3, 3] = rng.uniform(-1, 1, size=(n, 3))
     q_legs = rng.uniform(profile.joint_min_rad, profile.joint_max_rad, size=(2, n, 6))
     return pelvis, q_legs
-
-
-def pin_configuration(model, pelvis, q_legs_k):
-    """A pinocchio q built with pinocchio's own SE3 -> (xyz, quaternion) and joint-name lookups."""
-    q = np.zeros(model.nq)
-    q[:7] = pin.SE3ToXYZQUAT(pin.SE3(pelvis[:3, :3].copy(), pelvis[:3, 3].copy()))
-    for li, leg in enumerate(LEGS):
-        for j, joint in enumerate(JOINTS):
-            q[model.joints[model.getJointId(f"{leg}_{joint}")].idx_q] = q_legs_k[li, j]
-    return q
 
 
 # --------------------------------------------------------------------------- URDF and layout
