@@ -13,7 +13,7 @@ import pytest
 import yaml
 from pydantic import ValidationError
 
-from gaitdeck.gait.analysis import ARRAY_FIELDS, AnalysisOptions, GaitResult, analyze
+from gaitdeck.gait.analysis import ARRAY_FIELDS, AnalysisOptions, analyze
 from gaitdeck.gait.errors import GaitdeckError, ParamsError, UnreachablePoseError
 from gaitdeck.gait.presets import _PRESET_DATA, get_preset, preset_names
 from gaitdeck.kinematics.profile import JOINTS, default_profile, profile_from_dict

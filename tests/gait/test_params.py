@@ -4,7 +4,6 @@ Every kind of bad input must come back as a ParamsError naming the dotted field 
 reason, from the schema directly, from coerce_params and from analyze alike.
 """
 
-import copy
 import json
 import math
 

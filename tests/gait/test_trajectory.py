@@ -120,7 +120,6 @@ def test_anti_phase_axes_left_is_right_half_a_cycle_later(name):
             else:
                 np.testing.assert_allclose(now.position_in_walk[1, :, 0], later.position_in_walk[0, :, 0], atol=1e-12)
         else:  # in phase: both feet follow the same curve at the same time (y: about their rest offsets)
-            k = AXES.index(a)
             s = axis_sum(p, a, t)
             np.testing.assert_allclose(s[1], s[0], atol=1e-15)
             if a == "y":
