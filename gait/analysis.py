@@ -8,9 +8,12 @@ exactly from inverse dynamics (Eq. 4.1) -> support polygon and signed margins ->
 speeds, accelerations and torques (pinocchio RNEA with the ground wrench at the feet) ->
 actuator load, current, power and energy (Table 7.1 layout) -> summary and located warnings.
 
-Derivatives are central differences over the exactly periodic sampling (one sample of
-padding each side, so there is no wrap-around error); world quantities drift by a whole
-stride per cycle and are differenced in the world frame.
+The cycle is sampled exactly periodically (n samples, dt = period / n) with k samples of
+padding each side; speeds and accelerations are central differences over +/- k samples,
+k dt = ``derivative_step_s`` (10 ms), so an impact at touchdown is spread over that time and
+the results converge as the sample rate rises. World quantities drift by a stride per cycle
+and are differenced in the world frame. The per-sample loops run compiled
+(``kinematics/_kernels.pyx``); each has a numpy form the tests compare it with.
 """
 
 from __future__ import annotations
@@ -22,12 +25,12 @@ from functools import cached_property
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
+from ..kinematics import _kernels
 from ..kinematics.actuators import EnergyTable, available_torque, energy_table, joint_current
 from ..kinematics.dynamics import cross, ground_wrench
 from ..kinematics.leg_ik import solve_legs_ik
 from ..kinematics.profile import JOINTS, RobotProfile, default_profile
 from ..kinematics.robot_model import RobotModel
-from ..kinematics import _kernels
 from ..kinematics.zmp import GRAVITY, zmp_from_wrench, zmp_lipm
 from .errors import ParamsError, params_error_from_validation
 from .params import GaitParams
@@ -295,7 +298,6 @@ def analyze(params, profile: RobotProfile | None = None, options: AnalysisOption
     slip = np.empty(2)
     _kernels.walk_cycle(np.ascontiguousarray(planar), np.ascontiguousarray(contact_w).view(np.uint8),
                         np.ascontiguousarray(pos_w[..., 2]), n, k, walk, feet_world_all, stance_w, slip)
-    world = WorldPathView(walk, feet_world_all, stance_w)
     inner = slice(k, k + n)
     one = slice(k - 1, k + n + 1)  # samples -1 .. n, for the helpers that want one of padding
     ds_slip, ds_slip_i = float(slip[0]), int(slip[1])
@@ -338,7 +340,7 @@ def analyze(params, profile: RobotProfile | None = None, options: AnalysisOption
     zmp_x = zmp_from_wrench(force, moment_o)  # Eq. 4.1
 
     # Soles in the world and the support polygon.
-    feet_world = world.feet_in_world[:, inner]
+    feet_world = feet_world_all[:, inner]
     contact = contact_w[:, inner]
     corners_local = profile.sole_corners_in_foot()  # (4, 2)
     corners = np.empty((2, n, 4, 2))
@@ -364,16 +366,16 @@ def analyze(params, profile: RobotProfile | None = None, options: AnalysisOption
 
     time = np.arange(n) * dt
     feet_walk = np.concatenate([pos_w[:, inner], yaw_w[:, inner, None]], axis=2)
-    footprint_args = (world.feet_in_world[:, one], contact_w[:, one], corners_local, dt, period, n)
+    footprint_args = (feet_world_all[:, one], contact_w[:, one], corners_local, dt, period, n)
 
     warnings, summary = _judge(
-        params, profile, options, time, contact, feet_walk, feet_world, world.walk_in_world[one], q[:, inner],
+        params, profile, options, time, contact, feet_walk, feet_world, walk[one], q[:, inner],
         dq, excess[:, inner], torques, avail, margin_m, margin_l, margin_x, com, corners,
         feet.raw_lift[:, one], dt, energy, ds_slip, ds_slip_i,
     )
     result = GaitResult(
         params=params, options=options, profile_name=profile.name, time_s=time, dt_s=dt, contact=contact,
-        stance=world.stance[inner], feet_in_walk=feet_walk, feet_in_world=feet_world,
+        stance=stance_w[inner], feet_in_walk=feet_walk, feet_in_world=feet_world,
         walk_in_world=walk[inner], pelvis_in_world=pelvis[inner], foot_pose_in_hip=poses[:, inner],
         joint_angles=q[:, inner], joint_velocities=dq, joint_accelerations=ddq, joint_limit_excess=excess[:, inner],
         leg_frames_in_hip=frames[:, inner], body_positions=bodies[inner], body_accelerations=body_acc,
@@ -424,13 +426,6 @@ def rnea_inputs_reference(model: RobotModel, pelvis: np.ndarray, yaw: np.ndarray
         vpin[:, model.leg_v_index[leg]] = dq[leg]
         apin[:, model.leg_v_index[leg]] = ddq[leg]
     return qpin, vpin, apin, dq, ddq
-
-
-@dataclass(frozen=True)
-class WorldPathView:
-    walk_in_world: np.ndarray
-    feet_in_world: np.ndarray
-    stance: np.ndarray
 
 
 def _check_consistency(params: GaitParams, profile: RobotProfile) -> None:
