@@ -15,6 +15,7 @@ parser meets them (left first), so always index through ``leg_q_index`` / ``leg_
 
 from __future__ import annotations
 
+import threading
 from dataclasses import dataclass
 from functools import cached_property
 from xml.sax.saxutils import escape
@@ -143,6 +144,7 @@ class RobotModel:
 
         self.threads = threads  # RNEA batch threads (pinocchio rneaInParallel); more threads stall when the other core is busy
         self._pool = None
+        self._lock = threading.Lock()
 
         self.profile = profile
         self.urdf = urdf_from_profile(profile)
@@ -252,9 +254,10 @@ class RobotModel:
         """
         import pinocchio as pin
 
-        if self._pool is None:
-            self._pool = pin.ModelPool(self.model, self.threads)
         tau = np.zeros((self.model.nv, q.shape[0]), order="F")
-        pin.rneaInParallel(self.threads, self._pool, np.asfortranarray(q.T), np.asfortranarray(v.T),
-                           np.asfortranarray(a.T), tau)
+        with self._lock:  # one pool (and its data) per model; the dashboard and the API share it
+            if self._pool is None:
+                self._pool = pin.ModelPool(self.model, self.threads)
+            pin.rneaInParallel(self.threads, self._pool, np.asfortranarray(q.T), np.asfortranarray(v.T),
+                               np.asfortranarray(a.T), tau)
         return tau.T

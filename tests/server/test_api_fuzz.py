@@ -1,0 +1,73 @@
+"""Schema-driven fuzzing of the whole HTTP API (schemathesis over the app's own OpenAPI).
+
+Every operation gets inputs generated from the spec, valid ones (positive mode) and
+invalid ones (negative mode: wrong types, out-of-range numbers, missing or extra fields,
+bad names); whatever comes in, the answer must not be a 5xx. The app is the real one from
+``server.main.build`` over a temporary data directory, driven through its ASGI transport.
+
+The operations are driven one by one with hypothesis (``operation.as_strategy``) rather
+than through schemathesis' pytest plugin, whose lazy fixture loader does not run under
+pytest 9. Bounded: MAX_EXAMPLES per operation and mode, well under a minute in all.
+"""
+
+from __future__ import annotations
+
+import time
+
+import pytest
+import schemathesis
+from hypothesis import HealthCheck, given, settings
+from hypothesis.errors import Unsatisfiable
+
+from gaitdeck.server.main import build
+
+MAX_EXAMPLES = 30
+MODES = (schemathesis.GenerationMode.POSITIVE, schemathesis.GenerationMode.NEGATIVE)
+
+
+@pytest.fixture(scope="module")
+def api(tmp_path_factory):
+    app, ctx = build("127.0.0.1", None, str(tmp_path_factory.mktemp("fuzz-data")), dashboard=False)
+    schema = schemathesis.openapi.from_asgi("/openapi.json", app)
+    yield schema
+    ctx.session.close()
+
+
+def _operations():
+    # The labels are fixed by the app; listing them here keeps the test ids readable and
+    # makes a forgotten endpoint fail test_every_operation_is_fuzzed.
+    return ["GET /api/health", "GET /api/profile", "GET /api/urdf", "GET /api/params", "PUT /api/params",
+            "POST /api/params/undo", "POST /api/params/redo", "POST /api/params/reset", "POST /api/analyze",
+            "POST /api/ik", "GET /api/presets", "GET /api/presets/{name}", "PUT /api/presets/{name}",
+            "DELETE /api/presets/{name}", "GET /api/export", "POST /api/import"]
+
+
+def test_every_operation_is_fuzzed(api):
+    assert sorted(op.ok().label for op in api.get_all_operations()) == sorted(_operations())
+
+
+@pytest.mark.parametrize("mode", MODES, ids=lambda m: m.value)
+@pytest.mark.parametrize("label", _operations())
+def test_no_input_makes_a_server_error(api, label, mode):
+    operation = next(op.ok() for op in api.get_all_operations() if op.ok().label == label)
+    seen = []
+
+    @given(case=operation.as_strategy(generation_mode=mode))
+    @settings(max_examples=MAX_EXAMPLES, deadline=None, database=None, derandomize=True,
+              suppress_health_check=list(HealthCheck))
+    def run(case):
+        t0 = time.perf_counter()
+        response = case.call()
+        seen.append((response.status_code, time.perf_counter() - t0))
+        assert response.status_code < 500, (
+            f"{case.method} {case.formatted_path} -> {response.status_code}: {response.text[:400]}\n"
+            f"query={case.query!r} headers={case.headers!r} media_type={case.media_type!r} "
+            f"body={case.body!r}"[:3000])
+
+    try:
+        run()
+    except Unsatisfiable:
+        if mode is schemathesis.GenerationMode.NEGATIVE and not seen:
+            pytest.skip(f"{label} takes no input that could be made invalid")
+        raise
+    assert seen, "no case was generated"
