@@ -1,13 +1,21 @@
 """The sinusoidal gait method (J. Han, section 4.3): parameters, presets, trajectories,
-world integration and ``analyze(params, profile) -> GaitResult``."""
+world integration and ``analyze(params, profile) -> GaitResult``.
 
-from .analysis import AnalysisOptions, GaitResult, GaitWarning, Summary, analyze
-from .errors import ParamsError
-from .params import GaitParams, SineTerm, AxisTrajectory
-from .params_io import dump_params, load_params, parse_params_document
-from .presets import get_preset, preset_names
+Public names load on first use (the schema does not need pinocchio; the analysis does).
+"""
 
-__all__ = [
-    "AnalysisOptions", "AxisTrajectory", "GaitParams", "GaitResult", "GaitWarning", "ParamsError", "SineTerm",
-    "Summary", "analyze", "dump_params", "get_preset", "load_params", "parse_params_document", "preset_names",
-]
+from importlib import import_module
+
+_EXPORTS = {
+    "AnalysisOptions": "analysis", "GaitResult": "analysis", "GaitWarning": "analysis", "Summary": "analysis",
+    "analyze": "analysis", "ParamsError": "errors", "GaitParams": "params", "SineTerm": "params",
+    "AxisTrajectory": "params", "dump_params": "params_io", "load_params": "params_io",
+    "parse_params_document": "params_io", "get_preset": "presets", "preset_names": "presets",
+}
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name):
+    if name in _EXPORTS:
+        return getattr(import_module(f".{_EXPORTS[name]}", __name__), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

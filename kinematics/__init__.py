@@ -1,14 +1,21 @@
 """The robot: profile (Tables 2.1, 5.1, 5.2, section 6.2), leg FK / IK (sections 2.1-2.2),
-the pinocchio whole-body model, ZMP and support polygon, torques, actuator model."""
+the pinocchio whole-body model, ZMP and support polygon, torques, actuator model.
 
-from .errors import GaitdeckError, InputError, ProfileError, UnreachablePoseError
-from .leg_fk import foot_pose_in_hip, leg_frames_in_hip
-from .leg_ik import IKSolution, solve_leg_ik
-from .profile import JOINTS, LEGS, RobotProfile, default_profile, load_profile
-from .robot_model import RobotModel, urdf_from_profile
+Public names load on first use, so ``gaitdeck.kinematics.errors`` stays light (no pinocchio).
+"""
 
-__all__ = [
-    "GaitdeckError", "IKSolution", "InputError", "JOINTS", "LEGS", "ProfileError", "RobotModel", "RobotProfile",
-    "UnreachablePoseError", "default_profile", "foot_pose_in_hip", "leg_frames_in_hip", "load_profile",
-    "solve_leg_ik", "urdf_from_profile",
-]
+from importlib import import_module
+
+_EXPORTS = {
+    "GaitdeckError": "errors", "InputError": "errors", "ProfileError": "errors", "UnreachablePoseError": "errors",
+    "foot_pose_in_hip": "leg_fk", "leg_frames_in_hip": "leg_fk", "IKSolution": "leg_ik", "solve_leg_ik": "leg_ik",
+    "JOINTS": "profile", "LEGS": "profile", "RobotProfile": "profile", "default_profile": "profile",
+    "load_profile": "profile", "RobotModel": "robot_model", "urdf_from_profile": "robot_model",
+}
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name):
+    if name in _EXPORTS:
+        return getattr(import_module(f".{_EXPORTS[name]}", __name__), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

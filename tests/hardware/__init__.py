@@ -1,0 +1,1 @@
+"""The robot side: Dynamixel wire protocol, servo models, the emulated servo chain."""
