@@ -1,0 +1,311 @@
+"""Dashboard latency: from a slider change to the new drawing.
+
+``run_dashboard_benchmark(quick)`` starts the real app in this process (FastAPI + viser,
+uvicorn on a free port, the page through ``/`` and the websocket through ``/viser``) and
+measures, for steps of the "stance width" slider (it moves the feet, so the feet paths
+and footprints are redrawn):
+
+* ``server``: no browser. A websocket client speaking viser's protocol sends the slider's
+  GUI update, as a browser would; timed from sending it to the end of the redraw (viser's
+  receive, the callback, the session's analysis of the whole cycle, the scene / plot /
+  status update in one batch and its flush);
+* ``browser_1``: one headless Chromium page. A key press on the slider's handle, timed in
+  the page from the keydown to two animation frames after the new feet path reached the
+  page's scene store (the first of those frames draws it). The server part of the same
+  changes (callback to flush) is reported beside it;
+* ``browser_10``: the same with 10 pages open on the one session; the driven page, and the
+  slowest of the 10 for each change (all pages' clocks are the machine's wall clock).
+
+Inputs are 150 ms apart (the page throttles GUI messages to one per 50 ms). It is a
+report, not a test: the targets (browser p95 <= 150 ms, server p95 <= 15 ms) are printed
+as met or MISSED. The browser renders with software WebGL (SwiftShader) on the same cores
+as the server when the machine has no GPU; the report says so.
+
+``python -m gaitdeck.server.dashboard.bench [--quick] [--json]`` prints it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import json
+import os
+import platform
+import socket
+import statistics
+import sys
+import tempfile
+import threading
+import time
+
+TARGET_BROWSER_P95_MS = 150.0
+TARGET_SERVER_P95_MS = 15.0
+SLIDER_LABEL = "stance width [m]"
+SLIDER_PATH = "stance_width"
+WATCHED_NODE = "/gaitdeck/paths/feet_right"
+INPUT_GAP_S = 0.15
+VIEWPORT = (1280, 720)
+
+
+def _percentile(xs: list[float], q: float) -> float | None:
+    if not xs:
+        return None
+    xs = sorted(xs)
+    k = (len(xs) - 1) * q / 100
+    lo, hi = int(k), min(int(k) + 1, len(xs) - 1)
+    return xs[lo] + (xs[hi] - xs[lo]) * (k - lo)
+
+
+def _stats(xs: list[float]) -> dict:
+    return {"n": len(xs), "p50_ms": _percentile(xs, 50), "p95_ms": _percentile(xs, 95),
+            "max_ms": max(xs) if xs else None}
+
+
+class _App:
+    """The real app served by uvicorn in a thread, on a free port."""
+
+    def __init__(self):
+        import uvicorn
+
+        from ..main import build
+
+        self._tmp = tempfile.TemporaryDirectory(prefix="gaitdeck-bench-")
+        self.app, self.ctx = build("127.0.0.1", None, self._tmp.name, dashboard=True)
+        self.ctx.dashboard.autoplay = False  # the redraw alone, not the walking animation
+        with socket.socket() as s:
+            s.bind(("127.0.0.1", 0))
+            self.port = s.getsockname()[1]
+        self.url = f"http://127.0.0.1:{self.port}/"
+        self.server = uvicorn.Server(uvicorn.Config(self.app, host="127.0.0.1", port=self.port, log_level="warning"))
+        self.thread = threading.Thread(target=self.server.run, name="bench-uvicorn", daemon=True)
+
+    def __enter__(self):
+        import httpx
+
+        self.thread.start()
+        deadline = time.monotonic() + 30
+        while True:
+            try:
+                if httpx.get(f"{self.url}api/health", timeout=1).status_code == 200:
+                    return self
+            except httpx.HTTPError:
+                pass
+            if time.monotonic() > deadline:
+                raise RuntimeError("the app did not start")
+            time.sleep(0.05)
+
+    def __exit__(self, *exc):
+        self.server.should_exit = True
+        self.thread.join(timeout=10)
+        self.ctx.session.close()
+        self._tmp.cleanup()
+
+    @property
+    def dashboard(self):
+        return self.ctx.dashboard
+
+
+def _slider_values(n: int) -> list[float]:
+    """Alternate one step up and down around the preset value (0.18 m)."""
+    return [0.181 if k % 2 == 0 else 0.18 for k in range(n)]
+
+
+def _server_only(app: _App, n: int) -> dict:
+    """A protocol-level client sends the slider's updates; time to the end of each redraw."""
+    import msgspec
+    import viser
+    import websockets
+    from viser import _messages
+
+    d = app.dashboard
+    uuid = d.controls.handles[SLIDER_PATH]._impl.uuid
+    loop = asyncio.new_event_loop()
+    thread = threading.Thread(target=loop.run_forever, name="bench-ws-client", daemon=True)
+    thread.start()
+
+    def run(coro, timeout=10.0):
+        return asyncio.run_coroutine_threadsafe(coro, loop).result(timeout)
+
+    async def connect():
+        ws = await websockets.connect(f"ws://127.0.0.1:{d.viser_port}", subprotocols=[f"viser-v{viser.__version__}"],
+                                      max_size=None, compression=None)
+
+        async def drain():
+            async for _ in ws:
+                pass
+        asyncio.ensure_future(drain())
+        # viser counts a client as connected after its first camera message
+        await ws.send(msgspec.msgpack.encode(_messages.ViewerCameraMessage(
+            (1.0, 0.0, 0.0, 0.0), (1.0, -1.0, 1.0), 0.9, 0.01, 100.0, 720, 1280, (0.0, 0.0, 0.3),
+            (0.0, 0.0, 1.0)).as_serializable_dict()))
+        return ws
+
+    lat, draw, analysis = [], [], []
+    ws = run(connect())
+    try:
+        time.sleep(1.0)  # the initial scene replay
+        for value in _slider_values(n):
+            count = d.redraw_count
+            payload = msgspec.msgpack.encode(_messages.GuiUpdateMessage(uuid, {"value": value}).as_serializable_dict())
+            t0 = time.perf_counter()
+            run(ws.send(payload))
+            try:
+                r = d.wait_redraw_count(count + 1, timeout=5.0)
+            except TimeoutError:
+                continue
+            lat.append((r["t"] - t0) * 1000)
+            draw.append(r["draw_ms"])
+            analysis.append(r["analysis_ms"])
+            time.sleep(INPUT_GAP_S)
+    finally:
+        run(ws.close())
+        loop.call_soon_threadsafe(loop.stop)
+        thread.join(5)
+    return {"send_to_drawn": _stats(lat), "redraw": _stats(draw), "analysis": _stats(analysis)}
+
+
+def _browser(app: _App, browser, n_pages: int, n_changes: int) -> dict:
+    from . import browser as br
+
+    d = app.dashboard
+    pages = [br.open_dashboard(browser, app.url, viewport=VIEWPORT, timeout_s=120) for _ in range(n_pages)]
+    try:
+        for p in pages:
+            p.evaluate(br.JS_PROBE, WATCHED_NODE)
+        slider = br.Slider(pages[0], SLIDER_LABEL)
+        time.sleep(1.5)  # let the pages settle after the first scene
+        driven, slowest, server_ms, missing = [], [], [], 0
+        for k in range(n_changes):
+            for p in pages:
+                p.evaluate("window.__gdProbe.drawn = []")
+            n0 = len(d.redraws)
+            slider.press("ArrowRight" if k % 2 == 0 else "ArrowLeft")
+            t_key = pages[0].evaluate("window.__gdProbe.input")
+            per_page = [None] * n_pages
+            deadline = time.monotonic() + 5
+            while time.monotonic() < deadline and any(x is None for x in per_page):
+                for i, p in enumerate(pages):
+                    if per_page[i] is None:
+                        drawn = p.evaluate("window.__gdProbe.drawn")
+                        if drawn:
+                            per_page[i] = drawn[0][1] - t_key
+                time.sleep(0.025)  # polling cost only: the times are taken in the pages
+            if per_page[0] is not None:
+                driven.append(per_page[0])
+            if all(x is not None for x in per_page):
+                slowest.append(max(per_page))
+            else:
+                missing += 1
+            server_ms += [m for r in list(d.redraws)[n0:] for m in r["edit_to_drawn_ms"]]
+            time.sleep(INPUT_GAP_S)
+        out = {"pages": n_pages, "driven_page": _stats(driven), "server": _stats(server_ms),
+               "changes_not_seen_by_every_page": missing}
+        if n_pages > 1:
+            out["slowest_page"] = _stats(slowest)
+        return out
+    finally:
+        for p in pages:
+            p.close()
+
+
+def _machine() -> dict:
+    cpu = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8", errors="replace") as f:
+            for line in f:
+                if line.lower().startswith("model name") and ":" in line:
+                    cpu = line.split(":", 1)[1].strip()
+                    break
+    except OSError:
+        pass
+    return {"cpu": cpu, "cpu_count": os.cpu_count(), "system": f"{platform.system()} {platform.release()}",
+            "python": platform.python_version()}
+
+
+def run_dashboard_benchmark(quick: bool) -> dict:
+    """Measure the slider-to-drawing latency (see the module docstring); JSON-ready dict."""
+    from playwright.sync_api import sync_playwright
+
+    from . import browser as br
+
+    n_server, n_one, n_ten = (30, 15, 8) if quick else (100, 40, 20)
+    report: dict = {"machine": _machine(), "quick": quick, "slider": SLIDER_LABEL, "viewport": list(VIEWPORT),
+                    "input_gap_s": INPUT_GAP_S,
+                    "targets": {"browser_p95_ms": TARGET_BROWSER_P95_MS, "server_p95_ms": TARGET_SERVER_P95_MS}}
+    with _App() as app:
+        report["server"] = _server_only(app, n_server)
+        if br.chromium_executable() is None:
+            report["browser_error"] = "chromium is not installed (apt install chromium)"
+        else:
+            with sync_playwright() as p:
+                browser = br.launch(p)
+                try:
+                    page = br.open_dashboard(browser, app.url, viewport=VIEWPORT)
+                    report["webgl_renderer"] = page.evaluate(
+                        "(() => { const c = document.createElement('canvas').getContext('webgl2');"
+                        " const e = c && c.getExtension('WEBGL_debug_renderer_info');"
+                        " return c ? (e ? c.getParameter(e.UNMASKED_RENDERER_WEBGL) : 'webgl2') : 'none'; })()")
+                    page.close()
+                    report["browser_1"] = _browser(app, browser, 1, n_one)
+                    report["browser_10"] = _browser(app, browser, 10, n_ten)
+                finally:
+                    browser.close()
+    srv = report["server"]["send_to_drawn"]["p95_ms"]
+    b1 = report.get("browser_1", {}).get("driven_page", {}).get("p95_ms")
+    report["met"] = {"server_p95": srv is not None and srv <= TARGET_SERVER_P95_MS,
+                     "browser_p95": b1 is not None and b1 <= TARGET_BROWSER_P95_MS}
+    return report
+
+
+def _fmt(x) -> str:
+    return "   n/a" if x is None else f"{x:6.1f}"
+
+
+def format_dashboard_benchmark(report: dict) -> str:
+    """The report as a few lines of text."""
+    m = report["machine"]
+    lines = [f"dashboard latency, slider '{report['slider']}' -> new drawing "
+             f"({'quick' if report['quick'] else 'full'} run, inputs {report['input_gap_s'] * 1000:.0f} ms apart)",
+             f"machine: {m['cpu']} x{m['cpu_count']}, {m['system']}, Python {m['python']}"]
+    if "webgl_renderer" in report:
+        lines.append(f"browser: headless Chromium {report['viewport'][0]}x{report['viewport'][1]}, "
+                     f"WebGL renderer: {report['webgl_renderer']}")
+    lines.append("                                              n    p50     p95     max   [ms]")
+    s = report["server"]
+
+    def row(name, st):
+        return f"  {name:42s}{st['n']:3d} {_fmt(st['p50_ms'])}  {_fmt(st['p95_ms'])}  {_fmt(st['max_ms'])}"
+
+    lines.append(row("server: GUI message -> redraw flushed", s["send_to_drawn"]))
+    lines.append(row("  of which the redraw (scene+plots+GUI)", s["redraw"]))
+    lines.append(row("  of which the analysis of the cycle", s["analysis"]))
+    for key in ("browser_1", "browser_10"):
+        b = report.get(key)
+        if not b:
+            continue
+        lines.append(row(f"{b['pages']} page(s): key -> drawn, driven page", b["driven_page"]))
+        if "slowest_page" in b:
+            lines.append(row(f"{b['pages']} pages: key -> drawn, slowest page", b["slowest_page"]))
+        lines.append(row(f"{b['pages']} page(s): server part (callback -> flushed)", b["server"]))
+        if b["changes_not_seen_by_every_page"]:
+            lines.append(f"  {b['changes_not_seen_by_every_page']} change(s) not seen by every page within 5 s")
+    if "browser_error" in report:
+        lines.append(f"  browser: {report['browser_error']}")
+    t, met = report["targets"], report["met"]
+    lines.append(f"targets: server p95 <= {t['server_p95_ms']:g} ms: {'met' if met['server_p95'] else 'MISSED'}; "
+                 f"browser p95 <= {t['browser_p95_ms']:g} ms (one page): {'met' if met['browser_p95'] else 'MISSED'}")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="gaitdeck-dashboard-bench", description=__doc__.split("\n\n")[0])
+    ap.add_argument("--quick", action="store_true", help="fewer changes (about 40 s)")
+    ap.add_argument("--json", action="store_true", help="print the report as JSON")
+    args = ap.parse_args(argv)
+    report = run_dashboard_benchmark(args.quick)
+    print(json.dumps(report, indent=2) if args.json else format_dashboard_benchmark(report))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

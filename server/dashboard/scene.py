@@ -1,0 +1,223 @@
+"""The 3D view: the robot posed by FK over the cycle, and the analysis overlays.
+
+One :class:`SceneView` holds every scene handle. ``draw(result, ...)`` replaces the per-cycle
+overlays (feet paths, COM, ZMP, footprints, warning labels, comparison ghosts) by assigning
+the props of existing nodes, so a redraw is a few dozen small update messages that the
+caller sends in one ``server.atomic()`` batch. ``show_sample(i)`` moves what depends on the
+current time: the robot, the support polygon and the ZMP point (coloured by the margin).
+
+Everything is drawn with plain triangle meshes (flat ribbons for paths and outlines, boxes
+for the robot's links) rather than viser's line and instanced primitives: a browser
+without a GPU renders in software (SwiftShader), where each fat-line node cost several ms
+per frame and the whole scene 45-85 ms; as meshes it is a fraction of that, and a slider
+change reaches the screen correspondingly sooner.
+
+Only the dashboard's render thread calls these methods (viser handles are not locked).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import viser
+
+from ...gait.analysis import GaitResult
+from ...kinematics.profile import LEGS, RobotProfile
+from . import geometry as geo
+from ._props import assign
+
+ROOT = "/gaitdeck"
+COM_COLOR = (240, 150, 30)
+ZMP_MM_COLOR = (20, 160, 90)  # multi-mass ZMP (Eq. 4.3): the stability criterion
+ZMP_LIPM_COLOR = (150, 70, 200)  # LIPM ZMP (Eq. 4.5)
+GHOST_COLOR = (140, 140, 140)
+GRID_COLOR = (218, 218, 218)
+INSIDE_COLOR = (30, 170, 80)
+OUTSIDE_COLOR = (220, 40, 40)
+MAX_LABELS = 8
+PATH_WIDTH = 0.009  # [m] drawn width of the paths
+OUTLINE_WIDTH = 0.006
+#: Robot parts drawn as one mesh each group (a mesh has one colour).
+ROBOT_GROUPS = {
+    "right_leg": (("right_thigh", "right_shin", "right_ankle"), (220, 70, 60)),
+    "right_sole": (("right_sole",), (150, 45, 40)),
+    "left_leg": (("left_thigh", "left_shin", "left_ankle"), (50, 110, 220)),
+    "left_sole": (("left_sole",), (35, 70, 150)),
+    "body": (("pelvis", "torso", "head", "upper_arm_left", "upper_arm_right", "forearm_left", "forearm_right"),
+             (196, 198, 206)),
+}
+
+
+@dataclass
+class Layers:
+    """What the user chose to see (View tab)."""
+
+    robot: bool = True
+    zmp_multimass: bool = True
+    zmp_lipm: bool = True
+    com: bool = True
+    ghosts: bool = True
+    labels: bool = True
+
+
+_EMPTY_V = np.zeros((3, 3), np.float32)
+_EMPTY_F = np.array([[0, 1, 2]], np.uint32)
+
+
+def box_meshes(poses: geo.RobotPoses, names: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray]:
+    """The boxes of the parts ``names`` at the (single) sample of ``poses``, as one mesh."""
+    idx = [poses.names.index(n) for n in names if n in poses.names]
+    if not idx:
+        return _EMPTY_V, _EMPTY_F
+    rot = geo.wxyz_to_rotation(poses.wxyzs[0, idx])  # (k, 3, 3)
+    corners = geo.CUBE_VERTICES[None] * poses.scales[idx][:, None]  # (k, 8, 3)
+    verts = np.einsum("kij,kvj->kvi", rot, corners) + poses.positions[0, idx][:, None]
+    faces = geo.CUBE_FACES[None] + (np.arange(len(idx), dtype=np.uint32) * 8)[:, None, None]
+    return verts.reshape(-1, 3).astype(np.float32), faces.reshape(-1, 3).astype(np.uint32)
+
+
+class SceneView:
+    def __init__(self, server: viser.ViserServer, profile: RobotProfile):
+        self.server = server
+        self.profile = profile
+        self.layers = Layers()
+        scene = server.scene
+        scene.set_up_direction("+z")
+        scene.world_axes.visible = False
+        # No shadows, no environment map (the default lights only): in software rendering
+        # those were a third of the frame time.
+        scene.configure_default_lights(enabled=True, cast_shadow=False)
+        scene.configure_environment_map(None)
+        self.light = scene.add_light_hemisphere(f"{ROOT}/light", sky_color=(255, 255, 255),
+                                                ground_color=(150, 150, 160), intensity=1.6)
+        grid_v, grid_f = geo.ribbon(geo.ground_grid(), 0.003)
+        self.grid = self._mesh("ground", GRID_COLOR, grid_v, grid_f)
+        self.feet = {leg: self._mesh(f"paths/feet_{leg}", geo.LEG_COLORS[leg]) for leg in LEGS}
+        self.com = self._mesh("paths/com_ground", COM_COLOR)
+        self.zmp_mm = self._mesh("paths/zmp_multimass", ZMP_MM_COLOR)
+        self.zmp_lipm = self._mesh("paths/zmp_lipm", ZMP_LIPM_COLOR)
+        self.outlines = {leg: self._mesh(f"footprints/outline_{leg}", geo.LEG_COLORS[leg]) for leg in LEGS}
+        self.soles = {leg: self._mesh(f"footprints/{leg}", geo.LEG_COLORS[leg], opacity=0.22) for leg in LEGS}
+        self.ghost_feet = self._mesh("ghost/feet", GHOST_COLOR, opacity=0.7, visible=False)
+        self.ghost_zmp = self._mesh("ghost/zmp", GHOST_COLOR, opacity=0.7, visible=False)
+        self.ghost_footprints = self._mesh("ghost/footprints", GHOST_COLOR, opacity=0.7, visible=False)
+        self.support = self._mesh("now/support_polygon", INSIDE_COLOR)
+        self.zmp_point = scene.add_icosphere(f"{ROOT}/now/zmp", radius=0.018, color=INSIDE_COLOR, subdivisions=2,
+                                             cast_shadow=False, receive_shadow=False)
+        self.com_point = scene.add_icosphere(f"{ROOT}/now/com_ground", radius=0.012, color=COM_COLOR,
+                                             subdivisions=2, cast_shadow=False, receive_shadow=False)
+        self.labels = [scene.add_label(f"{ROOT}/labels/{k}", "", visible=False, anchor="bottom-left",
+                                       font_screen_scale=0.8) for k in range(MAX_LABELS)]
+        self.robot = {name: self._mesh(f"robot/{name}", color, flat=True) for name, (_, color) in ROBOT_GROUPS.items()}
+        self.result: GaitResult | None = None
+        self._inside: bool | None = None
+
+    def _mesh(self, name: str, color, vertices=_EMPTY_V, faces=_EMPTY_F, opacity: float | None = None,
+              visible: bool = True, flat: bool = False, material: str = "standard") -> viser.MeshHandle:
+        return self.server.scene.add_mesh_simple(
+            f"{ROOT}/{name}", vertices, faces, color=color, opacity=opacity, side="double", flat_shading=flat,
+            material=material, cast_shadow=False, receive_shadow=False, visible=visible)
+
+    @staticmethod
+    def _set_mesh(handle: viser.MeshHandle, mesh: tuple[np.ndarray, np.ndarray]) -> None:
+        # faces first when growing, vertices first when shrinking, so no face indexes past
+        # the vertices in between (both go in the same atomic batch anyway)
+        verts, faces = mesh
+        if len(verts) >= len(handle.vertices):
+            assign(handle, "vertices", verts)
+            assign(handle, "faces", faces)
+        else:
+            assign(handle, "faces", faces)
+            assign(handle, "vertices", verts)
+
+    def _ribbon(self, handle, segments: np.ndarray, width: float = PATH_WIDTH) -> None:
+        self._set_mesh(handle, geo.ribbon(segments, width))
+
+    # --- per result --------------------------------------------------------------------
+    def draw(self, result: GaitResult, compare: GaitResult | None, error: dict | None, sample: int) -> None:
+        """Replace every per-cycle overlay with those of ``result`` (call inside atomic())."""
+        self.result = result
+        lay = self.layers
+        for li, leg in enumerate(LEGS):
+            self._ribbon(self.feet[leg], geo.path_segments(result.feet_in_world[li, :, :3] + [0, 0, 0.003]))
+            self._ribbon(self.outlines[leg], geo.footprint_outlines(result, leg, z=0.0025), OUTLINE_WIDTH)
+            self._set_mesh(self.soles[leg], geo.footprint_mesh(result, leg))
+        self._ribbon(self.com, geo.path_segments(geo.lift(result.com[:, :2], 0.0045)))
+        self._ribbon(self.zmp_mm, geo.path_segments(geo.lift(result.zmp_multimass, 0.005)))
+        self._ribbon(self.zmp_lipm, geo.path_segments(geo.lift(result.zmp_lipm, 0.0055)), PATH_WIDTH * 0.7)
+        for handle, on in ((self.com, lay.com), (self.com_point, lay.com), (self.zmp_mm, lay.zmp_multimass),
+                           (self.zmp_lipm, lay.zmp_lipm)):
+            handle.visible = on
+        for handle in self.robot.values():
+            handle.visible = lay.robot
+        self._draw_ghosts(compare)
+        self._draw_labels(result, error)
+        self._inside = None
+        self.show_sample(sample)
+
+    def _draw_ghosts(self, compare: GaitResult | None) -> None:
+        show = compare is not None and self.layers.ghosts
+        for h in (self.ghost_feet, self.ghost_zmp, self.ghost_footprints):
+            h.visible = show
+        if compare is None:
+            return
+        feet = np.concatenate([geo.path_segments(compare.feet_in_world[li, :, :3] + [0, 0, 0.002]) for li in range(2)])
+        self._ribbon(self.ghost_feet, feet, PATH_WIDTH * 0.7)
+        self._ribbon(self.ghost_zmp, geo.path_segments(geo.lift(compare.zmp_multimass, 0.004)), PATH_WIDTH * 0.7)
+        self._ribbon(self.ghost_footprints, geo.footprint_outlines(compare, z=0.0015), OUTLINE_WIDTH * 0.8)
+
+    def _draw_labels(self, result: GaitResult, error: dict | None) -> None:
+        """A label where each located warning happens (and where the current set fails)."""
+        items = []
+        if error is not None:
+            what = error.get("field") or (f"{error['leg']} leg" if error.get("leg") else "")
+            items.append((self._where(result, error.get("time_s"), error.get("leg"), "error"),
+                          f"✗ cannot analyse{': ' + what if what else ''}"))
+        seen = set()
+        for w in result.warnings:
+            if w.time_s is None or (w.code, w.leg, w.joint) in seen:
+                continue
+            seen.add((w.code, w.leg, w.joint))
+            who = " ".join(x for x in (w.leg, (w.joint or "").replace("_", " ")) if x)
+            mark = "✗" if w.severity == "error" else "⚠"
+            items.append((self._where(result, w.time_s, w.leg, w.code),
+                          f"{mark} {w.code.replace('_', ' ')}{' · ' + who if who else ''} · t = {w.time_s:.2f} s"))
+        for k, label in enumerate(self.labels):
+            if k < len(items) and self.layers.labels:
+                pos, text = items[k]
+                assign(label, "text", text)
+                label.position = tuple(float(v) for v in pos)
+                label.visible = True
+            else:
+                label.visible = False
+
+    @staticmethod
+    def _where(result: GaitResult, time_s, leg, code: str) -> np.ndarray:
+        n = len(result.time_s)
+        i = 0 if time_s is None else int(round(float(time_s) / result.dt_s)) % n
+        if code.startswith("zmp") or code == "no_support":
+            return np.array([*result.zmp_multimass[i], 0.02])
+        if leg in LEGS:
+            return result.feet_in_world[LEGS.index(leg), i, :3] + [0, 0, 0.12]
+        return np.array([*result.com[i, :2], 0.05])
+
+    # --- per animation frame -------------------------------------------------------------
+    def show_sample(self, sample: int) -> None:
+        """Move the robot, the support polygon and the ZMP point to sample ``sample``."""
+        r = self.result
+        if r is None:
+            return
+        sample %= len(r.time_s)
+        poses = geo.robot_poses(r, self.profile, [sample])
+        for name, (parts, _) in ROBOT_GROUPS.items():
+            self._set_mesh(self.robot[name], box_meshes(poses, parts))
+        inside = bool(r.margin_multimass[sample] >= r.options.zmp_margin_threshold_m)
+        self._ribbon(self.support, geo.hull_loop(r.support_hull[sample], z=0.006), 0.012)
+        self.zmp_point.position = (float(r.zmp_multimass[sample, 0]), float(r.zmp_multimass[sample, 1]), 0.012)
+        self.com_point.position = (float(r.com[sample, 0]), float(r.com[sample, 1]), 0.01)
+        if inside != self._inside:
+            color = INSIDE_COLOR if inside else OUTSIDE_COLOR
+            self.support.color = color
+            self.zmp_point.color = color
+            self._inside = inside

@@ -1,0 +1,99 @@
+"""Fixtures of the dashboard tests: the real app (FastAPI + viser) served by uvicorn in a
+thread, and a real headless Chromium driven by the pip playwright package.
+
+Chromium is Debian's (``shutil.which("chromium")``); playwright never downloads a browser.
+Locally the browser tests skip when chromium is missing; with ``CI=true`` they fail instead.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import socket
+import threading
+import time
+
+import httpx
+import pytest
+
+CHROMIUM_FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
+                  "--disable-component-update", "--disable-sync", "--no-first-run"]
+
+
+def free_port(host: str = "127.0.0.1") -> int:
+    """A port that was free a moment ago (uvicorn does not print the port of port 0)."""
+    with socket.socket() as s:
+        s.bind((host, 0))
+        return s.getsockname()[1]
+
+
+class LiveServer:
+    """``server.main.build`` served by uvicorn on a free port, in a thread."""
+
+    def __init__(self, data_dir, autoplay: bool = False):
+        import uvicorn
+
+        from gaitdeck.server.main import build
+
+        self.host = "127.0.0.1"
+        self.app, self.ctx = build(self.host, None, str(data_dir), dashboard=True)
+        # a still robot keeps software WebGL idle between the test's inputs
+        self.ctx.dashboard.autoplay = autoplay
+        self.port = free_port(self.host)
+        self.base_url = f"http://{self.host}:{self.port}"
+        self.server = uvicorn.Server(uvicorn.Config(self.app, host=self.host, port=self.port, log_level="warning"))
+        self.thread = threading.Thread(target=self.server.run, name="uvicorn-test", daemon=True)
+
+    def __enter__(self) -> "LiveServer":
+        self.thread.start()
+        deadline = time.monotonic() + 30
+        while True:
+            try:
+                if httpx.get(f"{self.base_url}/api/health", timeout=1.0).status_code == 200:
+                    break
+            except httpx.HTTPError:
+                pass
+            if time.monotonic() > deadline or not self.thread.is_alive():
+                raise RuntimeError("the test server did not come up")
+            time.sleep(0.05)
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.server.should_exit = True
+        self.thread.join(timeout=10)
+        self.ctx.session.close()
+
+    @property
+    def dashboard(self):
+        return self.ctx.dashboard
+
+    @property
+    def session(self):
+        return self.ctx.session
+
+
+@pytest.fixture(scope="module")
+def live_server(tmp_path_factory):
+    with LiveServer(tmp_path_factory.mktemp("gaitdeck-data")) as srv:
+        yield srv
+
+
+def chromium_path() -> str | None:
+    return shutil.which("chromium") or shutil.which("chromium-browser")
+
+
+@pytest.fixture(scope="session")
+def browser():
+    path = chromium_path()
+    if path is None:
+        if os.environ.get("CI", "").lower() == "true":
+            pytest.fail("chromium is not installed, and CI=true forbids skipping the browser tests")
+        pytest.skip("chromium is not installed (apt install chromium); the browser tests need it")
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as p:
+        b = p.chromium.launch(executable_path=path, args=CHROMIUM_FLAGS)
+        try:
+            yield b
+        finally:
+            b.close()

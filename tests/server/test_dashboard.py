@@ -1,0 +1,390 @@
+"""The dashboard without a browser: geometry, schema-driven controls, text panels, and the
+real Dashboard (viser on port 0) bound to a real session: redraw, write-back, coalescing,
+the error path, the page routes and the websocket proxy."""
+
+from __future__ import annotations
+
+import asyncio
+import math
+import threading
+import time
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from gaitdeck.gait.analysis import analyze
+from gaitdeck.gait.params import AMPLITUDE_BOUND, GaitParams
+from gaitdeck.gait.presets import get_preset
+from gaitdeck.server.dashboard import geometry as geo
+from gaitdeck.server.dashboard.controls import get_path, scalar_specs, set_path, term_specs
+from gaitdeck.server.dashboard.panels import energy_markdown, status_markdown, top_view_svg, verdict_line
+
+
+@pytest.fixture(scope="module")
+def walk(profile):
+    return analyze(get_preset("forward_walk"), profile)
+
+
+# --- geometry -------------------------------------------------------------------------------
+def test_quaternions_round_trip(rng):
+    q = rng.normal(size=(500, 4))
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    r = geo.wxyz_to_rotation(q)
+    q2 = geo.rotation_to_wxyz(r)
+    assert np.allclose(geo.wxyz_to_rotation(q2), r, atol=1e-12)
+    assert np.all(q2[:, 0] >= 0)
+    assert np.allclose(np.abs(np.sum(q * q2, axis=1)), 1.0)  # same rotation, up to sign
+
+
+def test_leg_frames_match_the_result(walk, profile):
+    assert np.allclose(geo.leg_frames_in_world(walk, profile), walk.link_frames_in_world(), atol=1e-12)
+
+
+def test_robot_poses_follow_fk(walk, profile):
+    poses = geo.robot_poses(walk, profile)
+    n = len(walk.time_s)
+    k = len(poses.names)
+    assert poses.positions.shape == (n, k, 3) and poses.wxyzs.shape == (n, k, 4) and poses.scales.shape == (k, 3)
+    frames = walk.link_frames_in_world()
+    for li, leg in enumerate(("right", "left")):
+        thigh = poses.names.index(f"{leg}_thigh")
+        hip, knee = frames[li, :, geo.HIP_FRAME, :3, 3], frames[li, :, geo.KNEE_FRAME, :3, 3]
+        assert np.allclose(poses.positions[:, thigh], (hip + knee) / 2, atol=1e-6)  # between the D-H origins
+        assert math.isclose(poses.scales[thigh, 2], profile.l3, rel_tol=1e-6)
+        # the thigh box's z axis runs from the hip to the knee
+        axis = geo.wxyz_to_rotation(poses.wxyzs[:, thigh])[:, :, 2]
+        d = (knee - hip) / np.linalg.norm(knee - hip, axis=1, keepdims=True)
+        assert np.allclose(axis, d, atol=1e-5)
+        # a sole on the ground sits on the ground
+        sole = poses.names.index(f"{leg}_sole")
+        down = walk.contact[li]
+        assert np.allclose(poses.positions[down, sole, 2], geo.SOLE_THICKNESS / 2, atol=2e-3)
+    one = geo.robot_poses(walk, profile, [17])
+    assert np.allclose(one.positions[0], poses.positions[17]) and np.allclose(one.wxyzs[0], poses.wxyzs[17])
+
+
+def test_mesh_buffers(walk):
+    seg = geo.path_segments(walk.com)
+    assert seg.shape[1:] == (2, 3) and len(seg) <= geo.MAX_PATH_POINTS - 1
+    assert np.allclose(seg[0, 0], walk.com[0], atol=1e-6) and np.allclose(seg[-1, 1], walk.com[-1], atol=1e-6)
+    verts, faces = geo.ribbon(seg, 0.01)
+    assert verts.shape == (4 * len(seg), 3) and faces.shape == (2 * len(seg), 3) and faces.max() < len(verts)
+    # the ribbon is as wide as asked, across each segment
+    assert np.allclose(np.linalg.norm(verts[1, :2] - verts[0, :2]), 0.01, atol=1e-6)
+    loop = geo.hull_loop(walk.support_hull[0])
+    assert loop.shape == (8, 2, 3) and np.all(np.isfinite(loop))
+    assert np.allclose(loop[:, 1], np.roll(loop[:, 0], -1, axis=0))  # closed
+    outlines = geo.footprint_outlines(walk, "right")
+    assert len(outlines) == 4 * sum(fp.leg == "right" for fp in walk.footprints)
+    v, f = geo.footprint_mesh(walk, "left")
+    assert len(f) == 2 * sum(fp.leg == "left" for fp in walk.footprints)
+
+
+# --- controls from the schema ------------------------------------------------------------------
+def test_every_number_field_gets_a_slider_with_schema_bounds():
+    schema = GaitParams.model_json_schema()
+    specs = {s.path: s for s in scalar_specs()}
+    numeric = [k for k, p in schema["properties"].items() if p.get("type") in ("number", "integer") and k != "schema_version"]
+    assert set(specs) == set(numeric)
+    for name, spec in specs.items():
+        prop = schema["properties"][name]
+        assert (spec.minimum, spec.maximum, spec.step) == (prop["minimum"], prop["maximum"], prop["step"])
+        assert f"[{prop['unit']}]" in spec.label and spec.group == prop["group"]
+    assert specs["hip_height"].label == "hip height [m]" and specs["frequency"].label == "frequency [Hz]"
+    for axis, bound in AMPLITUDE_BOUND.items():
+        amp, mult, phase = term_specs(axis, 1)
+        assert amp.path == f"{axis}.terms.1.amplitude" and (amp.minimum, amp.maximum) == (-bound, bound)
+        assert amp.label == f"{axis}2 amplitude [{'rad' if axis == 'yaw' else 'm'}]"
+        assert mult.integer and (mult.minimum, mult.maximum, mult.step) == (1, 8, 1)
+        assert math.isclose(phase.maximum, 2 * math.pi)
+
+
+def test_paths_in_the_parameter_document():
+    doc = get_preset("forward_walk").model_dump(mode="json")
+    assert get_path(doc, "x.terms.1.multiple") == 2
+    set_path(doc, "x.terms.1.amplitude", 0.01)
+    assert doc["x"]["terms"][1]["amplitude"] == 0.01
+    before = dict(doc)
+    set_path(doc, "yaw.terms.3.phase", 1.0)  # a term removed meanwhile: nothing happens
+    assert doc == before
+
+
+# --- text panels ------------------------------------------------------------------------------------
+def test_status_texts(walk):
+    assert "stable" in verdict_line(walk.summary, None) and "13.8 mm" in verdict_line(walk.summary, None)
+    err = {"kind": "invalid_params", "message": "hip_height: too high", "field": "hip_height"}
+    assert 'data-verdict="error"' in verdict_line(None, err) and "hip_height" in verdict_line(walk.summary, err)
+    md = status_markdown(walk, err, result_version=3)
+    assert "cannot be analysed" in md and "hip_height: too high" in md and "version 3" in md
+    md = status_markdown(walk, None, walk, "forward_walk")
+    assert "| | current | forward_walk |" in md and "worst joint torque" in md and "N·m" in md
+    e = energy_markdown(walk)
+    assert e.count("\n| ") == 1 + 6 + 1 and "**total**" in e  # header, six joints, total
+    svg = top_view_svg(walk)
+    assert svg.startswith("<svg") and svg.count("<polygon") == len(walk.footprints) and svg.count("<polyline") == 3
+
+
+# --- the dashboard with a real viser server and session ----------------------------------------
+class _Client:
+    def __init__(self):
+        self.notes = []
+
+    def add_notification(self, title, body, **kw):
+        self.notes.append((title, body))
+
+
+def _browser_edit(handle, value):
+    """What viser does when a browser changes an input: the value, then the callbacks with
+    a client."""
+    handle._impl.value = type(handle._impl.value)(value)
+    client = _Client()
+    for cb in list(handle._impl.update_cb):
+        cb(SimpleNamespace(client=client, client_id=0, target=handle))
+    return client
+
+
+@pytest.fixture
+def dash(tmp_path):
+    from gaitdeck.server.main import build
+
+    app, ctx = build("127.0.0.1", None, str(tmp_path), dashboard=True)
+    d = ctx.dashboard
+    d.autoplay = False
+    d.start()
+    try:
+        yield d
+    finally:
+        d.stop()
+        ctx.session.close()
+
+
+def _drawn(d, version):
+    d.wait_drawn(version, timeout=10)
+
+
+def test_start_draws_the_current_state_on_a_free_port(dash):
+    assert dash.viser_port and dash.viser_port > 0 and dash.url.endswith(f":{dash.viser_port}/")
+    sc = dash.scene
+    assert sc.result is not None and len(sc.robot["body"].vertices) == 8 * 7
+    assert len(sc.outlines["right"].vertices) > 0 and len(sc.feet["left"].vertices) > 0
+    assert "stable" in dash.verdict.content
+    assert dash.controls.handles["hip_height"].value == pytest.approx(0.59)
+    assert len(dash.controls._term_folders["x"]) == 5 and len(dash.controls._term_folders["yaw"]) == 0
+
+
+def test_session_changes_redraw_and_write_back_without_feedback(dash):
+    s = dash.session
+    feet_before = dash.scene.feet["right"].vertices.copy()
+    v = s.update("test", lambda d: {**d, "stance_width": 0.22, "hip_height": 0.6})
+    _drawn(dash, v)
+    assert dash.controls.handles["stance_width"].value == pytest.approx(0.22)
+    assert dash.controls.handles["hip_height"].value == pytest.approx(0.6)
+    assert not np.allclose(dash.scene.feet["right"].vertices, feet_before)
+    time.sleep(0.2)
+    assert s.state().version == v  # the write-back (callbacks with client None) changed nothing
+
+
+def test_a_browser_edit_goes_to_the_session(dash):
+    s = dash.session
+    v0 = s.state().version
+    _browser_edit(dash.controls.handles["x_offset"], 0.01)
+    assert s.state().version == v0 + 1 and s.params.x_offset == pytest.approx(0.01)
+    _drawn(dash, v0 + 1)
+    assert any(r["edit_to_drawn_ms"] for r in dash.redraws)  # the edit's latency was measured
+    _browser_edit(dash.controls.handles["x.legs"], "in_phase")
+    assert s.params.x.legs == "in_phase"
+    _browser_edit(dash.controls.handles["x.terms.0.legs"], "anti_phase")
+    assert s.params.x.terms[0].legs == "anti_phase"
+    _browser_edit(dash.controls.handles["x.terms.0.legs"], "axis")
+    assert s.params.x.terms[0].legs is None
+
+
+def test_a_refused_value_is_reported_and_written_back(dash):
+    s = dash.session
+    v0 = s.state().version
+    h = dash.controls.handles["hip_height"]
+    client = _browser_edit(h, 1.6)  # the number box lets a user type past the slider's bound
+    assert s.state().version == v0 and client.notes and "hip_height" in client.notes[0][1]
+    deadline = time.monotonic() + 3
+    while h.value != pytest.approx(0.59) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert h.value == pytest.approx(0.59)  # the server's value, once the edit's grace is over
+
+
+def test_terms_are_added_and_removed(dash):
+    s = dash.session
+    c = dash.controls
+    _browser_edit(c._add_buttons["yaw"], True)
+    assert len(s.params.yaw.terms) == 1 and s.params.yaw.terms[0].multiple == 1
+    _drawn(dash, s.state().version)
+    assert "yaw.terms.0.amplitude" in c.handles and len(c._term_folders["yaw"]) == 1
+    _browser_edit(c._add_buttons["yaw"], True)
+    assert [t.multiple for t in s.params.yaw.terms] == [1, 2]
+    _browser_edit(c._remove_buttons["yaw"][0], True)
+    assert [t.multiple for t in s.params.yaw.terms] == [2]
+    _drawn(dash, s.state().version)
+    assert "yaw.terms.1.amplitude" not in c.handles and c.handles["yaw.terms.0.multiple"].value == 2
+    assert c._remove_buttons["z"][0].disabled is False and c._add_buttons["z"].disabled is False
+
+
+def test_an_invalid_combination_keeps_the_last_good_drawing(dash):
+    s = dash.session
+    robot = dash.scene.robot["body"].vertices.copy()
+    feet = dash.scene.feet["right"].vertices.copy()
+    v = s.update("test", lambda d: {**d, "hip_height": 0.7})  # above the straight leg
+    _drawn(dash, v)
+    st = s.state()
+    assert st.error and st.error["field"] == "hip_height"
+    assert np.array_equal(dash.scene.robot["body"].vertices, robot)
+    assert np.array_equal(dash.scene.feet["right"].vertices, feet)
+    assert 'data-verdict="error"' in dash.verdict.content and "hip_height" in dash.readouts.status.content
+    assert any("cannot analyse" in lab.text and lab.visible for lab in dash.scene.labels)
+    assert dash.controls.handles["hip_height"].value == pytest.approx(0.7)  # the GUI shows what the server holds
+
+
+def test_changes_faster_than_the_redraw_coalesce(dash):
+    s = dash.session
+    n0 = len(dash.redraws)
+    versions = []
+    for k in range(40):
+        versions.append(s.update("burst", lambda d, k=k: {**d, "stance_width": 0.18 + 0.001 * k}))
+    _drawn(dash, versions[-1])
+    time.sleep(0.1)
+    drawn = list(dash.redraws)[n0:]
+    assert len(drawn) < 40 and drawn[-1]["version"] == versions[-1]
+    assert dash.controls.handles["stance_width"].value == pytest.approx(0.219)
+    # at most ~60 Hz
+    ts = [r["t"] for r in drawn]
+    assert all(b - a >= dash.redraw_interval_s * 0.9 for a, b in zip(ts, ts[1:]))
+
+
+def test_compare_draws_ghosts_and_the_summary_side_by_side(dash):
+    s = dash.session
+    s.set_compare(get_preset("march_in_place"), "march_in_place")
+    _drawn(dash, s.state().version)
+    assert dash.scene.ghost_feet.visible and len(dash.scene.ghost_footprints.vertices) > 3
+    assert "| | current | march_in_place |" in dash.readouts.status.content
+    s.set_compare(None)
+    _drawn(dash, s.state().version)
+    assert not dash.scene.ghost_feet.visible
+
+
+def test_undo_redo_and_presets_from_the_gui(dash):
+    s = dash.session
+    sc = dash.session_controls
+    v = s.update("test", lambda d: {**d, "stance_width": 0.2})
+    _drawn(dash, v)
+    assert sc.undo.disabled is False
+    _browser_edit(sc.undo, True)
+    assert s.params.stance_width == pytest.approx(0.18)
+    _browser_edit(sc.redo, True)
+    assert s.params.stance_width == pytest.approx(0.2)
+    sc.preset.value = "turn_left"
+    _browser_edit(sc.load, True)
+    assert s.params == get_preset("turn_left")
+    _drawn(dash, s.state().version)
+    assert len(dash.controls._term_folders["yaw"]) == 5
+    _browser_edit(dash.controls.handles["hip_height"], 0.62)
+    _browser_edit(sc.reset, True)
+    assert s.params == get_preset("turn_left")
+
+
+def test_saved_sets_are_offered_for_loading_and_comparison(dash):
+    store = dash.ctx.store
+    assert store is not None
+    params = get_preset("forward_walk").model_copy(update={"stance_width": 0.21})
+    store.save("wide_walk", params)
+    dash._on_connect(None)  # a page connecting re-reads the saved sets
+    _wait_until(lambda: "saved: wide_walk" in dash.session_controls.compare.options)
+    sc = dash.session_controls
+    assert "saved: wide_walk" in sc.preset.options
+    _browser_edit(sc.compare, "saved: wide_walk")
+    assert dash.session.state().compare_label == "saved: wide_walk"
+    sc.preset.value = "saved: wide_walk"
+    _browser_edit(sc.load, True)
+    assert dash.session.params.stance_width == pytest.approx(0.21)
+
+
+def _wait_until(cond, timeout=5.0):
+    deadline = time.monotonic() + timeout
+    while not cond():
+        assert time.monotonic() < deadline, "timed out"
+        time.sleep(0.02)
+
+
+def test_playback_moves_the_robot(dash):
+    before = dash.scene.robot["left_leg"].vertices.copy()
+    _browser_edit(dash.playback.time, 0.4)
+    deadline = time.monotonic() + 3
+    while np.array_equal(dash.scene.robot["left_leg"].vertices, before) and time.monotonic() < deadline:
+        time.sleep(0.02)
+    assert not np.array_equal(dash.scene.robot["left_leg"].vertices, before)
+    dash.playback.playing.value = True
+    dash._wake_view()
+    t0 = dash._t_s
+    time.sleep(0.4)
+    assert dash._t_s != t0
+    dash.playback.playing.value = False
+
+
+# --- the page and the websocket proxy, served by the app --------------------------------------------
+def test_page_routes_and_websocket_proxy(tmp_path):
+    import socket
+
+    import httpx
+    import uvicorn
+    import websockets
+
+    from gaitdeck.server.main import build
+
+    app, ctx = build("127.0.0.1", None, str(tmp_path), dashboard=True)
+    ctx.dashboard.autoplay = False
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        port = sock.getsockname()[1]
+    server = uvicorn.Server(uvicorn.Config(app, host="127.0.0.1", port=port, log_level="warning"))
+    th = threading.Thread(target=server.run, daemon=True)
+    th.start()
+    base = f"http://127.0.0.1:{port}"
+    try:
+        deadline = time.monotonic() + 20
+        while True:
+            try:
+                if httpx.get(f"{base}/api/health", timeout=1).status_code == 200:
+                    break
+            except httpx.HTTPError:
+                pass
+            assert time.monotonic() < deadline
+            time.sleep(0.05)
+        page = httpx.get(f"{base}/")
+        assert page.status_code == 200 and page.headers["content-type"].startswith("text/html")
+        html = page.text
+        assert "<title>gaitdeck</title>" in html and "static/favicon.svg" in html and "static/gaitdeck.css" in html
+        assert '"mode": "proxy"' in html and html.index('"mode"') < html.index("data-p=")
+        assert "Viser</title>" not in html
+        for path, kind in (("/static/favicon.svg", "image/svg+xml"), ("/static/gaitdeck.css", "text/css"),
+                           ("/favicon.ico", "image/svg+xml")):
+            r = httpx.get(base + path)
+            assert r.status_code == 200 and r.headers["content-type"].startswith(kind)
+        assert httpx.get(f"{base}/static/__init__.py").status_code == 404
+        assert httpx.get(f"{base}/static/..%2Fmain.py").status_code == 404
+
+        import viser
+
+        async def handshake():
+            async with websockets.connect(f"ws://127.0.0.1:{port}/viser",
+                                          subprotocols=[f"viser-v{viser.__version__}"], max_size=None) as ws:
+                first = await asyncio.wait_for(ws.recv(), 10)
+                return ws.subprotocol, first
+
+        # in a thread of its own: another test's event loop may still run in this one
+        from concurrent.futures import ThreadPoolExecutor
+
+        with ThreadPoolExecutor(1) as pool:
+            proto, first = pool.submit(lambda: asyncio.run(handshake())).result(30)
+        assert proto == f"viser-v{viser.__version__}" and isinstance(first, bytes) and len(first) > 100
+    finally:
+        server.should_exit = True
+        th.join(10)
+        ctx.session.close()
