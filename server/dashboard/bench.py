@@ -32,7 +32,6 @@ import json
 import os
 import platform
 import socket
-import statistics
 import sys
 import tempfile
 import threading
@@ -164,11 +163,11 @@ def _server_only(app: _App, n: int) -> dict:
     return {"send_to_drawn": _stats(lat), "redraw": _stats(draw), "analysis": _stats(analysis)}
 
 
-def _browser(app: _App, browser, n_pages: int, n_changes: int) -> dict:
+def _browser(app: _App, browser, n_pages: int, n_changes: int, viewport=VIEWPORT) -> dict:
     from . import browser as br
 
     d = app.dashboard
-    pages = [br.open_dashboard(browser, app.url, viewport=VIEWPORT, timeout_s=120) for _ in range(n_pages)]
+    pages = [br.open_dashboard(browser, app.url, viewport=viewport, timeout_s=120) for _ in range(n_pages)]
     try:
         for p in pages:
             p.evaluate(br.JS_PROBE, WATCHED_NODE)
@@ -222,14 +221,17 @@ def _machine() -> dict:
             "python": platform.python_version()}
 
 
-def run_dashboard_benchmark(quick: bool) -> dict:
-    """Measure the slider-to-drawing latency (see the module docstring); JSON-ready dict."""
+def run_dashboard_benchmark(quick: bool, viewport: tuple[int, int] = VIEWPORT) -> dict:
+    """Measure the slider-to-drawing latency (see the module docstring); JSON-ready dict.
+
+    ``quick``: 30 / 15 / 8 changes for the server, one page and ten pages (about 1.5 min
+    here) instead of 100 / 40 / 20 (about 3 min)."""
     from playwright.sync_api import sync_playwright
 
     from . import browser as br
 
     n_server, n_one, n_ten = (30, 15, 8) if quick else (100, 40, 20)
-    report: dict = {"machine": _machine(), "quick": quick, "slider": SLIDER_LABEL, "viewport": list(VIEWPORT),
+    report: dict = {"machine": _machine(), "quick": quick, "slider": SLIDER_LABEL, "viewport": list(viewport),
                     "input_gap_s": INPUT_GAP_S,
                     "targets": {"browser_p95_ms": TARGET_BROWSER_P95_MS, "server_p95_ms": TARGET_SERVER_P95_MS}}
     with _App() as app:
@@ -240,14 +242,14 @@ def run_dashboard_benchmark(quick: bool) -> dict:
             with sync_playwright() as p:
                 browser = br.launch(p)
                 try:
-                    page = br.open_dashboard(browser, app.url, viewport=VIEWPORT)
+                    page = br.open_dashboard(browser, app.url, viewport=viewport)
                     report["webgl_renderer"] = page.evaluate(
                         "(() => { const c = document.createElement('canvas').getContext('webgl2');"
                         " const e = c && c.getExtension('WEBGL_debug_renderer_info');"
                         " return c ? (e ? c.getParameter(e.UNMASKED_RENDERER_WEBGL) : 'webgl2') : 'none'; })()")
                     page.close()
-                    report["browser_1"] = _browser(app, browser, 1, n_one)
-                    report["browser_10"] = _browser(app, browser, 10, n_ten)
+                    report["browser_1"] = _browser(app, browser, 1, n_one, viewport)
+                    report["browser_10"] = _browser(app, browser, 10, n_ten, viewport)
                 finally:
                     browser.close()
     srv = report["server"]["send_to_drawn"]["p95_ms"]
@@ -299,10 +301,12 @@ def format_dashboard_benchmark(report: dict) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="gaitdeck-dashboard-bench", description=__doc__.split("\n\n")[0])
-    ap.add_argument("--quick", action="store_true", help="fewer changes (about 40 s)")
+    ap.add_argument("--quick", action="store_true", help="fewer changes (about 1.5 min instead of 3)")
     ap.add_argument("--json", action="store_true", help="print the report as JSON")
+    ap.add_argument("--viewport", default=f"{VIEWPORT[0]}x{VIEWPORT[1]}", help="browser page size, WxH")
     args = ap.parse_args(argv)
-    report = run_dashboard_benchmark(args.quick)
+    w, h = (int(v) for v in args.viewport.lower().split("x"))
+    report = run_dashboard_benchmark(args.quick, (w, h))
     print(json.dumps(report, indent=2) if args.json else format_dashboard_benchmark(report))
     return 0
 

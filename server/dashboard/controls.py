@@ -475,8 +475,15 @@ class ViewControls:
             "ghosts": gui.add_checkbox("comparison ghosts", layers.ghosts),
             "labels": gui.add_checkbox("warning labels", layers.labels),
         }
+        self.opacity = gui.add_slider("robot opacity", 0.1, 1.0, 0.05, layers.robot_opacity,
+                                      hint="see the ZMP and the support polygon through the robot")
         for name, box in self.boxes.items():
             def cb(event, name=name, box=box):
                 setattr(self.layers, name, bool(box.value))
                 on_change()
             box.on_update(cb)
+
+        def on_opacity(event):
+            self.layers.robot_opacity = float(self.opacity.value)
+            on_change()
+        self.opacity.on_update(on_opacity)

@@ -105,8 +105,8 @@ class Dashboard:
         self.server = server
         server.gui.configure_theme(show_share_button=False, show_logo=False, control_width="large",
                                    brand_color=(29, 110, 200))
-        server.initial_camera.position = (1.15, -1.35, 1.25)
-        server.initial_camera.look_at = (0.12, 0.08, 0.3)
+        server.initial_camera.position = (0.95, -1.2, 1.3)
+        server.initial_camera.look_at = (0.14, 0.06, 0.3)
         server.initial_camera.up = (0.0, 0.0, 1.0)
         state = self.session.state()
         if state.result is None and state.error is None:

@@ -7,10 +7,12 @@ caller sends in one ``server.atomic()`` batch. ``show_sample(i)`` moves what dep
 current time: the robot, the support polygon and the ZMP point (coloured by the margin).
 
 Everything is drawn with plain triangle meshes (flat ribbons for paths and outlines, boxes
-for the robot's links) rather than viser's line and instanced primitives: a browser
-without a GPU renders in software (SwiftShader), where each fat-line node cost several ms
-per frame and the whole scene 45-85 ms; as meshes it is a fraction of that, and a slider
-change reaches the screen correspondingly sooner.
+for the robot's links) rather than viser's fat lines, instanced meshes and grid shader: a
+browser without a GPU renders in software (SwiftShader). Measured in headless Chromium at
+1280x720 on a 2-core VM, the six line nodes of the paths cost ~27 ms per frame and the grid
+shader ~25 ms; as ribbons the paths cost ~1 ms, and a frame of the whole scene went from
+45-85 ms to 20-40 ms. Each slider change is drawn in two such frames or more, so this is
+most of what the server can do for the browser's latency.
 
 Only the dashboard's render thread calls these methods (viser handles are not locked).
 """
@@ -34,7 +36,9 @@ ZMP_LIPM_COLOR = (150, 70, 200)  # LIPM ZMP (Eq. 4.5)
 GHOST_COLOR = (140, 140, 140)
 GRID_COLOR = (218, 218, 218)
 INSIDE_COLOR = (30, 170, 80)
+NEAR_EDGE_COLOR = (235, 160, 20)  # inside, but within NEAR_EDGE_M of the threshold
 OUTSIDE_COLOR = (220, 40, 40)
+NEAR_EDGE_M = 0.01
 MAX_LABELS = 8
 PATH_WIDTH = 0.009  # [m] drawn width of the paths
 OUTLINE_WIDTH = 0.006
@@ -54,6 +58,7 @@ class Layers:
     """What the user chose to see (View tab)."""
 
     robot: bool = True
+    robot_opacity: float = 0.6  # see-through by default: the ZMP and support polygon are under it
     zmp_multimass: bool = True
     zmp_lipm: bool = True
     com: bool = True
@@ -95,6 +100,7 @@ class SceneView:
         self.grid = self._mesh("ground", GRID_COLOR, grid_v, grid_f)
         self.feet = {leg: self._mesh(f"paths/feet_{leg}", geo.LEG_COLORS[leg]) for leg in LEGS}
         self.com = self._mesh("paths/com_ground", COM_COLOR)
+        self.com_3d = self._mesh("paths/com", COM_COLOR)
         self.zmp_mm = self._mesh("paths/zmp_multimass", ZMP_MM_COLOR)
         self.zmp_lipm = self._mesh("paths/zmp_lipm", ZMP_LIPM_COLOR)
         self.outlines = {leg: self._mesh(f"footprints/outline_{leg}", geo.LEG_COLORS[leg]) for leg in LEGS}
@@ -109,9 +115,10 @@ class SceneView:
                                              subdivisions=2, cast_shadow=False, receive_shadow=False)
         self.labels = [scene.add_label(f"{ROOT}/labels/{k}", "", visible=False, anchor="bottom-left",
                                        font_screen_scale=0.8) for k in range(MAX_LABELS)]
-        self.robot = {name: self._mesh(f"robot/{name}", color, flat=True) for name, (_, color) in ROBOT_GROUPS.items()}
+        self.robot = {name: self._mesh(f"robot/{name}", color, flat=True, opacity=self.layers.robot_opacity)
+                      for name, (_, color) in ROBOT_GROUPS.items()}
         self.result: GaitResult | None = None
-        self._inside: bool | None = None
+        self._inside: int | None = None
 
     def _mesh(self, name: str, color, vertices=_EMPTY_V, faces=_EMPTY_F, opacity: float | None = None,
               visible: bool = True, flat: bool = False, material: str = "standard") -> viser.MeshHandle:
@@ -144,13 +151,18 @@ class SceneView:
             self._ribbon(self.outlines[leg], geo.footprint_outlines(result, leg, z=0.0025), OUTLINE_WIDTH)
             self._set_mesh(self.soles[leg], geo.footprint_mesh(result, leg))
         self._ribbon(self.com, geo.path_segments(geo.lift(result.com[:, :2], 0.0045)))
+        self._ribbon(self.com_3d, geo.path_segments(result.com), PATH_WIDTH * 0.8)
         self._ribbon(self.zmp_mm, geo.path_segments(geo.lift(result.zmp_multimass, 0.005)))
         self._ribbon(self.zmp_lipm, geo.path_segments(geo.lift(result.zmp_lipm, 0.0055)), PATH_WIDTH * 0.7)
-        for handle, on in ((self.com, lay.com), (self.com_point, lay.com), (self.zmp_mm, lay.zmp_multimass),
+        for handle, on in ((self.com, lay.com), (self.com_3d, lay.com), (self.com_point, lay.com),
+                           (self.zmp_mm, lay.zmp_multimass),
                            (self.zmp_lipm, lay.zmp_lipm)):
             handle.visible = on
+        opacity = None if lay.robot_opacity >= 0.99 else float(lay.robot_opacity)
         for handle in self.robot.values():
             handle.visible = lay.robot
+            if handle.opacity != opacity:
+                handle.opacity = opacity
         self._draw_ghosts(compare)
         self._draw_labels(result, error)
         self._inside = None
@@ -212,12 +224,13 @@ class SceneView:
         poses = geo.robot_poses(r, self.profile, [sample])
         for name, (parts, _) in ROBOT_GROUPS.items():
             self._set_mesh(self.robot[name], box_meshes(poses, parts))
-        inside = bool(r.margin_multimass[sample] >= r.options.zmp_margin_threshold_m)
+        margin, threshold = float(r.margin_multimass[sample]), r.options.zmp_margin_threshold_m
+        inside = 0 if margin < threshold else (1 if margin < threshold + NEAR_EDGE_M else 2)
         self._ribbon(self.support, geo.hull_loop(r.support_hull[sample], z=0.006), 0.012)
         self.zmp_point.position = (float(r.zmp_multimass[sample, 0]), float(r.zmp_multimass[sample, 1]), 0.012)
         self.com_point.position = (float(r.com[sample, 0]), float(r.com[sample, 1]), 0.01)
-        if inside != self._inside:
-            color = INSIDE_COLOR if inside else OUTSIDE_COLOR
+        if inside != self._inside:  # coloured by the margin: outside / near the edge / inside
+            color = (OUTSIDE_COLOR, NEAR_EDGE_COLOR, INSIDE_COLOR)[inside]
             self.support.color = color
             self.zmp_point.color = color
             self._inside = inside

@@ -83,8 +83,8 @@ def test_page_loads_with_the_robot_and_footprints(fresh, open_page):
     time.sleep(0.5)
     img = np.asarray(Image.open(io.BytesIO(page.screenshot())).convert("RGB")).astype(int)
     r, g, b = img[..., 0], img[..., 1], img[..., 2]
-    red = np.sum((r > 150) & (g < 110) & (b < 110))
-    blue = np.sum((b > 150) & (r < 100) & (g < 150))
+    red = np.sum((r - g > 60) & (r - b > 60))  # the right leg and its footprints
+    blue = np.sum((b - r > 60) & (b - g > 30))  # the left leg and its footprints
     assert img.std() > 20 and red > 300 and blue > 300, (img.std(), red, blue)
 
 

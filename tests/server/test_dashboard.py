@@ -243,6 +243,27 @@ def test_an_invalid_combination_keeps_the_last_good_drawing(dash):
     assert dash.controls.handles["hip_height"].value == pytest.approx(0.7)  # the GUI shows what the server holds
 
 
+def test_support_polygon_and_zmp_point_are_coloured_by_the_margin(dash):
+    from gaitdeck.server.dashboard import scene as sc
+
+    s = dash.session
+    v = s.update("test", lambda d: {**d, "x_offset": -0.1})  # the ZMP leaves the soles
+    _drawn(dash, v)
+    r = s.state().result
+    assert not r.summary.stable
+    outside = int(np.argmin(r.margin_multimass))
+    inside = int(np.argmax(r.margin_multimass))
+    dash.playback.playing.value = False
+    for sample, color in ((outside, sc.OUTSIDE_COLOR), (inside, sc.INSIDE_COLOR)):
+        _browser_edit(dash.playback.time, round(float(r.time_s[sample]), 2))
+        deadline = time.monotonic() + 3
+        while tuple(dash.scene.zmp_point.color) != color and time.monotonic() < deadline:
+            time.sleep(0.02)
+        assert tuple(dash.scene.zmp_point.color) == color and tuple(dash.scene.support.color) == color
+    label = [lab.text for lab in dash.scene.labels if lab.visible]
+    assert any("zmp outside" in t for t in label)
+
+
 def test_changes_faster_than_the_redraw_coalesce(dash):
     s = dash.session
     n0 = len(dash.redraws)
