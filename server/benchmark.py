@@ -404,6 +404,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--json", action="store_true", help="print the report as JSON only")
     parser.add_argument("--quick", action="store_true",
                         help="one timed call per case and no 100x baseline (a smoke run, medians are rough)")
+    parser.add_argument("--dashboard", action="store_true",
+                        help="also time slider change -> new drawing in headless Chromium (1 and 10 pages) and "
+                             "the server side of it (needs Debian chromium; ~3 min, ~1.5 with --quick)")
     args = parser.parse_args(argv)
     if args.repeat is not None and args.repeat < 1:
         parser.error("--repeat must be at least 1")
@@ -411,8 +414,18 @@ def main(argv: list[str] | None = None) -> int:
 
     progress = None if args.json else (lambda msg: print(f"... {msg}", file=sys.stderr, flush=True))
     report = run(repeat=repeat, quick=args.quick, progress=progress)
+    if args.dashboard:
+        from .dashboard.bench import format_dashboard_benchmark, run_dashboard_benchmark
+
+        if progress:
+            progress("timing the dashboard in headless Chromium")
+        report = {"analysis": report, "dashboard": run_dashboard_benchmark(args.quick)}
     if args.json:
         print(json.dumps(report, indent=2))
+    elif args.dashboard:
+        print(format_report(report["analysis"]))
+        print()
+        print(format_dashboard_benchmark(report["dashboard"]))
     else:
         print(format_report(report))
     return 0
