@@ -532,3 +532,19 @@ def test_overlapping_soles_are_a_collision(name):
     assert len(w) == 1 and w[0].severity == "error" and w[0].value < 0 and w[0].time_s is not None
     i = int(round(w[0].time_s / r.dt_s))
     assert overlap[i]
+
+
+@pytest.mark.parametrize("name", ["forward_walk", "side_step_left"])
+def test_footprints_straddling_the_cycle_ends_have_their_real_times(name):
+    """A contact already on at t = 0 began, by periodicity, where the contact still on at the end
+    of the cycle began (one period earlier); the latter lifts where the former did, one period
+    later. So the two footprints of the same foot last equally long, a period apart."""
+    r = preset_result(name)
+    period = r.summary.period_s
+    right = [f for f in r.footprints if f.leg == "right"]
+    first, last = right[0], right[-1]
+    assert first.t_on_s < 0 < first.t_off_s and last.t_on_s < period < last.t_off_s
+    assert last.t_on_s - first.t_on_s == pytest.approx(period, abs=1e-9)
+    assert last.t_off_s - first.t_off_s == pytest.approx(period, abs=1e-9)
+    # the contact duration equals what the contact schedule says: samples in contact per cycle
+    assert first.t_off_s - first.t_on_s == pytest.approx(r.contact[0].sum() * r.dt_s, abs=1e-9)
