@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import asyncio
 import math
-import threading
 import time
 from types import SimpleNamespace
 
@@ -351,33 +350,13 @@ def test_playback_moves_the_robot(dash):
 
 # --- the page and the websocket proxy, served by the app --------------------------------------------
 def test_page_routes_and_websocket_proxy(tmp_path):
-    import socket
-
     import httpx
-    import uvicorn
     import websockets
 
-    from gaitdeck.server.main import build
+    from .conftest import LiveServer
 
-    app, ctx = build("127.0.0.1", None, str(tmp_path), dashboard=True)
-    ctx.dashboard.autoplay = False
-    with socket.socket() as sock:
-        sock.bind(("127.0.0.1", 0))
-        port = sock.getsockname()[1]
-    server = uvicorn.Server(uvicorn.Config(app, host="127.0.0.1", port=port, log_level="warning"))
-    th = threading.Thread(target=server.run, daemon=True)
-    th.start()
-    base = f"http://127.0.0.1:{port}"
-    try:
-        deadline = time.monotonic() + 20
-        while True:
-            try:
-                if httpx.get(f"{base}/api/health", timeout=1).status_code == 200:
-                    break
-            except httpx.HTTPError:
-                pass
-            assert time.monotonic() < deadline
-            time.sleep(0.05)
+    with LiveServer(tmp_path) as srv:
+        base, port = srv.base_url, srv.port
         page = httpx.get(f"{base}/")
         assert page.status_code == 200 and page.headers["content-type"].startswith("text/html")
         html = page.text
@@ -405,7 +384,3 @@ def test_page_routes_and_websocket_proxy(tmp_path):
         with ThreadPoolExecutor(1) as pool:
             proto, first = pool.submit(lambda: asyncio.run(handshake())).result(30)
         assert proto == f"viser-v{viser.__version__}" and isinstance(first, bytes) and len(first) > 100
-    finally:
-        server.should_exit = True
-        th.join(10)
-        ctx.session.close()
