@@ -7,7 +7,7 @@ import sys
 import threading
 from pathlib import Path
 
-EXIT_OK, EXIT_REFUSED, EXIT_BAD_INPUT, EXIT_LINK = 0, 1, 2, 3
+EXIT_OK, EXIT_REFUSED, EXIT_BAD_INPUT, EXIT_LINK, EXIT_ROBOT = 0, 1, 2, 3, 4
 
 
 def parse_inject(spec: str) -> tuple[str, int, float]:
@@ -104,9 +104,17 @@ def run_bridge(backend: str, device: str | None, baud: int | None, protocol: int
 
 
 def run_push(params: str, bridge_url: str, token_file: str | None, version: str | None, start: bool,
-             wait_applied_s: float, force: bool) -> int:
-    """Push one set; exit 0 accepted (and applied if waited for), 1 refused, 2 bad input, 3 link."""
+             wait_applied_s: float, force: bool, hold_s: float = 0.0, stop_at_end: bool = True) -> int:
+    """Push one set; exit 0 accepted (and applied if waited for), 1 refused, 2 bad input, 3 link,
+    4 the robot left walking during ``--hold`` (e-stop, fault, fall, or the lease taken).
+
+    ``hold_s`` keeps this process the operator (lease + heartbeats) for that long after the
+    push, printing the robot's state, so a script can walk the robot without the bridge's
+    watchdog standing it when the script exits; Ctrl-C ends the hold early. At the end of a
+    hold the robot is stopped (finish the cycle, stand) and the command waits for "standing".
+    """
     import json
+    import math
     import time
 
     from ..gait.params_io import load_params_or_preset
@@ -115,14 +123,39 @@ def run_push(params: str, bridge_url: str, token_file: str | None, version: str 
     from .client import BridgeClient, BridgeError
 
     try:
+        if not (math.isfinite(wait_applied_s) and wait_applied_s >= 0):
+            raise InputError("wait", f"{wait_applied_s!r} s is not a finite time >= 0")
+        if not (math.isfinite(hold_s) and hold_s >= 0):
+            raise InputError("hold", f"{hold_s!r} s is not a finite time >= 0")
         p = load_params_or_preset(params)
         token = read_token(Path(token_file) if token_file else default_token_file())
     except InputError as e:
         print(f"gaitdeck push: bad input: {e}", file=sys.stderr)
         return EXIT_BAD_INPUT
     version = version or f"push-{int(time.time())}"
+    events: list[dict] = []  # every event from connect on: none can slip past a later wait
+    arrived = threading.Condition()
+
+    def on_message(msg: dict) -> None:
+        if msg.get("type") == "event":
+            with arrived:
+                events.append(msg)
+                arrived.notify_all()
+
+    def wait_event(pred, timeout_s: float, since: int = 0) -> dict | None:
+        """The first event from index ``since`` on that satisfies ``pred``, or None at timeout."""
+        deadline = time.monotonic() + timeout_s
+        with arrived:
+            while True:
+                hit = next((e for e in events[since:] if pred(e)), None)
+                left = deadline - time.monotonic()
+                if hit is not None or left <= 0:
+                    return hit
+                arrived.wait(min(left, 0.2))
+
     try:
         with BridgeClient(bridge_url, token, name="gaitdeck-push") as client:
+            client.add_listener(on_message)
             client.acquire_lease(force=force)
             verdict = client.push(p.model_dump(mode="json"), version)
             if verdict["type"] != "accepted":
@@ -132,16 +165,59 @@ def run_push(params: str, bridge_url: str, token_file: str | None, version: str 
                 return EXIT_REFUSED
             s = verdict.get("summary") or {}
             print(f"gaitdeck push: {version} accepted ({verdict.get('applies')}); min ZMP margin "
-                  f"{s.get('min_zmp_margin_m', float('nan')) * 1000:.1f} mm; {len(verdict.get('changes', []))} fields change")
+                  f"{s.get('min_zmp_margin_m', float('nan')) * 1000:.1f} mm; {len(verdict.get('changes', []))} fields change",
+                  flush=True)
             if start:
                 client.start()
             if wait_applied_s > 0:
-                if client.status().get("applied_version") != version:
-                    client.wait_for(lambda m: m.get("event") == "applied" and m.get("version") == version,
-                                    wait_applied_s)
-                print(f"gaitdeck push: {version} applied")
+                applied = lambda e: e.get("event") == "applied" and e.get("version") == version  # noqa: E731
+                if client.status().get("applied_version") != version and wait_event(applied, wait_applied_s) is None:
+                    print(f"gaitdeck push: {version} accepted but not applied within {wait_applied_s:g} s "
+                          f"(state {client.status().get('state')})", file=sys.stderr)
+                    return EXIT_LINK
+                print(f"gaitdeck push: {version} applied", flush=True)
+            if hold_s > 0:
+                code = _hold(client, hold_s, wait_event, len(events))
+                if code != EXIT_OK:
+                    return code
+                if stop_at_end and client.status().get("state") == "walking":
+                    n = len(events)
+                    client.stop()
+                    stood = wait_event(lambda e: e.get("event") == "standing", 30.0, since=n)
+                    print("gaitdeck push: stopped, the robot stands" if stood else
+                          "gaitdeck push: stop sent; no 'standing' within 30 s", flush=True)
             print(json.dumps({"version": version, "accepted": True}))
     except BridgeError as e:
         print(f"gaitdeck push: {e}", file=sys.stderr)
         return EXIT_BAD_INPUT if e.code == "auth" else (EXIT_REFUSED if e.code.startswith("lease") else EXIT_LINK)
+    return EXIT_OK
+
+
+def _hold(client, hold_s: float, wait_event, since: int) -> int:
+    """Stay the operator for ``hold_s`` [s] (the client's heartbeats keep the watchdog quiet),
+    printing the state every 2 s; Ctrl-C ends it early. Exit 4 if the robot stops walking on
+    its own account (e-stop, fault, fall) or the lease is taken."""
+    import time
+
+    from .client import BridgeError
+
+    bad = ("estop", "fault", "fallen", "lease_lost", "watchdog")
+    deadline = time.monotonic() + hold_s
+    print(f"gaitdeck push: holding the lease for {hold_s:g} s (Ctrl-C to stop the robot now)", flush=True)
+    try:
+        while (left := deadline - time.monotonic()) > 0:
+            hit = wait_event(lambda e: e.get("event") in bad, min(left, 2.0), since=since)
+            if hit is not None:
+                print(f"gaitdeck push: the robot left the gait: {hit.get('event')}: {hit.get('reason', hit.get('by', ''))}",
+                      file=sys.stderr)
+                return EXIT_ROBOT
+            try:
+                st = client.status()
+            except BridgeError as e:
+                print(f"gaitdeck push: {e}", file=sys.stderr)
+                return EXIT_LINK
+            print(f"  state {st.get('state')}, applied {st.get('applied_version')}, phase {st.get('phase', 0):.2f}",
+                  flush=True)
+    except KeyboardInterrupt:
+        print("gaitdeck push: interrupted, stopping the robot", flush=True)
     return EXIT_OK

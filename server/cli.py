@@ -3,7 +3,7 @@
     gaitdeck serve [--host H] [--port P] [--profile FILE] [--data-dir DIR] [--robot builtin|none|ws://HOST:PORT]
     gaitdeck bridge --backend dynamixel|servo-sim|physics [--device DEV --baud B --protocol 1|2]
                     [--host H --port P] [--token-file FILE] [--rate HZ]
-    gaitdeck push PARAMS --bridge ws://HOST:PORT [--token-file FILE] [--start] [--wait S]
+    gaitdeck push PARAMS --bridge ws://HOST:PORT [--token-file FILE] [--start] [--wait S] [--hold S]
     gaitdeck analyze PARAMS.json|yaml|PRESET [--profile FILE] [--rate HZ] [--json]
     gaitdeck presets [NAME] [--format json|yaml]
     gaitdeck urdf [--profile FILE] [-o FILE]
@@ -159,7 +159,8 @@ def cmd_bridge(args) -> int:
 def cmd_push(args) -> int:
     from ..hardware.bridge_main import run_push
 
-    return run_push(args.params, args.bridge, args.token_file, args.version, args.start, args.wait, args.force)
+    return run_push(args.params, args.bridge, args.token_file, args.version, args.start, args.wait, args.force,
+                    args.hold)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -205,7 +206,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "(drop_reply, corrupt_checksum, error_bit, disappear, ...); repeatable")
     b.set_defaults(func=cmd_bridge)
 
-    pu = sub.add_parser("push", help="push a parameter set to a bridge (exit 0 accepted, 1 refused, 2 bad input, 3 link)")
+    pu = sub.add_parser("push", help="push a parameter set to a bridge (exit 0 accepted, 1 refused, 2 bad input, 3 link, "
+                                     "4 the robot left the gait during --hold)")
     pu.add_argument("params", help="parameter file (.json / .yaml) or a preset name")
     pu.add_argument("--bridge", required=True, help="ws://HOST:PORT of the bridge")
     pu.add_argument("--token-file", help="the bridge's token file (default ~/.config/gaitdeck/bridge-token)")
@@ -213,6 +215,10 @@ def build_parser() -> argparse.ArgumentParser:
     pu.add_argument("--start", action="store_true", help="start walking after the push")
     pu.add_argument("--wait", type=float, default=0.0, help="wait up to this many seconds for the set to be applied")
     pu.add_argument("--force", action="store_true", help="take the operator lease from whoever holds it")
+    pu.add_argument("--hold", type=float, default=0.0, metavar="S",
+                    help="stay the operator for S seconds after the push (heartbeats keep the robot walking), then "
+                         "stop it (finish the cycle, stand); Ctrl-C stops it early. Without it the bridge's watchdog "
+                         "stands a walking robot 0.5 s after this command exits")
     pu.set_defaults(func=cmd_push)
 
     u = sub.add_parser("urdf", help="print the URDF of the robot profile")

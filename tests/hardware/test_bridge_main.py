@@ -1,0 +1,149 @@
+"""``gaitdeck push`` (hardware/bridge_main.run_push) against a bridge in this process.
+
+The bridge runs its engine in real time at 100 Hz over the ideal backend with short ramps, as
+in test_bridge.py. Each test calls ``run_push`` as the CLI does and checks its exit code, what
+it printed and what the bridge did.
+"""
+
+import json
+import threading
+import time
+
+import pytest
+
+from gaitdeck.gait.presets import get_preset
+from gaitdeck.hardware.bridge import Bridge
+from gaitdeck.hardware.bridge_main import (EXIT_BAD_INPUT, EXIT_LINK, EXIT_OK, EXIT_REFUSED, EXIT_ROBOT, parse_inject,
+                                           run_push)
+from gaitdeck.hardware.client import BridgeClient
+from gaitdeck.hardware.engine import EngineConfig
+from gaitdeck.hardware.safety import SafetyConfig
+from gaitdeck.kinematics.errors import InputError
+
+from .ideal_backend import IdealBackend
+
+TOKEN = "T0ken-for-the-push-tests-0123456789abcdef0"
+RAMP = 0.5
+
+
+@pytest.fixture
+def bridge(profile):
+    backend = IdealBackend()
+    backend.simulated_time = False
+    b = Bridge(backend, profile, TOKEN, get_preset("march_in_place"), port=0,
+               engine_config=EngineConfig(ramp_cycles=RAMP, stand_ramp_cycles=0.5, entry_cycles=0.0),
+               safety=SafetyConfig(ramp_cycles=RAMP, stand_ramp_cycles=0.5, entry_cycles=0.0))
+    b.start()
+    yield b
+    b.engine.submit("estop")
+    deadline = time.monotonic() + 2
+    while b.engine.state == "walking" and time.monotonic() < deadline:
+        time.sleep(0.01)
+    b.stop()
+
+
+@pytest.fixture
+def token_file(tmp_path):
+    p = tmp_path / "bridge-token"
+    p.write_text(TOKEN + "\n")
+    p.chmod(0o600)
+    return str(p)
+
+
+def push(bridge, token_file, params="forward_walk", version="cli-1", start=False, wait=0.0, force=False, hold=0.0):
+    return run_push(params, bridge.url, token_file, version, start, wait, force, hold)
+
+
+def wait_until(pred, timeout_s, what):
+    deadline = time.monotonic() + timeout_s
+    while not pred():
+        assert time.monotonic() < deadline, f"timed out waiting for {what}"
+        time.sleep(0.01)
+
+
+def test_an_accepted_push_exits_0_and_with_wait_reports_it_applied(bridge, token_file, capsys):
+    assert push(bridge, token_file, start=True, wait=10.0) == EXIT_OK
+    out = capsys.readouterr().out
+    assert "cli-1 accepted" in out and "cli-1 applied" in out
+    assert json.loads(out.strip().splitlines()[-1]) == {"version": "cli-1", "accepted": True}
+    assert bridge.engine.applied_version == "cli-1"
+
+
+def test_a_push_while_walking_is_waited_for_until_applied(bridge, token_file, capsys):
+    # The second push lands on a walking robot: applied at a cycle boundary plus the ramp,
+    # and the command's event log (kept from connect on) sees the acknowledgement.
+    assert push(bridge, token_file, version="first", start=True, wait=10.0) == EXIT_OK
+    assert push(bridge, token_file, params="march_in_place", version="second", wait=10.0) == EXIT_OK
+    assert bridge.engine.applied_version == "second"
+
+
+def test_a_refused_set_exits_1_and_prints_the_reasons(bridge, token_file, capsys):
+    assert push(bridge, token_file, params="han_figs_4_9_to_4_11", version="bad-1") == EXIT_REFUSED
+    err = capsys.readouterr().err
+    assert "bad-1 REFUSED" in err
+    assert err.count("  - ") >= 1  # one line a reason
+    assert bridge.engine.staged is None
+
+
+def test_bad_input_exits_2_naming_what(bridge, token_file, tmp_path, capsys):
+    assert push(bridge, token_file, params=str(tmp_path / "missing.yaml")) == EXIT_BAD_INPUT
+    assert "bad input" in capsys.readouterr().err
+    assert push(bridge, str(tmp_path / "no-token")) == EXIT_BAD_INPUT
+    assert push(bridge, token_file, wait=float("nan")) == EXIT_BAD_INPUT
+    assert "wait" in capsys.readouterr().err
+    assert push(bridge, token_file, hold=-1.0) == EXIT_BAD_INPUT
+    assert "hold" in capsys.readouterr().err
+
+
+def test_a_wrong_token_exits_2_and_no_bridge_exits_3(bridge, tmp_path, capsys):
+    wrong = tmp_path / "wrong"
+    wrong.write_text("W" * 43 + "\n")
+    wrong.chmod(0o600)
+    assert push(bridge, str(wrong)) == EXIT_BAD_INPUT
+    assert "wrong token" in capsys.readouterr().err
+    assert run_push("forward_walk", "ws://127.0.0.1:9", str(wrong), "v", False, 0.0, False) == EXIT_LINK
+    assert "cannot connect" in capsys.readouterr().err
+
+
+def test_a_held_lease_refuses_unless_forced(bridge, token_file, capsys):
+    with BridgeClient(bridge.url, TOKEN, name="other operator") as other:
+        other.acquire_lease()
+        assert push(bridge, token_file) == EXIT_REFUSED
+        assert "lease" in capsys.readouterr().err
+        assert push(bridge, token_file, force=True) == EXIT_OK
+
+
+def test_hold_keeps_the_robot_walking_then_stops_it_at_the_cycle_end(bridge, token_file, capsys):
+    seen = []
+    with BridgeClient(bridge.url, TOKEN, name="observer") as observer:
+        observer.add_listener(lambda m: seen.append(m) if m.get("type") == "event" else None)
+        t0 = time.monotonic()
+        assert push(bridge, token_file, start=True, hold=2.0) == EXIT_OK
+        held = time.monotonic() - t0
+    kinds = [m["event"] for m in seen]
+    assert "watchdog" not in kinds  # heartbeats all through the hold
+    assert "standing" in kinds[kinds.index("stopping"):]  # stopped by the command, not the watchdog
+    assert held >= 2.0
+    assert bridge.engine.state == "standing"
+    assert "stopped, the robot stands" in capsys.readouterr().out
+
+
+def test_an_estop_during_hold_exits_4(bridge, token_file, capsys):
+    result = {}
+    t = threading.Thread(target=lambda: result.setdefault("code", push(bridge, token_file, start=True, hold=20.0)))
+    t.start()
+    wait_until(lambda: bridge.engine.state == "walking", 10.0, "walking")
+    with BridgeClient(bridge.url, TOKEN, name="safety officer") as officer:
+        officer.estop()
+    t.join(10.0)
+    assert not t.is_alive(), "the hold did not end on the e-stop"
+    assert result["code"] == EXIT_ROBOT
+    assert "estop" in capsys.readouterr().err
+
+
+def test_parse_inject_names_the_field():
+    assert parse_inject("drop_reply:5@3") == ("drop_reply", 5, 3.0)
+    for bad in ("drop_reply:5", "nosuch:5@3", "drop_reply:x@3", "drop_reply:5@soon"):
+        with pytest.raises(InputError) as e:
+            parse_inject(bad)
+        assert e.value.field == "inject"
