@@ -4,6 +4,14 @@
 receiver thread dispatches answers to the waiting call (matched by id), and events, status
 and telemetry to listeners; a heartbeat thread sends one every 100 ms so the bridge's
 watchdog (0.5 s) stays quiet only while this process is alive and connected.
+
+The client keeps the last ``HISTORY`` unsolicited messages other than telemetry (events,
+status, the link-lost notice), numbered in order of arrival, so an event that comes before
+the caller starts waiting is not missed::
+
+    mark = client.mark()
+    client.start()
+    client.wait_for(lambda m: m.get("event") == "applied", 10, since=mark)
 """
 
 from __future__ import annotations
@@ -12,12 +20,17 @@ import itertools
 import json
 import threading
 import time
+from collections import deque
 from typing import Any, Callable
 
 from websockets.exceptions import ConnectionClosed, InvalidURI, WebSocketException
 from websockets.sync.client import connect
 
 from . import protocol as P
+
+#: unsolicited messages (telemetry excepted) kept for ``wait_for(..., since=mark)``: each event
+#: comes with a status, so this is the last 128 events; a mark that old is an error, not a miss
+HISTORY = 256
 
 
 class BridgeError(Exception):
@@ -38,6 +51,11 @@ class BridgeClient:
         self._pending: dict[Any, tuple[threading.Event, list]] = {}
         self._lock = threading.Lock()
         self._listeners: list[Callable[[dict], None]] = []
+        # guards _listeners, _history and _arrived together, so that a wait_for sees every message
+        # exactly once: either in its snapshot of the history or through its listener
+        self._rx_lock = threading.Lock()
+        self._history: deque[tuple[int, dict]] = deque(maxlen=HISTORY)
+        self._arrived = 0  # arrival number of the last message put in the history
         self._closed = threading.Event()
         self.hello: dict = {}
         self.last_status: dict = {}
@@ -80,7 +98,14 @@ class BridgeClient:
 
     def add_listener(self, fn: Callable[[dict], None]) -> None:
         """``fn(message)`` for every event, status and telemetry message (receiver thread)."""
-        self._listeners.append(fn)
+        with self._rx_lock:
+            self._listeners.append(fn)
+
+    def mark(self) -> int:
+        """The arrival number of the latest unsolicited message: pass it to ``wait_for(...,
+        since=mark)`` to also see what comes between now and that call."""
+        with self._rx_lock:
+            return self._arrived
 
     # ------------------------------------------------------------------ calls
     def call(self, type_: str, timeout_s: float | None = None, **fields) -> dict:
@@ -100,7 +125,8 @@ class BridgeClient:
         if not done.wait(self.timeout_s if timeout_s is None else timeout_s):
             with self._lock:
                 self._pending.pop(mid, None)
-            raise BridgeError("timeout", f"no answer to {type_} within {self.timeout_s:g} s")
+            raise BridgeError("timeout", f"no answer to {type_} within "
+                                         f"{self.timeout_s if timeout_s is None else timeout_s:g} s")
         reply = box[0]
         if reply.get("type") == "error":
             raise BridgeError(reply.get("code", "error"), reply.get("message", ""), reply.get("field"), reply)
@@ -138,23 +164,56 @@ class BridgeClient:
     def subscribe(self, telemetry: bool = True) -> dict:
         return self.call("subscribe", telemetry=telemetry)
 
-    def wait_for(self, predicate: Callable[[dict], bool], timeout_s: float) -> dict:
-        """Block until a message from the bridge satisfies ``predicate``; returns it."""
+    def wait_for(self, predicate: Callable[[dict], bool], timeout_s: float, since: int | None = None) -> dict:
+        """The first message from the bridge that satisfies ``predicate``.
+
+        Without ``since`` only messages arriving after this call count (an older event is never
+        taken for a new one). With ``since=mark()`` taken before the action, the events and
+        status that arrived in between count too (telemetry is not kept: a telemetry predicate
+        sees the batches from this call on). Raises BridgeError ``timeout``; ``link`` when the
+        link is or goes down first; ``history`` when more than ``HISTORY`` messages arrived
+        since the mark and none of those kept matches (the awaited one may have been dropped).
+        """
         hit: list[dict] = []
+        failed: list[BaseException] = []
         ev = threading.Event()
 
         def listener(msg):
-            if not ev.is_set() and predicate(msg):
-                hit.append(msg)
+            if ev.is_set():
+                return
+            try:
+                if predicate(msg):
+                    hit.append(msg)
+                    ev.set()
+                elif msg.get("type") == "link":
+                    ev.set()
+            except Exception as e:  # noqa: BLE001 - raised in the caller, not lost in the receiver
+                failed.append(e)
                 ev.set()
 
-        self._listeners.append(listener)
+        with self._rx_lock:
+            backlog = [] if since is None else [m for n, m in self._history if n > since]
+            dropped = since is not None and self._arrived - since > len(backlog)
+            self._listeners.append(listener)
         try:
+            for msg in backlog:
+                if predicate(msg):
+                    return msg
+            if dropped:
+                raise BridgeError("history", f"more than {HISTORY} messages arrived since mark {since}; "
+                                             "the awaited one may have been dropped")
+            if not self.connected:
+                raise BridgeError("link", f"not connected to {self.url} ({self.close_reason or 'closed'})")
             if not ev.wait(timeout_s):
                 raise BridgeError("timeout", f"the awaited bridge message did not come within {timeout_s:g} s")
+            if failed:
+                raise failed[0]
+            if not hit:
+                raise BridgeError("link", f"link to {self.url} lost while waiting ({self.close_reason or 'closed'})")
             return hit[0]
         finally:
-            self._listeners.remove(listener)
+            with self._rx_lock:
+                self._listeners.remove(listener)
 
     # ------------------------------------------------------------------ threads
     def _receive(self) -> None:
@@ -171,11 +230,7 @@ class BridgeClient:
                         continue
                 if msg.get("type") == "status":
                     self.last_status = msg.get("status", {})
-                for fn in list(self._listeners):
-                    try:
-                        fn(msg)
-                    except Exception:  # noqa: BLE001 - a listener must not kill the link
-                        pass
+                self._deliver(msg)
         except (ConnectionClosed, OSError) as e:
             self.close_reason = str(e)
         finally:
@@ -185,11 +240,21 @@ class BridgeClient:
             for done, box in pending.values():
                 box.append({"type": "error", "code": "link", "message": f"link lost: {self.close_reason}"})
                 done.set()
-            for fn in list(self._listeners):
-                try:
-                    fn({"type": "link", "connected": False, "reason": self.close_reason})
-                except Exception:  # noqa: BLE001
-                    pass
+            self._deliver({"type": "link", "connected": False, "reason": self.close_reason})
+
+    def _deliver(self, msg: dict) -> None:
+        """To the history (numbered) and the listeners; one lock, so a waiter registering at the
+        same moment sees the message in exactly one of the two."""
+        with self._rx_lock:
+            if msg.get("type") != "telemetry":  # 25 a second would push the events out
+                self._arrived += 1
+                self._history.append((self._arrived, msg))
+            listeners = list(self._listeners)
+        for fn in listeners:
+            try:
+                fn(msg)
+            except Exception:  # noqa: BLE001 - a listener must not kill the link
+                pass
 
     def _heartbeat(self) -> None:
         while not self._closed.wait(self.heartbeat_period_s):

@@ -114,11 +114,12 @@ def walking(bridge, clients, applied=True):
     op = clients("operator")
     seen = collect(op)
     op.acquire_lease()
+    mark = op.mark()
     verdict = op.push(doc("forward_walk"), "v1")
     assert verdict["type"] == "accepted", verdict["reasons"]
     op.start()
     if applied:
-        op.wait_for(lambda m: m.get("event") == "applied" and m.get("version") == "v1", 5.0)
+        op.wait_for(lambda m: m.get("event") == "applied" and m.get("version") == "v1", 5.0, since=mark)
     else:
         wait_until(lambda: bridge.engine.state == "walking", 2.0, "walking")
     return op, seen
@@ -235,8 +236,9 @@ def test_push_is_applied_acknowledged_and_seen_in_telemetry(bridge, clients):
     assert verdict["summary"]["ok"] and verdict["reasons"] == []
     assert {c["field"] for c in verdict["changes"]} >= {"hip_height", "x_offset"}  # against march_in_place
     wait_until(lambda: op.status()["staged_version"] == "v1", 1.0, "staged (taken at the next tick)")
+    mark = op.mark()
     op.start()
-    applied = op.wait_for(lambda m: m.get("event") == "applied", 5.0)
+    applied = op.wait_for(lambda m: m.get("event") == "applied", 5.0, since=mark)
     assert applied["version"] == "v1"
     applying = events(seen, "applying")[0]
     assert applying["version"] == "v1" and applying["at_phase"] == 0.0
@@ -271,6 +273,20 @@ def test_a_push_while_walking_is_staged_for_the_next_boundary(bridge, clients):
     staged = [e for e in events(seen, "staged") if e["version"] == "v2"][0]
     assert staged["applies"] == "at the next cycle boundary"
     assert bridge.engine.state == "walking"
+
+
+def test_an_applied_event_before_wait_for_is_not_missed(bridge, clients):
+    """The event may come between start and wait_for: since=mark finds it anyway."""
+    op = clients("operator")
+    seen = collect(op)
+    op.acquire_lease()
+    mark = op.mark()
+    assert op.push(doc("forward_walk"), "v1")["type"] == "accepted"
+    op.start()
+    wait_until(lambda: events(seen, "applied"), 5.0, "applied")  # it is there before the wait
+    t0 = time.monotonic()
+    got = op.wait_for(lambda m: m.get("event") == "applied" and m.get("version") == "v1", 2.0, since=mark)
+    assert got == events(seen, "applied")[0] and time.monotonic() - t0 < 0.1
 
 
 # ---------------------------------------------------------------------------- telemetry

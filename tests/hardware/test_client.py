@@ -1,0 +1,162 @@
+"""The bridge client's receiver, history and wait_for (hardware/client.py) over a scripted link.
+
+The link is a stand-in for the websocket: the test puts the bridge's messages in, the
+client's receiver thread reads them as it reads a real connection. The client against a
+real bridge is in test_bridge.py.
+"""
+
+import json
+import queue
+import threading
+import time
+
+import pytest
+from websockets.exceptions import ConnectionClosedOK
+
+from gaitdeck.hardware.client import HISTORY, BridgeClient, BridgeError
+
+
+class ScriptedLink:
+    """What the receiver iterates and ``call`` sends to; ``close()`` ends it as a dropped link."""
+
+    def __init__(self):
+        self.inbox: queue.Queue = queue.Queue()
+        self.sent: list[dict] = []
+
+    def __iter__(self):
+        while True:
+            item = self.inbox.get()
+            if item is None:
+                raise ConnectionClosedOK(None, None)
+            yield json.dumps(item)
+
+    def send(self, text):
+        self.sent.append(json.loads(text))
+
+    def close(self):
+        self.inbox.put(None)
+
+
+@pytest.fixture
+def link():
+    return ScriptedLink()
+
+
+@pytest.fixture
+def client(link):
+    c = BridgeClient("ws://scripted", "token-token-token")
+    c._ws, c.connected = link, True  # as connect() leaves it, without hello and auth
+    rx = threading.Thread(target=c._receive, daemon=True)
+    rx.start()
+    yield c
+    link.close()
+    rx.join(2.0)
+
+
+def event(name, **fields):
+    return {"v": 1, "type": "event", "event": name, **fields}
+
+
+def feed(client, link, *msgs):
+    """Put messages on the link and wait until the receiver has taken them."""
+    before = client.mark()
+    for m in msgs:
+        link.inbox.put(m)
+    n = sum(m.get("type") != "telemetry" for m in msgs)
+    deadline = time.monotonic() + 2.0
+    while client.mark() < before + n:
+        assert time.monotonic() < deadline, "the receiver did not take the messages"
+        time.sleep(0.001)
+
+
+def applied(version=None):
+    return lambda m: m.get("event") == "applied" and (version is None or m.get("version") == version)
+
+
+def test_an_event_that_came_before_the_call_is_found_since_the_mark(client, link):
+    mark = client.mark()
+    feed(client, link, event("applied", version="v1"))  # between the action and wait_for
+    t0 = time.monotonic()
+    got = client.wait_for(applied("v1"), 2.0, since=mark)
+    assert got["version"] == "v1" and time.monotonic() - t0 < 0.1
+
+
+def test_without_since_only_later_messages_count(client, link):
+    feed(client, link, event("applied", version="old"))
+    with pytest.raises(BridgeError) as info:
+        client.wait_for(applied(), 0.2)
+    assert info.value.code == "timeout"
+    threading.Timer(0.1, link.inbox.put, [event("applied", version="new")]).start()
+    assert client.wait_for(applied(), 2.0)["version"] == "new"
+
+
+def test_the_first_match_after_the_mark_is_returned(client, link):
+    feed(client, link, event("applied", version="before"))
+    mark = client.mark()
+    feed(client, link, event("staged", version="a"), event("applied", version="a"), event("applied", version="b"))
+    assert client.wait_for(applied(), 1.0, since=mark)["version"] == "a"
+
+
+def test_the_history_is_bounded_and_telemetry_is_not_kept(client, link):
+    mark = client.mark()
+    feed(client, link, {"v": 1, "type": "telemetry", "samples": []})
+    assert client.mark() == mark  # telemetry takes no place in the history
+    feed(client, link, *[event("staged", version=f"s{i}") for i in range(HISTORY + 10)])
+    assert client.mark() == mark + HISTORY + 10
+    assert len(client._history) == HISTORY
+
+
+def test_a_mark_older_than_the_history_is_an_error_not_a_hang(client, link):
+    mark = client.mark()
+    feed(client, link, *[event("staged", version=f"s{i}") for i in range(HISTORY + 5)])
+    t0 = time.monotonic()
+    with pytest.raises(BridgeError) as info:
+        client.wait_for(applied(), 5.0, since=mark)
+    assert info.value.code == "history" and time.monotonic() - t0 < 0.5
+    # what is still kept is still found
+    assert client.wait_for(lambda m: m.get("version") == f"s{HISTORY}", 1.0, since=mark)["event"] == "staged"
+
+
+def test_a_dropped_link_ends_the_wait_at_once(client, link):
+    threading.Timer(0.1, link.close).start()
+    t0 = time.monotonic()
+    with pytest.raises(BridgeError) as info:
+        client.wait_for(applied(), 5.0)
+    assert info.value.code == "link" and time.monotonic() - t0 < 1.0
+    with pytest.raises(BridgeError) as info:
+        client.wait_for(applied(), 5.0)  # already down
+    assert info.value.code == "link"
+
+
+def test_a_predicate_that_raises_fails_the_caller(client, link):
+    threading.Timer(0.1, link.inbox.put, [event("applied")]).start()
+    with pytest.raises(KeyError):
+        client.wait_for(lambda m: m["version"] == "v1", 2.0)  # applied without a version
+
+
+def test_every_message_is_seen_once_and_in_order_while_the_receiver_runs(client, link):
+    """wait_for's snapshot of the history and its listener are taken under one lock with the
+    receiver's append: the first message after a mark is always the one returned, never lost
+    between the two, however the threads interleave."""
+    n = 3000
+
+    def feeder():
+        for i in range(n):
+            link.inbox.put(event("tick", i=i))
+            if i % 3 == 0:
+                time.sleep(0.0002)
+
+    threading.Thread(target=feeder, daemon=True).start()
+    checked = 0
+    while (mark := client.mark()) < n:
+        got = client.wait_for(lambda m: True, 2.0, since=mark)
+        assert got["i"] == mark, (got["i"], mark)  # arrival number k is event k - 1
+        checked += 1
+    assert checked > 100
+
+
+def test_a_call_timeout_names_its_own_timeout(client, link):
+    with pytest.raises(BridgeError) as info:
+        client.call("status", timeout_s=0.2)  # nothing answers
+    assert info.value.code == "timeout" and "within 0.2 s" in info.value.message
+    assert client._pending == {}
