@@ -42,6 +42,16 @@ MAX_AUTH_FAILURES = 3
 SLOW_CLIENT_BYTES = 1 << 20
 
 
+def next_slot(last: float, now: float, period: float) -> float:
+    """The deadline after ``last`` on the grid ``last + k * period``: the next one, or, when the
+    loop was held past it, the latest slot already due (sent at once); the missed ones in
+    between are skipped, not sent in a burst (each would only repeat what that batch holds)."""
+    nxt = last + period
+    if now >= nxt + period:
+        nxt += (now - nxt) // period * period
+    return nxt
+
+
 @dataclass(eq=False)
 class Client:
     ws: ServerConnection
@@ -303,10 +313,15 @@ class Bridge:
             pass
 
     async def _telemetry_pump(self) -> None:
+        # absolute deadlines on the loop's clock: sleep(period) after the work ran at 23-24 Hz
+        loop = asyncio.get_running_loop()
         seq = self.engine.telemetry_seq
         period = 1.0 / P.TELEMETRY_HZ
+        deadline = loop.time()
         while True:
-            await asyncio.sleep(period)
+            now = loop.time()
+            deadline = next_slot(deadline, now, period)
+            await asyncio.sleep(deadline - now)
             samples = self.engine.samples_since(seq)
             if not samples:
                 continue

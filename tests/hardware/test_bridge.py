@@ -15,7 +15,7 @@ from websockets.sync.client import connect
 
 from gaitdeck.gait.presets import get_preset
 from gaitdeck.hardware import protocol as P
-from gaitdeck.hardware.bridge import Bridge
+from gaitdeck.hardware.bridge import Bridge, next_slot
 from gaitdeck.hardware.client import BridgeClient, BridgeError
 from gaitdeck.hardware.engine import EngineConfig
 from gaitdeck.hardware.gait_player import CompiledGait, hip_y_of, joint_goals, stand_params
@@ -292,24 +292,37 @@ def test_an_applied_event_before_wait_for_is_not_missed(bridge, clients):
 # ---------------------------------------------------------------------------- telemetry
 
 
-def test_telemetry_batches_arrive_at_20_hz_or_more(bridge, clients):
+def test_telemetry_batches_arrive_at_25_hz(bridge, clients):
+    """Absolute deadlines on the loop's clock. The rate is the slope of a line fitted to the
+    arrival times (the first batch after subscribing comes a few ms late, which biases a
+    first-to-last count); relative sleeps of 40 ms plus the work measured 24.1-24.2 Hz here
+    (23-24 Hz on a busier machine), so the tolerance is half a hertz."""
     op = clients("watcher")
     batches = []
     op.add_listener(lambda m: batches.append((time.monotonic(), m)) if m.get("type") == "telemetry" else None)
     op.subscribe()
-    time.sleep(0.8)
+    time.sleep(2.2)
     op.subscribe(False)
     got = list(batches)
-    assert len(got) >= 2
-    span = got[-1][0] - got[0][0]
-    rate = (len(got) - 1) / span
-    assert rate >= 20.0, f"{rate:.1f} batches/s"
+    t = np.array([a for a, _ in got])
+    assert len(t) >= 40 and t[-1] - t[0] > 1.9, f"{len(t)} batches over {t[-1] - t[0]:.2f} s"
+    rate = 1.0 / np.polyfit(np.arange(len(t)), t, 1)[0]
+    assert abs(rate - P.TELEMETRY_HZ) <= 0.5, f"{rate:.2f} batches/s"
     seqs = [s["seq"] for _, m in got for s in m["samples"]]
     assert seqs == list(range(seqs[0], seqs[0] + len(seqs)))  # every tick, none twice
     assert got[-1][1]["loop"]["ticks"] > 0
     n = len(batches)
     time.sleep(0.2)
     assert len(batches) <= n + 1  # unsubscribed
+
+
+def test_the_telemetry_pump_skips_missed_slots_rather_than_bursting():
+    period = 0.04
+    assert next_slot(1.0, 1.001, period) == pytest.approx(1.04)  # on time: the next slot
+    assert next_slot(1.0, 1.05, period) == pytest.approx(1.04)  # 10 ms late: that slot, at once
+    late = next_slot(1.0, 1.25, period)  # blocked for 6 slots: one batch now, then back on the grid
+    assert 1.25 - period < late <= 1.25 and (late - 1.0) / period == pytest.approx(round((late - 1.0) / period))
+    assert next_slot(late, 1.25, period) == pytest.approx(late + period)
 
 
 # ---------------------------------------------------------------------------- bad messages
