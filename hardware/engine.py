@@ -79,18 +79,37 @@ class Ramp:
 
 @dataclass
 class StagedSet:
-    """A validated set ready to walk: the compiled gait and its stand pose, each with the
-    torque the analysis predicts over its cycle ((2, n, 6) [N m], or None)."""
+    """A validated set ready to walk: the compiled gait, its stand pose and its entry sway
+    (:func:`gait_player.sway_params`, played first when starting from stand), each with the
+    torque the analysis predicts over its cycle (``CompiledGait.torque_nm``), and the origin
+    it was validated against (None: not checked against the engine's state)."""
 
     gait: CompiledGait
     stand: CompiledGait
-    torque_nm: np.ndarray | None = None
-    stand_torque_nm: np.ndarray | None = None
+    sway: CompiledGait | None = None
+
+    def __post_init__(self):
+        if self.sway is None:
+            self.sway = CompiledGait.of(sway_params(self.gait.params), f"sway:{self.gait.version}")
 
     @classmethod
-    def of(cls, params: GaitParams, version: str, torque_nm=None, stand_torque_nm=None) -> "StagedSet":
-        return cls(CompiledGait.of(params, version), CompiledGait.of(stand_params(params), f"stand:{version}"),
-                   torque_nm, stand_torque_nm)
+    def of(cls, params: GaitParams, version: str, torque_nm=None, stand_torque_nm=None,
+           sway_torque_nm=None) -> "StagedSet":
+        return cls(CompiledGait.of(params, version, torque_nm),
+                   CompiledGait.of(stand_params(params), f"stand:{version}", stand_torque_nm),
+                   CompiledGait.of(sway_params(params), f"sway:{version}", sway_torque_nm))
+
+    @property
+    def torque_nm(self) -> np.ndarray | None:
+        return self.gait.torque_nm
+
+    @property
+    def stand_torque_nm(self) -> np.ndarray | None:
+        return self.stand.torque_nm
+
+    @property
+    def sway_torque_nm(self) -> np.ndarray | None:
+        return self.sway.torque_nm
 
 
 class Engine:
@@ -109,14 +128,12 @@ class Engine:
         self._qmin = np.broadcast_to(profile.joint_min_rad, (2, 6))
         self._qmax = np.broadcast_to(profile.joint_max_rad, (2, 6))
         self._commands: queue.SimpleQueue = queue.SimpleQueue()
-        self._torque: dict[int, np.ndarray] = {}
 
         self.state = "starting"
         self.reason = ""
         self.phase = 0.0  # [cycles] of the running gait
         self.tick_index = 0
         self.time_s = 0.0  # engine time: ticks x dt [s]
-        self._remember(initial)
         stand = initial.stand
         self.stand = stand  # the stand pose the robot holds / returns to
         self.mix = Mixture.single(stand)
@@ -146,11 +163,6 @@ class Engine:
 
     def heartbeat(self) -> None:
         self.last_heartbeat = self.clock()
-
-    def _remember(self, s: StagedSet) -> None:
-        for gait, table in ((s.gait, s.torque_nm), (s.stand, s.stand_torque_nm)):
-            if table is not None:
-                self._torque[id(gait)] = np.asarray(table, dtype=float)
 
     # ------------------------------------------------------------------ the tick
     def open(self) -> Measurement:
@@ -194,7 +206,7 @@ class Engine:
 
     def _desired(self, dt: float) -> tuple[np.ndarray | None, np.ndarray | None]:
         if self.state == "standing":
-            return self._stand_goal(self.stand), self._torque_at(self.stand, 0.0)
+            return self._stand_goal(self.stand), self.stand.torque_at(0.0)
         if self.state != "walking":
             return None, None
         old = self.phase
@@ -214,7 +226,7 @@ class Engine:
             self.faults = [{"code": "ik", "message": str(e), "servo_id": None, "joint": None}]
             self._safe_stop("fault", f"the gait left the leg's reach: {e}")
             return None, None
-        return q[:, 0], self._torque_at(mix.dominant, new)
+        return q[:, 0], mix.dominant.torque_at(new)
 
     def _boundaries(self, old: float, new: float) -> None:
         """Act on the cycle (and half-cycle) boundaries crossed in (old, new]."""
@@ -285,13 +297,6 @@ class Engine:
 
         return stabiliser_offsets(np.asarray(gyro, dtype=float), StabiliserGains(*map(float, gains)))
 
-    def _torque_at(self, gait: CompiledGait, phase: float) -> np.ndarray | None:
-        table = self._torque.get(id(gait))
-        if table is None:
-            return None
-        n = table.shape[1]
-        return table[:, int((phase % 1.0) * n) % n]
-
     def _safe_stop(self, state: str, reason: str) -> None:
         self.state = state
         self.reason = reason
@@ -317,7 +322,6 @@ class Engine:
             getattr(self, f"_cmd_{kind}")(**args)
 
     def _cmd_stage(self, staged: StagedSet) -> None:
-        self._remember(staged)
         if self.state in ("estop", "fault", "fallen"):
             self._event("refused", version=staged.gait.version, reasons=[f"the robot is in {self.state}: reset first"])
             return
@@ -341,8 +345,7 @@ class Engine:
         self.last_heartbeat = self.clock()
         self.mix = Mixture.single(self.stand)
         if self.config.entry_cycles > 0:
-            sway = CompiledGait.of(sway_params(target.params), f"sway:{target.version}")
-            self.ramp = Ramp(self.mix, sway, 0.0, self.config.entry_cycles, "entry")
+            self.ramp = Ramp(self.mix, chosen.sway, 0.0, self.config.entry_cycles, "entry")
             self._event("walking", version=target.version, entry_cycles=self.config.entry_cycles)
         else:
             self.ramp = Ramp(self.mix, target, 0.0, self.config.ramp_cycles, "apply")

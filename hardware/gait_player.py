@@ -77,9 +77,13 @@ class CompiledGait:
     phase: np.ndarray
     weights: np.ndarray
     scalars: np.ndarray
+    #: the joint torque the analysis predicts over one cycle, (2, n, 6) [N m] at n phases evenly
+    #: spread over [0, 1): the engine's feed-forward. It lives and dies with the gait it belongs
+    #: to (the engine once kept tables keyed by id(), which a later gait could inherit).
+    torque_nm: np.ndarray | None = None
 
     @classmethod
-    def of(cls, params: GaitParams, version: str = "") -> "CompiledGait":
+    def of(cls, params: GaitParams, version: str = "", torque_nm=None) -> "CompiledGait":
         mult, phase, rows = [], [], []
         for a, axis in enumerate(AXES):
             spec = params.axis(axis)
@@ -92,8 +96,19 @@ class CompiledGait:
                 phase.append(t.phase)
                 rows.append(w)
         scalars = np.array([float(getattr(params, name)) for name in SCALARS])
+        table = None if torque_nm is None else np.asarray(torque_nm, dtype=float)
+        if table is not None and (table.ndim != 3 or table.shape[0] != 2 or table.shape[2] != 6 or not table.shape[1]):
+            raise ValueError(f"torque_nm: need shape (2, n, 6) with n > 0, got {table.shape}")
         return cls(params, version, np.array(mult, dtype=float), np.array(phase, dtype=float),
-                   np.array(rows).reshape(-1, 8), scalars)
+                   np.array(rows).reshape(-1, 8), scalars, table)
+
+    def torque_at(self, phase_cycles: float) -> np.ndarray | None:
+        """The predicted torque (2, 6) [N m] at a phase [cycles], or None without a table."""
+        table = self.torque_nm
+        if table is None:
+            return None
+        n = table.shape[1]
+        return table[:, int((phase_cycles % 1.0) * n) % n]
 
     def axis_sums(self, phase_cycles: np.ndarray) -> np.ndarray:
         """(8, N) per (axis, leg) sums of sinusoids at the phases [cycles]."""

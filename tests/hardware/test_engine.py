@@ -7,9 +7,11 @@ the blend of a ramp anchored at the integer phase the event names, the stand pos
 and the servo speed limit ``profile.max_joint_speed_rad_s`` x dt.
 """
 
+import gc
 import math
 import threading
 import time
+import weakref
 
 import numpy as np
 import pytest
@@ -575,6 +577,63 @@ def test_commands_carry_the_predicted_torque_of_the_phase(profile):
     rig.run_until(lambda: rig.engine.state == "standing")
     rig.tick()
     np.testing.assert_array_equal(backend.torques[-1], np.full((2, 6), -1.0))  # the stand pose's own
+
+
+def test_torque_tables_go_with_their_sets(profile):
+    """A set's torque table is not kept once the engine holds the set no more (they were kept
+    for ever in a dict keyed by id())."""
+    rig = Rig(profile)
+    table = np.ones((2, 10, 6))
+    ref = weakref.ref(table)
+    rig.engine.submit("stage", staged=StagedSet.of(get_preset("forward_walk"), "v1", table, table))
+    rig.tick()
+    rig.stage(get_preset("turn_left"), "v2")  # replaces the waiting v1
+    rig.tick()
+    del table
+    gc.collect()
+    assert ref() is None
+
+
+def test_a_new_set_never_feeds_forward_another_sets_torque(profile, monkeypatch):
+    """CPython gives a new object the id() of a collected one; with tables keyed by id() a new
+    set could feed forward a dead set's torque. Here every id() in the engine's module is the
+    same number, the worst case of that reuse: a set without a table must send none."""
+    import gaitdeck.hardware.engine as engine_module
+
+    monkeypatch.setattr(engine_module, "id", lambda obj: 1, raising=False)
+    backend = RecordingBackend()
+    rig = Rig(profile, backend=backend)
+    table = np.full((2, 10, 6), 7.0)
+    rig.engine.submit("stage", staged=StagedSet.of(get_preset("turn_left"), "old", table, table))
+    rig.tick()
+    rig.stage(get_preset("forward_walk"), "new")
+    rig.engine.submit("start")
+    rig.run_until(lambda: rig.engine.applied_version == "new")
+    rig.run(20)
+    assert backend.torques and all(t is None for t in backend.torques)
+
+
+def test_the_entry_sway_feeds_forward_its_own_torque(profile):
+    """Starting from stand, while the sway dominates the blend (weight over 1/2), the commands
+    carry the sway's predicted torque (it had none: the sway was compiled on start)."""
+    backend = RecordingBackend()
+    rig = Rig(profile, backend=backend, config=EngineConfig(entry_cycles=2.0))
+    n = 10
+    sway_table = 100.0 + np.arange(n, dtype=float)[None, :, None] * np.ones((2, n, 6))
+    staged = StagedSet.of(get_preset("forward_walk"), "v1", np.zeros((2, n, 6)), None, sway_table)
+    rig.engine.submit("stage", staged=staged)
+    rig.engine.submit("start")
+    seen = 0
+    while rig.engine.phase < 2.5:
+        rig.tick()
+        e = rig.engine
+        mix = e.effective_mixture()
+        if mix.dominant is staged.sway:
+            np.testing.assert_array_equal(backend.torques[-1], sway_table[:, math.floor((e.phase % 1.0) * n)])
+            seen += 1
+        elif mix.dominant is e.stand:
+            assert backend.torques[-1] is None  # the initial stand pose has no table
+    assert seen > 100
 
 
 def test_zero_stabiliser_gains_ignore_the_gyro(profile):

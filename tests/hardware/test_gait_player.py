@@ -331,3 +331,17 @@ def test_sway_params_keep_both_feet_down_and_together(name):
     common = (full.position_in_walk[0, :, 1] + full.position_in_walk[1, :, 1]) / 2
     np.testing.assert_allclose((feet.position_in_walk[0, :, 1] + feet.position_in_walk[1, :, 1]) / 2, common,
                                atol=1e-12)
+
+
+def test_a_compiled_gait_carries_its_own_torque_table(profile):
+    """The feed-forward torque travels with the gait it was predicted for: (2, n, 6) [N m] at n
+    phases evenly over the cycle, looked up by the phase's sample."""
+    params = get_preset("forward_walk")
+    n = 8
+    table = np.arange(n, dtype=float)[None, :, None] * np.ones((2, n, 6))
+    gait = CompiledGait.of(params, "v", table)
+    for phase, i in ((0.0, 0), (0.124, 0), (0.125, 1), (0.99, 7), (3.5, 4), (-0.25, 6)):
+        np.testing.assert_array_equal(gait.torque_at(phase), np.full((2, 6), float(i)))
+    assert CompiledGait.of(params, "v").torque_at(0.3) is None
+    with pytest.raises(ValueError, match="torque_nm"):
+        CompiledGait.of(params, "v", np.zeros((2, 6)))
