@@ -21,6 +21,14 @@ hip / ankle roll and pitch goals while the gait or the stand pose is followed.
 Commands arrive from other threads through :meth:`Engine.submit` and are taken at the start
 of the next tick, so "from the next control tick" is literal. Events (applied, refused,
 standing, estop, fault, fallen, watchdog) go to ``on_event`` from the engine thread.
+
+Late ticks. The loop keeps absolute deadlines; after a stall it runs one tick for the whole
+time elapsed (the ticks skipped are counted in ``missed_ticks``). That tick advances engine
+time and the backend by the real elapsed time (a simulated backend keeps step with real time,
+a real robot has moved on anyway), but the gait phase by at most one nominal tick (f / rate)
+and each goal by at most ``max speed / rate``: through a stall the gait slows down rather than
+skips ahead, so no goal jumps and the phase sequence is the one the transition check
+(safety.ramp_goals) generates.
 """
 
 from __future__ import annotations
@@ -133,7 +141,7 @@ class Engine:
         self.reason = ""
         self.phase = 0.0  # [cycles] of the running gait
         self.tick_index = 0
-        self.time_s = 0.0  # engine time: ticks x dt [s]
+        self.time_s = 0.0  # engine time: the real time of the ticks, stalls included [s]
         stand = initial.stand
         self.stand = stand  # the stand pose the robot holds / returns to
         self.mix = Mixture.single(stand)
@@ -172,11 +180,14 @@ class Engine:
         return self.measurement
 
     def tick(self, dt_s: float | None = None, late_s: float = 0.0) -> None:
-        """One control tick of ``dt_s`` (default 1 / rate) [s]."""
+        """One control tick. ``dt_s`` [s] is the real time since the last tick (default 1 / rate;
+        more after a stall): engine time and the backend advance by it, the gait phase and the
+        goal clamp by at most one nominal tick (see the module doc)."""
         t_start = time.perf_counter()
-        dt = self.config.dt_s if dt_s is None else dt_s
+        elapsed = self.config.dt_s if dt_s is None else float(dt_s)
+        dt = min(elapsed, self.config.dt_s)  # a stall slows the gait, never makes it skip
         self.tick_index += 1
-        self.time_s += dt
+        self.time_s += elapsed
         self._take_commands()
         if self.state == "walking" and self.stop_request is None \
                 and self.clock() - self.last_heartbeat > self.config.heartbeat_timeout_s:
@@ -195,7 +206,7 @@ class Engine:
             self.rate_limited_ticks += 1
         goal = np.clip(self.goal + step, self._qmin, self._qmax)
         self.goal = goal
-        m = self.backend.step(JointCommand(goal.copy(), torque), dt)
+        m = self.backend.step(JointCommand(goal.copy(), torque), elapsed)
         self.measurement = m
         if m.faults and self.state not in ("fault", "closed"):
             self.faults = [f.to_dict() for f in m.faults]
@@ -468,7 +479,7 @@ class Engine:
                 late -= skip * dt
             self.lateness_s.append(late)
             try:
-                self.tick((skip + 1) * dt, late)
+                self.tick((skip + 1) * dt, late)  # the real elapsed time; the gait still moves one tick
             except Exception as e:  # noqa: BLE001 - the loop must never die silently
                 self.faults = [{"code": "engine", "message": repr(e), "servo_id": None, "joint": None}]
                 if self.state not in ("fault", "closed"):

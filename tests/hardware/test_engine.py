@@ -751,6 +751,74 @@ def test_real_time_loop_keeps_absolute_deadlines_and_survives_an_error(profile):
     assert kinds[0] == "standing" and "fault" in kinds
 
 
+def test_a_late_tick_moves_the_gait_one_tick_and_the_backend_the_real_time(profile):
+    """After a stall the loop runs one tick for the whole elapsed time (Engine._loop passes
+    (skip + 1) dt): engine time and the backend advance by it, but the phase by f dt and each
+    goal by at most vmax dt of one nominal tick. The gait slows through a stall; it skipped
+    ahead (12 ticks of gait at once) with the clamp widened to 12 vmax dt."""
+    rig = Rig(profile)
+    params = get_preset("forward_walk")
+    staged = rig.walk(params)
+    e = rig.engine
+    rig.run_until(lambda: 0.2 < e.phase % 1.0 < 0.25)  # mid-step: the joints move fast
+    late = 12
+    for _ in range(10):
+        q0, phase0, t0, backend_t0 = e.goal.copy(), e.phase, e.time_s, rig.backend.time_s
+        rig.t[0] += late * DT
+        e.heartbeat()
+        e.tick(late * DT, late_s=0.004)
+        assert e.phase - phase0 == pytest.approx(params.frequency * DT, rel=1e-9)
+        assert np.all(np.abs(e.goal - q0) <= rig.vmax_dt + 1e-12)
+        np.testing.assert_allclose(e.goal, goal_of(profile, [staged.gait], [1.0], e.phase), atol=1e-12)
+        assert e.time_s - t0 == pytest.approx(late * DT) and rig.backend.time_s - backend_t0 == pytest.approx(late * DT)
+        assert rig.samples()[-1]["late_ms"] == pytest.approx(4.0)
+    assert e.state == "walking" and e.rate_limited_ticks == 0
+
+
+class StallingBackend(IdealBackend):
+    """A real-time robot whose bus stalls once for ``stall_s``."""
+
+    simulated_time = False
+
+    def __init__(self, stall_at, stall_s):
+        super().__init__()
+        self.stall_at, self.stall_s = stall_at, stall_s
+        self.calls = 0
+        self.dts: list[float] = []
+
+    def step(self, cmd, dt_s):
+        self.calls += 1
+        self.dts.append(dt_s)
+        if self.calls == self.stall_at:
+            time.sleep(self.stall_s)
+        return super().step(cmd, dt_s)
+
+
+def test_the_loop_counts_a_stall_and_the_gait_slows_through_it(profile):
+    params = get_preset("forward_walk")  # the same frequency as the initial march
+    backend = StallingBackend(stall_at=30, stall_s=0.08)
+    engine = Engine(backend, profile, StagedSet.of(get_preset("march_in_place"), "init"),
+                    EngineConfig(entry_cycles=0.0))
+    engine.open()
+    engine.submit("stage", staged=StagedSet.of(params, "v1"))
+    engine.submit("start")
+    engine.start_loop()
+    try:
+        deadline = time.monotonic() + 5.0
+        while backend.calls < 60 and time.monotonic() < deadline:
+            engine.heartbeat()
+            time.sleep(0.01)
+    finally:
+        engine.stop_loop()
+    assert engine.missed_ticks >= 7 and max(backend.dts) >= 0.07  # the stall was counted and sent on
+    walking = [s for s in engine.telemetry if s["state"] == "walking"]
+    assert len(walking) >= 50
+    phases = np.array([s["phase"] for s in walking])
+    assert np.all(np.diff(phases) <= params.frequency * 0.01 * (1 + 1e-9))
+    steps = np.abs(np.diff(np.array(backend.goals), axis=0))
+    assert np.all(steps <= profile.max_joint_speed_rad_s * 0.01 + 1e-12)
+
+
 # ---------------------------------------------------------------------------- random command sequences
 
 
