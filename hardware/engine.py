@@ -20,7 +20,10 @@ hip / ankle roll and pitch goals while the gait or the stand pose is followed.
 
 Commands arrive from other threads through :meth:`Engine.submit` and are taken at the start
 of the next tick, so "from the next control tick" is literal. Events (applied, refused,
-standing, estop, fault, fallen, watchdog) go to ``on_event`` from the engine thread.
+standing, estop, fault, fallen, watchdog, interrupted, abandoned) go to ``on_event`` from the
+engine thread. "interrupted": a stop (or estop, fault, fall) came while a set was being ramped
+in; it was not applied, but it is still the set that walks on the next start. "abandoned": a
+staged set was dropped (estop, fault, fall) and will not walk unless pushed again.
 
 Late ticks. The loop keeps absolute deadlines; after a stall it runs one tick for the whole
 time elapsed (the ticks skipped are counted in ``missed_ticks``). That tick advances engine
@@ -250,8 +253,11 @@ class Engine:
         elif self.stop_request == "stop" and math.floor(new) > math.floor(old):
             stand_at = float(math.floor(new))  # the end of the cycle under way
         if stand_at is not None and not standing_down:
-            if self.ramp is not None:
-                self._event("abandoned", version=self.ramp.target.version, reason="stopping before it was applied")
+            if self.ramp is not None and self.walk is not None:
+                # self.walk is the set being ramped in (entry or apply): it stays the walk set
+                self._event("interrupted", version=self.walk.gait.version, ramp=self.ramp.kind,
+                            reason="a stop came during its ramp: not applied; it is still the set that walks "
+                                   "on the next start")
             self._start_ramp(self.stand_of_current(), stand_at, self.config.stand_ramp_cycles, "stand")
             return
         if self.ramp is None and self.staged is not None and self.stop_request is None \
@@ -311,9 +317,15 @@ class Engine:
     def _safe_stop(self, state: str, reason: str) -> None:
         self.state = state
         self.reason = reason
-        self.ramp = None
+        ramp, self.ramp = self.ramp, None
+        if ramp is not None and ramp.kind != "stand" and self.walk is not None:
+            self._event("interrupted", version=self.walk.gait.version, ramp=ramp.kind,
+                        reason=f"the {state} came during its ramp: not applied; it is still the set that walks "
+                               "on the next start")
         self.stop_request = None
-        self.staged = None
+        dropped, self.staged = self.staged, None
+        if dropped is not None:
+            self._event("abandoned", version=dropped.gait.version, reason=f"dropped by the {state}: push it again")
         stand = self.stand_of_current()
         if stand is not self.stand:
             try:

@@ -291,6 +291,8 @@ def test_stop_finishes_the_cycle_then_stands(profile):
 
 
 def test_stop_during_an_apply_ramp(profile):
+    """The set being ramped in is not applied, but it is still the one that walks on the
+    next start: the event says "interrupted" (not "abandoned") and the next start proves it."""
     rig = Rig(profile)
     rig.walk()
     e = rig.engine
@@ -299,13 +301,68 @@ def test_stop_during_an_apply_ramp(profile):
     rig.run(30)
     e.submit("stop")
     rig.run_until(lambda: e.state == "standing")
-    assert rig.events_of("abandoned")[-1]["version"] == "v2"
+    interrupted = rig.events_of("interrupted")
+    assert [(x["version"], x["ramp"]) for x in interrupted] == [("v2", "apply")]
+    assert "still the set that walks on the next start" in interrupted[0]["reason"]
+    assert not rig.events_of("abandoned")
     assert not [x for x in rig.events_of("applied") if x["version"] == "v2"]
     assert e.applied_version == "v1"
     assert_no_jump(rig)
     assert e.rate_limited_ticks == 0
     rig.run(5)
     assert np.abs(np.diff(rig.goals[-5:], axis=0)).max() == 0.0  # standing still
+    e.submit("start")
+    rig.run_until(lambda: e.applied_version != "v1")
+    assert e.applied_version == "v2" and rig.events_of("walking")[-1]["version"] == "v2"
+
+
+def test_stop_during_the_entry_names_the_set_not_its_sway(profile):
+    rig = Rig(profile, config=EngineConfig(entry_cycles=2.0))
+    e = rig.engine
+    rig.stage(get_preset("forward_walk"), "v1")
+    e.submit("start")
+    rig.run_until(lambda: e.phase > 0.3)
+    assert e.ramp.kind == "entry"
+    e.submit("stop")
+    rig.run_until(lambda: e.state == "standing")
+    assert [(x["version"], x["ramp"]) for x in rig.events_of("interrupted")] == [("v1", "entry")]
+    assert not rig.events_of("abandoned")
+    e.submit("start")
+    rig.tick()
+    assert rig.events_of("walking")[-1]["version"] == "v1"
+
+
+def test_an_estop_during_an_apply_ramp_interrupts_it(profile):
+    rig = Rig(profile)
+    rig.walk()
+    e = rig.engine
+    rig.stage(get_preset("turn_left"), "v2")
+    rig.run_until(lambda: e.ramp is not None and e.ramp.target.version == "v2")
+    e.submit("estop")
+    rig.tick()
+    assert [(x["version"], x["ramp"]) for x in rig.events_of("interrupted")] == [("v2", "apply")]
+    assert "estop" in rig.events_of("interrupted")[0]["reason"] and not rig.events_of("abandoned")
+    e.submit("reset")
+    e.submit("start")
+    rig.run_until(lambda: e.applied_version != "v1")
+    assert e.applied_version == "v2"
+
+
+def test_a_staged_set_dropped_by_an_estop_is_reported_abandoned(profile):
+    rig, _ = walking_mid_step(profile)
+    e = rig.engine
+    rig.stage(get_preset("turn_left"), "v2")
+    rig.tick()
+    assert e.status()["staged_version"] == "v2"
+    e.submit("estop")
+    rig.tick()
+    abandoned = rig.events_of("abandoned")
+    assert [x["version"] for x in abandoned] == ["v2"] and "estop" in abandoned[0]["reason"]
+    assert not rig.events_of("interrupted")
+    e.submit("reset")
+    e.submit("start")
+    rig.run_until(lambda: e.state == "walking" and e.ramp is None)
+    assert e.applied_version == "v1"  # v2 is gone indeed
 
 
 def test_restart_and_stop_during_the_start_ramp(profile):
