@@ -4,7 +4,9 @@ The bridge re-validates every set with the same :func:`gaitdeck.gait.analysis.an
 dashboard previews (IK over the whole cycle, joint angle / speed / torque limits, the ZMP
 margin against the support polygon, double-support conflict, foot collision), whatever the
 dashboard said: a set is accepted only if its summary is ``ok`` and its minimum multi-mass ZMP
-margin (Eq. 4.3) is at least the bridge's threshold. Its stand pose is analysed too.
+margin (Eq. 4.3) is at least the bridge's threshold. Its stand pose is analysed too, and so is
+its entry sway (:func:`gait_player.sway_params`: the sway alone, feet flat), which the robot
+plays in full when it starts from stand before the steps blend in.
 
 The transition is checked as well: the goals of the ramp from what the robot walks now to the
 new set (``ramp_cycles``, smoothstep, :mod:`gait_player`) and of the stand-down from the new set
@@ -80,7 +82,16 @@ def validate_push(params, version: str, profile: RobotProfile, current: Mixture 
     reasons = list(result.summary.reasons)
     if not stand_result.summary.ok:
         reasons += [f"its stand pose: {r}" for r in stand_result.summary.reasons]
-    staged = StagedSet.of(p, version, result.joint_torques, stand_result.joint_torques)
+    sway_torque = None
+    if config.entry_cycles > 0:  # the engine plays the sway alone when it starts from stand
+        try:
+            sway_result = analyze(sway_params(p), profile, options)
+        except UnreachablePoseError as e:
+            reasons.append(f"its entry sway: unreachable: {e}")
+        else:
+            reasons += [f"its entry sway: {r}" for r in sway_result.summary.reasons]
+            sway_torque = sway_result.joint_torques
+    staged = StagedSet.of(p, version, result.joint_torques, stand_result.joint_torques, sway_torque)
     if not reasons:
         reasons += check_transition(profile, current, staged, config)
     if reasons:
@@ -97,7 +108,7 @@ def check_transition(profile: RobotProfile, current: Mixture | None, staged: Sta
     elif config.entry_cycles <= 0:
         checks = [("the ramp into this set", Mixture.single(staged.stand), staged.gait, config.ramp_cycles)]
     else:  # from stand: the sway alone first (feet flat), then the steps (engine.py)
-        sway = CompiledGait.of(sway_params(staged.gait.params), "sway")
+        sway = staged.sway  # what the engine plays
         checks = [("the sway-in from stand", Mixture.single(staged.stand), sway, config.entry_cycles),
                   ("the ramp into this set", Mixture.single(sway), staged.gait, config.ramp_cycles, config.entry_cycles)]
     for at in (0.0, 0.5):  # stand-down from the end of a cycle or of a step

@@ -10,11 +10,13 @@ import json
 import numpy as np
 import pytest
 
+from gaitdeck.gait.analysis import AnalysisOptions, analyze
 from gaitdeck.gait.params import GaitParams
 from gaitdeck.gait.presets import get_preset, preset_names
 from gaitdeck.hardware import protocol
 from gaitdeck.hardware.engine import Engine, EngineConfig, StagedSet
-from gaitdeck.hardware.gait_player import CompiledGait, Mixture, hip_y_of, joint_goals, smoothstep, stand_params
+from gaitdeck.hardware.gait_player import (CompiledGait, Mixture, hip_y_of, joint_goals, smoothstep, stand_params,
+                                           sway_params)
 from gaitdeck.hardware.safety import SafetyConfig, check_transition, describe_changes, ramp_goals, validate_push
 
 from .ideal_backend import IdealBackend
@@ -184,3 +186,29 @@ def test_describe_changes(profile):
     assert all(f.startswith(("x.", "hip_height", "yaw.")) for f in by_field)
     v = validate_push(doc, "v2", profile, previous=old)
     assert v.changes == changes
+
+
+def test_an_unstable_entry_sway_is_refused(profile):
+    """A quick side step (1.1 Hz, small sway) whose steps are stable (margin over 5 mm) but whose
+    sway alone, both feet down, puts the ZMP outside the double-support polygon: the engine
+    plays that sway in full when it starts from stand, so the set is refused for it."""
+    doc = doc_of("side_step_left", frequency=1.1, stance_width=0.18)
+    doc["y"]["terms"][0]["amplitude"] = 0.04
+    v = validate_push(doc, "quick", profile)
+    assert not v.accepted and v.summary["ok"] and v.summary["min_zmp_margin_m"] >= SafetyConfig().min_zmp_margin_m
+    assert v.reasons and all(r.startswith("its entry sway: ") for r in v.reasons), v.reasons
+    assert any("ZMP" in r and "outside the support polygon" in r for r in v.reasons)
+    sway = analyze(sway_params(GaitParams.model_validate(doc)), profile)
+    assert sway.contact.all()  # the sway is analysed as what it is: both feet down all cycle
+    # an engine that never plays the sway (no entry) does not need it
+    assert validate_push(doc, "quick", profile, config=SafetyConfig(entry_cycles=0.0)).accepted
+
+
+def test_the_entry_sway_is_staged_with_its_torque(profile):
+    p = get_preset("forward_walk")
+    v = validate_push(p, "v1", profile)
+    assert v.accepted
+    expected = analyze(sway_params(p), profile, AnalysisOptions(zmp_margin_threshold_m=SafetyConfig().min_zmp_margin_m))
+    assert v.staged.sway.params == sway_params(p)
+    np.testing.assert_array_equal(v.staged.sway_torque_nm, expected.joint_torques)
+    np.testing.assert_array_equal(v.staged.torque_nm, analyze(p, profile).joint_torques)
