@@ -32,6 +32,12 @@ a real robot has moved on anyway), but the gait phase by at most one nominal tic
 and each goal by at most ``max speed / rate``: through a stall the gait slows down rather than
 skips ahead, so no goal jumps and the phase sequence is the one the transition check
 (safety.ramp_goals) generates.
+
+What a pushed set must be checked against is :meth:`Engine.transition_origin`: the blend at
+the cycle boundary where its ramp would start (after any ramp under way), and the stand pose
+a start would begin from. A set validated against an origin carries it, and the engine
+refuses to stage it if its motion has changed since (another set started ramping in, the
+robot started walking) rather than play a ramp nobody checked.
 """
 
 from __future__ import annotations
@@ -88,6 +94,32 @@ class Ramp:
         return float(smoothstep((phase - self.start_phase) / self.length_cycles))
 
 
+@dataclass(frozen=True)
+class TransitionOrigin:
+    """Where the ramp into a set staged now would start: what the transition check validates.
+
+    ``walking``: the blend the robot walks at ``phase`` [cycles], the first cycle boundary at
+    which a staged set would start its ramp (a staged set waits for any ramp under way to end);
+    it is always one set (Mixture.single). None if the set can only apply on start (standing,
+    stopping). ``stand``: the stand pose a start would begin from: the one held now, or, while
+    walking, the one a stop before that boundary returns to (the set then applies on start).
+    """
+
+    walking: Mixture | None
+    phase: float
+    stand: CompiledGait
+
+    def covers(self, now: "TransitionOrigin") -> bool:
+        """True if every start ``now`` allows was one of this origin's (gaits by identity)."""
+        walk_ok = now.walking is None or (self.walking is not None and now.walking.parts == self.walking.parts)
+        return walk_ok and now.stand is self.stand
+
+    def describe(self) -> str:
+        if self.walking is None:
+            return f"standing in {self.stand.version}"
+        return f"walking {'+'.join(p.version for p in self.walking.parts)}"
+
+
 @dataclass
 class StagedSet:
     """A validated set ready to walk: the compiled gait, its stand pose and its entry sway
@@ -98,17 +130,18 @@ class StagedSet:
     gait: CompiledGait
     stand: CompiledGait
     sway: CompiledGait | None = None
+    origin: TransitionOrigin | None = None
 
     def __post_init__(self):
         if self.sway is None:
             self.sway = CompiledGait.of(sway_params(self.gait.params), f"sway:{self.gait.version}")
 
     @classmethod
-    def of(cls, params: GaitParams, version: str, torque_nm=None, stand_torque_nm=None,
-           sway_torque_nm=None) -> "StagedSet":
+    def of(cls, params: GaitParams, version: str, torque_nm=None, stand_torque_nm=None, sway_torque_nm=None,
+           origin: TransitionOrigin | None = None) -> "StagedSet":
         return cls(CompiledGait.of(params, version, torque_nm),
                    CompiledGait.of(stand_params(params), f"stand:{version}", stand_torque_nm),
-                   CompiledGait.of(sway_params(params), f"sway:{version}", sway_torque_nm))
+                   CompiledGait.of(sway_params(params), f"sway:{version}", sway_torque_nm), origin)
 
     @property
     def torque_nm(self) -> np.ndarray | None:
@@ -121,6 +154,13 @@ class StagedSet:
     @property
     def sway_torque_nm(self) -> np.ndarray | None:
         return self.sway.torque_nm
+
+
+def _mix_at(ramp: Ramp | None, mix: Mixture, phase: float) -> Mixture:
+    """The blend walked at ``phase``: ``mix``, or the ramp's blend while one is under way."""
+    if ramp is None:
+        return mix
+    return ramp.start.blend_to(ramp.target, ramp.weight(phase))
 
 
 class Engine:
@@ -296,10 +336,8 @@ class Engine:
             self._event("standing", reason="heartbeat lost" if why == "watchdog" else "stopped")
 
     def _effective_mix(self, phase: float) -> Mixture:
-        ramp = self.ramp  # read once: other threads call this (effective_mixture) while the engine ticks
-        if ramp is None:
-            return self.mix
-        return ramp.start.blend_to(ramp.target, ramp.weight(phase))
+        # read once: other threads call this (effective_mixture) while the engine ticks
+        return _mix_at(self.ramp, self.mix, phase)
 
     def _stand_goal(self, stand: CompiledGait) -> np.ndarray:
         q, _ = joint_goals(self.profile, self._hip_y, (stand,), np.ones((1, 1)), np.zeros(1))
@@ -348,6 +386,13 @@ class Engine:
         if self.state in ("estop", "fault", "fallen"):
             self._event("refused", version=staged.gait.version, reasons=[f"the robot is in {self.state}: reset first"])
             return
+        if staged.origin is not None:
+            now = self.transition_origin(with_phase=False)
+            if not staged.origin.covers(now):
+                self._event("refused", version=staged.gait.version, reasons=[
+                    f"the robot's motion changed while the set was validated: it was checked from "
+                    f"{staged.origin.describe()}, the robot is now {now.describe()}; push it again"])
+                return
         self.staged = staged
         soon = self.state == "walking" and self.stop_request is None  # a stopping robot stands first
         self._event("staged", version=staged.gait.version, applies="at the next cycle boundary" if soon else "on start")
@@ -456,6 +501,37 @@ class Engine:
 
     def effective_mixture(self) -> Mixture:
         return self._effective_mix(self.phase)
+
+    def transition_origin(self, with_phase: bool = True) -> TransitionOrigin:
+        """Where the ramp into a set staged now would start (see :class:`TransitionOrigin`).
+
+        Safe to call from other threads (each attribute read once; the answer may be a tick
+        old). While walking, the boundary is found by playing the ramp under way forward at
+        the nominal rate, exactly as the ticks will (``with_phase=False`` skips that: the
+        blend at the boundary does not depend on it)."""
+        state, stop, ramp, walk, mix, phase = \
+            self.state, self.stop_request, self.ramp, self.walk, self.mix, self.phase
+        if state != "walking":
+            return TransitionOrigin(None, 0.0, self.stand)
+        stand = walk.stand if walk is not None else self.stand  # stand_of_current
+        if stop is not None or (ramp is not None and ramp.kind == "stand"):
+            return TransitionOrigin(None, 0.0, stand)
+        if ramp is None:
+            return TransitionOrigin(mix, float(math.floor(phase) + 1), stand)
+        # a staged set starts only once no ramp is under way: at the first boundary a tick
+        # crosses after the tick that ends the ramp (an entry is followed by its apply ramp)
+        dt = self.config.dt_s
+        while ramp is not None and with_phase:
+            new = phase + _mix_at(ramp, mix, phase).frequency_hz * dt
+            if ramp.weight(new) >= 1.0:
+                mix = Mixture.single(ramp.target)
+                ramp = None if ramp.kind != "entry" or walk is None else \
+                    Ramp(mix, walk.gait, ramp.start_phase + ramp.length_cycles, self.config.ramp_cycles, "apply")
+            phase = new
+        if ramp is not None:  # with_phase=False: only the set it ends on
+            target = walk.gait if ramp.kind == "entry" and walk is not None else ramp.target
+            return TransitionOrigin(Mixture.single(target), float("nan"), stand)
+        return TransitionOrigin(mix, float(math.floor(phase) + 1), stand)
 
     # ------------------------------------------------------------------ the real-time loop
     def start_loop(self) -> None:

@@ -156,12 +156,17 @@ class Mixture:
 
     @property
     def frequency_hz(self) -> float:
-        return float(self.scalars()[_F])
+        # the frequency alone, same operations in the same order as scalars()[_F] (the engine
+        # and Engine.transition_origin need it every tick)
+        return float(sum(w * p.scalars[_F] for p, w in zip(self.parts, self.weights)))
 
 
 def smoothstep(x):
     """3x^2 - 2x^3 on [0, 1] (zero slope at both ends), clipped outside."""
-    x = np.clip(x, 0.0, 1.0)
+    if isinstance(x, float):  # one weight per tick: plain floats, the same value, 20x quicker
+        x = min(1.0, max(0.0, x))
+    else:
+        x = np.clip(x, 0.0, 1.0)
     return x * x * (3.0 - 2.0 * x)
 
 

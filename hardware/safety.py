@@ -8,11 +8,15 @@ margin (Eq. 4.3) is at least the bridge's threshold. Its stand pose is analysed 
 its entry sway (:func:`gait_player.sway_params`: the sway alone, feet flat), which the robot
 plays in full when it starts from stand before the steps blend in.
 
-The transition is checked as well: the goals of the ramp from what the robot walks now to the
-new set (``ramp_cycles``, smoothstep, :mod:`gait_player`) and of the stand-down from the new set
-are generated at the loop rate and must stay within reach, inside the joint limits and under
-the servos' speed. The ZMP of the blend itself is not analysed (only the two ends are): a blend
-of two stable sets is not proven stable, so ramps are kept slow (2 cycles by default).
+The transitions the engine will play are checked as well, from where it will really start
+(:meth:`Engine.transition_origin`): while walking, the ramp from the blend at the cycle
+boundary where the set would apply; the start from the stand pose the robot holds (or a stop
+returns it to): the sway-in from that pose, then the steps blended in (exactly the engine's
+``_cmd_start``); a restart from the set's own stand pose; and the stand-down from the set.
+Their goals are generated at the loop rate and must stay within reach, inside the joint limits
+and under the servos' speed. The ZMP of a blend itself is not analysed (only the sets it
+blends are): a blend of two stable sets is not proven stable, so ramps are kept slow (2 cycles
+by default).
 """
 
 from __future__ import annotations
@@ -27,7 +31,7 @@ from ..gait.errors import ParamsError
 from ..gait.params import GaitParams
 from ..kinematics.errors import UnreachablePoseError
 from ..kinematics.profile import JOINTS, LEGS, RobotProfile
-from .engine import StagedSet
+from .engine import StagedSet, TransitionOrigin
 from .gait_player import CompiledGait, Mixture, hip_y_of, joint_goals, smoothstep, stand_params, sway_params
 
 
@@ -61,9 +65,13 @@ class Verdict:
                 "errors": list(self.errors), "summary": self.summary, "changes": list(self.changes)}
 
 
-def validate_push(params, version: str, profile: RobotProfile, current: Mixture | None = None,
+def validate_push(params, version: str, profile: RobotProfile, current: TransitionOrigin | Mixture | None = None,
                   config: SafetyConfig | None = None, previous: GaitParams | None = None) -> Verdict:
-    """Validate ``params`` (a GaitParams or a document) for the robot; never raises for bad input."""
+    """Validate ``params`` (a GaitParams or a document) for the robot; never raises for bad input.
+
+    ``current``: where its ramp will start, :meth:`Engine.transition_origin` (see
+    :func:`check_transition` for the older forms). An accepted set carries that origin, so
+    the engine can refuse it if its motion changed before the set arrived."""
     config = config or SafetyConfig()
     try:
         p = coerce_params(params)
@@ -91,7 +99,8 @@ def validate_push(params, version: str, profile: RobotProfile, current: Mixture 
         else:
             reasons += [f"its entry sway: {r}" for r in sway_result.summary.reasons]
             sway_torque = sway_result.joint_torques
-    staged = StagedSet.of(p, version, result.joint_torques, stand_result.joint_torques, sway_torque)
+    origin = current if isinstance(current, TransitionOrigin) else None
+    staged = StagedSet.of(p, version, result.joint_torques, stand_result.joint_torques, sway_torque, origin)
     if not reasons:
         reasons += check_transition(profile, current, staged, config)
     if reasons:
@@ -99,25 +108,56 @@ def validate_push(params, version: str, profile: RobotProfile, current: Mixture 
     return Verdict(True, version, [], summary=summary, staged=staged, changes=changes)
 
 
-def check_transition(profile: RobotProfile, current: Mixture | None, staged: StagedSet,
+def check_transition(profile: RobotProfile, current: TransitionOrigin | Mixture | None, staged: StagedSet,
                      config: SafetyConfig) -> list[str]:
-    """Reasons the ramp into ``staged`` (from ``current``) or its stand-down would be unsafe."""
-    reasons = []
-    if current is not None:
-        checks = [("the ramp into this set", current, staged.gait, config.ramp_cycles)]
-    elif config.entry_cycles <= 0:
-        checks = [("the ramp into this set", Mixture.single(staged.stand), staged.gait, config.ramp_cycles)]
-    else:  # from stand: the sway alone first (feet flat), then the steps (engine.py)
-        sway = staged.sway  # what the engine plays
-        checks = [("the sway-in from stand", Mixture.single(staged.stand), sway, config.entry_cycles),
-                  ("the ramp into this set", Mixture.single(sway), staged.gait, config.ramp_cycles, config.entry_cycles)]
+    """Reasons the motion into ``staged`` or its stand-down would be unsafe, each naming the
+    transition that fails.
+
+    ``current`` is where the engine will start it: a :class:`TransitionOrigin`
+    (:meth:`Engine.transition_origin`: the ramp from its walking blend at its boundary phase,
+    the start from its stand pose, and a restart from the set's own stand pose are checked).
+    Older forms: None, the robot stands in the set's own stand pose (the bridge's initial set);
+    a Mixture, the robot walks that blend and the ramp starts from it at phase 0 (no start from
+    stand is checked).
+    """
+    checks = []
+    if isinstance(current, Mixture):
+        checks.append(("the ramp into this set", current, staged.gait, config.ramp_cycles, 0.0))
+        starts = []
+    else:
+        starts = [("its own stand pose", staged.stand)]  # after it walked and stopped, a start is from there
+        if current is not None:
+            if current.walking is not None:
+                versions = "+".join(p.version for p in current.walking.parts)
+                checks.append((f"the ramp into this set from {versions} at phase {current.phase:g}",
+                               current.walking, staged.gait, config.ramp_cycles, current.phase))
+            if current.stand.params != staged.stand.params:
+                held = "held" if current.walking is None else "a stop returns to"
+                starts.insert(0, (f"the stand pose {held} ({current.stand.version})", current.stand))
+    # the start from stand, as Engine._cmd_start plays it: from the pose held, the sway alone
+    # (feet flat) over entry_cycles, then the steps over ramp_cycles; or the gait straight in
+    for where, stand in starts:
+        if config.entry_cycles > 0:
+            checks.append((f"the sway-in from {where}", Mixture.single(stand), staged.sway, config.entry_cycles, 0.0))
+        else:
+            checks.append((f"the ramp from {where} into this set", Mixture.single(stand), staged.gait,
+                           config.ramp_cycles, 0.0))
+    if starts and config.entry_cycles > 0:  # the same whatever the stand pose it came from
+        checks.append(("the ramp from its entry sway into its steps", Mixture.single(staged.sway), staged.gait,
+                       config.ramp_cycles, config.entry_cycles))
     for at in (0.0, 0.5):  # stand-down from the end of a cycle or of a step
         checks.append((f"the stand-down from phase {at:g}", Mixture.single(staged.gait), staged.stand,
                        config.stand_ramp_cycles, at))
+    return _check_ramps(profile, checks, config)
+
+
+def _check_ramps(profile: RobotProfile, checks: list, config: SafetyConfig) -> list[str]:
+    """Reasons for the ramps (name, start mixture, target, cycles, start phase) that fail."""
+    reasons = []
     vmax = profile.max_joint_speed_rad_s * config.transition_speed_fraction
-    for name, frm, to, cycles, *at in checks:
+    for name, frm, to, cycles, at in checks:
         try:
-            q, excess, dt = ramp_goals(profile, frm, to, cycles, config.rate_hz, at[0] if at else 0.0)
+            q, excess, dt = ramp_goals(profile, frm, to, cycles, config.rate_hz, at)
         except UnreachablePoseError as e:
             reasons.append(f"{name} leaves the leg's reach: {e}")
             continue

@@ -876,6 +876,44 @@ def test_the_loop_counts_a_stall_and_the_gait_slows_through_it(profile):
     assert np.all(steps <= profile.max_joint_speed_rad_s * 0.01 + 1e-12)
 
 
+# ---------------------------------------------------------------------------- where a staged set starts
+
+
+def test_transition_origin_is_where_the_engine_starts_the_ramp(profile):
+    """Standing: the held stand pose (the start ramps from it). Walking: the one set it walks at
+    the first boundary a staged set may use, after any ramp (entry, apply) under way; stopping:
+    the stand pose it returns to. Each checked against what the engine then does."""
+    rig = Rig(profile, config=EngineConfig(entry_cycles=2.0))
+    e = rig.engine
+    origin = e.transition_origin()
+    assert origin.walking is None and origin.stand is e.stand
+    v1 = rig.stage(get_preset("forward_walk"), "v1")
+    e.submit("start")
+    rig.tick()
+    assert e.ramp.kind == "entry" and e.ramp.start.parts == (origin.stand,)
+    rig.run(7)
+    # mid-entry: the entry (2 cycles) then the steps (2 cycles) end on the first tick past
+    # phase 4; the first boundary a later tick crosses is 5
+    origin = e.transition_origin()
+    assert origin.walking.parts == (v1.gait,) and origin.phase == 5.0 and origin.stand is v1.stand
+    v2 = rig.stage(get_preset("turn_left"), "v2")
+    rig.run_until(lambda: e.ramp is not None and e.ramp.target is v2.gait)
+    assert rig.events_of("applying")[-1]["at_phase"] == origin.phase
+    assert e.ramp.start.parts == (v1.gait,)
+    rig.run(3)
+    origin = e.transition_origin()  # within the apply ramp of v2 (2 cycles from phase 5)
+    assert origin.walking.parts == (v2.gait,) and origin.phase == 8.0 and origin.stand is v2.stand
+    rig.run_until(lambda: e.ramp is None)
+    origin = e.transition_origin()
+    assert origin.walking.parts == (v2.gait,) and origin.phase == math.floor(e.phase) + 1
+    e.submit("stop")
+    rig.tick()
+    origin = e.transition_origin()
+    assert origin.walking is None and origin.stand is v2.stand
+    rig.run_until(lambda: e.state == "standing")
+    assert e.stand is origin.stand
+
+
 # ---------------------------------------------------------------------------- random command sequences
 
 

@@ -188,6 +188,116 @@ def test_describe_changes(profile):
     assert v.changes == changes
 
 
+# ---------------------------------------------------------------------------- from where the engine really starts
+
+
+class Tick:
+    """An engine over the ideal backend, ticked with a fake clock."""
+
+    def __init__(self, profile, initial: StagedSet, config: EngineConfig):
+        self.t = [0.0]
+        self.events: list[dict] = []
+        self.backend = IdealBackend()
+        self.engine = Engine(self.backend, profile, initial, config, on_event=self.events.append,
+                             clock=lambda: self.t[0])
+        self.engine.open()
+
+    def until(self, pred, max_ticks=5000):
+        for _ in range(max_ticks):
+            self.t[0] += self.engine.config.dt_s
+            self.engine.heartbeat()
+            self.engine.tick()
+            if pred():
+                return
+        raise AssertionError("not reached")
+
+
+TALL, LOW = params_of("march_in_place", hip_height=0.66), params_of("march_in_place", hip_height=0.57)
+
+
+def test_the_start_is_checked_from_the_stand_pose_the_robot_holds(profile):
+    """Standing in a tall set's stand pose, a low set is pushed with a quick entry (0.2 cycle).
+    The engine starts from the pose it holds (Engine._cmd_start), not from the new set's own:
+    from its own pose the sway-in is slow (the old check passed), from the tall pose the knees
+    would need more than the servos give, and the played entry indeed hits the speed clamp."""
+    engine_cfg, safety = EngineConfig(entry_cycles=0.2), SafetyConfig(entry_cycles=0.2)
+    rig = Tick(profile, StagedSet.of(TALL, "tall"), engine_cfg)
+    e = rig.engine
+    old = validate_push(LOW, "low", profile, None, safety)  # what the bridge checked while standing
+    assert old.accepted, old.reasons
+    origin = e.transition_origin()
+    assert origin.walking is None and origin.stand is e.stand and origin.stand.version == "stand:tall"
+    new = validate_push(LOW, "low", profile, origin, safety)
+    assert not new.accepted and new.summary["ok"]
+    assert new.reasons and all(r.startswith("the sway-in from the stand pose held (stand:tall) needs")
+                               for r in new.reasons), new.reasons
+    # the reverse: standing in the low set's own pose, the same push is fine
+    assert validate_push(LOW, "low", profile, origin_standing_in(profile, LOW, engine_cfg), safety).accepted
+    # what the check refused is what the engine plays: its entry starts from the held pose
+    e.submit("stage", staged=old.staged)
+    e.submit("start")
+    rig.until(lambda: e.ramp is not None)
+    assert e.ramp.kind == "entry" and e.ramp.start.parts == (origin.stand,) and e.ramp.target is old.staged.sway
+    rig.until(lambda: e.ramp.kind != "entry")
+    assert e.rate_limited_ticks > 0  # the servos could not have followed: the clamp had to hold the goals back
+
+
+def origin_standing_in(profile, params, config):
+    """The origin of an engine standing in the stand pose of ``params``."""
+    rig = Tick(profile, StagedSet.of(params, "own"), config)
+    return rig.engine.transition_origin()
+
+
+def test_a_push_during_a_ramp_is_checked_from_where_that_ramp_ends(profile):
+    """Pushed early in the start of a low set (from a tall stand pose), a tall set: the bridge
+    checked the ramp from the blend at push time (still nearly the tall stand pose: fine), but
+    the engine starts it only once the low set is fully in, at the next boundary after that
+    ramp, from the low set: with quick apply ramps (0.3 cycle) too fast for the knees."""
+    engine_cfg, safety = EngineConfig(ramp_cycles=0.3, entry_cycles=2.0), SafetyConfig(ramp_cycles=0.3, entry_cycles=2.0)
+    rig = Tick(profile, StagedSet.of(TALL, "tall"), engine_cfg)
+    e = rig.engine
+    low = validate_push(LOW, "low", profile, e.transition_origin(), safety)
+    assert low.accepted, low.reasons
+    e.submit("stage", staged=low.staged)
+    e.submit("start")
+    rig.until(lambda: e.phase > 0.2)
+    assert e.ramp.kind == "entry"
+    old = validate_push(TALL, "tall2", profile, e.effective_mixture(), safety)  # the bridge's check today
+    assert old.accepted, old.reasons
+    origin = e.transition_origin()
+    assert origin.walking.parts == (low.staged.gait,) and origin.stand is low.staged.stand
+    new = validate_push(TALL, "tall2", profile, origin, safety)
+    assert not new.accepted
+    assert new.reasons and all(r.startswith(f"the ramp into this set from low at phase {origin.phase:g} needs")
+                               for r in new.reasons), new.reasons
+    # the engine does start it there, from that set, and the ramp is too fast to follow
+    e.submit("stage", staged=old.staged)
+    rig.until(lambda: e.ramp is not None and e.ramp.target is old.staged.gait)
+    applying = [x for x in rig.events if x["event"] == "applying"][-1]
+    assert applying["version"] == "tall2" and applying["at_phase"] == origin.phase
+    assert e.ramp.start.parts == (low.staged.gait,)
+    limited = e.rate_limited_ticks
+    rig.until(lambda: e.ramp is None)
+    assert e.rate_limited_ticks > limited
+
+
+def test_a_stop_before_the_boundary_is_checked_too(profile):
+    """Pushed while walking, a set applies on start if a stop comes first: from the stand pose
+    the stop returns to. That start is checked and named."""
+    engine_cfg, safety = EngineConfig(entry_cycles=0.2), SafetyConfig(entry_cycles=0.2)
+    rig = Tick(profile, StagedSet.of(LOW, "low"), engine_cfg)
+    e = rig.engine
+    e.submit("stage", staged=StagedSet.of(LOW, "low"))
+    e.submit("start")
+    rig.until(lambda: e.state == "walking" and e.ramp is None)
+    origin = e.transition_origin()
+    assert origin.walking is not None and origin.stand.version == "stand:low"
+    v = validate_push(TALL, "tall", profile, origin, safety)
+    assert not v.accepted
+    assert any(r.startswith("the sway-in from the stand pose a stop returns to (stand:low) needs") for r in v.reasons)
+    assert not any(r.startswith("the ramp into this set") for r in v.reasons)  # walking into it is fine
+
+
 def test_an_unstable_entry_sway_is_refused(profile):
     """A quick side step (1.1 Hz, small sway) whose steps are stable (margin over 5 mm) but whose
     sway alone, both feet down, puts the ZMP outside the double-support polygon: the engine
@@ -212,3 +322,25 @@ def test_the_entry_sway_is_staged_with_its_torque(profile):
     assert v.staged.sway.params == sway_params(p)
     np.testing.assert_array_equal(v.staged.sway_torque_nm, expected.joint_torques)
     np.testing.assert_array_equal(v.staged.torque_nm, analyze(p, profile).joint_torques)
+
+
+def test_a_set_checked_against_a_stale_origin_is_refused_by_the_engine(profile):
+    """Validated while standing, the set arrives after the robot started walking another one:
+    its ramp would start from that walk, which nobody checked; the engine refuses it."""
+    rig = Tick(profile, StagedSet.of(get_preset("march_in_place"), "init"), EngineConfig(entry_cycles=0.0))
+    e = rig.engine
+    v = validate_push(get_preset("turn_left"), "v2", profile, e.transition_origin(), SafetyConfig(entry_cycles=0.0))
+    assert v.accepted and v.staged.origin is not None
+    e.submit("stage", staged=StagedSet.of(get_preset("forward_walk"), "v1"))
+    e.submit("start")
+    rig.until(lambda: e.state == "walking")
+    e.submit("stage", staged=v.staged)
+    rig.until(lambda: True)
+    refused = [x for x in rig.events if x["event"] == "refused"]
+    assert refused and refused[-1]["version"] == "v2" and "changed while the set was validated" in refused[-1]["reasons"][0]
+    assert e.staged is None
+    # validated against the walk it meets, the same set is staged
+    v = validate_push(get_preset("turn_left"), "v2", profile, e.transition_origin(), SafetyConfig(entry_cycles=0.0))
+    e.submit("stage", staged=v.staged)
+    rig.until(lambda: True)
+    assert e.staged is v.staged and rig.events[-1]["event"] == "staged"
