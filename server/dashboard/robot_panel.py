@@ -13,11 +13,19 @@ Its own thread refreshes it at ``REFRESH_HZ`` (text and plots) so the robot's te
 never competes with the gait redraws of the render thread; it only touches its own handles.
 Button callbacks call the :class:`~gaitdeck.server.robot_link.RobotLink` and show errors in
 the panel (never an exception in viser's pool).
+
+The text panels are HTML (``gui.add_html``, the ``gd-panel`` classes of ``web_assets``), as the
+gait panels are (see ``panels.py``), and a handle is only sent when its text changed. viser
+puts the HTML into every page as it is (``innerHTML``), and much of the text comes from the
+bridge, which may be a remote machine (its reasons, versions, fault messages, operator
+names), or from the user (the URL): every such string goes through :func:`html.escape`.
 """
 
 from __future__ import annotations
 
+import html
 import logging
+import math
 import threading
 
 import numpy as np
@@ -26,7 +34,7 @@ import viser
 from ...gait.analysis import robot_model
 from ...hardware.safety import describe_changes
 from ...kinematics.profile import JOINTS, LEGS
-from .panels import _series, assign_data
+from .panels import BAD, GOOD, WARN, _b, _series, _table, assign_data
 
 log = logging.getLogger("gaitdeck.dashboard.robot")
 REFRESH_HZ = 5.0
@@ -40,12 +48,12 @@ class RobotPanel:
         self.dashboard = dashboard
         self.ctx = dashboard.ctx
         self.gui = gui
-        self.status = gui.add_markdown("*No robot link.*")
+        self.status = gui.add_html(status_html({"connected": False}))
         with gui.add_folder("Link", expand_by_default=False):
             self.url = gui.add_text("bridge URL", "", hint="ws://HOST:PORT of a bridge; empty: the built-in simulated robot")
             self.token = gui.add_text("token", "", hint="the bridge's token (its token file)")
             self.connect_button = gui.add_button("Connect", icon=viser.Icon.PLUG)
-        self.preflight = gui.add_markdown("")
+        self.preflight = gui.add_html("")
         self.push_button = gui.add_button("Push this set to the robot", icon=viser.Icon.UPLOAD, color="blue")
         self.start_button = gui.add_button("Start", icon=viser.Icon.PLAYER_PLAY, color="green")
         self.stop_button = gui.add_button("Stop (finish the cycle, stand)", icon=viser.Icon.PLAYER_STOP)
@@ -57,8 +65,8 @@ class RobotPanel:
             self.disturb_button = gui.add_button("Push the robot", icon=viser.Icon.ARROW_BIG_RIGHT)
         with gui.add_folder("Recording", expand_by_default=False):
             self.record = gui.add_checkbox("record telemetry to MCAP", False)
-            self.recording_link = gui.add_markdown("")
-        self.message = gui.add_markdown("")
+            self.recording_link = gui.add_html("")
+        self.message = gui.add_html("")
         self.connect_button.on_click(lambda e: self._do(self._connect))
         self.push_button.on_click(lambda e: self._do(self._push))
         self.start_button.on_click(lambda e: self._do(self._robot().start))
@@ -71,6 +79,7 @@ class RobotPanel:
         self._wake = threading.Event()
         self._thread: threading.Thread | None = None
         self._last_text: dict = {}
+        self._text_lock = threading.Lock()
 
     def build_plots(self, gui: viser.GuiApi) -> None:
         """The right-hand tab: commanded vs measured, currents, energy."""
@@ -84,7 +93,7 @@ class RobotPanel:
             _series(j.replace("_", " "), c) for j, c in zip(JOINTS, ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728",
                                                                      "#9467bd", "#8c564b"))),
             title="measured current, chosen leg [A]", **common)
-        self.energy = gui.add_markdown("")
+        self.energy = gui.add_html("")
 
     # ------------------------------------------------------------------ life cycle
     def start(self) -> None:
@@ -109,13 +118,13 @@ class RobotPanel:
         return self.ctx.robot
 
     def _do(self, fn) -> None:
+        """Run a button's action; the HTML it returns (or its error) goes to the message."""
         try:
-            fn()
-            self.message.content = ""
+            out = fn()
+            self._set(self.message, out if isinstance(out, str) else "")
         except Exception as e:  # noqa: BLE001 - shown in the panel, never raised into viser
             reasons = getattr(e, "reasons", None) or []
-            text = getattr(e, "message", str(e))
-            self.message.content = "**Refused / failed:** " + text + "".join(f"\n- {r}" for r in reasons[:8])
+            self._set(self.message, message_html(getattr(e, "message", str(e)), reasons))
         self._wake.set()
 
     def _connect(self) -> None:
@@ -125,9 +134,8 @@ class RobotPanel:
         else:
             self._robot().start_builtin("physics")
 
-    def _push(self) -> None:
-        verdict = self._robot().push(self.dashboard.session.params)
-        self.message.content = f"**{verdict['version']} accepted**: applies {verdict.get('applies', '')}."
+    def _push(self) -> str:
+        return verdict_html(self._robot().push(self.dashboard.session.params))
 
     def _on_record(self, event) -> None:
         if event.client is None:
@@ -147,9 +155,12 @@ class RobotPanel:
                 log.exception("robot panel refresh failed")
 
     def _set(self, handle, text: str) -> None:
-        if self._last_text.get(id(handle)) != text:
-            self._last_text[id(handle)] = text
-            handle.content = text
+        """``handle.content = text`` unless it shows that already (written from the refresh
+        thread and from viser's pool)."""
+        with self._text_lock:
+            if self._last_text.get(id(handle)) != text:
+                self._last_text[id(handle)] = text
+                handle.content = text
 
     def refresh(self) -> None:
         robot = self.ctx.robot
@@ -158,39 +169,19 @@ class RobotPanel:
             return
         st = robot.status() if robot is not None else {"connected": False}
         with server.atomic():
-            self._set(self.status, status_markdown(st))
-            self._set(self.preflight, self.preflight_markdown(robot))
-            rec = st.get("recording")
-            last = st.get("last_recording")
-            self._set(self.recording_link, (f"recording: {rec['messages']} messages" if rec else "")
-                      + ("\n\n[download the last recording](/api/robot/recording)" if last else ""))
+            self._set(self.status, status_html(st))
+            self._set(self.preflight, self._preflight(robot, st))
+            self._set(self.recording_link, recording_html(st.get("recording"), st.get("last_recording")))
             if robot is not None and robot.connected:
                 self._plots(robot)
                 self._overlay(robot)
 
-    def preflight_markdown(self, robot) -> str:
-        state = self.dashboard.session.state()
-        r = state.result
-        if state.error is not None or r is None:
-            return "**Pre-flight:** the current set cannot be analysed; it would be refused."
-        s = r.summary
-        base = None
-        bridge = robot.status().get("bridge", {}) if robot is not None and robot.connected else {}
-        if robot is not None and robot.last_verdict and robot.last_verdict.get("type") == "accepted":
-            base = robot.last_pushed_params
-        changes = describe_changes(base, state.params) if base is not None else []
-        ws, wt = s.worst_joint_speed, s.worst_joint_torque
-        lines = [f"**Pre-flight of this set** ({'OK' if s.ok else 'NOT OK: the bridge will refuse it'})",
-                 f"- ZMP margin {s.min_zmp_margin_m * 1000:.1f} mm (bridge needs ≥ 5 mm)",
-                 f"- worst speed {ws['leg']} {ws['joint']} {ws['ratio'] * 100:.0f} % of the servos'",
-                 f"- worst torque {wt['leg']} {wt['joint']} {wt['ratio'] * 100:.0f} % of the torque line"]
-        if base is not None:
-            lines.append(f"- {len(changes)} field(s) differ from the last pushed set"
-                         + (": " + ", ".join(f"`{c['field']}`" for c in changes[:6]) + (" …" if len(changes) > 6 else "")
-                            if changes else ""))
-        if bridge:
-            lines.append(f"- robot walks `{bridge.get('applied_version') or '—'}`")
-        return "\n".join(lines)
+    def _preflight(self, robot, st: dict) -> str:
+        """The pre-flight of the session's set against what the robot walks."""
+        verdict = robot.last_verdict if robot is not None else None
+        base = robot.last_pushed_params if verdict and verdict.get("type") == "accepted" else None
+        bridge = (st.get("bridge") or {}) if st.get("connected") else None
+        return preflight_html(self.dashboard.session.state(), base, bridge, verdict)
 
     def _plots(self, robot) -> None:
         samples = robot.telemetry(PLOT_WINDOW_S)
@@ -206,7 +197,7 @@ class RobotPanel:
         cur = np.array([[np.nan if c is None else c for c in (s["current_a"] or [[None] * 6] * 2)[li]]
                         for s in samples], dtype=float)
         assign_data(self.current, (t - t[-1],) + tuple(cur[:, j] for j in range(6)))
-        self._set(self.energy, energy_comparison(self.dashboard.session.state().result, robot.measured_energy()))
+        self._set(self.energy, energy_comparison_html(self.dashboard.session.state().result, robot.measured_energy()))
 
     def _overlay(self, robot) -> None:
         """The measured legs on the predicted pelvis of the current sample, and the COP."""
@@ -250,41 +241,166 @@ class RobotPanel:
             self._cop.visible = False
 
 
-def status_markdown(st: dict) -> str:
+# ---------------------------------------------------------------------- the text panels (HTML)
+# Every string from the bridge or the user goes through _e; numbers through _num (a remote
+# bridge's status is not trusted to hold numbers where numbers belong).
+
+def _e(value) -> str:
+    return html.escape("" if value is None else str(value))
+
+
+def _code(value) -> str:
+    return f"<code>{_e(value)}</code>"
+
+
+def _num(value, spec: str, default: str = "?") -> str:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        return default
+    return format(v, spec) if math.isfinite(v) else default
+
+
+def _pct(fraction) -> str:
+    try:
+        return _num(float(fraction) * 100, ".0f")
+    except (TypeError, ValueError):
+        return "?"
+
+
+#: state -> colour of the state word (unlisted states are shown plain)
+STATE_COLORS = {"standing": GOOD, "walking": GOOD, "stopping": WARN, "estop": BAD, "fault": BAD, "fallen": BAD}
+
+
+def status_html(st: dict) -> str:
+    """The link and the bridge's status: state, versions, lease, loop timing, faults."""
     if not st.get("connected"):
         err = st.get("error")
-        return "**Robot:** not connected" + (f" ({err})" if err else "") + ". Connect below (empty URL: the built-in simulated robot)."
+        return ('<div class="gd-panel gd-robot-status" data-connected="false"><p><b>Robot:</b> not connected'
+                + (f" ({_e(err)})" if err else "")
+                + ". Connect below (empty URL: the built-in simulated robot).</p></div>")
     b = st.get("bridge") or {}
     loop = st.get("loop") or {}
     faults = b.get("faults") or []
+    state = str(b.get("state") or "?")
+    color = STATE_COLORS.get(state)
+    style = f' style="color:{color}"' if color else ""
+    word = f'<b class="gd-robot-state"{style}>{_e(state)}</b>'
+    ramp = b.get("ramp") if isinstance(b.get("ramp"), dict) else None
     rtt = st.get("rtt_ms")
-    lines = [
-        f"**Robot:** {'built-in ' if st.get('builtin') else ''}{st.get('backend') or '?'} at `{st.get('url')}`"
-        + (f", link {rtt:.1f} ms" if rtt is not None else ""),
-        f"- state **{b.get('state', '?')}**" + (f" — {b['reason']}" if b.get("reason") else ""),
-        f"- applied `{b.get('applied_version') or '—'}`, staged `{b.get('staged_version') or '—'}`"
-        + (f", ramp {b['ramp']['kind']} {b['ramp']['progress'] * 100:.0f} %" if b.get("ramp") else ""),
-        f"- operator lease: {b.get('operator') or 'free'}; {b.get('clients', 0)} client(s)",
+    items = [
+        f"state {word}" + (f" — {_e(b['reason'])}" if b.get("reason") else ""),
+        f"applied {_code(b.get('applied_version') or '—')}, staged {_code(b.get('staged_version') or '—')}"
+        + (f", ramp {_e(ramp.get('kind'))} {_pct(ramp.get('progress'))} %" if ramp else ""),
+        f"operator lease: {_e(b.get('operator') or 'free')}; {_e(b.get('clients', 0))} client(s)",
     ]
     if loop.get("ticks"):
-        lines.append(f"- loop {b.get('rate_hz', 0):g} Hz: late p99 {loop.get('late_p99_ms', 0):.2f} ms, "
-                     f"missed {loop.get('missed_ticks', 0)}")
+        items.append(f"loop {_num(b.get('rate_hz'), 'g')} Hz: late p99 {_num(loop.get('late_p99_ms'), '.2f')} ms, "
+                     f"missed {_e(loop.get('missed_ticks', 0))}")
     for f in faults[:5]:
-        lines.append(f"- **fault** {f.get('code')}: {f.get('message')}")
-    return "\n".join(lines)
+        f = f if isinstance(f, dict) else {"message": f}
+        code = f" {_e(f['code'])}" if f.get("code") else ""
+        items.append(f'<b style="color:{BAD}">fault</b>{code}: {_e(f.get("message"))}')
+    head = (f"<p><b>Robot:</b> {'built-in ' if st.get('builtin') else ''}{_e(st.get('backend') or '?')} at "
+            f"{_code(st.get('url'))}" + (f", link {_num(rtt, '.1f')} ms" if rtt is not None else "") + "</p>")
+    return (f'<div class="gd-panel gd-robot-status" data-connected="true" data-state="{_e(state)}">' + head
+            + "<ul>" + "".join(f"<li>{i}</li>" for i in items) + "</ul></div>")
 
 
-def energy_comparison(result, measured: dict | None) -> str:
+def _reasons(reasons, limit: int = 8) -> str:
+    reasons = list(reasons or [])
+    if not reasons:
+        return ""
+    more = f"<li>… and {len(reasons) - limit} more</li>" if len(reasons) > limit else ""
+    return "<ul>" + "".join(f"<li>{_e(r)}</li>" for r in reasons[:limit]) + more + "</ul>"
+
+
+def verdict_html(verdict: dict | None) -> str:
+    """The bridge's answer to a push: accepted (when it applies) or refused (its reasons)."""
+    if not verdict:
+        return ""
+    version = _code(verdict.get("version") or "?")
+    if verdict.get("type") == "accepted":
+        applies = verdict.get("applies")
+        return (f'<div class="gd-panel gd-robot-verdict" data-verdict="accepted"><p>'
+                f'<b style="color:{GOOD}">✓ {version} accepted</b>' + (f": applies {_e(applies)}" if applies else "")
+                + ".</p></div>")
+    return (f'<div class="gd-panel gd-robot-verdict" data-verdict="refused"><p><b style="color:{BAD}">✗ {version} '
+            "refused</b> by the bridge; the robot goes on with what it walks.</p>"
+            + _reasons(verdict.get("reasons")) + "</div>")
+
+
+def message_html(text: str, reasons=()) -> str:
+    """A refused or failed action (the link's error and the bridge's reasons)."""
+    return (f'<div class="gd-panel gd-robot-message"><p><b style="color:{BAD}">Refused / failed:</b> {_e(text)}</p>'
+            + _reasons(reasons) + "</div>")
+
+
+def recording_html(recording: dict | None, last_recording: str | None) -> str:
+    if not recording and not last_recording:
+        return ""
+    out = ['<div class="gd-panel gd-robot-recording">']
+    if recording:
+        out.append(f"<p>recording: {_e(recording.get('messages'))} messages</p>")
+    if last_recording:
+        out.append('<p><a href="/api/robot/recording" download>download the last recording</a> (MCAP)</p>')
+    out.append("</div>")
+    return "".join(out)
+
+
+def preflight_html(state, base=None, bridge: dict | None = None, verdict: dict | None = None) -> str:
+    """Pre-flight of the session's set (``state``: a SessionState): its ZMP margin, worst
+    joint speed and torque, the fields that differ from ``base`` (the last accepted push),
+    what the robot walks (``bridge``: its status, None when not connected) and the bridge's
+    last verdict."""
+    r = state.result
+    if state.error is not None or r is None:
+        return ('<div class="gd-panel gd-preflight" data-ok="false"><p><b>Pre-flight:</b> '
+                f'<span style="color:{BAD}">the current set cannot be analysed; it would be refused.</span></p></div>')
+    s = r.summary
+    ws, wt = s.worst_joint_speed, s.worst_joint_torque
+    ok = (f'<span style="color:{GOOD}">✓ OK</span>' if s.ok
+          else f'<span style="color:{BAD}">✗ NOT OK: the bridge will refuse it</span>')
+    items = [f'ZMP margin <span class="gd-zmp-margin">{_num(s.min_zmp_margin_m * 1000, ".1f")} mm</span> '
+             "(the bridge needs ≥ 5 mm)",
+             f"worst speed {_e(ws['leg'])} {_e(ws['joint'])} {_num(ws['ratio'] * 100, '.0f')} % of the servos'",
+             f"worst torque {_e(wt['leg'])} {_e(wt['joint'])} {_num(wt['ratio'] * 100, '.0f')} % of the torque line"]
+    if base is not None:
+        changes = describe_changes(base, state.params)
+        items.append(f"{len(changes)} field(s) differ from the last pushed set"
+                     + (": " + ", ".join(_code(c["field"]) for c in changes[:6]) + (" …" if len(changes) > 6 else "")
+                        if changes else ""))
+    if bridge is not None:
+        items.append(f"robot walks {_code(bridge.get('applied_version') or '—')}")
+    if verdict:
+        v = _code(verdict.get("version") or "?")
+        if verdict.get("type") == "accepted":
+            items.append(f'last push {v}: <b style="color:{GOOD}">accepted</b>')
+        else:
+            n = len(verdict.get("reasons") or [])
+            items.append(f'last push {v}: <b style="color:{BAD}">refused</b> ({n} reason{"" if n == 1 else "s"})'
+                         + _reasons(verdict.get("reasons"), 3))
+    return (f'<div class="gd-panel gd-preflight" data-ok="{"true" if s.ok else "false"}">'
+            f"<p><b>Pre-flight of this set</b> ({ok})</p>"
+            + "<ul>" + "".join(f"<li>{i}</li>" for i in items) + "</ul></div>")
+
+
+def energy_comparison_html(result, measured: dict | None) -> str:
     """Predicted (analysis) and measured (telemetry) energy, one leg, Table 7.1 layout."""
     if result is None:
         return ""
     pred = {row.joint: row for row in result.energy.rows}
-    meas = {row["joint"]: row for row in (measured or {}).get("rows", [])}
-    lines = ["**Energy, one leg** (Table 7.1 layout; measured = mean of both legs over the last 9 s)", "",
-             "| joint | predicted A | measured A | predicted J | measured J |", "|---|---|---|---|---|"]
+    meas = {row.get("joint"): row for row in (measured or {}).get("rows", []) if isinstance(row, dict)}
+    rows = []
     for j in JOINTS:
-        p, m = pred.get(j), meas.get(j)
-        m_a = "—" if m is None else f"{m['current_a']:.3f}"
-        m_j = "—" if m is None else f"{m['energy_j']:.1f}"
-        lines.append(f"| {j.replace('_', ' ')} | {p.current_a:.3f} | {m_a} | {p.energy_j:.1f} | {m_j} |")
-    return "\n".join(lines)
+        p, m = pred.get(j), meas.get(j) or {}
+        rows.append([j.replace("_", " "), f"{p.current_a:.3f}", _num(m.get("current_a"), ".3f", "—"),
+                     f"{p.energy_j:.1f}", _num(m.get("energy_j"), ".1f", "—")])
+    e = result.energy
+    mt = measured or {}
+    rows.append([_b("total"), _b(f"{e.total_current_a:.3f}"), _b(_num(mt.get("total_current_a"), ".3f", "—")),
+                 _b(f"{e.total_energy_j:.1f}"), _b(_num(mt.get("total_energy_j"), ".1f", "—"))])
+    return ('<div class="gd-panel gd-robot-energy"><p><b>Energy, one leg</b> (Table 7.1 layout; measured = mean of '
+            "both legs over the last 9 s)</p>"
+            + _table(["joint", "predicted A", "measured A", "predicted J", "measured J"], rows, numeric_from=1)
+            + "</div>")

@@ -1,0 +1,217 @@
+"""The robot panel in a real headless Chromium, against the real server with the built-in
+simulated robot (the MuJoCo bridge in-process, as ``gaitdeck serve --robot builtin`` starts
+it), and the panel's HTML builders: what the bridge says (reasons, versions, fault
+messages) is shown as text, never as markup.
+
+The browser test walks the panel as an operator does: the left "Robot" tab, the status
+(connected, standing), the pre-flight (ZMP margin), push, start, e-stop, reset; each step is
+checked in the page and under ``/api/robot``. Every wait is bounded and says what it waited
+for.
+"""
+
+from __future__ import annotations
+
+import time
+
+import httpx
+import pytest
+
+from gaitdeck.gait.analysis import analyze
+from gaitdeck.gait.presets import get_preset
+from gaitdeck.server.dashboard import browser as br
+from gaitdeck.server.dashboard import robot_panel as rp
+
+from .conftest import LiveServer
+
+VIEWPORT = (1400, 860)
+INJECTION = '<img src=x onerror="window.__gdInjected=1">'
+LEGS_NODE = "/gaitdeck/robot_measured/legs"
+
+
+# --- the HTML builders ------------------------------------------------------------------------------
+def _connected(**bridge) -> dict:
+    return {"connected": True, "builtin": False, "backend": "physics", "url": "ws://robot:8765", "rtt_ms": 1.5,
+            "bridge": {"state": "standing", "applied_version": "v1", "staged_version": None, "operator": None,
+                       "clients": 1, "faults": [], **bridge}, "loop": {}}
+
+
+def test_bridge_text_is_escaped_in_every_panel(profile):
+    st = _connected(state="fault", reason=INJECTION, applied_version="<b>v2</b>", operator="<i>op</i>",
+                    faults=[{"code": "<u>hw</u>", "message": INJECTION}],
+                    ramp={"kind": "<s>apply</s>", "progress": 0.5})
+    st["url"] = 'ws://x"><script>alert(1)</script>'
+    out = rp.status_html(st)
+    assert "<img" not in out and "<script" not in out and "<b>v2" not in out and "<i>op" not in out
+    assert "&lt;img src=x onerror=&quot;window.__gdInjected=1&quot;&gt;" in out
+    assert "&lt;b&gt;v2&lt;/b&gt;" in out and "&lt;u&gt;hw&lt;/u&gt;" in out
+    assert "ramp &lt;s&gt;apply&lt;/s&gt; 50 %" in out
+    assert 'data-state="fault"' in out
+    # a state that is itself markup cannot break out of its attribute
+    odd = rp.status_html(_connected(state='"><img src=x>'))
+    assert 'data-state="&quot;&gt;&lt;img src=x&gt;">' in odd and "<img" not in odd
+    assert "&lt;img" in rp.status_html({"connected": False, "error": f"link lost: {INJECTION}"})
+    for html_ in (rp.message_html(f"the bridge refused {INJECTION}", [INJECTION, "ok reason"]),
+                  rp.verdict_html({"type": "refused", "version": "<b>v</b>", "reasons": [INJECTION]}),
+                  rp.verdict_html({"type": "accepted", "version": "v3", "applies": INJECTION})):
+        assert "<img" not in html_ and "<b>v</b>" not in html_ and "&lt;img" in html_, html_
+    # the pre-flight shows the last verdict with its (escaped) reasons
+    state = type("S", (), {"result": analyze(get_preset("forward_walk"), profile), "error": None,
+                           "params": get_preset("forward_walk")})()
+    pre = rp.preflight_html(state, None, {"applied_version": "<b>x</b>"},
+                            {"type": "refused", "version": "v4", "reasons": [INJECTION]})
+    assert "<img" not in pre and "<b>x</b>" not in pre and "&lt;img" in pre and "refused" in pre
+    assert "13.8 mm" in pre and "**" not in pre
+
+
+def test_malformed_numbers_from_a_bridge_do_not_break_the_status():
+    st = _connected(ramp={"kind": "apply", "progress": "half"}, rate_hz=None)
+    st["rtt_ms"], st["loop"] = float("nan"), {"ticks": 3, "late_p99_ms": "x"}
+    out = rp.status_html(st)
+    assert "ramp apply ? %" in out and "link ? ms" in out and "late p99 ? ms" in out
+
+
+def test_energy_comparison_is_an_html_table(profile):
+    r = analyze(get_preset("forward_walk"), profile)
+    assert rp.energy_comparison_html(None, None) == ""
+    empty = rp.energy_comparison_html(r, None)
+    assert empty.count("<tr>") == 1 + 6 + 1 and empty.count("—") == 2 * 7 and "|" not in empty
+    measured = {"rows": [{"joint": j, "current_a": 0.5, "energy_j": 66.6} for j in ("knee", "hip_yaw")],
+                "total_current_a": 1.0, "total_energy_j": 133.2}
+    out = rp.energy_comparison_html(r, measured)
+    assert "0.500" in out and "66.6" in out and "<b>133.2</b>" in out and out.count("—") == 2 * 4
+
+
+# --- the panel in the browser -----------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def robot_server(tmp_path_factory):
+    """The real app (uvicorn on a free port) with the built-in simulated robot attached."""
+    from gaitdeck.server.main import attach_robot
+
+    srv = LiveServer(tmp_path_factory.mktemp("gaitdeck-robot"))
+    line = attach_robot(srv.ctx, "builtin", None)
+    try:
+        assert line.startswith("built-in simulated robot"), line
+        with srv:
+            yield srv
+    finally:
+        srv.ctx.robot.close()
+        srv.ctx.session.close()
+
+
+def _robot(srv) -> dict:
+    r = httpx.get(f"{srv.base_url}/api/robot", timeout=10)
+    assert r.status_code == 200, r.text
+    return r.json()
+
+
+def _wait_api(srv, predicate, what: str, timeout: float = 20.0) -> dict:
+    deadline = time.monotonic() + timeout
+    while True:
+        doc = _robot(srv)
+        if predicate(doc):
+            return doc
+        if time.monotonic() > deadline:
+            b = doc.get("bridge") or {}
+            raise AssertionError(f"timed out after {timeout:g} s waiting for {what}; the bridge says state "
+                                 f"{b.get('state')!r} ({b.get('reason')!r}), applied {b.get('applied_version')!r}, "
+                                 f"staged {b.get('staged_version')!r}, link error {doc.get('error')!r}")
+        time.sleep(0.1)
+
+
+def _wait_panel(page, selector: str, what: str, timeout: float = 20.0):
+    try:
+        page.wait_for_selector(selector, timeout=timeout * 1000)
+    except Exception as e:  # playwright's TimeoutError: say what the panel showed instead
+        shown = page.evaluate("() => [...document.querySelectorAll('.gd-robot-status, .gd-preflight, "
+                              ".gd-robot-verdict, .gd-robot-message')].map(e => e.innerText).join(' | ')")
+        raise AssertionError(f"timed out after {timeout:g} s waiting for {what} ({selector}); the panel shows: "
+                             f"{shown!r}") from e
+    return page.locator(selector).first
+
+
+def _tab(page, panel_tab: str, name: str):
+    """A tab by name in the tab group that also holds ``panel_tab`` (the left and the right
+    panel both have a "Robot" tab)."""
+    group = page.get_by_role("tablist").filter(has=page.get_by_role("tab", name=panel_tab, exact=True))
+    return group.get_by_role("tab", name=name, exact=True)
+
+
+def _click(page, name: str) -> None:
+    br.pause()
+    page.get_by_role("button", name=name, exact=True).click()
+
+
+def test_push_start_estop_reset_from_the_robot_panel(robot_server, browser):
+    srv = robot_server
+    page = br.open_dashboard(browser, srv.base_url + "/", viewport=VIEWPORT)
+    try:
+        page.evaluate("() => { window.__gdInjected = 0; }")
+        _tab(page, "Gait", "Robot").click()
+        _wait_panel(page, ".gd-robot-status[data-connected=true][data-state=standing]", "connected and standing")
+        assert "built-in physics" in page.locator(".gd-robot-status").inner_text()
+        margin = srv.session.state().result.summary.min_zmp_margin_m * 1000
+        zmp = _wait_panel(page, ".gd-preflight .gd-zmp-margin", "the pre-flight's ZMP margin")
+        assert zmp.inner_text() == f"{margin:.1f} mm"
+
+        # push: accepted in the panel, staged on the bridge under the version the panel names
+        _click(page, "Push this set to the robot")
+        verdict = _wait_panel(page, ".gd-robot-verdict[data-verdict=accepted]", "the push accepted")
+        version = verdict.locator("code").inner_text()
+        assert version.startswith("v") and "applies on start" in verdict.inner_text()
+        doc = _robot(srv)
+        assert version in (doc["bridge"]["staged_version"], doc["bridge"]["applied_version"]), doc["bridge"]
+        assert doc["last_verdict"]["type"] == "accepted" and doc["last_verdict"]["version"] == version
+        _wait_panel(page, f".gd-robot-status code:text-is('{version}')", "the staged version in the status")
+        _wait_panel(page, ".gd-preflight:has-text('accepted')", "the verdict in the pre-flight")
+
+        # start: walking on the bridge and in the panel; the measured legs move in the scene
+        page.wait_for_function(f"() => !!window.__viserSceneTree.getState()[{LEGS_NODE!r}]", timeout=20000)
+        legs = br.signature(page, LEGS_NODE)
+        _click(page, "Start")
+        _wait_api(srv, lambda d: d["bridge"]["state"] == "walking", "state walking")
+        _wait_panel(page, ".gd-robot-status[data-state=walking]", "walking in the panel")
+        assert br.wait_signature_change(page, LEGS_NODE, legs, timeout_s=20) != legs
+        moved = br.signature(page, LEGS_NODE)
+        assert br.wait_signature_change(page, LEGS_NODE, moved, timeout_s=20) != moved  # and keeps updating
+        assert page.locator(".gd-robot-message").count() == 0  # no error from the clicks
+
+        # e-stop: held in estop, the panel says so; reset: standing again
+        _click(page, "E-STOP")
+        _wait_api(srv, lambda d: d["bridge"]["state"] == "estop", "state estop")
+        _wait_panel(page, ".gd-robot-status[data-state=estop]", "estop in the panel")
+        assert "estop" in page.locator(".gd-robot-status .gd-robot-state").inner_text()
+        _click(page, "Reset (after e-stop, fault or fall)")
+        _wait_api(srv, lambda d: d["bridge"]["state"] == "standing", "state standing after the reset")
+        _wait_panel(page, ".gd-robot-status[data-state=standing]", "standing in the panel")
+        assert page.evaluate("() => window.__gdInjected") == 0
+    finally:
+        page.close()
+
+
+def test_a_refusal_with_markup_in_its_reason_is_shown_as_text(robot_server, browser, monkeypatch):
+    """A bridge that refuses a push with markup in its reason (as a remote bridge could):
+    the click goes through the panel's real path (button, link error, message), and the page
+    shows the reason literally and runs nothing."""
+    from gaitdeck.server.robot_link import RobotLinkError
+
+    srv = robot_server
+
+    def refuse(params, version=None):
+        raise RobotLinkError("refused", f"the bridge refused {INJECTION}", [INJECTION, "ZMP margin 1.0 mm < 5 mm"])
+
+    monkeypatch.setattr(srv.ctx.robot, "push", refuse)
+    page = br.open_dashboard(browser, srv.base_url + "/", viewport=VIEWPORT)
+    try:
+        page.evaluate("() => { window.__gdInjected = 0; }")
+        _tab(page, "Gait", "Robot").click()
+        _wait_panel(page, ".gd-robot-status[data-connected=true]", "connected")
+        _click(page, "Push this set to the robot")
+        msg = _wait_panel(page, ".gd-robot-message", "the refusal")
+        text = msg.inner_text()
+        assert text.count(INJECTION) == 2 and "ZMP margin 1.0 mm" in text, text
+        assert page.locator(".gd-robot-message img").count() == 0
+        time.sleep(0.3)  # an onerror would have fired by now
+        assert page.evaluate("() => window.__gdInjected") == 0
+        assert _robot(srv)["bridge"]["state"] == "standing"  # nothing reached the robot
+    finally:
+        page.close()
