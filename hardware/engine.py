@@ -26,12 +26,16 @@ in; it was not applied, but it is still the set that walks on the next start. "a
 staged set was dropped (estop, fault, fall) and will not walk unless pushed again.
 
 Late ticks. The loop keeps absolute deadlines; after a stall it runs one tick for the whole
-time elapsed (the ticks skipped are counted in ``missed_ticks``). That tick advances engine
-time and the backend by the real elapsed time (a simulated backend keeps step with real time,
-a real robot has moved on anyway), but the gait phase by at most one nominal tick (f / rate)
-and each goal by at most ``max speed / rate``: through a stall the gait slows down rather than
-skips ahead, so no goal jumps and the phase sequence is the one the transition check
-(safety.ramp_goals) generates.
+time elapsed (the ticks skipped are counted in ``missed_ticks``). On a real robot that tick
+advances engine time and the backend by the real elapsed time (the robot has moved on
+anyway), but the gait phase by at most one nominal tick (f / rate) and each goal by at most
+``max speed / rate``: through a stall the gait slows down rather than skips ahead, so no goal
+jumps and the phase sequence is the one the transition check (safety.ramp_goals) generates.
+A simulated robot (``backend.simulated_time``, the physics backend) runs in lockstep instead:
+every tick is exactly one nominal dt of simulated time, and when the wall clock falls behind
+the deadlines are moved on (``sim_lag_s`` adds up by how much), so the simulation runs
+slower than real time for a moment rather than take one long step with the gait held: the
+same push gives the same walk on a loaded machine as on an idle one.
 
 What a pushed set must be checked against is :meth:`Engine.transition_origin`: the blend at
 the cycle boundary where its ramp would start (after any ramp under way), and the stand pose
@@ -203,6 +207,7 @@ class Engine:
         self._telemetry_cv = threading.Condition()
         self.lateness_s: deque = deque(maxlen=200_000)
         self.missed_ticks = 0
+        self.sim_lag_s = 0.0  # simulated robot: how far the lockstep loop fell behind real time [s]
         self._running = threading.Event()
         self._thread: threading.Thread | None = None
         self._lock = threading.Lock()  # guards the state snapshot read by other threads
@@ -551,6 +556,7 @@ class Engine:
 
     def _loop(self) -> None:
         dt = self.config.dt_s
+        lockstep = bool(self.backend.simulated_time)  # see "Late ticks" in the module doc
         t0 = time.perf_counter()
         k = 0
         while self._running.is_set():
@@ -560,14 +566,18 @@ class Engine:
                 time.sleep(deadline - now)
                 now = time.perf_counter()
             late = now - deadline
-            skip = int(late // dt)  # whole ticks missed: keep real time, count them
+            skip = int(late // dt)  # whole ticks missed: counted
             if skip:
                 self.missed_ticks += skip
-                k += skip
+                if lockstep:  # move the deadlines on: the simulation falls behind real time instead
+                    t0 += skip * dt
+                    self.sim_lag_s += skip * dt
+                else:  # keep real time
+                    k += skip
                 late -= skip * dt
             self.lateness_s.append(late)
             try:
-                self.tick((skip + 1) * dt, late)  # the real elapsed time; the gait still moves one tick
+                self.tick(dt if lockstep else (skip + 1) * dt, late)
             except Exception as e:  # noqa: BLE001 - the loop must never die silently
                 self.faults = [{"code": "engine", "message": repr(e), "servo_id": None, "joint": None}]
                 if self.state not in ("fault", "closed"):

@@ -1001,3 +1001,31 @@ def test_the_entry_sway_does_not_slide_the_feet(profile):
     np.testing.assert_allclose(feet[0][:, 2], 0.0, atol=1e-9)
     assert np.ptp(feet[0][:, 1]) > 0.05  # it did sway
     assert_no_jump(rig)
+
+
+def test_a_simulated_robot_runs_in_lockstep_through_a_stall(profile):
+    """Physics backend: every tick is one nominal dt of simulated time whatever the wall clock
+    did; a stall makes the simulation fall behind real time (sim_lag_s), never take a long
+    step with the gait held (which made the simulated robot fall on a loaded machine)."""
+    params = get_preset("forward_walk")
+    backend = StallingBackend(stall_at=30, stall_s=0.08)
+    backend.simulated_time = True
+    engine = Engine(backend, profile, StagedSet.of(get_preset("march_in_place"), "init"),
+                    EngineConfig(entry_cycles=0.0))
+    engine.open()
+    engine.submit("stage", staged=StagedSet.of(params, "v1"))
+    engine.submit("start")
+    engine.start_loop()
+    try:
+        deadline = time.monotonic() + 5.0
+        while backend.calls < 60 and time.monotonic() < deadline:
+            engine.heartbeat()
+            time.sleep(0.01)
+    finally:
+        engine.stop_loop()
+    assert engine.missed_ticks >= 7 and engine.sim_lag_s >= 0.07
+    assert np.allclose(backend.dts, 0.01)  # never a long step
+    assert engine.time_s == pytest.approx(0.01 * engine.tick_index)
+    walking = [s for s in engine.telemetry if s["state"] == "walking"]
+    phases = np.array([s["phase"] for s in walking])
+    assert np.allclose(np.diff(phases), params.frequency * 0.01, rtol=1e-6)  # no slowed tick either
