@@ -163,13 +163,7 @@ class Bridge:
         try:
             async for raw in ws:
                 client.last_seen = time.monotonic()
-                try:
-                    msg = P.parse(raw)
-                    reply = await self._dispatch(client, msg)
-                except P.ProtocolError as e:
-                    reply = e.to_message()
-                if reply is not None:
-                    await self._send(client, reply)
+                await self._answer(client, raw)
                 if client.auth_failures >= MAX_AUTH_FAILURES:
                     await ws.close(1008, "too many failed authentications")
                     break
@@ -180,6 +174,29 @@ class Bridge:
             if self.operator is client:
                 self.operator = None  # the watchdog stands the robot if it was walking
                 self._broadcast_status()
+
+    async def _answer(self, client: Client, raw) -> None:
+        """Parse, dispatch and answer one message. A bug met on the way is answered ``internal``
+        and logged with its traceback: it must not close the link (the operator's: the
+        watchdog would stand the robot). Nothing is rolled back: what the handling did before
+        the failure stays (a status or a refused check did nothing)."""
+        msg = None
+        try:
+            msg = P.parse(raw)
+            reply = await self._dispatch(client, msg)
+            text = None if reply is None else P.dumps(reply)
+        except P.ProtocolError as e:
+            text = P.dumps(e.to_message())
+        except ConnectionClosed:
+            raise
+        except Exception as e:  # noqa: BLE001 - see above
+            what = msg.type if msg is not None else "a message"
+            log.exception("internal error handling %s from %s", what, client.label)
+            detail = f"{type(e).__name__}: {e}"[:300]
+            text = P.dumps(P.error("internal", f"internal error handling {what}: {detail} (logged on the bridge)",
+                                   None, None if msg is None else msg.id))
+        if text is not None:
+            await self._send_text(client, text)
 
     async def _send(self, client: Client, msg: dict) -> None:
         await self._send_text(client, P.dumps(msg))

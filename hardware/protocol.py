@@ -28,7 +28,8 @@ change) and ``telemetry`` (batches of samples, 25 per second, to subscribers).
 Anyone authenticated may e-stop (safety first); everything that moves the robot needs the
 operator lease, which one client holds at a time (``force`` takes it from another operator,
 who is told). A message that is not JSON, too big (> ``MAX_MESSAGE_BYTES``), of an unknown
-type, or with a bad field gets an ``error`` naming the field and changes nothing.
+type, or with a bad field gets an ``error`` naming the field and changes nothing. A bug on the
+bridge while handling a message is answered ``internal`` (and logged there); the link stays.
 """
 
 from __future__ import annotations

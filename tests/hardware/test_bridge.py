@@ -292,25 +292,38 @@ def test_an_applied_event_before_wait_for_is_not_missed(bridge, clients):
 # ---------------------------------------------------------------------------- telemetry
 
 
-def test_telemetry_batches_arrive_at_25_hz(bridge, clients):
-    """Absolute deadlines on the loop's clock. The rate is the slope of a line fitted to the
-    arrival times (the first batch after subscribing comes a few ms late, which biases a
-    first-to-last count); relative sleeps of 40 ms plus the work measured 24.1-24.2 Hz here
-    (23-24 Hz on a busier machine), so the tolerance is half a hertz."""
+def test_telemetry_batches_are_sent_at_25_hz(bridge, clients):
+    """Absolute deadlines on the loop's clock. The times are taken where the pump sends (on the
+    bridge's loop): the receiving thread of a client in this same process gets the batches in
+    bunches when the shared machine is busy. The rate is that of the median gap, which a late
+    send or a skipped slot (a stalled process) does not move; relative sleeps of 40 ms plus the
+    work measured 24.1-24.2 Hz here (23-24 Hz on a busier machine): the tolerance is 0.5 Hz."""
     op = clients("watcher")
+    sent = []
+    send_text = bridge._send_text
+
+    def spy(client, text):
+        if client.name == "watcher" and text.startswith('{"v":1,"type":"telemetry"'):
+            sent.append(bridge._loop.time())
+        return send_text(client, text)
+
+    bridge._send_text = spy  # the pump looks it up on each send
     batches = []
-    op.add_listener(lambda m: batches.append((time.monotonic(), m)) if m.get("type") == "telemetry" else None)
+    op.add_listener(lambda m: batches.append(m) if m.get("type") == "telemetry" else None)
     op.subscribe()
     time.sleep(2.2)
     op.subscribe(False)
-    got = list(batches)
-    t = np.array([a for a, _ in got])
+    t = np.array(sent)
     assert len(t) >= 40 and t[-1] - t[0] > 1.9, f"{len(t)} batches over {t[-1] - t[0]:.2f} s"
-    rate = 1.0 / np.polyfit(np.arange(len(t)), t, 1)[0]
-    assert abs(rate - P.TELEMETRY_HZ) <= 0.5, f"{rate:.2f} batches/s"
-    seqs = [s["seq"] for _, m in got for s in m["samples"]]
+    gaps = np.diff(t)
+    rate = 1.0 / np.median(gaps)
+    assert abs(rate - P.TELEMETRY_HZ) <= 0.5, (f"{rate:.2f} Hz; {len(t)} batches, gaps {gaps.min() * 1e3:.1f}-"
+                                               f"{gaps.max() * 1e3:.1f} ms")
+    wait_until(lambda: len(batches) >= len(t), 2.0, "every batch sent")  # and the client got them all
+    got = batches[:len(t)]
+    seqs = [s["seq"] for m in got for s in m["samples"]]
     assert seqs == list(range(seqs[0], seqs[0] + len(seqs)))  # every tick, none twice
-    assert got[-1][1]["loop"]["ticks"] > 0
+    assert got[-1]["loop"]["ticks"] > 0
     n = len(batches)
     time.sleep(0.2)
     assert len(batches) <= n + 1  # unsubscribed
@@ -355,6 +368,33 @@ def test_bad_messages_are_answered_and_change_nothing(bridge, clients):
     after = (bridge.engine.state, bridge.engine.applied_version, bridge.engine.staged, bridge.operator,
              len(bridge.push_log))
     assert after == before
+    raw.close()
+
+
+def test_an_internal_error_is_answered_logged_and_the_connection_kept(bridge, clients, monkeypatch, caplog):
+    op, _ = walking(bridge, clients, applied=False)
+    raw = Raw(bridge.url).login()
+    before = (bridge.engine.state, bridge.engine.staged, bridge.operator, len(bridge.push_log))
+    status = bridge.engine.status
+    failures = []
+
+    def status_failing_once():
+        if not failures:
+            failures.append(1)
+            raise RuntimeError("status exploded")
+        return status()
+
+    monkeypatch.setattr(bridge.engine, "status", status_failing_once)
+    with caplog.at_level("ERROR", logger="gaitdeck.bridge"):
+        e = raw.call("status", id_=40)
+    assert e == {"v": 1, "type": "error", "re": 40, "code": "internal", "field": None,
+                 "message": "internal error handling status: RuntimeError: status exploded (logged on the bridge)"}
+    assert set(e) == set(P.error("x", "y"))  # the shape of every other error
+    logged = [r for r in caplog.records if "status exploded" in str(r.exc_info and r.exc_info[1])]
+    assert logged and logged[0].exc_info[2] is not None  # with its traceback
+    assert raw.call("status", id_=41)["status"]["state"] == "walking"  # the same connection goes on
+    assert op.status()["state"] == "walking"
+    assert (bridge.engine.state, bridge.engine.staged, bridge.operator, len(bridge.push_log)) == before
     raw.close()
 
 
