@@ -1,8 +1,13 @@
 """Telemetry recorded to MCAP (hardware/recording.py), read back with the official mcap reader."""
 
 import json
+import os
 import shutil
+import signal
+import subprocess
+import sys
 import threading
+import time
 
 import numpy as np
 import pytest
@@ -146,7 +151,7 @@ def test_a_recording_cut_short_is_readable_up_to_its_last_chunk(tmp_path):
     are still read in file order (the seeking reader needs the footer)."""
     rec = TelemetryRecorder(tmp_path / "cut.mcap")
     rng = np.random.default_rng(3)
-    for i in range(3000):  # several 1 MiB chunks
+    for i in range(3000):  # faster than real time: chunks end by size (CHUNK_BYTES)
         s = sample(i)
         s["goal_rad"] = rng.random((2, 6))
         rec.add_sample(s)
@@ -161,3 +166,90 @@ def test_a_recording_cut_short_is_readable_up_to_its_last_chunk(tmp_path):
         except Exception:  # noqa: BLE001 - the truncated tail
             pass
     assert read > 1000
+
+
+WRITER = """
+import sys, time
+import numpy as np
+from gaitdeck.hardware.recording import TelemetryRecorder
+rec = TelemetryRecorder(sys.argv[1])
+rng = np.random.default_rng(5)
+print("recording", flush=True)
+i = 0
+while True:  # a bridge's 100 Hz telemetry, until killed
+    rec.add_sample({"t": time.monotonic(), "tick": i, "seq": i, "state": "walking", "phase": 0.0066 * i,
+                    "applied_version": "v1", "ramp": None, "goal_rad": rng.random((2, 6)),
+                    "measured_rad": rng.random((2, 6)), "current_a": rng.random((2, 6)),
+                    "gyro_rad_s": rng.random(3), "accel_m_s2": rng.random(3), "torso_position_m": rng.random(3),
+                    "torso_quat_wxyz": [1.0, 0.0, 0.0, 0.0], "cop_m": None, "foot_force_n": None,
+                    "fallen": False, "late_ms": 0.05, "compute_ms": 0.4})
+    i += 1
+    time.sleep(0.01)
+"""
+
+
+def read_cut(path):
+    """The telemetry of a file whose writer was killed, read as a stream up to where it ends."""
+    docs = []
+    with open(path, "rb") as f:
+        try:
+            for _, channel, msg in NonSeekingReader(f).iter_messages(log_time_order=False):
+                if channel.topic == "/robot/telemetry":
+                    docs.append(json.loads(msg.data))
+        except Exception:  # noqa: BLE001 - the truncated tail of the open chunk
+            pass
+    return docs
+
+
+def test_a_killed_recorder_loses_at_most_about_a_second(tmp_path):
+    """kill -9 while recording: what was added up to about a second before is on disk and
+    readable (chunks end by time; with 1 MiB chunks the last ~10 s were lost)."""
+    path = tmp_path / "killed.mcap"
+    proc = subprocess.Popen([sys.executable, "-c", WRITER, str(path)], stdout=subprocess.PIPE, text=True)
+    try:
+        assert proc.stdout.readline().strip() == "recording"
+        time.sleep(3.9)  # late in a chunk: near the most a kill can lose
+        t_kill = time.monotonic()  # the same clock as the writer's sample times (system-wide)
+        os.kill(proc.pid, signal.SIGKILL)
+    finally:
+        proc.kill()
+        proc.wait(10)
+    docs = read_cut(path)
+    assert docs, "nothing readable"
+    ticks = [d["tick"] for d in docs]
+    assert ticks == list(range(len(ticks)))  # from the first, none missing
+    lost_s = t_kill - docs[-1]["t"]
+    assert lost_s <= 1.25, f"the last {lost_s:.2f} s were lost"
+    assert docs[-1]["t"] - docs[0]["t"] > 2.0
+
+
+def test_the_last_chunk_is_written_when_messages_stop(tmp_path):
+    """A link that drops leaves the last samples in the open chunk: a timer ends it, so a kill
+    later on does not lose them."""
+    rec = TelemetryRecorder(tmp_path / "quiet.mcap")
+    for i in range(20):
+        rec.add_sample(sample(i))
+    time.sleep(1.6)  # the chunk's age passes CHUNK_PERIOD_S with no message to notice it
+    shutil.copy(rec.path, tmp_path / "copy.mcap")  # the file as a kill would leave it
+    rec.finish()
+    assert [d["tick"] for d in read_cut(tmp_path / "copy.mcap")] == list(range(20))
+
+
+def test_without_writer_flush_small_chunks_and_a_warning(tmp_path, monkeypatch, caplog):
+    """An older mcap (no Writer.flush) cannot end a chunk on demand: the recorder says so and
+    falls back to small chunks, which still bound what a kill loses by size."""
+    import mcap.writer
+
+    class OldWriter(mcap.writer.Writer):
+        flush = None
+
+    monkeypatch.setattr(mcap.writer, "Writer", OldWriter)
+    with caplog.at_level("WARNING", logger="gaitdeck.recording"):
+        rec = TelemetryRecorder(tmp_path / "old.mcap")
+    assert any("no flush()" in r.getMessage() for r in caplog.records)
+    for i in range(200):  # about 200 KB of JSON
+        rec.add_sample(sample(i))
+    shutil.copy(rec.path, tmp_path / "copy.mcap")
+    rec.finish()
+    ticks = [d["tick"] for d in read_cut(tmp_path / "copy.mcap")]
+    assert ticks == list(range(len(ticks))) and len(ticks) >= 180
