@@ -2,6 +2,7 @@
 
 import os
 import stat
+import threading
 
 import pytest
 
@@ -24,10 +25,94 @@ def test_created_0600_with_its_parents(tmp_path, umask_022):
     token, created = load_or_create_token(path)
     assert created
     assert mode_of(path) == 0o600
-    assert mode_of(path.parent) == 0o700
+    assert mode_of(path.parent) == 0o700  # the token's own directory
+    assert mode_of(path.parent.parent) == 0o755  # those above it: the default, as the docstring says
     assert path.read_text() == token + "\n"
     assert len(token) == 43 and all(c.isalnum() or c in "-_" for c in token)  # 256 bits, URL-safe
     assert [p.name for p in path.parent.iterdir()] == ["bridge-token"]  # no temporary left behind
+
+
+@pytest.mark.parametrize("umask", [0o000, 0o022, 0o077, 0o277])
+def test_the_token_file_is_0600_whatever_the_umask(tmp_path, umask):
+    old = os.umask(umask)
+    try:
+        load_or_create_token(tmp_path / "token")
+    finally:
+        os.umask(old)
+    assert mode_of(tmp_path / "token") == 0o600  # 0277 left it 0400
+
+
+def test_the_token_is_private_from_its_first_byte(tmp_path, monkeypatch):
+    """With no umask to help, the file the token is written into is already owner-only."""
+    from gaitdeck.hardware import auth
+
+    modes = []
+    write = os.write
+
+    def spy(fd, data):
+        modes.append(stat.S_IMODE(os.fstat(fd).st_mode))
+        return write(fd, data)
+
+    monkeypatch.setattr(auth.os, "write", spy)
+    old = os.umask(0)
+    try:
+        token, _ = load_or_create_token(tmp_path / "token")
+    finally:
+        os.umask(old)
+    assert modes and all(m & 0o077 == 0 for m in modes), [oct(m) for m in modes]
+    assert read_token(tmp_path / "token") == token
+
+
+def test_a_temporary_left_by_a_crash_is_no_obstacle(tmp_path):
+    """A crash between creating the temporary and renaming it left '.<name>.<pid>.tmp'; a bridge
+    that starts again with the same pid (pid 1 in a container) could never create its token."""
+    (tmp_path / f".token.{os.getpid()}.tmp").write_text("half")
+    token, created = load_or_create_token(tmp_path / "token")
+    assert created and read_token(tmp_path / "token") == token
+    assert sorted(p.name for p in tmp_path.iterdir()) == [f".token.{os.getpid()}.tmp", "token"]
+
+
+def test_a_token_another_bridge_made_meanwhile_is_kept(tmp_path, monkeypatch):
+    """Two bridges starting at once: the second must not replace the first one's token (the
+    first would run with a token no longer in the file)."""
+    from gaitdeck.hardware import auth
+
+    path = tmp_path / "token"
+    theirs = "T" * 43
+    real = auth.secrets.token_urlsafe
+
+    def the_other_bridge_writes_first(n):
+        fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+        os.write(fd, (theirs + "\n").encode())
+        os.close(fd)
+        return real(n)
+
+    monkeypatch.setattr(auth.secrets, "token_urlsafe", the_other_bridge_writes_first)
+    token, created = load_or_create_token(path)
+    assert (token, created) == (theirs, False)
+    assert path.read_text() == theirs + "\n"
+    assert [p.name for p in tmp_path.iterdir()] == ["token"]  # our temporary is gone
+
+
+def test_a_token_path_that_is_not_a_file_is_refused_not_waited_on(tmp_path):
+    fifo = tmp_path / "token"
+    os.mkfifo(fifo, 0o600)
+    result = []
+    reader = threading.Thread(target=lambda: result.append(_refusal(fifo)), daemon=True)
+    reader.start()
+    reader.join(2.0)
+    if reader.is_alive():  # let it go: a writer's open ends the reader's
+        os.close(os.open(fifo, os.O_WRONLY | os.O_NONBLOCK))
+        raise AssertionError("read_token blocked on a FIFO")
+    assert "not a regular file" in result[0]
+
+
+def _refusal(path) -> str:
+    try:
+        read_token(path)
+    except TokenFileError as e:
+        return str(e)
+    return "accepted"
 
 
 def test_reused_on_the_next_start(tmp_path):
