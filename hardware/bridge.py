@@ -40,6 +40,8 @@ BRIDGE_VERSION = "0.4"
 MAX_AUTH_FAILURES = 3
 #: a client whose socket holds more than this unsent is skipped for telemetry (it cannot keep up)
 SLOW_CLIENT_BYTES = 1 << 20
+#: the lateness values the loop statistics of a telemetry batch are taken over
+STATS_TICKS = 1000
 
 
 def next_slot(last: float, now: float, period: float) -> float:
@@ -355,7 +357,8 @@ class Bridge:
                 asyncio.ensure_future(self._send_text(c, text))
 
     def loop_stats(self) -> dict:
-        late = np.fromiter(self.engine.lateness_s, float)[-1000:]
+        # from the end: the deque holds 200 000 values, and walking them took 6 ms per batch
+        late = np.fromiter(itertools.islice(reversed(self.engine.lateness_s), STATS_TICKS), float)
         if late.size == 0:
             return {"ticks": 0}
         return {"ticks": self.engine.tick_index, "late_p50_ms": float(np.median(late) * 1e3),

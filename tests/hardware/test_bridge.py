@@ -451,6 +451,24 @@ def test_pushes_are_checked_with_the_engines_ramp(profile):
     assert verdict["type"] == "refused"
 
 
+def test_loop_stats_read_only_the_last_ticks(bridge):
+    """The engine keeps 200 000 lateness values (33 min at 100 Hz); walking all of them for each
+    telemetry batch took 6 ms of the server loop 25 times a second."""
+    from collections import deque
+
+    class NoFullWalk(deque):
+        def __iter__(self):
+            raise AssertionError("walked all of lateness_s")
+
+    late = NoFullWalk(np.linspace(0.0, 2e-3, 200_000), maxlen=200_000)
+    bridge.engine.lateness_s = late
+    stats = bridge.loop_stats()
+    last = np.linspace(0.0, 2e-3, 200_000)[-1000:]
+    assert stats["late_p50_ms"] == pytest.approx(np.median(last) * 1e3)
+    assert stats["late_p99_ms"] == pytest.approx(np.percentile(last, 99) * 1e3)
+    assert stats["late_max_ms"] == pytest.approx(2.0)
+
+
 # ---------------------------------------------------------------------------- life cycle
 
 
