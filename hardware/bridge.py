@@ -337,6 +337,7 @@ class Bridge:
         seq = self.engine.telemetry_seq
         period = 1.0 / P.TELEMETRY_HZ
         deadline = loop.time()
+        failures, quiet_until = 0, deadline
         while True:
             now = loop.time()
             deadline = next_slot(deadline, now, period)
@@ -344,17 +345,26 @@ class Bridge:
             samples = self.engine.samples_since(seq)
             if not samples:
                 continue
-            seq = samples[-1]["seq"]
-            subs = [c for c in self.clients if c.authed and c.telemetry]
-            if not subs:
-                continue
-            text = P.dumps({"v": P.PROTOCOL_VERSION, "type": "telemetry", "samples": samples,
-                            "loop": self.loop_stats()})
-            for c in subs:
-                transport = c.ws.transport
-                if transport is not None and transport.get_write_buffer_size() > SLOW_CLIENT_BYTES:
-                    continue  # it cannot keep up: it gets the next batch, not a backlog
-                asyncio.ensure_future(self._send_text(c, text))
+            seq = samples[-1]["seq"]  # a batch that fails is dropped, not retried: a bad sample would fail each time
+            try:
+                self._send_telemetry(samples)
+            except Exception:  # noqa: BLE001 - one bad batch must not end telemetry (it did, silently)
+                failures += 1
+                if loop.time() >= quiet_until:  # a lasting fault: once per 10 s, with the count
+                    log.exception("telemetry batch of %d samples dropped (%d so far)", len(samples), failures)
+                    quiet_until = loop.time() + 10.0
+
+    def _send_telemetry(self, samples: list[dict]) -> None:
+        subs = [c for c in self.clients if c.authed and c.telemetry]
+        if not subs:
+            return
+        text = P.dumps({"v": P.PROTOCOL_VERSION, "type": "telemetry", "samples": samples,
+                        "loop": self.loop_stats()})
+        for c in subs:
+            transport = c.ws.transport
+            if transport is not None and transport.get_write_buffer_size() > SLOW_CLIENT_BYTES:
+                continue  # it cannot keep up: it gets the next batch, not a backlog
+            asyncio.ensure_future(self._send_text(c, text))
 
     def loop_stats(self) -> dict:
         # from the end: the deque holds 200 000 values, and walking them took 6 ms per batch

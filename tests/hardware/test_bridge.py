@@ -451,6 +451,28 @@ def test_pushes_are_checked_with_the_engines_ramp(profile):
     assert verdict["type"] == "refused"
 
 
+def test_the_telemetry_pump_survives_an_error(bridge, clients, monkeypatch, caplog):
+    """One failing batch is logged and dropped; telemetry stopped for good, silently, before."""
+    op = clients("watcher")
+    batches = []
+    op.add_listener(lambda m: batches.append(m) if m.get("type") == "telemetry" else None)
+    stats, failed = bridge.loop_stats, []
+
+    def failing_once():
+        if not failed:
+            failed.append(1)
+            raise RuntimeError("stats exploded")
+        return stats()
+
+    monkeypatch.setattr(bridge, "loop_stats", failing_once)
+    with caplog.at_level("ERROR", logger="gaitdeck.bridge"):
+        op.subscribe()
+        wait_until(lambda: len(batches) >= 5, 2.0, "telemetry after the failure")
+    assert failed and any("telemetry batch" in r.getMessage() and r.exc_info for r in caplog.records)
+    seqs = [s["seq"] for m in batches[1:] for s in m["samples"]]
+    assert seqs == list(range(seqs[0], seqs[0] + len(seqs)))  # every tick after it
+
+
 def test_loop_stats_read_only_the_last_ticks(bridge):
     """The engine keeps 200 000 lateness values (33 min at 100 Hz); walking all of them for each
     telemetry batch took 6 ms of the server loop 25 times a second."""
