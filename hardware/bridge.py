@@ -40,6 +40,11 @@ BRIDGE_VERSION = "0.4"
 MAX_AUTH_FAILURES = 3
 #: a client whose socket holds more than this unsent is skipped for telemetry (it cannot keep up)
 SLOW_CLIENT_BYTES = 1 << 20
+#: answered at once even while the same client's push is validated (15-100 ms here, a second or
+#: more on a small robot computer): the operator's heartbeats must reach the watchdog and an
+#: e-stop must not wait for an analysis. They overtake only that push: any other message waits
+#: for it, and what comes after that message waits behind it (an estop never overtakes a reset).
+OVERTAKE = frozenset({"estop", "heartbeat", "status", "subscribe"})
 #: the lateness values the loop statistics of a telemetry batch are taken over
 STATS_TICKS = 1000
 
@@ -160,31 +165,54 @@ class Bridge:
 
     # ------------------------------------------------------------------ connections
     async def _handle(self, ws: ServerConnection) -> None:
+        """One connection's messages, answered in order, except that the few in ``OVERTAKE`` do
+        not wait for a push of the same client under validation (at most one is)."""
         client = Client(ws, next(self._numbers))
         self.clients.add(client)
+        pushing: asyncio.Task | None = None
         try:
             async for raw in ws:
                 client.last_seen = time.monotonic()
-                await self._answer(client, raw)
+                msg = await self._parse(client, raw)
+                if msg is None:
+                    continue
+                if pushing is not None and msg.type not in OVERTAKE:
+                    await pushing  # a start right after a push starts the pushed set
+                    pushing = None
+                if msg.type == "push":
+                    pushing = asyncio.create_task(self._answer(client, msg))
+                    continue
+                await self._answer(client, msg)
                 if client.auth_failures >= MAX_AUTH_FAILURES:
                     await ws.close(1008, "too many failed authentications")
                     break
         except ConnectionClosed:
             pass
         finally:
+            if pushing is not None:  # a push under way when the link goes is finished, as before
+                await asyncio.wait([pushing])
             self.clients.discard(client)
             if self.operator is client:
                 self.operator = None  # the watchdog stands the robot if it was walking
                 self._broadcast_status()
 
-    async def _answer(self, client: Client, raw) -> None:
-        """Parse, dispatch and answer one message. A bug met on the way is answered ``internal``
-        and logged with its traceback: it must not close the link (the operator's: the
-        watchdog would stand the robot). Nothing is rolled back: what the handling did before
-        the failure stays (a status or a refused check did nothing)."""
-        msg = None
+    async def _parse(self, client: Client, raw):
+        """The message, or None when it was refused (and answered)."""
         try:
-            msg = P.parse(raw)
+            return P.parse(raw)
+        except P.ProtocolError as e:
+            text = P.dumps(e.to_message())
+        except Exception as e:  # noqa: BLE001 - as in _answer
+            text = self._internal(client, "a message", e, None)
+        await self._send_text(client, text)
+        return None
+
+    async def _answer(self, client: Client, msg) -> None:
+        """Dispatch and answer one message. A bug met on the way is answered ``internal`` and
+        logged with its traceback: it must not close the link (the operator's: the watchdog
+        would stand the robot). Nothing is rolled back: what the handling did before the
+        failure stays (a status or a refused check did nothing)."""
+        try:
             reply = await self._dispatch(client, msg)
             text = None if reply is None else P.dumps(reply)
         except P.ProtocolError as e:
@@ -192,13 +220,15 @@ class Bridge:
         except ConnectionClosed:
             raise
         except Exception as e:  # noqa: BLE001 - see above
-            what = msg.type if msg is not None else "a message"
-            log.exception("internal error handling %s from %s", what, client.label)
-            detail = f"{type(e).__name__}: {e}"[:300]
-            text = P.dumps(P.error("internal", f"internal error handling {what}: {detail} (logged on the bridge)",
-                                   None, None if msg is None else msg.id))
+            text = self._internal(client, msg.type, e, msg.id)
         if text is not None:
             await self._send_text(client, text)
+
+    @staticmethod
+    def _internal(client: Client, what: str, e: Exception, re) -> str:
+        log.exception("internal error handling %s from %s", what, client.label)
+        detail = f"{type(e).__name__}: {e}"[:300]
+        return P.dumps(P.error("internal", f"internal error handling {what}: {detail} (logged on the bridge)", None, re))
 
     async def _send(self, client: Client, msg: dict) -> None:
         await self._send_text(client, P.dumps(msg))

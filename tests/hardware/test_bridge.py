@@ -6,6 +6,7 @@ it with :class:`BridgeClient` or, for what the client would never send, a raw we
 """
 
 import json
+import threading
 import time
 
 import numpy as np
@@ -449,6 +450,59 @@ def test_pushes_are_checked_with_the_engines_ramp(profile):
     finally:
         b.stop()
     assert verdict["type"] == "refused"
+
+
+@pytest.fixture
+def slow_validation(monkeypatch):
+    """Push validation that takes 0.8 s, as on a small robot computer (15-100 ms here)."""
+    from gaitdeck.hardware import bridge as bridge_module
+
+    real = bridge_module.validate_push
+
+    def slow(*args, **kwargs):
+        time.sleep(0.8)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(bridge_module, "validate_push", slow)
+
+
+def test_heartbeats_and_an_estop_do_not_wait_behind_a_push(bridge, clients, slow_validation):
+    """The operator's heartbeats feed the watchdog while its own push is validated (they queued
+    behind it: after 0.5 s the robot stood), and its e-stop is taken at once."""
+    op, seen = walking(bridge, clients, applied=False)
+    pushed = []
+    pusher = threading.Thread(target=lambda: pushed.append(op.push(doc("turn_left"), "v2")))
+    pusher.start()
+    time.sleep(0.7)  # the push is still being validated; 7 heartbeats went meanwhile
+    assert pusher.is_alive()
+    assert bridge.engine.state == "walking" and not events(seen, "watchdog")
+    t0 = time.monotonic()
+    assert op.status()["state"] == "walking"
+    assert op.estop()["state"] == "estop"
+    assert time.monotonic() - t0 < 0.3 and pusher.is_alive()
+    wait_until(lambda: bridge.engine.state == "estop", 1.0, "the e-stop")
+    pusher.join(5.0)
+    assert pushed and pushed[0]["version"] == "v2"
+
+
+def test_what_follows_a_push_waits_for_its_verdict(bridge, slow_validation):
+    """Only estop, heartbeat, status and subscribe overtake a push: a start sent right after it
+    starts the pushed set, and the answers come in that order."""
+    raw = Raw(bridge.url).login()
+    raw.call("lease", id_=3, action="acquire")
+    raw.send(json.dumps({"v": 1, "type": "push", "id": 10, "version": "v1", "params": doc("forward_walk")}))
+    raw.send(json.dumps({"v": 1, "type": "start", "id": 11}))
+    raw.send(json.dumps({"v": 1, "type": "status", "id": 12}))
+    answers = []
+    deadline = time.monotonic() + 5.0
+    while len(answers) < 3:
+        m = json.loads(raw.ws.recv(timeout=max(0.01, deadline - time.monotonic())))
+        if m.get("re") in (10, 11, 12):
+            answers.append(m)
+    assert [m["re"] for m in answers] == [10, 11, 12]  # the status waited behind the start, the start behind the push
+    assert answers[0]["type"] == "accepted"
+    wait_until(lambda: bridge.engine.status()["walking_version"] == "v1", 2.0, "the pushed set walked")
+    raw.close()
 
 
 def test_the_telemetry_pump_survives_an_error(bridge, clients, monkeypatch, caplog):
