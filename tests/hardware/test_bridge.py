@@ -399,6 +399,24 @@ def test_an_internal_error_is_answered_logged_and_the_connection_kept(bridge, cl
     raw.close()
 
 
+def test_an_internal_error_while_parsing_is_answered_too(bridge, monkeypatch):
+    raw = Raw(bridge.url).login()
+    parse, failures = P.parse, []
+
+    def parse_failing_once(text):
+        if not failures:
+            failures.append(1)
+            raise RecursionError("parser exploded")
+        return parse(text)
+
+    monkeypatch.setattr(P, "parse", parse_failing_once)
+    raw.send(json.dumps({"v": 1, "type": "status", "id": 50}))
+    e = raw.answer(None)  # no id: the message was never read
+    assert e["code"] == "internal" and "RecursionError: parser exploded" in e["message"]
+    assert raw.call("status", id_=51)["status"]["state"] == "standing"
+    raw.close()
+
+
 def test_client_gets_the_too_big_error_not_a_timeout(bridge, clients):
     op = clients("operator")
     op.acquire_lease()
