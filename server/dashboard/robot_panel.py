@@ -207,6 +207,11 @@ class RobotPanel:
         if r is None or not samples or samples[-1].get("measured_rad") is None:
             return
         s = samples[-1]
+        if s.get("state") != "walking":  # a standing robot hung on the walking animation's pelvis misleads
+            if hasattr(self, "_legs") and self._legs.visible:
+                self._legs.visible = False
+                self._cop.visible = False
+            return
         q = np.array([[np.nan if v is None else v for v in leg] for leg in s["measured_rad"]], dtype=float)
         if not np.all(np.isfinite(q)):
             return
@@ -227,6 +232,8 @@ class RobotPanel:
                                                                   color=COP_COLOR, subdivisions=1, visible=False)
         else:
             self._legs.points = seg
+            if not self._legs.visible:
+                self._legs.visible = True
         cop, torso, quat = s.get("cop_m"), s.get("torso_position_m"), s.get("torso_quat_wxyz")
         if cop is not None and torso is not None and quat is not None and None not in cop:
             # COP relative to the measured torso's ground projection, placed under the predicted pelvis

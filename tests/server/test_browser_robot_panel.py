@@ -164,12 +164,14 @@ def test_push_start_estop_reset_from_the_robot_panel(robot_server, browser):
         _wait_panel(page, f".gd-robot-status code:text-is('{version}')", "the staged version in the status")
         _wait_panel(page, ".gd-preflight:has-text('accepted')", "the verdict in the pre-flight")
 
-        # start: walking on the bridge and in the panel; the measured legs move in the scene
-        page.wait_for_function(f"() => !!window.__viserSceneTree.getState()[{LEGS_NODE!r}]", timeout=20000)
-        legs = br.signature(page, LEGS_NODE)
+        # start: walking on the bridge and in the panel; the measured legs appear and move in the scene
+        visible = f"() => {{ const n = window.__viserSceneTree.getState()[{LEGS_NODE!r}]; return !!n && n.visibility !== false; }}"
+        assert not page.evaluate(visible)  # standing: no measured legs hung on the walking animation
         _click(page, "Start")
         _wait_api(srv, lambda d: d["bridge"]["state"] == "walking", "state walking")
         _wait_panel(page, ".gd-robot-status[data-state=walking]", "walking in the panel")
+        page.wait_for_function(visible, timeout=20000)
+        legs = br.signature(page, LEGS_NODE)
         assert br.wait_signature_change(page, LEGS_NODE, legs, timeout_s=20) != legs
         moved = br.signature(page, LEGS_NODE)
         assert br.wait_signature_change(page, LEGS_NODE, moved, timeout_s=20) != moved  # and keeps updating
@@ -180,6 +182,7 @@ def test_push_start_estop_reset_from_the_robot_panel(robot_server, browser):
         _wait_api(srv, lambda d: d["bridge"]["state"] == "estop", "state estop")
         _wait_panel(page, ".gd-robot-status[data-state=estop]", "estop in the panel")
         assert "estop" in page.locator(".gd-robot-status .gd-robot-state").inner_text()
+        page.wait_for_function(f"() => !({visible})()", timeout=10000)  # the overlay goes with the gait
         _click(page, "Reset (after e-stop, fault or fall)")
         _wait_api(srv, lambda d: d["bridge"]["state"] == "standing", "state standing after the reset")
         _wait_panel(page, ".gd-robot-status[data-state=standing]", "standing in the panel")
