@@ -52,10 +52,11 @@ def run_bridge_benchmark(seconds: float = 60.0, baseline_seconds: float = 10.0, 
         with BridgeClient(bridge.url, token, name="bench") as client:
             client.acquire_lease()
             t0 = time.perf_counter()
+            mark = client.mark()  # an "applied" before wait_for is called still counts
             v = client.push(walk.model_dump(mode="json"), "bench-0")
             assert v["type"] == "accepted", v
             client.start()
-            client.wait_for(lambda m: m.get("event") == "applied", 30)
+            client.wait_for(lambda m: m.get("event") == "applied", 30, since=mark)
             start_tick = bridge.engine.tick_index
             bridge.engine.lateness_s.clear()
             push_rows = []

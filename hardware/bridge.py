@@ -38,6 +38,7 @@ from .safety import SafetyConfig, validate_push
 log = logging.getLogger("gaitdeck.bridge")
 BRIDGE_VERSION = "0.4"
 MAX_AUTH_FAILURES = 3
+STAGE_TIMEOUT_S = 2.0  # the engine takes a command on its next tick (10 ms at 100 Hz)
 #: a client whose socket holds more than this unsent is skipped for telemetry (it cannot keep up)
 SLOW_CLIENT_BYTES = 1 << 20
 #: answered at once even while the same client's push is validated (15-100 ms here, a second or
@@ -273,7 +274,7 @@ class Bridge:
             holder = self.operator.label if self.operator else "nobody"
             raise P.ProtocolError("lease_required", f"{t} needs the operator lease (held by {holder})", "type", msg.id)
         if t == "push":
-            return await self._push(msg, ok)
+            return await self._push(client, msg, ok)
         if t in ("start", "stop", "reset"):
             if t == "start":
                 self.engine.heartbeat()
@@ -304,26 +305,47 @@ class Bridge:
         self._broadcast_status()
         return {**ok, "operator": True}
 
-    async def _push(self, msg, ok: dict) -> dict:
+    async def _push(self, client: Client, msg, ok: dict) -> dict:
         loop = asyncio.get_running_loop()
         if self.engine.state in ("estop", "fault", "fallen"):
             reason = f"the robot is in {self.engine.state}: reset first"
             self.push_log.append({"version": msg.version, "accepted": False, "reasons": [reason], "time": time.time()})
             return {**ok, "type": "refused", "accepted": False, "version": msg.version, "reasons": [reason],
                     "errors": [], "summary": None, "changes": []}
-        current = self.engine.effective_mixture() if self.engine.state == "walking" else None
         previous = self.walk_params
+        # Checked from where the engine will really start the ramp into it (taken in the
+        # validator thread just before the check; Engine.transition_origin is thread-safe).
         verdict = await loop.run_in_executor(
-            self._validator, lambda: validate_push(msg.params, msg.version, self.profile, current, self.safety, previous))
-        entry = {"version": msg.version, "accepted": verdict.accepted, "reasons": verdict.reasons,
-                 "time": time.time()}
-        self.push_log.append(entry)
+            self._validator, lambda: validate_push(msg.params, msg.version, self.profile,
+                                                   self.engine.transition_origin(), self.safety, previous))
+        if verdict.accepted and client is not self.operator:  # the lease was taken meanwhile
+            verdict.accepted, verdict.staged = False, None
+            holder = self.operator.label if self.operator else "nobody"
+            verdict.reasons = [f"the operator lease went to {holder} while the set was checked"]
+        applies = ""
+        if verdict.accepted:
+            # The answer is what the engine did with it on its next tick: it refuses a set whose
+            # starting motion changed during the check, or any set after an e-stop / fault / fall.
+            outcome: asyncio.Future = loop.create_future()
+
+            def reply(staged: bool, reasons: list[str], when: str) -> None:  # engine thread
+                loop.call_soon_threadsafe(lambda: outcome.done() or outcome.set_result((staged, reasons, when)))
+
+            self.engine.submit("stage", staged=verdict.staged, reply=reply)
+            try:
+                staged, reasons, applies = await asyncio.wait_for(outcome, STAGE_TIMEOUT_S)
+            except asyncio.TimeoutError:
+                staged, reasons = False, [f"the engine did not take the set within {STAGE_TIMEOUT_S:g} s "
+                                          "(its loop is not running); it was not staged"]
+                self.engine.submit("unstage", version=msg.version)
+            if not staged:
+                verdict.accepted, verdict.reasons = False, list(reasons)
+        self.push_log.append({"version": msg.version, "accepted": verdict.accepted, "reasons": verdict.reasons,
+                              "time": time.time()})
         if not verdict.accepted:
             return {**ok, "type": "refused", **verdict.to_dict()}
         self.walk_params = verdict.staged.gait.params
-        self.engine.submit("stage", staged=verdict.staged)
-        return {**ok, "type": "accepted", **verdict.to_dict(),
-                "applies": "at the next cycle boundary" if self.engine.state == "walking" else "on start"}
+        return {**ok, "type": "accepted", **verdict.to_dict(), "applies": applies}
 
     # ------------------------------------------------------------------ outgoing
     def status(self) -> dict:
@@ -403,4 +425,4 @@ class Bridge:
             return {"ticks": 0}
         return {"ticks": self.engine.tick_index, "late_p50_ms": float(np.median(late) * 1e3),
                 "late_p99_ms": float(np.percentile(late, 99) * 1e3), "late_max_ms": float(late.max() * 1e3),
-                "missed_ticks": self.engine.missed_ticks}
+                "missed_ticks": self.engine.missed_ticks, "sim_lag_s": self.engine.sim_lag_s}

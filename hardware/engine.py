@@ -387,20 +387,35 @@ class Engine:
                 return
             getattr(self, f"_cmd_{kind}")(**args)
 
-    def _cmd_stage(self, staged: StagedSet) -> None:
+    def _cmd_stage(self, staged: StagedSet, reply: Callable[[bool, list[str], str], None] | None = None) -> None:
+        """Stage ``staged`` for the next cycle boundary (or the next start). ``reply(staged?,
+        reasons, applies)`` is called from the engine thread with the outcome, so the bridge
+        answers a push with what the engine did, not with what the check said before."""
+        reasons: list[str] = []
         if self.state in ("estop", "fault", "fallen"):
-            self._event("refused", version=staged.gait.version, reasons=[f"the robot is in {self.state}: reset first"])
-            return
-        if staged.origin is not None:
+            reasons = [f"the robot is in {self.state}: reset first"]
+        elif staged.origin is not None:
             now = self.transition_origin(with_phase=False)
             if not staged.origin.covers(now):
-                self._event("refused", version=staged.gait.version, reasons=[
-                    f"the robot's motion changed while the set was validated: it was checked from "
-                    f"{staged.origin.describe()}, the robot is now {now.describe()}; push it again"])
-                return
+                reasons = [f"the robot's motion changed while the set was validated: it was checked from "
+                           f"{staged.origin.describe()}, the robot is now {now.describe()}; push it again"]
+        if reasons:
+            self._event("refused", version=staged.gait.version, reasons=reasons)
+            if reply is not None:
+                reply(False, reasons, "")
+            return
         self.staged = staged
         soon = self.state == "walking" and self.stop_request is None  # a stopping robot stands first
-        self._event("staged", version=staged.gait.version, applies="at the next cycle boundary" if soon else "on start")
+        applies = "at the next cycle boundary" if soon else "on start"
+        self._event("staged", version=staged.gait.version, applies=applies)
+        if reply is not None:
+            reply(True, [], applies)
+
+    def _cmd_unstage(self, version: str) -> None:
+        """Drop the staged set ``version`` (a push the bridge answered as refused after all)."""
+        if self.staged is not None and self.staged.gait.version == version:
+            self.staged = None
+            self._event("abandoned", version=version, reason="the bridge gave up waiting for the engine to stage it")
 
     def _cmd_start(self) -> None:
         if self.state != "standing":

@@ -501,6 +501,44 @@ def test_heartbeats_and_an_estop_do_not_wait_behind_a_push(bridge, clients, slow
     wait_until(lambda: bridge.engine.state == "estop", 1.0, "the e-stop")
     pusher.join(5.0)
     assert pushed and pushed[0]["version"] == "v2"
+    # the answer is what the engine did: an e-stop during the check means the set was not staged
+    assert pushed[0]["type"] == "refused" and "estop" in pushed[0]["reasons"][0], pushed[0]
+    assert bridge.engine.staged is None and bridge.walk_params.frequency == get_preset("forward_walk").frequency
+
+
+def test_a_lease_taken_during_the_check_refuses_the_push(bridge, clients, slow_validation):
+    op = clients("operator")
+    op.acquire_lease()
+    pushed = []
+    pusher = threading.Thread(target=lambda: pushed.append(op.push(doc("forward_walk"), "v1")))
+    pusher.start()
+    time.sleep(0.2)
+    clients("other").acquire_lease(force=True)
+    pusher.join(5.0)
+    assert pushed[0]["type"] == "refused" and "lease went to other" in pushed[0]["reasons"][0], pushed[0]
+    assert bridge.engine.staged is None
+
+
+def test_an_accepted_push_is_staged_when_answered(bridge, clients):
+    op = clients("operator")
+    op.acquire_lease()
+    v = op.push(doc("forward_walk"), "v1")
+    assert v["type"] == "accepted" and v["applies"] == "on start"
+    assert bridge.engine.staged is not None and bridge.engine.staged.gait.version == "v1"  # no window
+
+
+def test_a_push_the_engine_does_not_take_is_refused_and_never_staged(bridge, clients, monkeypatch):
+    import gaitdeck.hardware.bridge as bridge_module
+
+    monkeypatch.setattr(bridge_module, "STAGE_TIMEOUT_S", 0.3)
+    op = clients("operator")
+    op.acquire_lease()
+    bridge.engine._running.clear()  # the engine loop stops taking commands
+    bridge.engine._thread.join(2.0)
+    v = op.push(doc("forward_walk"), "v1")
+    assert v["type"] == "refused" and "did not take the set" in v["reasons"][0]
+    bridge.engine.tick()  # it comes back: the stale stage is dropped, not walked
+    assert bridge.engine.staged is None
 
 
 def test_what_follows_a_push_waits_for_its_verdict(bridge, slow_validation):

@@ -219,12 +219,14 @@ def test_killing_the_dashboard_trips_the_watchdog_and_stands_within_one_cycle_of
         assert r.status_code == 200, r.text
         assert httpx.post(f"{base}/api/robot/start", timeout=10).status_code == 200
         with BridgeClient(bridge.url, bridge.token, name="observer") as observer:
-            observer.wait_for(lambda m: m.get("event") == "applied" and m.get("version") == "kill-1", 6 * PERIOD_S + 5)
+            observer.wait_for(lambda m: m.get("event") == "applied" and m.get("version") == "kill-1", 6 * PERIOD_S + 5,
+                              since=0)
+            mark = observer.mark()
             t_kill = time.monotonic()
             dash.kill()
-            observer.wait_for(lambda m: m.get("event") == "watchdog", 2.0)
+            observer.wait_for(lambda m: m.get("event") == "watchdog", 2.0, since=mark)
             t_trip = time.monotonic()
-            observer.wait_for(lambda m: m.get("event") == "standing", 2 * PERIOD_S)
+            observer.wait_for(lambda m: m.get("event") == "standing", 2 * PERIOD_S, since=mark)
             t_stand = time.monotonic()
             assert observer.status()["state"] == "standing"
     finally:

@@ -33,8 +33,9 @@ def test_an_injected_fault_ends_in_a_safe_reported_stop(fault, tmp_path):
             c.subscribe(True)
             c.acquire_lease()
             assert c.push(get_preset("forward_walk").model_dump(mode="json"), "f1")["type"] == "accepted"
+            mark = c.mark()
             c.start()
-            ev = c.wait_for(lambda m: m.get("event") == "fault", 15)
+            ev = c.wait_for(lambda m: m.get("event") == "fault", 15, since=mark)
             codes = {f["code"] for f in ev["faults"]}
             assert EXPECTED[fault] in codes, ev
             assert any(f.get("servo_id") == SERVO for f in ev["faults"]), ev
