@@ -6,7 +6,8 @@ transition check, ~15 ms) runs on a worker thread so neither the control loop no
 other clients wait for it. The engine's events are broadcast to every authenticated client,
 its telemetry in batches at ``TELEMETRY_HZ`` to subscribers.
 
-Who may do what (see :mod:`protocol`): hello, then auth with the token; e-stop, status,
+Who may do what (see :mod:`protocol`): hello, then auth with the token (within
+``AUTH_TIMEOUT_S`` of connecting, or the connection is closed); e-stop, status,
 heartbeat and subscribe for every authenticated client; push, start, stop, reset and disturb
 only for the holder of the operator lease. Only the operator's heartbeats feed the watchdog:
 if they stop for 0.5 s (the dashboard was killed, the link dropped) the robot finishes its
@@ -38,6 +39,10 @@ from .safety import SafetyConfig, validate_push
 log = logging.getLogger("gaitdeck.bridge")
 BRIDGE_VERSION = "0.4"
 MAX_AUTH_FAILURES = 3
+#: a connection that has not authenticated this long after it opened is closed (1008): anything on
+#: the robot's network could otherwise hold connections open for ever. Authenticated clients stay
+#: (a dead peer is dropped by the websocket pings, 5 s + 5 s).
+AUTH_TIMEOUT_S = 10.0
 STAGE_TIMEOUT_S = 2.0  # the engine takes a command on its next tick (10 ms at 100 Hz)
 #: a client whose socket holds more than this unsent is skipped for telemetry (it cannot keep up)
 SLOW_CLIENT_BYTES = 1 << 20
@@ -70,6 +75,8 @@ class Client:
     auth_failures: int = 0
     telemetry: bool = False
     last_seen: float = field(default_factory=time.monotonic)
+    #: the close of a connection that did not authenticate in time (kept: a bare task may be collected)
+    auth_close: asyncio.Task | None = None
 
     @property
     def label(self) -> str:
@@ -171,6 +178,10 @@ class Bridge:
         client = Client(ws, next(self._numbers))
         self.clients.add(client)
         pushing: asyncio.Task | None = None
+        # a handle, not a task awaiting the close: cancelling it when the handler ends is a no-op
+        # once it fired, and never cuts a close under way
+        auth_deadline = asyncio.get_running_loop().call_later(AUTH_TIMEOUT_S, self._auth_timeout, client,
+                                                              AUTH_TIMEOUT_S)
         try:
             async for raw in ws:
                 client.last_seen = time.monotonic()
@@ -190,12 +201,21 @@ class Bridge:
         except ConnectionClosed:
             pass
         finally:
+            auth_deadline.cancel()
             if pushing is not None:  # a push under way when the link goes is finished, as before
                 await asyncio.wait([pushing])
             self.clients.discard(client)
             if self.operator is client:
                 self.operator = None  # the watchdog stands the robot if it was walking
                 self._broadcast_status()
+
+    def _auth_timeout(self, client: Client, after_s: float) -> None:
+        if client.authed or client not in self.clients:
+            return
+        log.warning("closing %s from %s: not authenticated within %g s", client.label, client.ws.remote_address,
+                    after_s)
+        client.auth_close = asyncio.ensure_future(client.ws.close(1008, f"not authenticated within {after_s:g} s "
+                                                                        "of connecting"))
 
     async def _parse(self, client: Client, raw):
         """The message, or None when it was refused (and answered)."""

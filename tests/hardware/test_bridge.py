@@ -630,3 +630,47 @@ def test_a_busy_port_is_reported(bridge, profile):
         other.start()
     assert f":{bridge.port}" in str(info.value)
     assert other.engine.state == "closed"
+
+
+# ---------------------------------------------------------------------------- unauthenticated connections
+
+
+@pytest.fixture
+def short_auth_timeout(monkeypatch):
+    from gaitdeck.hardware import bridge as bridge_module
+
+    monkeypatch.setattr(bridge_module, "AUTH_TIMEOUT_S", 0.3)
+    return 0.3
+
+
+def closed_within(raw, timeout_s):
+    """The close frame the bridge sent within ``timeout_s`` (anything else it sent is skipped)."""
+    deadline = time.monotonic() + timeout_s
+    with pytest.raises(ConnectionClosed) as info:
+        while True:
+            raw.ws.recv(timeout=max(0.01, deadline - time.monotonic()))
+    return info.value.rcvd
+
+
+@pytest.mark.parametrize("says", ["nothing", "hello", "a wrong token"])
+def test_a_connection_that_does_not_authenticate_in_time_is_closed(bridge, short_auth_timeout, says):
+    """Anything on the robot's network could hold a bridge's connections open for ever (nothing
+    read Client.last_seen): without auth within AUTH_TIMEOUT_S it is closed with 1008."""
+    raw = Raw(bridge.url)
+    if says != "nothing":
+        raw.call("hello", protocol=1)
+    if says == "a wrong token":
+        assert raw.call("auth", id_=2, token="not-the-token-at-all")["code"] == "auth"
+    t0 = time.monotonic()
+    rcvd = closed_within(raw, 3.0)
+    assert rcvd is not None and rcvd.code == 1008 and "authenticate" in rcvd.reason, rcvd
+    assert time.monotonic() - t0 < 1.5
+    wait_until(lambda: len(bridge.clients) == 0, 2.0, "the client forgotten")
+
+
+def test_an_authenticated_observer_is_not_closed(bridge, short_auth_timeout):
+    raw = Raw(bridge.url).login()
+    time.sleep(3 * short_auth_timeout)
+    assert raw.call("status", id_=3)["status"]["state"] == "standing"
+    assert len(bridge.clients) == 1
+    raw.close()
