@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import itertools
 import json
+import logging
 import threading
 import time
 from collections import deque
@@ -28,9 +29,16 @@ from websockets.sync.client import connect
 
 from . import protocol as P
 
+log = logging.getLogger("gaitdeck.bridge.client")
+
 #: unsolicited messages (telemetry excepted) kept for ``wait_for(..., since=mark)``: each event
 #: comes with a status, so this is the last 128 events; a mark that old is an error, not a miss
 HISTORY = 256
+_JSON_KINDS = {list: "array", str: "string", int: "number", float: "number", bool: "boolean", type(None): "null"}
+
+
+class _BadFrame(Exception):
+    """A frame no bridge sends: the link is closed (what else it says cannot be trusted)."""
 
 
 class BridgeError(Exception):
@@ -114,7 +122,9 @@ class BridgeClient:
             raise BridgeError("link", f"not connected to {self.url} ({self.close_reason or 'closed'})")
         mid = next(self._ids)
         done, box = threading.Event(), []
-        with self._lock:
+        with self._lock:  # again under the receiver's lock: a slot put after it failed them waited out its timeout
+            if not self.connected:
+                raise BridgeError("link", f"not connected to {self.url} ({self.close_reason or 'closed'})")
             self._pending[mid] = (done, box)
         try:
             self._ws.send(json.dumps({"v": P.PROTOCOL_VERSION, "type": type_, "id": mid, **fields}))
@@ -217,30 +227,58 @@ class BridgeClient:
 
     # ------------------------------------------------------------------ threads
     def _receive(self) -> None:
+        bad = False
         try:
             for raw in self._ws:
-                msg = json.loads(raw)
+                msg = self._decode(raw)
                 re = msg.get("re")
-                if re is not None:
+                if isinstance(re, (str, int)) and not isinstance(re, bool):  # ids are ours: str or int
                     with self._lock:
                         waiter = self._pending.pop(re, None)
                     if waiter is not None:
                         waiter[1].append(msg)
                         waiter[0].set()
                         continue
-                if msg.get("type") == "status":
-                    self.last_status = msg.get("status", {})
+                if msg.get("type") == "status" and isinstance(msg.get("status"), dict):
+                    self.last_status = msg["status"]
                 self._deliver(msg)
         except (ConnectionClosed, OSError) as e:
             self.close_reason = str(e)
+        except _BadFrame as e:
+            bad, self.close_reason = True, str(e)
+            log.error("closing the link to %s: %s", self.url, e)
+        except Exception as e:  # noqa: BLE001 - a bug here must not leave a half-dead link
+            bad, self.close_reason = True, f"the client failed on a message from the bridge: {type(e).__name__}: {e}"
+            log.exception("closing the link to %s: failed on a message from it", self.url)
         finally:
-            self.connected = False
+            # what waits fails now, before the close (which may wait for the bridge's answer)
             with self._lock:
+                self.connected = False
                 pending, self._pending = self._pending, {}
             for done, box in pending.values():
                 box.append({"type": "error", "code": "link", "message": f"link lost: {self.close_reason}"})
                 done.set()
             self._deliver({"type": "link", "connected": False, "reason": self.close_reason})
+            if bad:
+                self._closed.set()  # the heartbeat thread ends
+                try:
+                    self._ws.close(1002, "not a JSON object" if "JSON object" in self.close_reason else "client error")
+                except Exception:  # noqa: BLE001 - closing a link already going
+                    pass
+
+    @staticmethod
+    def _decode(raw) -> dict:
+        try:
+            msg = json.loads(raw)
+        except (ValueError, RecursionError) as e:  # UnicodeDecodeError is a ValueError
+            why = f"not JSON ({e})"
+        else:
+            if isinstance(msg, dict):
+                return msg
+            why = f"a JSON {_JSON_KINDS.get(type(msg), type(msg).__name__)}"
+        preview = raw[:120]
+        more = f" ({len(raw)} {'bytes' if isinstance(raw, bytes) else 'characters'})" if len(raw) > 120 else ""
+        raise _BadFrame(f"the bridge sent a frame that is not a JSON object: {why}: {preview!r}{more}")
 
     def _deliver(self, msg: dict) -> None:
         """To the history (numbered) and the listeners; one lock, so a waiter registering at the

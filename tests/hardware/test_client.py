@@ -1,8 +1,9 @@
 """The bridge client's receiver, history and wait_for (hardware/client.py) over a scripted link.
 
 The link is a stand-in for the websocket: the test puts the bridge's messages in, the
-client's receiver thread reads them as it reads a real connection. The client against a
-real bridge is in test_bridge.py.
+client's receiver thread reads them as it reads a real connection. A bridge that sends what
+no bridge should (frames that are not JSON objects) is a raw websockets server. The client
+against a real bridge is in test_bridge.py.
 """
 
 import json
@@ -11,7 +12,8 @@ import threading
 import time
 
 import pytest
-from websockets.exceptions import ConnectionClosedOK
+from websockets.exceptions import ConnectionClosed, ConnectionClosedOK
+from websockets.sync.server import serve
 
 from gaitdeck.hardware.client import HISTORY, BridgeClient, BridgeError
 
@@ -160,3 +162,108 @@ def test_a_call_timeout_names_its_own_timeout(client, link):
         client.call("status", timeout_s=0.2)  # nothing answers
     assert info.value.code == "timeout" and "within 0.2 s" in info.value.message
     assert client._pending == {}
+
+
+def test_a_call_made_as_the_link_drops_fails_at_once_not_after_its_timeout(client, link):
+    """The call checked ``connected`` before it registered its answer slot: when the receiver
+    failed the pending calls in between, the new one waited out its whole timeout."""
+    real, main, fired = client._lock, threading.current_thread(), []
+
+    class DropFirst:  # the link drops just before the caller takes the lock to register
+        def __enter__(self):
+            if threading.current_thread() is main and not fired:
+                fired.append(1)
+                link.close()
+                deadline = time.monotonic() + 2.0
+                while not any(m.get("type") == "link" for _, m in client._history):
+                    assert time.monotonic() < deadline, "the receiver did not end"
+                    time.sleep(0.001)
+            return real.__enter__()
+
+        def __exit__(self, *exc):
+            return real.__exit__(*exc)
+
+    client._lock = DropFirst()
+    t0 = time.monotonic()
+    with pytest.raises(BridgeError) as info:
+        client.call("status", timeout_s=1.0)
+    assert fired and info.value.code == "link" and time.monotonic() - t0 < 0.5, info.value
+
+
+# ---------------------------------------------------------------------------- a bridge that sends garbage
+
+TOKEN = "token-token-token"
+
+
+@pytest.fixture
+def garbage_bridge():
+    """A raw websockets server that speaks hello and auth as a bridge does, answers heartbeats,
+    and answers a ``status`` with ``server.garbage`` (a frame no bridge sends)."""
+    seen = {"closed": threading.Event(), "close": None}
+
+    def handler(ws):
+        try:
+            for raw in ws:
+                m = json.loads(raw)
+                if m["type"] == "status":
+                    ws.send(server.garbage)
+                    continue
+                reply = {"v": 1, "type": "ok", "re": m["id"]}
+                if m["type"] == "hello":
+                    reply.update(type="hello", protocol=1, bridge="fake", rate_hz=100.0)
+                elif m["type"] == "auth":
+                    reply.update(authenticated=True, status={"state": "standing"})
+                ws.send(json.dumps(reply))
+        except ConnectionClosed:
+            pass
+        seen["close"] = ws.close_code
+        seen["closed"].set()
+
+    server = serve(handler, "127.0.0.1", 0)
+    server.garbage, server.seen = "", seen
+    threading.Thread(target=server.serve_forever, daemon=True).start()
+    server.url = f"ws://127.0.0.1:{server.socket.getsockname()[1]}"
+    yield server
+    server.shutdown()
+
+
+@pytest.mark.parametrize("garbage, why", [("{not json", "not JSON"), ("[1, 2]", "a JSON array"),
+                                          ('"standing"', "a JSON string"), (b"\xff\xfe", "not JSON")])
+def test_a_frame_that_is_not_a_json_object_closes_the_link_and_fails_what_waits(garbage_bridge, garbage, why,
+                                                                                caplog):
+    """The receiver thread died on it: the link was marked down with an empty reason while the
+    socket stayed open, and nothing said what the bridge had sent."""
+    garbage_bridge.garbage = garbage
+    c = BridgeClient(garbage_bridge.url, TOKEN, timeout_s=5.0).connect()
+    try:
+        waited: list[BaseException] = []
+        waiter = threading.Thread(target=lambda: waited.append(_raised(c.wait_for, lambda m: False, 5.0)))
+        waiter.start()
+        time.sleep(0.05)  # the wait is registered
+        t0 = time.monotonic()
+        with caplog.at_level("ERROR", logger="gaitdeck.bridge.client"):
+            with pytest.raises(BridgeError) as info:
+                c.call("status")
+        assert info.value.code == "link" and time.monotonic() - t0 < 1.0, info.value
+        prefix = "the bridge sent a frame that is not a JSON object: "
+        assert prefix in info.value.message and why in info.value.message, info.value.message
+        assert c.close_reason.startswith(prefix) and why in c.close_reason, c.close_reason
+        waiter.join(1.0)
+        assert waited and isinstance(waited[0], BridgeError) and waited[0].code == "link", waited
+        assert prefix in waited[0].message
+        assert not c.connected
+        assert any(prefix in r.getMessage() for r in caplog.records)
+        assert garbage_bridge.seen["closed"].wait(3.0), "the client left the socket open"
+        with pytest.raises(BridgeError) as info:
+            c.status()
+        assert info.value.code == "link" and prefix in info.value.message
+    finally:
+        c.close()
+
+
+def _raised(fn, *args):
+    try:
+        fn(*args)
+    except BaseException as e:  # noqa: BLE001 - returned to the test
+        return e
+    return None
