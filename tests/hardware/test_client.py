@@ -267,3 +267,19 @@ def _raised(fn, *args):
     except BaseException as e:  # noqa: BLE001 - returned to the test
         return e
     return None
+
+
+def test_odd_but_json_object_messages_do_not_end_the_receiver(client, link):
+    """A reply id that is a list (unhashable: the receiver died on it) or true (equal to the id 1),
+    and a status that is not an object (it became last_status, which the dashboard reads as a
+    dict), are delivered as unsolicited messages and the link goes on."""
+    mid = 1  # the first call's id
+    waiter = threading.Thread(target=lambda: client.call("status", timeout_s=2.0))
+    waiter.start()
+    feed(client, link, {"v": 1, "type": "ok", "re": [1]}, {"v": 1, "type": "ok", "re": True},
+         {"v": 1, "type": "status", "status": "walking"})
+    assert client.connected and waiter.is_alive() and mid in client._pending  # neither was taken for its answer
+    assert client.last_status == {}
+    link.inbox.put({"v": 1, "type": "status", "re": mid, "status": {"state": "standing"}})
+    waiter.join(2.0)
+    assert not waiter.is_alive() and client.connected
