@@ -374,6 +374,10 @@ class Bridge:
         s["clients"] = len(self.clients)
         s["bridge"] = BRIDGE_VERSION
         s["profile"] = self.profile.name
+        # what a push must meet here (--min-margin; the ramps are the engine's): a dashboard
+        # shows these, not its own defaults
+        s["safety"] = {"min_zmp_margin_m": self.safety.min_zmp_margin_m, "ramp_cycles": self.safety.ramp_cycles,
+                       "stand_ramp_cycles": self.safety.stand_ramp_cycles, "entry_cycles": self.safety.entry_cycles}
         return s
 
     def _on_engine_event(self, event: dict) -> None:  # engine thread

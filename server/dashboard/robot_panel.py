@@ -355,21 +355,37 @@ def recording_html(recording: dict | None, last_recording: str | None) -> str:
     return "".join(out)
 
 
+def bridge_min_margin_m(bridge: dict | None) -> float | None:
+    """The bridge's minimum ZMP margin [m] from its status (``safety.min_zmp_margin_m``), or
+    None: not connected, an older bridge that does not send it, or not a finite number."""
+    safety = bridge.get("safety") if isinstance(bridge, dict) else None
+    value = safety.get("min_zmp_margin_m") if isinstance(safety, dict) else None
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        return None
+    return float(value)
+
+
 def preflight_html(state, base=None, bridge: dict | None = None, verdict: dict | None = None) -> str:
-    """Pre-flight of the session's set (``state``: a SessionState): its ZMP margin, worst
-    joint speed and torque, the fields that differ from ``base`` (the last accepted push),
-    what the robot walks (``bridge``: its status, None when not connected) and the bridge's
-    last verdict."""
+    """Pre-flight of the session's set (``state``: a SessionState): its ZMP margin against the
+    bridge's minimum, worst joint speed and torque, the fields that differ from ``base`` (the
+    last accepted push), what the robot walks (``bridge``: its status, None when not
+    connected) and the bridge's last verdict. A margin below the bridge's minimum is a sure
+    refusal even when the session's own threshold passes it."""
     r = state.result
     if state.error is not None or r is None:
         return ('<div class="gd-panel gd-preflight" data-ok="false"><p><b>Pre-flight:</b> '
                 f'<span style="color:{BAD}">the current set cannot be analysed; it would be refused.</span></p></div>')
     s = r.summary
     ws, wt = s.worst_joint_speed, s.worst_joint_torque
-    ok = (f'<span style="color:{GOOD}">✓ OK</span>' if s.ok
+    minimum = bridge_min_margin_m(bridge)
+    below = minimum is not None and s.min_zmp_margin_m < minimum
+    good = s.ok and not below
+    ok = (f'<span style="color:{GOOD}">✓ OK</span>' if good
           else f'<span style="color:{BAD}">✗ NOT OK: the bridge will refuse it</span>')
+    needs = ("needs at least the bridge's minimum" if minimum is None
+             else f"the bridge needs ≥ {_num(minimum * 1000, '.3g')} mm")
     items = [f'ZMP margin <span class="gd-zmp-margin">{_num(s.min_zmp_margin_m * 1000, ".1f")} mm</span> '
-             "(the bridge needs ≥ 5 mm)",
+             f"({needs})" + (f' <b style="color:{BAD}">below the bridge\'s minimum</b>' if below else ""),
              f"worst speed {_e(ws['leg'])} {_e(ws['joint'])} {_num(ws['ratio'] * 100, '.0f')} % of the servos'",
              f"worst torque {_e(wt['leg'])} {_e(wt['joint'])} {_num(wt['ratio'] * 100, '.0f')} % of the torque line"]
     if base is not None:
@@ -387,7 +403,7 @@ def preflight_html(state, base=None, bridge: dict | None = None, verdict: dict |
             n = len(verdict.get("reasons") or [])
             items.append(f'last push {v}: <b style="color:{BAD}">refused</b> ({n} reason{"" if n == 1 else "s"})'
                          + _reasons(verdict.get("reasons"), 3))
-    return (f'<div class="gd-panel gd-preflight" data-ok="{"true" if s.ok else "false"}">'
+    return (f'<div class="gd-panel gd-preflight" data-ok="{"true" if good else "false"}">'
             f"<p><b>Pre-flight of this set</b> ({ok})</p>"
             + "<ul>" + "".join(f"<li>{i}</li>" for i in items) + "</ul></div>")
 

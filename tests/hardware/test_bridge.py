@@ -674,3 +674,23 @@ def test_an_authenticated_observer_is_not_closed(bridge, short_auth_timeout):
     assert raw.call("status", id_=3)["status"]["state"] == "standing"
     assert len(bridge.clients) == 1
     raw.close()
+
+
+# ---------------------------------------------------------------------------- the safety thresholds in the status
+
+
+def test_the_status_carries_the_bridges_safety_thresholds(bridge, clients):
+    """So a dashboard shows the bridge's minimum ZMP margin (--min-margin), not a hard-coded 5 mm."""
+    op = clients("operator")
+    expected = {"min_zmp_margin_m": 0.005, "ramp_cycles": RAMP, "stand_ramp_cycles": 0.5, "entry_cycles": 0.0}
+    assert op.last_status["safety"] == expected  # in the auth answer's status
+    assert op.status()["safety"] == expected
+
+
+def test_the_status_reports_the_configured_minimum_margin(profile):
+    b = Bridge(IdealBackend(), profile, TOKEN, get_preset("march_in_place"), port=0,
+               engine_config=EngineConfig(ramp_cycles=1.0, stand_ramp_cycles=0.5, entry_cycles=1.5),
+               safety=SafetyConfig(min_zmp_margin_m=0.003, ramp_cycles=7.0))
+    safety = b.status()["safety"]
+    assert safety == {"min_zmp_margin_m": 0.003, "ramp_cycles": 1.0, "stand_ramp_cycles": 0.5, "entry_cycles": 1.5}
+    assert P.dumps({"safety": safety})  # plain numbers on the wire

@@ -81,6 +81,45 @@ def test_energy_comparison_is_an_html_table(profile):
     assert "0.500" in out and "66.6" in out and "<b>133.2</b>" in out and out.count("—") == 2 * 4
 
 
+def _state(profile, name="forward_walk"):
+    params = get_preset(name)
+    return type("S", (), {"result": analyze(params, profile), "error": None, "params": params})()
+
+
+def _margin_note(pre: str) -> str:
+    """The text right after the margin's number, in its list item."""
+    item = pre[pre.index('class="gd-zmp-margin"'):]
+    return item[item.index("</span>") + len("</span>"):item.index("</li>")]
+
+
+def test_the_preflight_shows_the_bridges_minimum_margin(profile):
+    """The bridge takes --min-margin; the panel said "the bridge needs ≥ 5 mm" whatever it was."""
+    state = _state(profile)  # forward_walk: 13.8 mm
+    pre = rp.preflight_html(state, None, {"applied_version": "v1", "safety": {"min_zmp_margin_m": 0.008}})
+    assert _margin_note(pre) == " (the bridge needs ≥ 8 mm)" and 'data-ok="true"' in pre
+    pre = rp.preflight_html(state, None, {"safety": {"min_zmp_margin_m": 0.0125}})
+    assert "the bridge needs ≥ 12.5 mm" in pre
+
+
+def test_a_margin_below_the_bridges_minimum_is_a_refusal(profile):
+    state = _state(profile)  # 13.8 mm, ok for the session's 5 mm: not for a bridge that needs 20
+    assert state.result.summary.ok
+    pre = rp.preflight_html(state, None, {"safety": {"min_zmp_margin_m": 0.02}})
+    assert "the bridge needs ≥ 20 mm" in pre and "below the bridge's minimum" in pre
+    assert 'data-ok="false"' in pre and "the bridge will refuse it" in pre
+
+
+@pytest.mark.parametrize("bridge", [None, {}, {"safety": None}, {"safety": "5 mm"}, {"safety": {}},
+                                    {"safety": {"min_zmp_margin_m": "0.005"}}, {"safety": {"min_zmp_margin_m": True}},
+                                    {"safety": {"min_zmp_margin_m": float("nan")}},
+                                    {"safety": {"min_zmp_margin_m": INJECTION}}])
+def test_without_a_usable_minimum_from_the_bridge_no_number_is_shown(profile, bridge):
+    """Not connected, an older bridge that does not send it, or a value that is not a number."""
+    pre = rp.preflight_html(_state(profile), None, bridge)
+    assert _margin_note(pre) == " (needs at least the bridge's minimum)", pre
+    assert "<img" not in pre and 'data-ok="true"' in pre
+
+
 # --- the panel in the browser -----------------------------------------------------------------------
 @pytest.fixture(scope="module")
 def robot_server(tmp_path_factory):
@@ -152,6 +191,9 @@ def test_push_start_estop_reset_from_the_robot_panel(robot_server, browser):
         margin = srv.session.state().result.summary.min_zmp_margin_m * 1000
         zmp = _wait_panel(page, ".gd-preflight .gd-zmp-margin", "the pre-flight's ZMP margin")
         assert zmp.inner_text() == f"{margin:.1f} mm"
+        # the minimum is the bridge's own (its status' safety), not a number written in the panel
+        minimum = srv.ctx.robot.builtin.safety.min_zmp_margin_m * 1000
+        assert f"the bridge needs ≥ {minimum:.3g} mm" in page.locator(".gd-preflight").inner_text()
 
         # push: accepted in the panel, staged on the bridge under the version the panel names
         _click(page, "Push this set to the robot")
