@@ -441,10 +441,15 @@ class PlaybackControls:
         self.time.on_update(self._on_scrub)
         self.playing.on_update(lambda e: e.client is not None and on_change())
         self._last_sent = 0.0
+        # update_timestamp of the time slider when we last wrote it or handled a scrub: a newer
+        # one is a user's scrub whose callback has not run yet (viser sets the value first,
+        # then calls back from its pool), and the playing animation must not overwrite it.
+        self._seen_stamp = self.time.update_timestamp
 
     def _on_scrub(self, event) -> None:
         if event.client is None:
             return
+        self._seen_stamp = self.time.update_timestamp
         self.scrubbed_to = float(self.time.value)
         if self.playing.value:
             self.playing.value = False
@@ -459,8 +464,11 @@ class PlaybackControls:
         """Move the time slider (at most ~8 times a second while playing)."""
         now = time.monotonic()
         if force or now - self._last_sent > 0.12:
+            if not force and self.time.update_timestamp > self._seen_stamp:
+                return  # a user's scrub is in flight: keep their value for its callback
             self._last_sent = now
             self.time.value = round(min(max(t_s, 0.0), self.time.max), 2)
+            self._seen_stamp = self.time.update_timestamp
 
 
 class ViewControls:

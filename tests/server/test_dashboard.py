@@ -437,3 +437,32 @@ def test_dashboard_benchmark_report_formats():
     assert "1 page, robot walking: key -> drawn" in text
     assert ">= 500.0 ms even with an empty 3D view" in text and "1 change(s) not seen" in text
     assert "slowest page: MISSED" in text and "browser p95 <= 150 ms (one page): met" in text
+
+
+def test_a_scrub_while_playing_is_not_overwritten_by_the_animation():
+    """viser sets a slider's value from the browser, then calls back from its pool; the render
+    thread's show_time in between wrote the animation time over it, and the scrub paused at the
+    wrong time (typed 0.97, paused at 1.27)."""
+    import viser
+
+    from gaitdeck.server.dashboard.controls import PlaybackControls
+
+    server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+    try:
+        changes = []
+        pc = PlaybackControls(server.gui, 1.5, True, lambda: changes.append(1))
+        pc._last_sent = 0.0
+        pc.show_time(0.5)  # the animation's own writes still go through
+        assert pc.time.value == pytest.approx(0.5)
+        handle = pc.time._impl
+        handle.value, handle.update_timestamp = 0.97, time.time() + 1e-3  # the browser's scrub lands
+        pc._last_sent = 0.0
+        pc.show_time(1.27)  # the render thread, before the scrub's callback runs
+        for cb in handle.update_cb:
+            cb(SimpleNamespace(client=object(), client_id=0, target=pc.time))
+        assert pc.scrubbed_to == pytest.approx(0.97) and not pc.playing.value and changes
+        pc._last_sent = 0.0
+        pc.show_time(0.3)  # handled: the animation may write again
+        assert pc.time.value == pytest.approx(0.3)
+    finally:
+        server.stop()
