@@ -9,6 +9,14 @@ The link keeps the last ``TELEMETRY_WINDOW_S`` of telemetry for the robot panel 
 measured joints, current, the measured energy table), records it to MCAP on request, and
 pushes the session's parameter set with a pre-flight summary (what changes, ZMP margin,
 limits) from the local analysis beside the bridge's own verdict.
+
+When the link drops (the network, a bridge restarted) it reconnects by itself with the same
+URL and token, every ``RECONNECT_DELAYS_S`` (the last repeated) until it is back, the bridge
+refuses the token, or someone connects or disconnects. It comes back as an observer: the lease
+is taken by the next command, so the robot the watchdog stood stays standing until then. A
+recording running when the link went is finished on reconnecting (the samples' clock is the
+bridge's, and a restarted bridge starts it again). Messages from a link that was replaced or
+closed are ignored.
 """
 
 from __future__ import annotations
@@ -29,6 +37,8 @@ from ..kinematics.profile import JOINTS, RobotProfile
 
 TELEMETRY_WINDOW_S = 30.0
 ENERGY_WINDOW_S = 9.0  # Table 7.1 integrates 9 s
+#: waits before each reconnection attempt after the link is lost [s]; the last one repeats
+RECONNECT_DELAYS_S = (0.5, 1.0, 2.0, 5.0)
 
 
 class RobotLinkError(GaitdeckError):
@@ -60,6 +70,10 @@ class RobotLink:
         self._recorder = None
         self.last_recording: Path | None = None
         self._listeners: list[Callable[[dict], None]] = []
+        self._token: str | None = None  # of the current link, for reconnecting
+        self._reconnect_stop: threading.Event | None = None
+        self.reconnecting = False
+        self.reconnects = 0  # links re-established by themselves
 
     # ------------------------------------------------------------------ connect
     def start_builtin(self, backend: str = "physics") -> None:
@@ -100,17 +114,33 @@ class RobotLink:
             self.error = str(e)
             kind = "auth" if e.code == "auth" else "link"
             raise RobotLinkError(kind, f"cannot connect to {url}: {e.message}", field="token" if kind == "auth" else "url") from None
-        client.add_listener(self._on_message)
-        client.subscribe(True)
-        self.client, self.url, self.error = client, url, None
-        self.samples.clear()
+        try:
+            self._install(client, url, token)
+        except BridgeError as e:
+            self.error = f"cannot subscribe to the telemetry of {url}: {e.message}"
+            raise RobotLinkError("link", self.error, field="url") from None
         self.on_change()
+
+    def _install(self, client: BridgeClient, url: str, token: str) -> None:
+        """Make the connected ``client`` the link (under ``self._lock``); on a BridgeError it is
+        closed and nothing changed. Only the current client's messages are taken: a replaced
+        link's late ones (another bridge, another clock) would mix into the telemetry."""
+        client.add_listener(lambda msg: self._on_message(msg, client))
+        try:
+            client.subscribe(True)
+        except BridgeError:
+            client.close()
+            raise
+        self.samples.clear()
+        self.loop = {}
+        self.client, self.url, self._token, self.error = client, url, token, None
 
     def disconnect(self) -> None:
         with self._lock:
-            if self.client is not None:
-                self.client.close()
-                self.client = None
+            self._stop_reconnecting()
+            client, self.client, self._token = self.client, None, None
+            if client is not None:  # no longer current first: its link-lost notice is ignored
+                client.close()
             if self.builtin is not None:
                 self.builtin.stop()
                 self.builtin = None
@@ -123,6 +153,63 @@ class RobotLink:
     def connected(self) -> bool:
         return self.client is not None and self.client.connected
 
+    # ------------------------------------------------------------------ reconnect
+    def _link_lost(self, lost: BridgeClient, reason: str) -> None:  # the lost client's receiver thread
+        with self._lock:
+            if lost is not self.client:
+                return  # replaced or disconnected meanwhile
+            self.error = f"link lost: {reason}"
+            self._stop_reconnecting()
+            if self.url is None or self._token is None:
+                return
+            stop = self._reconnect_stop = threading.Event()
+            self.reconnecting = True
+            threading.Thread(target=self._reconnect, args=(lost, self.url, self._token, stop, self.error),
+                             name="gaitdeck-robot-reconnect", daemon=True).start()
+
+    def _stop_reconnecting(self) -> None:  # under self._lock
+        if self._reconnect_stop is not None:
+            self._reconnect_stop.set()
+            self._reconnect_stop = None
+        self.reconnecting = False
+
+    def _reconnect(self, lost: BridgeClient, url: str, token: str, stop: threading.Event, lost_error: str) -> None:
+        for attempt in itertools.count(1):
+            if stop.wait(RECONNECT_DELAYS_S[min(attempt, len(RECONNECT_DELAYS_S)) - 1]):
+                return
+            fresh, failure = BridgeClient(url, token, name="gaitdeck-dashboard"), None
+            try:
+                fresh.connect()  # outside the lock: up to its open timeout
+            except BridgeError as e:
+                failure = e
+            with self._lock:
+                if stop.is_set() or self.client is not lost:  # someone connected or disconnected meanwhile
+                    fresh.close()
+                    return
+                if failure is None:
+                    recording = self._recorder
+                    try:
+                        self._install(fresh, url, token)
+                    except BridgeError as e:
+                        failure = e
+                    else:
+                        lost.close()
+                        if recording is not None:  # the samples' clock is the old link's bridge's
+                            self.stop_recording()
+                        self._stop_reconnecting()
+                        self.reconnects += 1
+                        self.on_change()
+                        return
+                if failure.code == "auth":  # the bridge has another token now: retrying cannot help
+                    self._stop_reconnecting()
+                    self.error = (f"{lost_error}; reconnecting refused: {failure.message} (connect again with "
+                                  "the bridge's token)")
+                else:
+                    self.error = f"{lost_error}; reconnecting (attempt {attempt} failed: {failure.message})"
+            self.on_change()
+            if failure.code == "auth":
+                return
+
     def _need(self) -> BridgeClient:
         if not self.connected:
             raise RobotLinkError("not_connected", "no robot bridge connected (POST /api/robot/connect)")
@@ -134,24 +221,48 @@ class RobotLink:
         try:
             client.acquire_lease(force=False)
         except BridgeError as e:
+            if e.code in ("link", "timeout"):  # not a lease held by someone else
+                raise self._error(e) from None
             raise RobotLinkError("lease", e.message, field="lease") from None
         return client
+
+    @staticmethod
+    def _error(e: BridgeError) -> RobotLinkError:
+        kind = {"lease_required": "lease", "lease_held": "lease", "link": "link", "timeout": "link"}.get(e.code, "refused")
+        return RobotLinkError(kind, e.message, [e.message], field=e.field or "")
 
     def _call(self, fn, *args):
         try:
             return fn(*args)
         except BridgeError as e:
-            kind = {"lease_required": "lease", "lease_held": "lease"}.get(e.code, "link" if e.code in ("link", "timeout") else "refused")
-            raise RobotLinkError(kind, e.message, [e.message], field=e.field or "") from None
+            raise self._error(e) from None
 
     def push(self, params: GaitParams, version: str | None = None) -> dict:
         """Push a set; returns the bridge's verdict (accepted or refused, reasons, summary,
         changes). A refused set raises RobotLinkError("refused") with the reasons; the robot
-        goes on with what it walks."""
+        goes on with what it walks. When the link goes before the verdict comes, the verdict
+        is ``unknown`` (RobotLinkError("link")): the bridge finishes a push under way, so the
+        set may be staged there."""
         client = self._operator()
         version = version or f"v{int(time.time())}-{next(self._versions)}"
         doc = params.model_dump(mode="json")
-        verdict = self._call(client.push, doc, version)
+        try:
+            verdict = client.push(doc, version)
+        except BridgeError as e:
+            if e.code not in ("link", "timeout"):
+                raise self._error(e) from None
+            why = ("the bridge finishes a push under way when the link goes" if e.code == "link"
+                   else "the bridge may still be checking it")
+            message = (f"no verdict on {version} ({e.message}): {why}, so {version} may be staged there and walk on "
+                       "the next start; the bridge's status says (staged version)"
+                       + (" once the link is back" if e.code == "link" else ""))
+            unknown = {"type": "unknown", "accepted": None, "version": version, "reasons": [message]}
+            self.last_verdict = unknown
+            rec = self._recorder
+            if rec is not None:
+                rec.add_push(version, doc, unknown)
+            self.on_change()
+            raise RobotLinkError("link", message, [message], field="params", detail=unknown) from None
         self.last_verdict = verdict
         if self._recorder is not None:
             self._recorder.add_push(version, doc, verdict)
@@ -190,13 +301,15 @@ class RobotLink:
             "recording": None if self._recorder is None else {"path": str(self._recorder.path),
                                                              "messages": self._recorder.messages},
             "last_recording": None if self.last_recording is None else str(self.last_recording),
-            "events": list(self.events)[-20:],
+            "events": list(self.events)[-20:], "reconnecting": self.reconnecting, "reconnects": self.reconnects,
         }
 
     def add_listener(self, fn: Callable[[dict], None]) -> None:
         self._listeners.append(fn)
 
-    def _on_message(self, msg: dict) -> None:  # receiver thread of the client
+    def _on_message(self, msg: dict, source: BridgeClient) -> None:  # receiver thread of ``source``
+        if source is not self.client:
+            return  # a replaced or closed link's late message
         kind = msg.get("type")
         if kind == "telemetry":
             self.samples.extend(msg.get("samples", []))
@@ -210,7 +323,7 @@ class RobotLink:
             if self._recorder is not None:
                 self._recorder.add_event(msg)
         elif kind == "link":
-            self.error = f"link lost: {msg.get('reason', '')}"
+            self._link_lost(source, str(msg.get("reason", "")))
         for fn in list(self._listeners):
             try:
                 fn(msg)
