@@ -327,6 +327,10 @@ def verdict_html(verdict: dict | None) -> str:
     if not verdict:
         return ""
     version = _code(verdict.get("version") or "?")
+    if verdict.get("type") == "unknown":  # the link went before the answer (RobotLink.push)
+        return (f'<div class="gd-panel gd-robot-verdict" data-verdict="unknown"><p><b style="color:{WARN}">? no verdict '
+                f"on {version}</b>: no answer came (the link went or the answer timed out); it may be staged on "
+                "the bridge (its status says).</p>" + _reasons(verdict.get("reasons")) + "</div>")
     if verdict.get("type") == "accepted":
         applies = verdict.get("applies")
         return (f'<div class="gd-panel gd-robot-verdict" data-verdict="accepted"><p>'
@@ -399,6 +403,9 @@ def preflight_html(state, base=None, bridge: dict | None = None, verdict: dict |
         v = _code(verdict.get("version") or "?")
         if verdict.get("type") == "accepted":
             items.append(f'last push {v}: <b style="color:{GOOD}">accepted</b>')
+        elif verdict.get("type") == "unknown":
+            items.append(f'last push {v}: <b style="color:{WARN}">no verdict</b> (no answer came; it may be staged '
+                         "on the bridge)")
         else:
             n = len(verdict.get("reasons") or [])
             items.append(f'last push {v}: <b style="color:{BAD}">refused</b> ({n} reason{"" if n == 1 else "s"})'

@@ -120,6 +120,19 @@ def test_without_a_usable_minimum_from_the_bridge_no_number_is_shown(profile, br
     assert "<img" not in pre and 'data-ok="true"' in pre
 
 
+def test_a_push_without_a_verdict_is_not_shown_as_refused(profile):
+    """The link went during the push (RobotLink's verdict "unknown"): the set may be staged on
+    the bridge, so "refused" would tell the operator the wrong thing."""
+    unknown = {"type": "unknown", "accepted": None, "version": "<b>v9</b>",
+               "reasons": [f"no verdict on v9 ({INJECTION})"]}
+    pre = rp.preflight_html(_state(profile), None, {"applied_version": "v1"}, unknown)
+    assert "refused" not in pre and "no verdict" in pre and "may be staged" in pre
+    assert "&lt;b&gt;v9&lt;/b&gt;" in pre and "<img" not in pre
+    out = rp.verdict_html(unknown)
+    assert 'data-verdict="unknown"' in out and "refused" not in out and "may be staged" in out
+    assert "&lt;img" in out and "<img" not in out and "<b>v9" not in out
+
+
 # --- the panel in the browser -----------------------------------------------------------------------
 @pytest.fixture(scope="module")
 def robot_server(tmp_path_factory):
