@@ -21,6 +21,8 @@ closed are ignored.
 
 from __future__ import annotations
 
+import logging
+import math
 import itertools
 import threading
 import time
@@ -38,6 +40,8 @@ from ..kinematics.profile import JOINTS, RobotProfile
 TELEMETRY_WINDOW_S = 30.0
 ENERGY_WINDOW_S = 9.0  # Table 7.1 integrates 9 s
 #: waits before each reconnection attempt after the link is lost [s]; the last one repeats
+log = logging.getLogger("gaitdeck.robot_link")
+
 RECONNECT_DELAYS_S = (0.5, 1.0, 2.0, 5.0)
 
 
@@ -48,6 +52,44 @@ class RobotLinkError(GaitdeckError):
     def __init__(self, kind: str, message: str, reasons: list[str] | None = None, field: str = "", detail=None):
         super().__init__(message)
         self.kind, self.message, self.reasons, self.field, self.detail = kind, message, reasons or [], field, detail
+
+
+#: telemetry fields with a fixed shape: (legs, joints) or a vector; each value may be null
+_SHAPED = {"goal_rad": (2, 6), "measured_rad": (2, 6), "current_a": (2, 6), "gyro_rad_s": (3,), "accel_m_s2": (3,),
+           "torso_quat_wxyz": (4,), "torso_position_m": (3,), "cop_m": (2,), "foot_force_n": (2,)}
+
+
+def _number_or_null(v) -> bool:
+    return v is None or (isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v))
+
+
+def _shaped(v, shape: tuple[int, ...]) -> bool:
+    if v is None:
+        return True
+    if not isinstance(v, list) or len(v) != shape[0]:
+        return False
+    if len(shape) == 1:
+        return all(_number_or_null(x) for x in v)
+    return all(_shaped(x, shape[1:]) for x in v)
+
+
+def telemetry_sample_problem(s) -> str | None:
+    """Why a bridge's telemetry sample cannot be used, or None. A remote bridge is not trusted
+    to send what the protocol says: a malformed sample is dropped (and counted), never kept
+    to break the plots, the energy table or ``GET /api/robot`` later."""
+    if not isinstance(s, dict):
+        return f"a sample is a {type(s).__name__}, not an object"
+    t = s.get("t")
+    if isinstance(t, bool) or not isinstance(t, (int, float)) or not math.isfinite(t):
+        return f"t is {t!r}, not a finite time [s]"
+    for key, shape in _SHAPED.items():
+        if not _shaped(s.get(key), shape):
+            return f"{key} is not null or {' x '.join(map(str, shape))} numbers"
+    if not _number_or_null(s.get("phase")):
+        return "phase is not a finite number"
+    if not isinstance(s.get("state", ""), str):
+        return "state is not a string"
+    return None
 
 
 class RobotLink:
@@ -73,6 +115,8 @@ class RobotLink:
         self._token: str | None = None  # of the current link, for reconnecting
         self._reconnect_stop: threading.Event | None = None
         self.reconnecting = False
+        self.bad_samples = 0  # malformed telemetry samples dropped (see telemetry_sample_problem)
+        self.bad_sample_reason: str | None = None
         self.reconnects = 0  # links re-established by themselves
 
     # ------------------------------------------------------------------ connect
@@ -172,6 +216,8 @@ class RobotLink:
             self._reconnect_stop.set()
             self._reconnect_stop = None
         self.reconnecting = False
+        self.bad_samples = 0  # malformed telemetry samples dropped (see telemetry_sample_problem)
+        self.bad_sample_reason: str | None = None
 
     def _reconnect(self, lost: BridgeClient, url: str, token: str, stop: threading.Event, lost_error: str) -> None:
         for attempt in itertools.count(1):
@@ -302,6 +348,7 @@ class RobotLink:
                                                              "messages": self._recorder.messages},
             "last_recording": None if self.last_recording is None else str(self.last_recording),
             "events": list(self.events)[-20:], "reconnecting": self.reconnecting, "reconnects": self.reconnects,
+            "bad_samples": self.bad_samples, "bad_sample_reason": self.bad_sample_reason,
         }
 
     def add_listener(self, fn: Callable[[dict], None]) -> None:
@@ -312,11 +359,24 @@ class RobotLink:
             return  # a replaced or closed link's late message
         kind = msg.get("type")
         if kind == "telemetry":
-            self.samples.extend(msg.get("samples", []))
-            self.loop = msg.get("loop", {})
+            raw = msg.get("samples")
+            good = []
+            for s in raw if isinstance(raw, list) else [None]:
+                problem = telemetry_sample_problem(s) if isinstance(raw, list) else "samples is not a list"
+                if problem is None:
+                    good.append(s)
+                else:
+                    self.bad_samples += 1
+                    if self.bad_samples == 1 or self.bad_samples % 1000 == 0:
+                        log.warning("dropped %d malformed telemetry sample(s) from %s; latest: %s",
+                                    self.bad_samples, self.url, problem)
+                    self.bad_sample_reason = problem
+            self.samples.extend(good)
+            loop = msg.get("loop", {})
+            self.loop = loop if isinstance(loop, dict) else {}
             rec = self._recorder
             if rec is not None:
-                for s in msg.get("samples", []):
+                for s in good:
                     rec.add_sample(s)
         elif kind == "event":
             self.events.append(msg)

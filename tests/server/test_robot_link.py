@@ -258,3 +258,39 @@ def test_a_push_that_times_out_has_an_unknown_verdict_too(bridges, link, monkeyp
     assert info.value.kind == "link" and "may still be checking it" in info.value.message
     assert "may be staged" in info.value.message and "once the link is back" not in info.value.message
     assert link.last_verdict["type"] == "unknown" and link.connected
+
+
+def _good_sample(t):
+    legs = [[0.1] * 6, [0.2] * 6]
+    return {"t": t, "state": "walking", "phase": 0.1, "goal_rad": legs, "measured_rad": legs,
+            "current_a": [[0.5] * 6, [None] * 6], "gyro_rad_s": [0.0, 0.0, 0.0], "cop_m": [0.01, None]}
+
+
+@pytest.mark.parametrize("bad", [
+    "not a sample", {"state": "walking"}, {"t": float("nan")}, {"t": True},
+    {**_good_sample(1.0), "current_a": [[1.0] * 6]},  # ragged: one leg
+    {**_good_sample(1.0), "measured_rad": [[0.1] * 5, [0.1] * 6]},
+    {**_good_sample(1.0), "measured_rad": [["x"] * 6, [0.1] * 6]},
+    {**_good_sample(1.0), "gyro_rad_s": [0.0, 0.0]},
+    {**_good_sample(1.0), "phase": "half"},
+])
+def test_a_malformed_telemetry_sample_from_a_bridge_is_dropped_and_counted(profile, tmp_path, bad):
+    """A remote bridge's telemetry is not trusted: a malformed sample made telemetry() and
+    measured_energy() raise, and GET /api/robot answered 500 until the window rotated."""
+    link = RobotLink(profile, tmp_path)
+    link.client = source = object()  # messages from the current link count
+    assert rl.telemetry_sample_problem(bad) is not None
+    link._on_message({"type": "telemetry", "samples": [_good_sample(0.0), bad, _good_sample(0.01)],
+                      "loop": "not an object"}, source)
+    assert [s["t"] for s in link.telemetry()] == [0.0, 0.01]
+    assert link.bad_samples == 1 and link.bad_sample_reason
+    assert link.measured_energy() is not None and link.loop == {}
+    link.client = None
+    assert link.status()["bad_samples"] == 1
+
+
+def test_a_telemetry_message_whose_samples_are_not_a_list_is_dropped(profile, tmp_path):
+    link = RobotLink(profile, tmp_path)
+    link.client = source = object()
+    link._on_message({"type": "telemetry", "samples": {"t": 1}}, source)
+    assert link.telemetry() == [] and link.bad_samples == 1
