@@ -139,7 +139,10 @@ class Bridge:
             while self.engine.state == "walking" and time.monotonic() < t_end:
                 time.sleep(0.02)
         if self._loop is not None and self._stop_async is not None:
-            self._loop.call_soon_threadsafe(self._stop_async.set)
+            try:
+                self._loop.call_soon_threadsafe(self._stop_async.set)
+            except RuntimeError:
+                pass  # the server loop is closed already: a second stop()
         if self._thread is not None:
             self._thread.join(timeout=5.0)
         self.engine.stop_loop()

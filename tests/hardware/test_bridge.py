@@ -694,3 +694,11 @@ def test_the_status_reports_the_configured_minimum_margin(profile):
     safety = b.status()["safety"]
     assert safety == {"min_zmp_margin_m": 0.003, "ramp_cycles": 1.0, "stand_ramp_cycles": 0.5, "entry_cycles": 1.5}
     assert P.dumps({"safety": safety})  # plain numbers on the wire
+
+
+def test_stop_twice_is_harmless(profile):
+    b = Bridge(IdealBackend(), profile, TOKEN, get_preset("march_in_place"), port=0)
+    b.start()
+    b.stop()
+    b.stop()  # raised "Event loop is closed"
+    assert b.engine.state == "closed"

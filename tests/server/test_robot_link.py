@@ -52,9 +52,8 @@ def bridges(profile):
 
     yield make
     for b in made:
-        if b.engine.state != "closed":  # a test stopped it (Bridge.stop twice raises: its loop is closed)
-            b.engine.submit("estop")
-            b.stop()
+        b.engine.submit("estop")
+        b.stop()  # again, for a bridge a test stopped: harmless
 
 
 @pytest.fixture
