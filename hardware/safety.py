@@ -13,10 +13,13 @@ The transitions the engine will play are checked as well, from where it will rea
 boundary where the set would apply; the start from the stand pose the robot holds (or a stop
 returns it to): the sway-in from that pose, then the steps blended in (exactly the engine's
 ``_cmd_start``); a restart from the set's own stand pose; and the stand-down from the set.
-Their goals are generated at the loop rate and must stay within reach, inside the joint limits
-and under the servos' speed. The ZMP of a blend itself is not analysed (only the sets it
-blends are): a blend of two stable sets is not proven stable, so ramps are kept slow (2 cycles
-by default).
+Any of those ramps can be cut short: a stop stands the robot down at the next cycle boundary,
+a lost heartbeat at the next half-cycle one, from the blend walked there (``Engine._boundaries``),
+so the stand-down from every half-cycle boundary inside each ramp is checked too. Their goals
+are generated at the loop rate, with the engine's phase sequence, and must stay within reach,
+inside the joint limits and under the servos' speed. The ZMP of a blend itself is not analysed
+(only the sets it blends are): a blend of two stable sets is not proven stable, so ramps are
+kept slow (2 cycles by default); nor is that of a stand-down.
 """
 
 from __future__ import annotations
@@ -119,10 +122,17 @@ def check_transition(profile: RobotProfile, current: TransitionOrigin | Mixture 
     Older forms: None, the robot stands in the set's own stand pose (the bridge's initial set);
     a Mixture, the robot walks that blend and the ramp starts from it at phase 0 (no start from
     stand is checked).
+
+    Every ramp into the set (the sway-in, the sway -> steps ramp, the ramp from the walked
+    blend) may be cut short: a stop stands the robot down at the next cycle boundary and a
+    lost heartbeat at the next half-cycle boundary, from the blend walked there
+    (``Engine._boundaries``), into the set's stand pose over ``stand_ramp_cycles``. Each of
+    those stand-downs is checked too, from every half-cycle boundary the ramp crosses, and
+    named after it ("the stand-down after a stop 1 cycle into ...").
     """
-    checks = []
+    checks = []  # (name, start mixture, target, cycles, start phase, may a stop cut it short)
     if isinstance(current, Mixture):
-        checks.append(("the ramp into this set", current, staged.gait, config.ramp_cycles, 0.0))
+        checks.append(("the ramp into this set", current, staged.gait, config.ramp_cycles, 0.0, True))
         starts = []
     else:
         starts = [("its own stand pose", staged.stand)]  # after it walked and stopped, a start is from there
@@ -130,7 +140,7 @@ def check_transition(profile: RobotProfile, current: TransitionOrigin | Mixture 
             if current.walking is not None:
                 versions = "+".join(p.version for p in current.walking.parts)
                 checks.append((f"the ramp into this set from {versions} at phase {current.phase:g}",
-                               current.walking, staged.gait, config.ramp_cycles, current.phase))
+                               current.walking, staged.gait, config.ramp_cycles, current.phase, True))
             if current.stand.params != staged.stand.params:
                 held = "held" if current.walking is None else "a stop returns to"
                 starts.insert(0, (f"the stand pose {held} ({current.stand.version})", current.stand))
@@ -138,63 +148,157 @@ def check_transition(profile: RobotProfile, current: TransitionOrigin | Mixture 
     # (feet flat) over entry_cycles, then the steps over ramp_cycles; or the gait straight in
     for where, stand in starts:
         if config.entry_cycles > 0:
-            checks.append((f"the sway-in from {where}", Mixture.single(stand), staged.sway, config.entry_cycles, 0.0))
+            checks.append((f"the sway-in from {where}", Mixture.single(stand), staged.sway, config.entry_cycles,
+                           0.0, True))
         else:
             checks.append((f"the ramp from {where} into this set", Mixture.single(stand), staged.gait,
-                           config.ramp_cycles, 0.0))
+                           config.ramp_cycles, 0.0, True))
     if starts and config.entry_cycles > 0:  # the same whatever the stand pose it came from
         checks.append(("the ramp from its entry sway into its steps", Mixture.single(staged.sway), staged.gait,
-                       config.ramp_cycles, config.entry_cycles))
-    for at in (0.0, 0.5):  # stand-down from the end of a cycle or of a step
+                       config.ramp_cycles, config.entry_cycles, True))
+    for at in (0.0, 0.5):  # stand-down from the end of a cycle or of a step (the set fully in)
         checks.append((f"the stand-down from phase {at:g}", Mixture.single(staged.gait), staged.stand,
-                       config.stand_ramp_cycles, at))
-    return _check_ramps(profile, checks, config)
+                       config.stand_ramp_cycles, at, False))
+    # whoever stands the robot down mid-ramp, it goes to the stand pose of the set ramped in
+    # (Engine.stand_of_current: the entry and apply ramps make it the walk set)
+    return _check_ramps(profile, checks, config, staged.stand)
 
 
-def _check_ramps(profile: RobotProfile, checks: list, config: SafetyConfig) -> list[str]:
-    """Reasons for the ramps (name, start mixture, target, cycles, start phase) that fail."""
-    reasons = []
+@dataclass
+class _Motion:
+    """Goals to generate and judge: ``weights`` (N, P) over ``parts`` at ``phases`` (N,).
+    The first ``lead`` samples are the last tick of the ramp a stand-down cuts short (judged
+    with its ramp; here only the step from it)."""
+
+    name: str
+    parts: tuple
+    weights: np.ndarray
+    phases: np.ndarray
+    lead: int = 0
+    boundary: float | None = None  # a stand-down: the phase it starts at
+
+
+def _check_ramps(profile: RobotProfile, checks: list, config: SafetyConfig, stand: CompiledGait) -> list[str]:
+    """Reasons for the ramps (name, start mixture, target, cycles, start phase, stoppable)
+    that fail, and for the stand-downs into ``stand`` that cut a stoppable one short."""
+    motions = []
+    for name, frm, to, cycles, at, stoppable in checks:
+        ramp = _Motion(name, *_schedule(frm, to, cycles, config.rate_hz, at))
+        motions.append(ramp)
+        if stoppable:
+            motions += _stand_downs(ramp, frm, to, cycles, at, stand, config.stand_ramp_cycles, config.rate_hz)
+    return _judge(profile, motions, config)
+
+
+def _stand_downs(ramp: _Motion, frm: Mixture, to: CompiledGait, cycles: float, at: float, stand: CompiledGait,
+                 stand_cycles: float, rate_hz: float) -> list[_Motion]:
+    """The stand-downs that may cut ``ramp`` (frm -> to over ``cycles`` from phase ``at``,
+    played as ``_schedule`` plays it) short, as Engine._boundaries starts them: at each
+    half-cycle boundary b that a tick of the ramp crosses (old < b <= new; a cycle boundary
+    for a stop, any for a lost heartbeat; not the boundary the ramp starts on, where a stop
+    stands the robot down from the motion before it), from the ramp's blend at b
+    (``Engine._effective_mix(b)``) into ``stand`` over ``stand_cycles``, anchored at b and
+    played from that tick's phase ``new`` on. Each starts with the ramp's tick before b
+    (``lead``), so the step from the ramp into it is judged too."""
+    phases = ramp.phases
+    out = []
+    for h in range(math.floor(2 * phases[0]) + 1, math.floor(2 * phases[-1]) + 1):
+        b = h / 2
+        k = int(np.searchsorted(phases, b, side="left"))  # the tick crossing b: phases[k - 1] < b <= phases[k]
+        a = float(smoothstep((b - at) / cycles)) if cycles > 0 else 1.0  # Ramp.weight(b)
+        blend = frm.blend_to(to, a)
+        sparts, sweights, sphases = _schedule(blend, stand, stand_cycles, rate_hz, b, first_phase=float(phases[k]))
+        parts = ramp.parts + tuple(p for p in sparts if p not in ramp.parts)
+        weights = np.zeros((1 + len(sphases), len(parts)))
+        weights[0, :len(ramp.parts)] = ramp.weights[k - 1]
+        for j, p in enumerate(sparts):
+            weights[1:, parts.index(p)] = sweights[:, j]
+        into = b - at
+        why = "a stop" if h % 2 == 0 else "a lost heartbeat"
+        out.append(_Motion(f"the stand-down after {why} {into:g} cycle{'' if into == 1 else 's'} into {ramp.name}",
+                           parts, weights, np.concatenate([[phases[k - 1]], sphases]), lead=1, boundary=b))
+    return out
+
+
+def _judge(profile: RobotProfile, motions: list[_Motion], config: SafetyConfig) -> list[str]:
+    """Reach, joint limits and servo speed of each motion.
+
+    One joint_goals call per motion: concatenating them all into one call was slower (it
+    builds the hip-frame poses once per distinct hip height and pitch, with a mask over all
+    the samples, and a ramp between two heights has a distinct one at every tick)."""
+    dt = 1.0 / config.rate_hz
+    hip_y = hip_y_of(profile)
     vmax = profile.max_joint_speed_rad_s * config.transition_speed_fraction
-    for name, frm, to, cycles, at in checks:
+    reasons = []
+    for m in motions:
         try:
-            q, excess, dt = ramp_goals(profile, frm, to, cycles, config.rate_hz, at)
+            q, excess = joint_goals(profile, hip_y, m.parts, m.weights, m.phases)
         except UnreachablePoseError as e:
-            reasons.append(f"{name} leaves the leg's reach: {e}")
+            reasons.append(f"{m.name} leaves the leg's reach: {e}")
             continue
+        excess = excess[:, m.lead:]
         if excess.max() > 0:
             leg, i, j = np.unravel_index(int(np.argmax(excess)), excess.shape)
-            reasons.append(f"{name} takes the {LEGS[leg]} {JOINTS[j]} {math.degrees(excess.max()):.1f} deg "
+            reasons.append(f"{m.name} takes the {LEGS[leg]} {JOINTS[j]} {math.degrees(excess.max()):.1f} deg "
                            f"past its limit at {i * dt:.2f} s")
         speed = np.abs(np.diff(q, axis=1)) / dt
         ratio = speed / vmax
         if ratio.max() > 1.0:
             leg, i, j = np.unravel_index(int(np.argmax(ratio)), ratio.shape)
-            reasons.append(f"{name} needs {speed[leg, i, j]:.2f} rad/s at the {LEGS[leg]} {JOINTS[j]} "
+            reasons.append(f"{m.name} needs {speed[leg, i, j]:.2f} rad/s at the {LEGS[leg]} {JOINTS[j]} "
                            f"({i * dt:.2f} s in); its servos give {vmax[j]:.2f} rad/s")
     return reasons
+
+
+def _schedule(start: Mixture, target: CompiledGait, cycles: float, rate_hz: float, start_phase: float,
+              first_phase: float | None = None) -> tuple[tuple, np.ndarray, np.ndarray]:
+    """The parts, weights (N, P) and phases (N,) of a ramp anchored at ``start_phase`` (its
+    weight is smoothstep((phase - start_phase) / cycles), as Ramp.weight), tick by tick at
+    ``rate_hz`` from ``first_phase`` (default the anchor) until the weight reaches 1: the
+    phase sequence of the engine, the phase running at the blended frequency."""
+    dt = 1.0 / rate_hz
+    parts = start.parts + ((target,) if target not in start.parts else ())
+    f = np.array([p.scalars[0] for p in parts])
+    w0 = np.array([dict(zip(start.parts, start.weights)).get(p, 0.0) for p in parts])
+    wt = np.array([1.0 if p is target else 0.0 for p in parts])
+    f0, ft = float(w0 @ f), float(wt @ f)  # the blend's frequency is (1 - a) f0 + a ft
+    phases, progress = [], []
+    phase = start_phase if first_phase is None else first_phase
+    while True:  # a few hundred scalar steps
+        a = float(smoothstep((phase - start_phase) / cycles)) if cycles > 0 else 1.0
+        phases.append(phase)
+        progress.append(a)
+        if a >= 1.0:
+            break
+        phase += ((1 - a) * f0 + a * ft) * dt
+    a = np.array(progress)[:, None]
+    return parts, (1 - a) * w0 + a * wt, np.array(phases)
 
 
 def ramp_goals(profile: RobotProfile, start: Mixture, target: CompiledGait, cycles: float, rate_hz: float,
                start_phase: float = 0.0) -> tuple[np.ndarray, np.ndarray, float]:
     """Joint goals (2, N, 6) of a ramp as the engine plays it at ``rate_hz``, their limit
     excess, and dt [s]. The phase runs at the blended frequency, as in the engine."""
-    dt = 1.0 / rate_hz
-    parts = start.parts + ((target,) if target not in start.parts else ())
-    f = np.array([p.scalars[0] for p in parts])
-    w0 = np.array([dict(zip(start.parts, start.weights)).get(p, 0.0) for p in parts])
-    wt = np.array([1.0 if p is target else 0.0 for p in parts])
-    phases, weights = [], []
-    phase = start_phase
-    while True:  # a few hundred scalar steps: the exact phase sequence of the engine
-        a = float(smoothstep((phase - start_phase) / cycles)) if cycles > 0 else 1.0
-        w = (1 - a) * w0 + a * wt
-        phases.append(phase)
-        weights.append(w)
-        if a >= 1.0:
-            break
-        phase += float(w @ f) * dt
-    q, excess = joint_goals(profile, hip_y_of(profile), parts, np.array(weights), np.array(phases))
-    return q, excess, dt
+    parts, weights, phases = _schedule(start, target, cycles, rate_hz, start_phase)
+    q, excess = joint_goals(profile, hip_y_of(profile), parts, weights, phases)
+    return q, excess, 1.0 / rate_hz
+
+
+def stand_down_goals(profile: RobotProfile, start: Mixture, target: CompiledGait, cycles: float, rate_hz: float,
+                     stand: CompiledGait, stand_cycles: float,
+                     start_phase: float = 0.0) -> list[tuple[float, np.ndarray, np.ndarray]]:
+    """The stand-downs into ``stand`` over ``stand_cycles`` that may cut the ramp of
+    :func:`ramp_goals` short (a stop at a cycle boundary, a lost heartbeat at any half-cycle
+    boundary, see :func:`check_transition`): for each boundary phase b the ramp crosses, (b,
+    joint goals (2, 1 + M, 6), limit excess). The goals start with the ramp's last tick before
+    b, then the M ticks of the stand-down, as the engine plays them."""
+    ramp = _Motion("", *_schedule(start, target, cycles, rate_hz, start_phase))
+    hip_y = hip_y_of(profile)
+    out = []
+    for m in _stand_downs(ramp, start, target, cycles, start_phase, stand, stand_cycles, rate_hz):
+        q, excess = joint_goals(profile, hip_y, m.parts, m.weights, m.phases)
+        out.append((m.boundary, q, excess))
+    return out
 
 
 def describe_changes(old: GaitParams, new: GaitParams) -> list[dict]:
@@ -222,4 +326,5 @@ def _flatten(doc, prefix=""):
     return out
 
 
-__all__ = ["SafetyConfig", "Verdict", "validate_push", "check_transition", "ramp_goals", "describe_changes"]
+__all__ = ["SafetyConfig", "Verdict", "validate_push", "check_transition", "ramp_goals", "stand_down_goals",
+           "describe_changes"]

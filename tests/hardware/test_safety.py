@@ -14,10 +14,11 @@ from gaitdeck.gait.analysis import AnalysisOptions, analyze
 from gaitdeck.gait.params import GaitParams
 from gaitdeck.gait.presets import get_preset, preset_names
 from gaitdeck.hardware import protocol
-from gaitdeck.hardware.engine import Engine, EngineConfig, StagedSet
+from gaitdeck.hardware.engine import Engine, EngineConfig, StagedSet, TransitionOrigin
 from gaitdeck.hardware.gait_player import (CompiledGait, Mixture, hip_y_of, joint_goals, smoothstep, stand_params,
                                            sway_params)
-from gaitdeck.hardware.safety import SafetyConfig, check_transition, describe_changes, ramp_goals, validate_push
+from gaitdeck.hardware.safety import (SafetyConfig, check_transition, describe_changes, ramp_goals, stand_down_goals,
+                                      validate_push)
 
 from .ideal_backend import IdealBackend
 
@@ -201,11 +202,13 @@ class Tick:
         self.engine = Engine(self.backend, profile, initial, config, on_event=self.events.append,
                              clock=lambda: self.t[0])
         self.engine.open()
+        self.heartbeats = True  # False: the operator's heartbeats stop (the watchdog trips 0.5 s later)
 
     def until(self, pred, max_ticks=5000):
         for _ in range(max_ticks):
             self.t[0] += self.engine.config.dt_s
-            self.engine.heartbeat()
+            if self.heartbeats:
+                self.engine.heartbeat()
             self.engine.tick()
             if pred():
                 return
@@ -344,3 +347,148 @@ def test_a_set_checked_against_a_stale_origin_is_refused_by_the_engine(profile):
     e.submit("stage", staged=v.staged)
     rig.until(lambda: True)
     assert e.staged is v.staged and rig.events[-1]["event"] == "staged"
+
+
+# ---------------------------------------------------------------------------- stand-downs that cut a ramp short
+
+
+def walking(profile, params, version, config=None):
+    """A rig walking ``params`` (fully applied) and where a set pushed now would start."""
+    rig = Tick(profile, StagedSet.of(params, f"{version}-init"), config or EngineConfig())
+    rig.engine.submit("stage", staged=StagedSet.of(params, version))
+    rig.engine.submit("start")
+    rig.until(lambda: rig.engine.applied_version == version)
+    return rig, rig.engine.transition_origin()
+
+
+def march(hip_height, frequency, sway):
+    doc = doc_of("march_in_place", hip_height=hip_height, frequency=frequency)
+    doc["y"]["terms"][0]["amplitude"] = sway
+    return GaitParams.model_validate(doc)
+
+
+#: a quick, crouched march: 1.05 Hz, hips at 0.57 m, 4 cm of sway (a quicker cadence needs less)
+QUICK = march(0.57, 1.05, 0.04)
+
+
+def test_a_stand_down_that_cuts_a_ramp_short_is_checked(profile):
+    """Walking a quick crouched march, the tall slow march (TALL) is pushed. Both sets are
+    fine, so are the ramp from one to the other and the stand-downs from either set: the old
+    check accepted the push. But half a cycle into the ramp the blend is still 84 % the quick
+    march (knees bent, phase running at nearly 1.05 Hz), and a lost heartbeat there (the
+    dashboard killed) stands the robot down from that blend into TALL's stand pose in half a
+    cycle: the right knee, bent 1.35 rad under the foot coming down, straightens to 0.52 rad
+    in 0.62 s while the step's own motion still runs, 2.58 rad/s at its peak, more than the
+    check allows (90 % of the servos' no-load speed, 2.29 rad/s). The engine plays exactly
+    that, and has to clamp it; a stop a cycle in (2.24 rad/s) is just fine.
+
+    No pair of the shipped presets does this (they share a hip height within 4 cm and a
+    frequency: test_the_walking_presets_are_accepted_...); both sets here are the march
+    preset with the two things an operator tunes first, the hip height and the cadence (and
+    the sway the analysis needs for that cadence), each accepted on its own."""
+    for params in (QUICK, TALL):
+        assert validate_push(params, "own", profile).accepted
+    rig, origin = walking(profile, QUICK, "quick")
+    e = rig.engine
+    verdict = validate_push(TALL, "tall", profile, origin)
+    assert not verdict.accepted and verdict.summary["ok"]
+    assert verdict.reasons and all(
+        r.startswith(f"the stand-down after a lost heartbeat 0.5 cycles into the ramp into this set from quick at "
+                     f"phase {origin.phase:g} needs") and "knee" in r for r in verdict.reasons), verdict.reasons
+    # nothing else is: not the ramp, nor the stand-downs from TALL itself; nor a start from stand
+    assert validate_push(TALL, "tall", profile, TransitionOrigin(None, 0.0, origin.stand)).accepted
+    # the engine stands down from that blend: heartbeats stop just before the ramp starts, the
+    # watchdog trips in its first half cycle, the robot stands from the next half-cycle boundary
+    e.submit("stage", staged=StagedSet.of(TALL, "tall"))
+    rig.until(lambda: e.phase > origin.phase - 0.4)
+    rig.heartbeats = False
+    rig.until(lambda: e.ramp is not None and e.ramp.kind == "apply")
+    assert e.ramp.start_phase == origin.phase and e.rate_limited_ticks == 0
+    rig.until(lambda: e.ramp.kind == "stand")
+    assert e.ramp.start_phase == origin.phase + 0.5 and e.ramp.target is e.walk.stand and e.walk.gait.version == "tall"
+    a = float(smoothstep(0.5 / 2.0))  # the blend stood down from: still mostly the quick march
+    assert e.ramp.start.parts == (origin.walking.parts[0], e.walk.gait)
+    np.testing.assert_allclose(e.ramp.start.weights, (1 - a, a))
+    assert [(x["event"], x.get("version")) for x in rig.events if x["event"] in ("watchdog", "interrupted")] == \
+        [("watchdog", None), ("interrupted", "tall")]
+    rig.until(lambda: e.state == "standing")
+    assert e.rate_limited_ticks > 0  # the servos could not have followed: the clamp held the goals back
+    # walked to its end, the same ramp needs no clamp
+    rig, origin = walking(profile, QUICK, "quick")
+    rig.engine.submit("stage", staged=StagedSet.of(TALL, "tall"))
+    rig.until(lambda: rig.engine.applied_version == "tall")
+    assert rig.engine.rate_limited_ticks == 0
+
+
+def test_every_boundary_a_ramp_crosses_is_a_stand_down_checked(profile):
+    """The boundaries: each half cycle a tick of the ramp crosses, not the one it starts on."""
+    a, b = StagedSet.of(get_preset("march_in_place"), "a"), StagedSet.of(get_preset("forward_walk"), "b")
+    rate = SafetyConfig().rate_hz
+
+    def boundaries(start, target, cycles, at):
+        return [x for x, _, _ in stand_down_goals(profile, start, target, cycles, rate, b.stand, 0.5, at)]
+
+    assert boundaries(Mixture.single(a.gait), b.gait, 2.0, 5.0) == [5.5, 6.0, 6.5, 7.0]
+    assert boundaries(Mixture.single(a.stand), b.sway, 2.0, 0.0) == [0.5, 1.0, 1.5, 2.0]  # the sway-in
+    assert boundaries(Mixture.single(b.sway), b.gait, 2.0, 2.0) == [2.5, 3.0, 3.5, 4.0]
+    assert boundaries(Mixture.single(b.sway), b.gait, 2.0, 0.2) == [0.5, 1.0, 1.5, 2.0]
+    assert boundaries(Mixture.single(a.gait), b.gait, 0.3, 5.0) == []  # over before the next half cycle
+    # one reason per boundary, named: with no time to stand down, every one fails
+    reasons = check_transition(profile, TransitionOrigin(Mixture.single(a.gait), 5.0, a.stand), b,
+                               SafetyConfig(stand_ramp_cycles=0.02))
+    named = {r.split(" into ")[0] for r in reasons if r.startswith("the stand-down after")
+             and "into the ramp into this set from a at phase 5" in r}
+    assert named == {"the stand-down after a lost heartbeat 0.5 cycles", "the stand-down after a stop 1 cycle",
+                     "the stand-down after a lost heartbeat 1.5 cycles", "the stand-down after a stop 2 cycles"}
+
+
+@pytest.mark.parametrize("cut", ["stop", "watchdog"])
+def test_the_stand_downs_checked_are_the_ones_the_engine_plays(profile, cut):
+    """A stop (or a lost heartbeat) during the apply ramp forward_walk -> turn_left, and
+    during the sway-in from a held stand pose of another height: the goals the engine sends
+    from the ramp's last tick to standing are the ones stand_down_goals generates, tick for
+    tick."""
+    config = EngineConfig()
+    v2 = StagedSet.of(params_of("turn_left", frequency=0.8), "v2")
+    rig, origin = walking(profile, get_preset("forward_walk"), "v1", config)
+    cases = [(rig, origin.walking, v2.gait, config.ramp_cycles, origin.phase, v2, 1.0)]
+    held = Tick(profile, StagedSet.of(TALL, "tall"), config)  # standing tall; starts a low set
+    low = StagedSet.of(LOW, "low")
+    cases.append((held, Mixture.single(held.engine.stand), low.sway, config.entry_cycles, 0.0, low, 1.0))
+    for rig, start, target, cycles, at, staged, into in cases:
+        e = rig.engine
+        b = at + into + (0.5 if cut == "watchdog" else 0.0)
+        expected = {x: q for x, q, _ in stand_down_goals(profile, start, target, cycles, config.rate_hz, staged.stand,
+                                                         config.stand_ramp_cycles, at)}[b]
+        e.submit("stage", staged=staged)
+        if e.state == "standing":
+            e.submit("start")
+        rig.until(lambda: e.ramp is not None and e.ramp.target is target)
+        if cut == "stop":
+            rig.until(lambda: e.phase > b - 1.0)
+            e.submit("stop")
+        else:  # trips 0.5 s later: 0.2 to 0.4 cycle before b at these frequencies
+            rig.until(lambda: e.phase > b - 0.5 - 0.45 * e.effective_mixture().frequency_hz)
+            rig.heartbeats = False
+        rig.until(lambda: e.ramp.kind == "stand")
+        assert e.ramp.start_phase == b and e.ramp.target is staged.stand
+        first = len(rig.backend.goals) - 2  # the ramp's last tick
+        rig.until(lambda: e.state == "standing")
+        played = np.array(rig.backend.goals[first:])
+        assert played.shape[0] == expected.shape[1]
+        np.testing.assert_allclose(played, np.moveaxis(expected, 1, 0), atol=1e-4)
+
+
+def test_the_walking_presets_are_accepted_from_standing_and_from_walking_each_other(profile):
+    """Every walking preset, pushed to an engine standing in (or walking) any walking preset,
+    with the mid-ramp stand-downs checked, from where that engine would really start it."""
+    assert len(GOOD) == 4
+    pushed = {name: get_preset(name) for name in GOOD}
+    for frm in GOOD:
+        standing = Tick(profile, StagedSet.of(get_preset(frm), frm), EngineConfig()).engine.transition_origin()
+        rig, walked = walking(profile, get_preset(frm), frm)
+        assert standing.walking is None and walked.walking is not None
+        for origin in (standing, walked):
+            for name, params in pushed.items():
+                verdict = validate_push(params, name, profile, origin)
+                assert verdict.accepted, (frm, origin.describe(), name, verdict.reasons)
