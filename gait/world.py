@@ -11,7 +11,6 @@ a double-support conflict, never hidden. With no foot down (flight), W keeps its
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -192,17 +191,21 @@ class Footprint:
         }
 
 
-def pelvis_and_foot_poses(walk: np.ndarray, feet_in_walk: np.ndarray, feet_yaw: np.ndarray, hip_height: float,
-                          torso_pitch: float, hip_y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def pelvis_and_foot_poses(walk: np.ndarray, feet_in_walk: np.ndarray, feet_yaw: np.ndarray,
+                          hip_height: float | np.ndarray, torso_pitch: float | np.ndarray,
+                          hip_y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Pelvis pose in the world and each foot's pose in its hip frame 0 (numpy reference).
 
     walk: (M, 3) walking frame (x, y, yaw); feet_in_walk: (2, M, 3) [m] (z = lift);
-    feet_yaw: (2, M) [rad]; hip_y: (2,) hip origin y in the pelvis frame [m].
+    feet_yaw: (2, M) [rad]; hip_height [m] and torso_pitch [rad]: one value or (M,), one a
+    sample (a ramp between sets); hip_y: (2,) hip origin y in the pelvis frame [m].
     Returns pelvis (M, 4, 4) = W o T(0, 0, H) o Ry(pitch) and poses (2, M, 4, 4) with
     R = Ry(-pitch) Rz(yaw_foot), p = Ry(-pitch) (foot - hip) expressed in W.
     """
-    c, s = math.cos(torso_pitch), math.sin(torso_pitch)
-    ry = np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+    height, pitch = np.asarray(hip_height, dtype=float), np.asarray(torso_pitch, dtype=float)
+    c, s = np.cos(pitch), np.sin(pitch)
+    ry = np.zeros(pitch.shape + (3, 3))  # (3, 3) or (M, 3, 3)
+    ry[..., 0, 0], ry[..., 0, 2], ry[..., 1, 1], ry[..., 2, 0], ry[..., 2, 2] = c, s, 1.0, -s, c
 
     def rot_z(yaw):
         out = np.zeros(yaw.shape + (3, 3))
@@ -217,13 +220,14 @@ def pelvis_and_foot_poses(walk: np.ndarray, feet_in_walk: np.ndarray, feet_yaw: 
     pelvis = np.zeros((m, 4, 4))
     pelvis[:, :3, :3] = rot_z(walk[:, 2]) @ ry
     pelvis[:, :2, 3] = walk[:, :2]
-    pelvis[:, 2, 3] = hip_height
+    pelvis[:, 2, 3] = height
     pelvis[:, 3, 3] = 1.0
     poses = np.zeros((2, m, 4, 4))
-    poses[..., :3, :3] = ry.T @ rot_z(feet_yaw)
-    hips = np.zeros((2, 1, 3))
-    hips[:, 0, 1] = hip_y
-    hips[:, 0, 2] = hip_height
-    poses[..., :3, 3] = (feet_in_walk - hips) @ ry  # row-vector form of Ry(-pitch) @ (foot - hip)
+    poses[..., :3, :3] = np.swapaxes(ry, -1, -2) @ rot_z(feet_yaw)
+    hips = np.zeros((2, m, 3))
+    hips[..., 1] = np.asarray(hip_y, dtype=float)[:, None]
+    hips[..., 2] = height
+    # row-vector form of Ry(-pitch) @ (foot - hip), each sample with its own Ry
+    poses[..., :3, 3] = ((feet_in_walk - hips)[..., None, :] @ ry)[..., 0, :]
     poses[..., 3, 3] = 1.0
     return pelvis, poses

@@ -195,22 +195,13 @@ def joint_goals(profile: RobotProfile, hip_y: np.ndarray, parts: tuple[CompiledG
                 phase_cycles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Joint angles (2, N, 6) [rad] of a blend at N phases, and the joint-limit excess (2, N, 6).
 
-    Hip height and torso pitch may differ between samples (a ramp), so the hip-frame poses
-    are built per distinct (height, pitch) pair; usually one or a few.
+    Hip height and torso pitch may differ between samples (a ramp): each sample's hip-frame
+    poses are built with its own, in one call.
     Raises :class:`UnreachablePoseError` if a foot is out of reach.
     """
     pos, yaw, scal = feet_in_walk(parts, weights, phase_cycles)
     n = pos.shape[1]
-    poses = np.empty((2, n, 4, 4))
-    hp = scal[:, [_H, _P]]
-    if n == 1 or np.all(hp == hp[0]):
-        groups = [(hp[0], slice(None))]
-    else:
-        keys, inv = np.unique(hp, axis=0, return_inverse=True)
-        groups = [(keys[g], inv.ravel() == g) for g in range(keys.shape[0])]
-    walk = np.zeros((n, 3))
-    for (height, pitch), sel in groups:
-        _, poses[:, sel] = pelvis_and_foot_poses(walk[sel], pos[:, sel], yaw[:, sel], float(height), float(pitch), hip_y)
+    _, poses = pelvis_and_foot_poses(np.zeros((n, 3)), pos, yaw, scal[:, _H], scal[:, _P], hip_y)
     return solve_legs_ik(profile, poses, np.asarray(phase_cycles, dtype=float).reshape(-1))
 
 

@@ -256,6 +256,12 @@ def _schedule(start: Mixture, target: CompiledGait, cycles: float, rate_hz: floa
     weight is smoothstep((phase - start_phase) / cycles), as Ramp.weight), tick by tick at
     ``rate_hz`` from ``first_phase`` (default the anchor) until the weight reaches 1: the
     phase sequence of the engine, the phase running at the blended frequency."""
+    for name, v in (("start_phase", start_phase), ("cycles", cycles), ("rate_hz", rate_hz),
+                    ("first_phase", 0.0 if first_phase is None else first_phase)):
+        if not math.isfinite(v):  # a NaN phase never reaches weight 1: the loop below would not end
+            raise ValueError(f"{name} is {v!r}: a ramp needs finite phases, length and rate")
+    if rate_hz <= 0:
+        raise ValueError(f"rate_hz is {rate_hz!r}: it must be > 0")
     dt = 1.0 / rate_hz
     parts = start.parts + ((target,) if target not in start.parts else ())
     f = np.array([p.scalars[0] for p in parts])

@@ -492,3 +492,12 @@ def test_the_walking_presets_are_accepted_from_standing_and_from_walking_each_ot
             for name, params in pushed.items():
                 verdict = validate_push(params, name, profile, origin)
                 assert verdict.accepted, (frm, origin.describe(), name, verdict.reasons)
+
+
+def test_a_ramp_with_a_nan_phase_is_an_error_not_a_hang(profile):
+    from gaitdeck.hardware.safety import ramp_goals
+
+    walk = CompiledGait.of(get_preset("forward_walk"), "w")
+    stand = CompiledGait.of(stand_params(get_preset("forward_walk")), "s")
+    with pytest.raises(ValueError, match="start_phase"):
+        ramp_goals(profile, Mixture.single(walk), stand, 0.5, 100.0, float("nan"))

@@ -272,3 +272,20 @@ def test_walk_cycle_equals_the_numpy_pipeline(name, shift):
     # the re-origin: the walking frame is the identity at t = 0
     np.testing.assert_allclose(walk[k], 0.0, atol=1e-12)
     np.testing.assert_allclose(se2_compose(se2_inverse(walk[k]), walk[k]), 0.0, atol=1e-12)
+
+
+def test_pelvis_and_foot_poses_with_a_height_and_pitch_per_sample(profile, rng):
+    """The numpy reference takes one hip height and torso pitch per sample (a ramp between
+    sets, gait_player): the same as calling it sample by sample with scalars."""
+    m = 40
+    walk = rng.normal(size=(m, 3)) * 0.1
+    feet = rng.normal(size=(2, m, 3)) * 0.1
+    yaw = rng.normal(size=(2, m)) * 0.2
+    height, pitch = 0.55 + 0.1 * rng.random(m), 0.3 * (rng.random(m) - 0.5)
+    hip_y = np.array([-0.08, 0.08])
+    pelvis, poses = pelvis_and_foot_poses(walk, feet, yaw, height, pitch, hip_y)
+    for k in range(m):
+        p1, q1 = pelvis_and_foot_poses(walk[k:k + 1], feet[:, k:k + 1], yaw[:, k:k + 1], float(height[k]),
+                                       float(pitch[k]), hip_y)
+        np.testing.assert_allclose(pelvis[k], p1[0], atol=1e-15)
+        np.testing.assert_allclose(poses[:, k], q1[:, 0], atol=1e-15)
