@@ -1,6 +1,7 @@
 """Shared fixtures: the shipped profile, its pinocchio model and a fresh copy of the YAML document."""
 
 import copy
+import time
 from importlib import resources
 
 import numpy as np
@@ -39,3 +40,17 @@ def rng(request):
     """A generator seeded from the test's name: deterministic, different per test."""
     seed = sum(ord(c) * (i + 1) for i, c in enumerate(request.node.name)) % (2**32)
     return np.random.default_rng(seed)
+
+
+@pytest.fixture
+def slow_validation(monkeypatch):
+    """Push validation on the bridge that takes 0.8 s, as on a small robot computer (15-100 ms here)."""
+    from gaitdeck.hardware import bridge as bridge_module
+
+    real = bridge_module.validate_push
+
+    def slow(*args, **kwargs):
+        time.sleep(0.8)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(bridge_module, "validate_push", slow)

@@ -470,20 +470,6 @@ def test_pushes_are_checked_with_the_engines_ramp(profile):
     assert verdict["type"] == "refused"
 
 
-@pytest.fixture
-def slow_validation(monkeypatch):
-    """Push validation that takes 0.8 s, as on a small robot computer (15-100 ms here)."""
-    from gaitdeck.hardware import bridge as bridge_module
-
-    real = bridge_module.validate_push
-
-    def slow(*args, **kwargs):
-        time.sleep(0.8)
-        return real(*args, **kwargs)
-
-    monkeypatch.setattr(bridge_module, "validate_push", slow)
-
-
 def test_heartbeats_and_an_estop_do_not_wait_behind_a_push(bridge, clients, slow_validation):
     """The operator's heartbeats feed the watchdog while its own push is validated (they queued
     behind it: after 0.5 s the robot stood), and its e-stop is taken at once."""

@@ -851,9 +851,8 @@ class StallingBackend(IdealBackend):
         return super().step(cmd, dt_s)
 
 
-def test_the_loop_counts_a_stall_and_the_gait_slows_through_it(profile):
-    params = get_preset("forward_walk")  # the same frequency as the initial march
-    backend = StallingBackend(stall_at=30, stall_s=0.08)
+def _walk_through_a_stall(profile, backend, params):
+    """The real-time loop walking ``params`` over ``backend`` for 60 ticks (one of them stalls)."""
     engine = Engine(backend, profile, StagedSet.of(get_preset("march_in_place"), "init"),
                     EngineConfig(entry_cycles=0.0))
     engine.open()
@@ -867,6 +866,13 @@ def test_the_loop_counts_a_stall_and_the_gait_slows_through_it(profile):
             time.sleep(0.01)
     finally:
         engine.stop_loop()
+    return engine
+
+
+def test_the_loop_counts_a_stall_and_the_gait_slows_through_it(profile):
+    params = get_preset("forward_walk")  # the same frequency as the initial march
+    backend = StallingBackend(stall_at=30, stall_s=0.08)
+    engine = _walk_through_a_stall(profile, backend, params)
     assert engine.missed_ticks >= 7 and max(backend.dts) >= 0.07  # the stall was counted and sent on
     walking = [s for s in engine.telemetry if s["state"] == "walking"]
     assert len(walking) >= 50
@@ -1010,19 +1016,7 @@ def test_a_simulated_robot_runs_in_lockstep_through_a_stall(profile):
     params = get_preset("forward_walk")
     backend = StallingBackend(stall_at=30, stall_s=0.08)
     backend.simulated_time = True
-    engine = Engine(backend, profile, StagedSet.of(get_preset("march_in_place"), "init"),
-                    EngineConfig(entry_cycles=0.0))
-    engine.open()
-    engine.submit("stage", staged=StagedSet.of(params, "v1"))
-    engine.submit("start")
-    engine.start_loop()
-    try:
-        deadline = time.monotonic() + 5.0
-        while backend.calls < 60 and time.monotonic() < deadline:
-            engine.heartbeat()
-            time.sleep(0.01)
-    finally:
-        engine.stop_loop()
+    engine = _walk_through_a_stall(profile, backend, params)
     assert engine.missed_ticks >= 7 and engine.sim_lag_s >= 0.07
     assert np.allclose(backend.dts, 0.01)  # never a long step
     assert engine.time_s == pytest.approx(0.01 * engine.tick_index)

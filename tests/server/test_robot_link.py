@@ -64,20 +64,6 @@ def link(profile, tmp_path, monkeypatch):
     made.close()
 
 
-@pytest.fixture
-def slow_validation(monkeypatch):
-    """Push validation that takes 0.8 s, as on a small robot computer."""
-    from gaitdeck.hardware import bridge as bridge_module
-
-    real = bridge_module.validate_push
-
-    def slow(*args, **kwargs):
-        time.sleep(0.8)
-        return real(*args, **kwargs)
-
-    monkeypatch.setattr(bridge_module, "validate_push", slow)
-
-
 def drop_connections(bridge):
     """The network goes: every connection is cut on the bridge's side (no close handshake)."""
     for c in list(bridge.clients):
