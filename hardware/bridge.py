@@ -374,7 +374,8 @@ class Bridge:
     def status(self) -> dict:
         s = self.engine.status()
         s["operator"] = self.operator.label if self.operator else None
-        s["clients"] = len(self.clients)
+        s["clients"] = sum(1 for c in list(self.clients) if c.authed)  # who can see the robot
+        s["connections"] = len(self.clients)  # with those still to authenticate
         s["bridge"] = BRIDGE_VERSION
         s["profile"] = self.profile.name
         # what a push must meet here (--min-margin; the ramps are the engine's): a dashboard

@@ -688,3 +688,15 @@ def test_stop_twice_is_harmless(profile):
     b.stop()
     b.stop()  # raised "Event loop is closed"
     assert b.engine.state == "closed"
+
+
+def test_unauthenticated_connections_are_not_counted_as_clients(bridge, clients):
+    op = clients("operator")
+    stranger = Raw(bridge.url)  # connected, never authenticates
+    try:
+        wait_until(lambda: bridge.status()["connections"] == 2, 2.0, "the second connection")
+        assert op.status()["clients"] == 1
+        stranger.login()
+        assert op.status()["clients"] == 2
+    finally:
+        stranger.close()
