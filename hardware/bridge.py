@@ -19,6 +19,7 @@ from __future__ import annotations
 import asyncio
 import itertools
 import logging
+import secrets
 import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
@@ -117,6 +118,7 @@ class Bridge:
         self._error: BaseException | None = None
         self._validator = ThreadPoolExecutor(1, thread_name_prefix="gaitdeck-validate")
         self.push_log: list[dict] = []
+        self.boot_id = secrets.token_hex(8)  # new at every start: a client can tell a restarted bridge
 
     # ------------------------------------------------------------------ life cycle
     def start(self, timeout_s: float = 30.0) -> int:
@@ -376,6 +378,7 @@ class Bridge:
         s["operator"] = self.operator.label if self.operator else None
         s["clients"] = sum(1 for c in list(self.clients) if c.authed)  # who can see the robot
         s["connections"] = len(self.clients)  # with those still to authenticate
+        s["boot_id"] = self.boot_id
         s["bridge"] = BRIDGE_VERSION
         s["profile"] = self.profile.name
         # what a push must meet here (--min-margin; the ramps are the engine's): a dashboard

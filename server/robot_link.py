@@ -116,6 +116,7 @@ class RobotLink:
         self._reconnect_stop: threading.Event | None = None
         self.reconnecting = False
         self.bad_samples = 0  # malformed telemetry samples dropped (see telemetry_sample_problem)
+        self._boot_id: str | None = None  # of the bridge the link is to (its status' boot_id)
         self.bad_sample_reason: str | None = None
         self.reconnects = 0  # links re-established by themselves
 
@@ -177,6 +178,11 @@ class RobotLink:
             raise
         self.samples.clear()
         self.loop = {}
+        self.bad_samples, self.bad_sample_reason = 0, None  # counted per link
+        boot = (client.last_status or {}).get("boot_id")
+        if boot != self._boot_id:  # another bridge, or the same one restarted: it holds none of our pushes
+            self.last_verdict, self.last_pushed_params = None, None
+        self._boot_id = boot
         self.client, self.url, self._token, self.error = client, url, token, None
 
     def disconnect(self) -> None:
@@ -216,8 +222,6 @@ class RobotLink:
             self._reconnect_stop.set()
             self._reconnect_stop = None
         self.reconnecting = False
-        self.bad_samples = 0  # malformed telemetry samples dropped (see telemetry_sample_problem)
-        self.bad_sample_reason: str | None = None
 
     def _reconnect(self, lost: BridgeClient, url: str, token: str, stop: threading.Event, lost_error: str) -> None:
         for attempt in itertools.count(1):

@@ -119,6 +119,8 @@ def test_the_link_reconnects_when_the_bridge_restarts(bridges, link):
     link.connect(a.url, TOKEN)
     link.start_recording()
     wait_until(lambda: len(link.samples) > 10, 3.0, "telemetry")
+    link.push(get_preset("forward_walk"))
+    assert link.last_verdict["type"] == "accepted" and link.last_pushed_params is not None
     a.stop()
     wait_until(lambda: not link.connected, 3.0, "the link down")
     assert link.error.startswith("link lost") and link.status()["reconnecting"]
@@ -128,6 +130,8 @@ def test_the_link_reconnects_when_the_bridge_restarts(bridges, link):
     assert st["url"] == a.url and st["error"] is None and not st["reconnecting"] and st["reconnects"] == 1
     assert st["bridge"]["state"] == "standing" and len(b.clients) == 1
     assert b.operator is None  # an observer again: the lease is taken by the next command, not by reconnecting
+    # a restarted bridge holds none of the old one's pushes: no verdict or "last pushed set" to compare with
+    assert link.last_verdict is None and link.last_pushed_params is None
     t_new = b.engine.status()["time_s"]
     wait_until(lambda: link.samples and link.samples[-1]["t"] <= t_new + 5.0, 3.0, "the new bridge's telemetry")
     assert all(s["t"] <= t_new + 5.0 for s in link.samples)  # the old bridge's samples (its clock) are gone
