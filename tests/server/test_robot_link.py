@@ -125,7 +125,8 @@ def test_the_link_reconnects_when_the_bridge_restarts(bridges, link):
     wait_until(lambda: not link.connected, 3.0, "the link down")
     assert link.error.startswith("link lost") and link.status()["reconnecting"]
     b = bridges(port=port)
-    wait_until(lambda: link.connected, 10.0, "the link back")
+    # connected comes a few lines before the reconnect thread marks itself done (same lock)
+    wait_until(lambda: link.connected and not link.status()["reconnecting"], 10.0, "the link back")
     st = link.status()
     assert st["url"] == a.url and st["error"] is None and not st["reconnecting"] and st["reconnects"] == 1
     assert st["bridge"]["state"] == "standing" and len(b.clients) == 1
