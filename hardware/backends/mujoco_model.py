@@ -48,29 +48,19 @@ import numpy as np
 
 from ...kinematics.leg_fk import zero_pose_frames
 from ...kinematics.profile import JOINTS, LEGS, RobotProfile
+# the URDF / pinocchio model's names, so both trees name their bodies, joints and the foot
+# frame of Eq. 2.9 alike
+from ...kinematics.robot_model import PELVIS, joint_name, link_name
+from ...kinematics.robot_model import foot_frame_name as foot_site_name
 
-PELVIS = "pelvis"
 IMU_SITE = "imu"
 FLOOR = "floor"
 GYRO = "imu_gyro"
 ACCEL = "imu_accel"
 
 
-def joint_name(leg: str, joint: str) -> str:
-    return f"{leg}_{joint}"
-
-
-def link_name(leg: str, index: int) -> str:
-    return f"{leg}_{JOINTS[index]}_link"
-
-
 def foot_geom_name(leg: str) -> str:
     return f"{leg}_sole"
-
-
-def foot_site_name(leg: str) -> str:
-    """The foot frame of Eq. 2.9 (at the sole, below the ankle)."""
-    return f"{leg}_foot"
 
 
 def touch_sensor_name(leg: str) -> str:
