@@ -133,29 +133,9 @@ def run_push(params: str, bridge_url: str, token_file: str | None, version: str 
         print(f"gaitdeck push: bad input: {e}", file=sys.stderr)
         return EXIT_BAD_INPUT
     version = version or f"push-{int(time.time())}"
-    events: list[dict] = []  # every event from connect on: none can slip past a later wait
-    arrived = threading.Condition()
-
-    def on_message(msg: dict) -> None:
-        if msg.get("type") == "event":
-            with arrived:
-                events.append(msg)
-                arrived.notify_all()
-
-    def wait_event(pred, timeout_s: float, since: int = 0) -> dict | None:
-        """The first event from index ``since`` on that satisfies ``pred``, or None at timeout."""
-        deadline = time.monotonic() + timeout_s
-        with arrived:
-            while True:
-                hit = next((e for e in events[since:] if pred(e)), None)
-                left = deadline - time.monotonic()
-                if hit is not None or left <= 0:
-                    return hit
-                arrived.wait(min(left, 0.2))
-
     try:
         with BridgeClient(bridge_url, token, name="gaitdeck-push") as client:
-            client.add_listener(on_message)
+            mark = client.mark()  # the events from here on count, even those before a wait begins
             client.acquire_lease(force=force)
             verdict = client.push(p.model_dump(mode="json"), version)
             if verdict["type"] != "accepted":
@@ -171,19 +151,20 @@ def run_push(params: str, bridge_url: str, token_file: str | None, version: str 
                 client.start()
             if wait_applied_s > 0:
                 applied = lambda e: e.get("event") == "applied" and e.get("version") == version  # noqa: E731
-                if client.status().get("applied_version") != version and wait_event(applied, wait_applied_s) is None:
+                if client.status().get("applied_version") != version \
+                        and _first_event(client, applied, wait_applied_s, mark) is None:
                     print(f"gaitdeck push: {version} accepted but not applied within {wait_applied_s:g} s "
                           f"(state {client.status().get('state')})", file=sys.stderr)
                     return EXIT_LINK
                 print(f"gaitdeck push: {version} applied", flush=True)
             if hold_s > 0:
-                code = _hold(client, hold_s, wait_event, len(events))
+                code = _hold(client, hold_s, client.mark())
                 if code != EXIT_OK:
                     return code
                 if stop_at_end and client.status().get("state") == "walking":
-                    n = len(events)
+                    stopping = client.mark()
                     client.stop()
-                    stood = wait_event(lambda e: e.get("event") == "standing", 30.0, since=n)
+                    stood = _first_event(client, lambda e: e.get("event") == "standing", 30.0, stopping)
                     print("gaitdeck push: stopped, the robot stands" if stood else
                           "gaitdeck push: stop sent; no 'standing' within 30 s", flush=True)
             print(json.dumps({"version": version, "accepted": True}))
@@ -193,7 +174,20 @@ def run_push(params: str, bridge_url: str, token_file: str | None, version: str 
     return EXIT_OK
 
 
-def _hold(client, hold_s: float, wait_event, since: int) -> int:
+def _first_event(client, pred, timeout_s: float, since: int) -> dict | None:
+    """The first message after ``since`` (a ``client.mark()``) that satisfies ``pred``, or None
+    when none comes within ``timeout_s`` [s]."""
+    from .client import BridgeError
+
+    try:
+        return client.wait_for(pred, timeout_s, since=since)
+    except BridgeError as e:
+        if e.code == "timeout":
+            return None
+        raise
+
+
+def _hold(client, hold_s: float, since: int) -> int:
     """Stay the operator for ``hold_s`` [s] (the client's heartbeats keep the watchdog quiet),
     printing the state every 2 s; Ctrl-C ends it early. Exit 4 if the robot stops walking on
     its own account (e-stop, fault, fall) or the lease is taken."""
@@ -206,7 +200,11 @@ def _hold(client, hold_s: float, wait_event, since: int) -> int:
     print(f"gaitdeck push: holding the lease for {hold_s:g} s (Ctrl-C to stop the robot now)", flush=True)
     try:
         while (left := deadline - time.monotonic()) > 0:
-            hit = wait_event(lambda e: e.get("event") in bad, min(left, 2.0), since=since)
+            # the next mark is taken before the wait: whatever came during it is looked at again,
+            # nothing is skipped, and the client's bounded history never runs past the mark
+            following = client.mark()
+            hit = _first_event(client, lambda e: e.get("event") in bad, min(left, 2.0), since)
+            since = following
             if hit is not None:
                 print(f"gaitdeck push: the robot left the gait: {hit.get('event')}: {hit.get('reason', hit.get('by', ''))}",
                       file=sys.stderr)
