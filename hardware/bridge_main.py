@@ -70,7 +70,7 @@ def run_bridge(backend: str, device: str | None, baud: int | None, protocol: int
         bridge = Bridge(bk, profile, token, initial, host=host, port=port, engine_config=EngineConfig(rate_hz=rate_hz),
                         safety=safety)
     except InputError as e:
-        print(f"gaitdeck bridge: bad input: {e}", file=sys.stderr)
+        print(f"gaitdeck bridge: bad input: {e.describe()}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except (BackendError, OSError) as e:
         print(f"gaitdeck bridge: cannot open the {backend} backend: {e}", file=sys.stderr)
@@ -130,7 +130,7 @@ def run_push(params: str, bridge_url: str, token_file: str | None, version: str 
         p = load_params_or_preset(params)
         token = read_token(Path(token_file) if token_file else default_token_file())
     except InputError as e:
-        print(f"gaitdeck push: bad input: {e}", file=sys.stderr)
+        print(f"gaitdeck push: bad input: {e.describe()}", file=sys.stderr)
         return EXIT_BAD_INPUT
     version = version or f"push-{int(time.time())}"
     try:

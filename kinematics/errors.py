@@ -25,6 +25,20 @@ class InputError(GaitdeckError, ValueError):
     def to_dict(self) -> dict:
         return {"field": self.field, "reason": self.reason}
 
+    @property
+    def all_errors(self) -> list[dict]:
+        """Every field error: a subclass that validates a whole document lists them all."""
+        return getattr(self, "errors", None) or [self.to_dict()]
+
+    def describe(self) -> str:
+        """One line for one error; for several, a count and every ``field: reason`` on its own
+        line, as the API's ``errors`` list gives them (what the command lines print)."""
+        errors = self.all_errors
+        if len(errors) == 1:
+            return str(self)
+        lines = (f"{e['field']}: {e['reason']}" if e.get("field") else str(e.get("reason")) for e in errors)
+        return f"{len(errors)} problems:\n" + "\n".join(f"  {line}" for line in lines)
+
 
 class ProfileError(InputError):
     """A robot profile file is malformed or physically inconsistent."""

@@ -75,26 +75,35 @@ def format_summary(result) -> str:
     return "\n".join(lines)
 
 
+def bad_input(e, prog: str = "gaitdeck") -> int:
+    """Print every field error of an InputError (the field and the reason) and give exit 2."""
+    print(f"{prog}: bad input: {e.describe()}", file=sys.stderr)
+    return EXIT_BAD_INPUT
+
+
 def cmd_analyze(args) -> int:
+    from pydantic import ValidationError
+
     from ..gait.analysis import AnalysisOptions, analyze
+    from ..gait.errors import params_error_from_validation
     from ..gait.params_io import load_params_or_preset
     from ..kinematics.errors import InputError, UnreachablePoseError
 
     try:
         profile = _load_profile(args.profile)
         params = load_params_or_preset(args.params)
-        options = AnalysisOptions(sample_rate_hz=args.rate)
+        try:
+            options = AnalysisOptions(sample_rate_hz=args.rate)
+        except ValidationError as e:
+            raise params_error_from_validation(e) from None
     except InputError as e:
-        print(f"gaitdeck: bad input: {e}", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    except ValueError as e:  # pydantic errors of the options
-        print(f"gaitdeck: bad input: {e}", file=sys.stderr)
-        return EXIT_BAD_INPUT
+        if getattr(e, "field", "") == "sample_rate_hz":
+            e = type(e)("--rate", e.reason)
+        return bad_input(e)
     try:
         result = analyze(params, profile, options)
     except InputError as e:
-        print(f"gaitdeck: bad input: {e}", file=sys.stderr)
-        return EXIT_BAD_INPUT
+        return bad_input(e)
     except UnreachablePoseError as e:
         if args.json:
             print(json.dumps({"ok": False, "error": "unreachable_pose", **e.to_dict()}))
@@ -121,8 +130,7 @@ def cmd_presets(args) -> int:
     try:
         params = get_preset(args.name)
     except ParamsError as e:
-        print(f"gaitdeck: bad input: {e}", file=sys.stderr)
-        return EXIT_BAD_INPUT
+        return bad_input(e)
     sys.stdout.write(dump_params(params, args.format, args.name))
     return EXIT_OK
 
@@ -134,8 +142,7 @@ def cmd_urdf(args) -> int:
     try:
         text = urdf_from_profile(_load_profile(args.profile))
     except InputError as e:
-        print(f"gaitdeck: bad input: {e}", file=sys.stderr)
-        return EXIT_BAD_INPUT
+        return bad_input(e)
     if args.output:
         Path(args.output).write_text(text)
     else:

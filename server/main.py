@@ -85,7 +85,7 @@ def run_server(host: str, port: int, profile_path: str | None, data_dir: str | N
     try:
         app, ctx = build(host, profile_path, data_dir)
     except InputError as e:
-        print(f"gaitdeck: bad input: {e}", file=sys.stderr)
+        print(f"gaitdeck: bad input: {e.describe()}", file=sys.stderr)
         return 2
     robot_line = attach_robot(ctx, robot, robot_token_file)
     config = uvicorn.Config(app, host=host, port=port, log_level="warning")

@@ -93,6 +93,24 @@ def test_bad_values_exit_2_with_field_path(capsys, tmp_path):
     assert "frequency" in err and "finite" in err
 
 
+def test_a_bad_file_lists_every_error_not_only_the_first(capsys, tmp_path):
+    """The same list the API's 422 gives: each field with its reason, on a line of its own."""
+    doc = get_preset("forward_walk").model_dump(mode="json")
+    doc["x"]["terms"][0]["amplitude"] = 0.2
+    doc["frequency"] = 9.0
+    doc["bogus"] = 1
+    del doc["stance_width"]
+    path = tmp_path / "bad.yaml"
+    path.write_text(yaml.safe_dump(doc))
+    code, _, err = run(capsys, "analyze", str(path))
+    assert code == EXIT_BAD_INPUT
+    lines = err.strip().splitlines()
+    assert lines[0] == "gaitdeck: bad input: 4 problems:"
+    fields = sorted(line.strip().split(":", 1)[0] for line in lines[1:])
+    assert fields == ["bogus", "frequency", "stance_width", "x.terms.0.amplitude"]
+    assert "  x.terms.0.amplitude: 0.2 m exceeds the x bound of 0.15" in lines
+
+
 def test_missing_file_and_unknown_preset_exit_2(capsys, tmp_path):
     code, _, err = run(capsys, "analyze", str(tmp_path / "nope.json"))
     assert code == EXIT_BAD_INPUT and "cannot read" in err
@@ -108,7 +126,7 @@ def test_bad_profile_and_rate_exit_2(capsys, tmp_path):
     code, _, err = run(capsys, "analyze", "forward_walk", "--profile", str(bad))
     assert code == EXIT_BAD_INPUT and "dh" in err
     code, _, err = run(capsys, "analyze", "forward_walk", "--rate", "1")
-    assert code == EXIT_BAD_INPUT and "sample_rate_hz" in err
+    assert err.strip() == "gaitdeck: bad input: --rate: Input should be greater than or equal to 10"
 
 
 def test_unreachable_pose_exits_1_with_leg_time_and_deficit(capsys, tmp_path):
