@@ -15,10 +15,13 @@ from pathlib import Path
 import yaml
 from pydantic import ValidationError
 
+from ..kinematics.documents import Limits, parse_document, quote
 from .errors import ParamsError, params_error_from_validation
 from .params import AXIS_UNITS, SCHEMA_VERSION, GaitParams
 
 KIND = "gait-params"
+#: a parameter file is 1-4 kB; 64 kB leaves room for comments and long descriptions
+PARAMS_LIMITS = Limits(max_bytes=64 << 10, max_depth=12, max_nodes=20_000, max_aliases=50)
 
 
 def parse_params_document(data) -> GaitParams:
@@ -29,7 +32,8 @@ def parse_params_document(data) -> GaitParams:
     if "params" in data and data.get("gaitdeck") == KIND:
         version = data.get("schema_version")
         if version != SCHEMA_VERSION:
-            raise ParamsError("schema_version", f"file is schema version {version!r}; this gaitdeck reads version {SCHEMA_VERSION}")
+            raise ParamsError("schema_version", f"file is schema version {quote(version)}; this gaitdeck reads version "
+                                                f"{SCHEMA_VERSION}")
         data = data["params"]
         prefix = "params."
         if not isinstance(data, dict):
@@ -40,22 +44,17 @@ def parse_params_document(data) -> GaitParams:
         raise params_error_from_validation(e, prefix) from e
 
 
-def parse_params_text(text: str, fmt: str = "auto") -> GaitParams:
-    """Parse JSON or YAML text (``fmt`` 'json', 'yaml' or 'auto')."""
-    try:
-        if fmt == "json" or (fmt == "auto" and text.lstrip().startswith("{")):
-            data = json.loads(text)
-        else:
-            data = yaml.safe_load(text)
-    except (json.JSONDecodeError, yaml.YAMLError) as e:
-        raise ParamsError("", f"not valid {'JSON' if fmt == 'json' else 'JSON or YAML'}: {e}") from e
-    return parse_params_document(data)
+def parse_params_text(text: str | bytes, fmt: str = "auto") -> GaitParams:
+    """Parse JSON or YAML text (``fmt`` 'json', 'yaml' or 'auto') within :data:`PARAMS_LIMITS`;
+    a document over a limit raises :class:`~gaitdeck.kinematics.documents.DocumentError`."""
+    return parse_params_document(parse_document(text, fmt, PARAMS_LIMITS, what="parameter file"))
 
 
 def load_params(path: str | Path) -> GaitParams:
     p = Path(path)
     try:
-        text = p.read_text()
+        with p.open("rb") as f:  # never more than the limit (plus one byte, to tell it was over)
+            text = f.read(PARAMS_LIMITS.max_bytes + 1)
     except OSError as e:
         raise ParamsError("", f"cannot read {p}: {e.strerror or e}") from e
     fmt = "json" if p.suffix.lower() == ".json" else ("yaml" if p.suffix.lower() in (".yaml", ".yml") else "auto")

@@ -14,7 +14,6 @@ package (deg only in the file).
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -23,9 +22,9 @@ from pathlib import Path
 from typing import Annotated, Literal, Union
 
 import numpy as np
-import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
+from .documents import DocumentError, parse_document
 from .errors import ProfileError
 
 LEGS: tuple[str, str] = ("right", "left")
@@ -660,9 +659,9 @@ def load_profile(path: str | Path | None = None) -> RobotProfile:
             raise ProfileError("", f"cannot read profile {p}: {e.strerror or e}") from e
         where = str(p)
     try:
-        data = json.loads(text) if str(where).endswith(".json") else yaml.safe_load(text)
-    except (yaml.YAMLError, json.JSONDecodeError) as e:
-        raise ProfileError("", f"{where} is not valid YAML/JSON: {e}") from e
+        data = parse_document(text, "json" if str(where).endswith(".json") else "auto", what=f"profile {where}")
+    except DocumentError as e:
+        raise ProfileError(e.field, e.reason) from None
     return profile_from_dict(data)
 
 

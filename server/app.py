@@ -9,6 +9,7 @@ from contextlib import asynccontextmanager
 from fastapi import FastAPI
 
 from .context import AppContext
+from .limits import BodyLimits
 
 
 def create_app(ctx: AppContext) -> FastAPI:
@@ -27,6 +28,7 @@ def create_app(ctx: AppContext) -> FastAPI:
     app = FastAPI(title="gaitdeck", version="0.1.0", lifespan=lifespan,
                   description="Tune sinusoidal humanoid gaits (J. Han's method, CHARLI-2): analysis, presets, export.")
     app.state.ctx = ctx
+    app.add_middleware(BodyLimits)
     install_routers(app, ctx)
     if ctx.dashboard is not None:
         ctx.dashboard.mount(app)

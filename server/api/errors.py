@@ -16,6 +16,7 @@ from pydantic import BaseModel, Field
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from ...gait.analysis import to_jsonable
+from ...kinematics.documents import DocumentTooLargeError
 from ...kinematics.errors import InputError, UnreachablePoseError
 from ..robot_link import RobotLinkError
 from ..store import PresetNotFoundError, PresetUnreadableError, ReadOnlyPresetError, StoreError
@@ -84,7 +85,8 @@ def install(app: FastAPI) -> None:
         return JSONResponse(status_code=422, content=to_jsonable({"detail": str(exc), "errors": errors}))
 
     @app.exception_handler(PayloadTooLargeError)
-    async def too_large(request: Request, exc: PayloadTooLargeError):
+    @app.exception_handler(DocumentTooLargeError)
+    async def too_large(request: Request, exc: InputError):
         return _error(413, str(exc), exc.field, exc.reason)
 
     @app.exception_handler(UnreachablePoseError)

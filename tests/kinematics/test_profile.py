@@ -265,15 +265,15 @@ def test_unreadable_file(tmp_path):
     assert str(tmp_path) in info.value.reason
 
 
-@pytest.mark.parametrize("name, text", [("bad.yaml", "a: [1, 2\nb: }"), ("bad.json", "{bad json")])
-def test_invalid_yaml_or_json(tmp_path, name, text):
-    """Unparseable text is refused naming the file and saying it is not valid YAML/JSON."""
+@pytest.mark.parametrize("name, text, kind", [("bad.yaml", "a: [1, 2\nb: }", "YAML"), ("bad.json", "{bad json", "JSON")])
+def test_invalid_yaml_or_json(tmp_path, name, text, kind):
+    """Unparseable text is refused naming the file, the format and where it breaks."""
     path = tmp_path / name
     path.write_text(text)
     with pytest.raises(ProfileError) as info:
         load_profile(path)
     assert str(path) in info.value.reason
-    assert "not valid YAML/JSON" in info.value.reason
+    assert f"is not valid {kind}: " in info.value.reason and "line " in info.value.reason
 
 
 @pytest.mark.parametrize("text", ["", "- 1\n- 2\n", "just a string\n"])
