@@ -39,10 +39,15 @@ from typing import Annotated, Any, Literal, Union
 
 from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, ValidationError
 
+from ..kinematics.documents import DocumentError, Limits, parse_json, quote
+
 PROTOCOL_VERSION = 1
 MAX_MESSAGE_BYTES = 256 * 1024
 #: The websocket layer refuses frames beyond this outright (closes with 1009).
 HARD_LIMIT_BYTES = 4 * MAX_MESSAGE_BYTES
+#: a message is a few kB at most (a push); no NaN literals, no key twice
+MESSAGE_LIMITS = Limits(max_bytes=MAX_MESSAGE_BYTES, max_depth=12, max_nodes=20_000, max_int_digits=30,
+                        allow_nan=False)
 TELEMETRY_HZ = 25.0
 HEARTBEAT_PERIOD_S = 0.1  # clients send one every 100 ms; the watchdog trips after 0.5 s
 
@@ -152,19 +157,17 @@ def parse(raw: str | bytes):
     if size > MAX_MESSAGE_BYTES:
         raise ProtocolError("too_big", f"message of {size} bytes exceeds {MAX_MESSAGE_BYTES}", None, _id_of(raw))
     try:
-        doc = json.loads(raw, parse_constant=_not_json)
-    except ValueError as e:
-        raise ProtocolError("malformed", f"not JSON: {e}") from None
-    except RecursionError:  # "[[[[..." within the size limit: the decoder's stack, not ours
-        raise ProtocolError("malformed", "not JSON: nested too deeply") from None
+        doc = parse_json(raw, MESSAGE_LIMITS, what="message")
+    except DocumentError as e:  # not JSON, a key twice ({"type": "status", "type": "estop"}), too deep
+        raise ProtocolError("malformed", e.reason, e.field or None) from None
     if not isinstance(doc, dict):
         raise ProtocolError("malformed", "a message must be a JSON object")
     re = _reply_id(doc)
     if doc.get("v") != PROTOCOL_VERSION or isinstance(doc.get("v"), bool):
-        raise ProtocolError("version", f"protocol version {doc.get('v')!r} is not supported; this bridge speaks "
+        raise ProtocolError("version", f"protocol version {quote(doc.get('v'))} is not supported; this bridge speaks "
                                        f"{PROTOCOL_VERSION}", "v", re)
     if doc.get("type") not in MESSAGE_TYPES:
-        raise ProtocolError("unknown_type", f"unknown message type {doc.get('type')!r}; known: "
+        raise ProtocolError("unknown_type", f"unknown message type {quote(doc.get('type'))}; known: "
                                             f"{', '.join(MESSAGE_TYPES)}", "type", re)
     try:
         return _ADAPTER.validate_python(doc)

@@ -1,6 +1,7 @@
 """Shared fixtures: the shipped profile, its pinocchio model and a fresh copy of the YAML document."""
 
 import copy
+import threading
 import time
 from importlib import resources
 
@@ -42,15 +43,44 @@ def rng(request):
     return np.random.default_rng(seed)
 
 
+class ValidationGate:
+    """Holds the bridge's push validations that start after ``hold()`` until the test opens
+    the gate, so a check is still running at the moment the test chooses whatever the
+    machine's load (a fixed sleep raced it)."""
+
+    def __init__(self):
+        self.held = False
+        self.started = threading.Event()
+        self._open = threading.Event()
+
+    def hold(self) -> "ValidationGate":
+        self.held = True
+        return self
+
+    def wait_started(self, timeout_s: float = 10.0) -> None:
+        assert self.started.wait(timeout_s), "no push validation began"
+
+    def open(self) -> None:
+        self._open.set()
+
+
 @pytest.fixture
-def slow_validation(monkeypatch):
-    """Push validation on the bridge that takes 0.8 s, as on a small robot computer (15-100 ms here)."""
+def held_validation(monkeypatch):
+    """Push validation on the bridge that, once ``gate.hold()`` is called, waits for
+    ``gate.open()`` (as a slow robot computer would take its time), then checks the set."""
     from gaitdeck.hardware import bridge as bridge_module
 
     real = bridge_module.validate_push
+    gate = ValidationGate()
 
-    def slow(*args, **kwargs):
-        time.sleep(0.8)
+    def held(*args, **kwargs):
+        if not gate.held:
+            return real(*args, **kwargs)
+        gate.started.set()
+        if not gate._open.wait(30.0):
+            raise TimeoutError("the test never opened the validation gate")
         return real(*args, **kwargs)
 
-    monkeypatch.setattr(bridge_module, "validate_push", slow)
+    monkeypatch.setattr(bridge_module, "validate_push", held)
+    yield gate
+    gate.open()

@@ -470,21 +470,24 @@ def test_pushes_are_checked_with_the_engines_ramp(profile):
     assert verdict["type"] == "refused"
 
 
-def test_heartbeats_and_an_estop_do_not_wait_behind_a_push(bridge, clients, slow_validation):
+def test_heartbeats_and_an_estop_do_not_wait_behind_a_push(bridge, clients, held_validation):
     """The operator's heartbeats feed the watchdog while its own push is validated (they queued
-    behind it: after 0.5 s the robot stood), and its e-stop is taken at once."""
+    behind it: after 0.5 s the robot stood), and its status and e-stop are answered while the
+    check still runs (the gate is closed: an answer that waited for the push would never come)."""
     op, seen = walking(bridge, clients, applied=False)
     pushed = []
     pusher = threading.Thread(target=lambda: pushed.append(op.push(doc("turn_left"), "v2")))
+    held_validation.hold()
     pusher.start()
-    time.sleep(0.7)  # the push is still being validated; 7 heartbeats went meanwhile
+    held_validation.wait_started()
+    time.sleep(0.7)  # longer than the watchdog's 0.5 s: only heartbeats keep the robot walking
     assert pusher.is_alive()
     assert bridge.engine.state == "walking" and not events(seen, "watchdog")
-    t0 = time.monotonic()
     assert op.status()["state"] == "walking"
     assert op.estop()["state"] == "estop"
-    assert time.monotonic() - t0 < 0.3 and pusher.is_alive()
+    assert pusher.is_alive()
     wait_until(lambda: bridge.engine.state == "estop", 1.0, "the e-stop")
+    held_validation.open()
     pusher.join(5.0)
     assert pushed and pushed[0]["version"] == "v2"
     # the answer is what the engine did: an e-stop during the check means the set was not staged
@@ -492,14 +495,16 @@ def test_heartbeats_and_an_estop_do_not_wait_behind_a_push(bridge, clients, slow
     assert bridge.engine.staged is None and bridge.walk_params.frequency == get_preset("forward_walk").frequency
 
 
-def test_a_lease_taken_during_the_check_refuses_the_push(bridge, clients, slow_validation):
+def test_a_lease_taken_during_the_check_refuses_the_push(bridge, clients, held_validation):
     op = clients("operator")
     op.acquire_lease()
     pushed = []
     pusher = threading.Thread(target=lambda: pushed.append(op.push(doc("forward_walk"), "v1")))
+    held_validation.hold()
     pusher.start()
-    time.sleep(0.2)
+    held_validation.wait_started()
     clients("other").acquire_lease(force=True)
+    held_validation.open()
     pusher.join(5.0)
     assert pushed[0]["type"] == "refused" and "lease went to other" in pushed[0]["reasons"][0], pushed[0]
     assert bridge.engine.staged is None
@@ -527,14 +532,17 @@ def test_a_push_the_engine_does_not_take_is_refused_and_never_staged(bridge, cli
     assert bridge.engine.staged is None
 
 
-def test_what_follows_a_push_waits_for_its_verdict(bridge, slow_validation):
+def test_what_follows_a_push_waits_for_its_verdict(bridge, held_validation):
     """Only estop, heartbeat, status and subscribe overtake a push: a start sent right after it
     starts the pushed set, and the answers come in that order."""
     raw = Raw(bridge.url).login()
     raw.call("lease", id_=3, action="acquire")
+    held_validation.hold()
     raw.send(json.dumps({"v": 1, "type": "push", "id": 10, "version": "v1", "params": doc("forward_walk")}))
     raw.send(json.dumps({"v": 1, "type": "start", "id": 11}))
     raw.send(json.dumps({"v": 1, "type": "status", "id": 12}))
+    held_validation.wait_started()
+    held_validation.open()
     answers = []
     deadline = time.monotonic() + 5.0
     while len(answers) < 3:

@@ -170,7 +170,7 @@ def test_a_bridge_that_restarts_with_another_token_is_not_retried_for_ever(bridg
 # ---------------------------------------------------------------------------- a push when the link drops
 
 
-def test_a_push_whose_link_drops_has_an_unknown_verdict_not_a_plain_link_error(bridges, link, slow_validation):
+def test_a_push_whose_link_drops_has_an_unknown_verdict_not_a_plain_link_error(bridges, link, held_validation):
     """The bridge finishes a push under way when the link goes, so the set may be staged and
     walk on the next start; the dashboard said only "link lost" and kept the previous verdict."""
     import threading
@@ -187,9 +187,11 @@ def test_a_push_whose_link_drops_has_an_unknown_verdict_not_a_plain_link_error(b
             failed.append(e)
 
     pusher = threading.Thread(target=push)
+    held_validation.hold()
     pusher.start()
-    time.sleep(0.3)  # the bridge is checking it
+    held_validation.wait_started()  # the bridge is checking it
     drop_connections(a)
+    held_validation.open()
     pusher.join(5.0)
     assert failed and failed[0].kind == "link", failed
     e = failed[0]
@@ -201,7 +203,7 @@ def test_a_push_whose_link_drops_has_an_unknown_verdict_not_a_plain_link_error(b
     assert a.engine.status()["staged_version"] == "lost-1"  # it was: the message was right to say so
 
 
-def test_a_push_whose_verdict_is_lost_is_recorded_as_unknown(bridges, link, slow_validation, monkeypatch):
+def test_a_push_whose_verdict_is_lost_is_recorded_as_unknown(bridges, link, held_validation, monkeypatch):
     from gaitdeck.hardware.recording import TelemetryRecorder
 
     pushes = []
@@ -214,9 +216,11 @@ def test_a_push_whose_verdict_is_lost_is_recorded_as_unknown(bridges, link, slow
 
     pusher = threading.Thread(target=lambda: pytest.raises(RobotLinkError, link.push, get_preset("forward_walk"),
                                                            "lost-2"))
+    held_validation.hold()
     pusher.start()
-    time.sleep(0.3)
+    held_validation.wait_started()
     drop_connections(a)
+    held_validation.open()
     pusher.join(5.0)
     assert pushes and pushes[-1][0] == "lost-2" and pushes[-1][1]["type"] == "unknown", pushes
 
