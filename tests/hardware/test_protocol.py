@@ -83,6 +83,18 @@ def test_nan_and_infinity_are_not_json(value):
     assert e.code == "malformed"
 
 
+def test_a_key_given_twice_is_malformed_not_resolved_to_the_last():
+    """A status that a naive reader would take for an e-stop (json keeps the last key)."""
+    e = refused('{"type": "status", "v": 1, "id": 3, "type": "estop"}')
+    assert e.code == "malformed" and e.field == "type" and "appears twice" in e.message
+
+
+def test_errors_quote_a_short_piece_of_the_bad_value():
+    for doc in ({"v": ["x" * 1000] * 50, "type": "status"}, {"v": 1, "type": "y" * 100_000}):
+        e = refused(json.dumps(doc))
+        assert e.code in ("version", "unknown_type") and len(e.message) < 600, len(e.message)
+
+
 def test_oversized_messages():
     big = msg("push", version="v", params={"pad": "a" * MAX_MESSAGE_BYTES})
     for raw in (big, big.encode()):
