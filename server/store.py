@@ -7,7 +7,7 @@ saved preset is also a parameter file ``gaitdeck analyze`` reads.
 - Writes are atomic: a temp file in the same directory (``.NAME.json.*.tmp``), fsync,
   ``os.replace``, fsync of the directory. A crash mid-save leaves the old file or the new
   one, never a broken one; a temp file left behind is never listed (names cannot start with
-  a dot) and is removed the next time the store opens.
+  a dot) and is removed the next time the store opens, unless a save is under way then.
 - Built-in presets (``gait.presets``) are listed with the saved ones and are read-only.
 - A file of an older schema version loads if a migration to the current version exists
   (``MIGRATIONS``), else it is refused with a message naming the file and its version.
@@ -17,6 +17,8 @@ saved preset is also a parameter file ``gaitdeck analyze`` reads.
 
 from __future__ import annotations
 
+import contextlib
+import fcntl
 import json
 import os
 import re
@@ -40,7 +42,8 @@ _NAME_RE = re.compile(r"[A-Za-z0-9_-][A-Za-z0-9_.-]{0,63}")  # used with fullmat
 MAX_DESCRIPTION = 500
 MAX_FILE_BYTES = 1 << 20  # a saved set is ~2 kB; anything this big is not ours
 TEMP_SUFFIX = ".tmp"
-STALE_TEMP_S = 600.0  # temp files older than this are leftovers of a crash
+WRITERS_LOCK = ".writers.lock"
+STALE_TEMP_S = 600.0  # with a save under way elsewhere, temp files older than this are a crash's
 
 #: Migrations of a stored document, keyed by the version they upgrade *from*: each takes the
 #: whole envelope of version v and returns the envelope of version v + 1. None exist yet
@@ -142,9 +145,37 @@ def _fsync_dir(path: Path) -> None:
         os.close(fd)
 
 
+@contextlib.contextmanager
+def _writers_lock(directory: Path, exclusive: bool):
+    """The directory's writer lock (``.writers.lock``, flock): every save holds it shared for
+    its temp file's life; the clean-up at start takes it exclusive without waiting, so it
+    removes temp files only when no process, this one or another, is in the middle of a save.
+    A killed process's lock goes with it. Yields whether the lock was taken."""
+    try:
+        fd = os.open(directory / WRITERS_LOCK, os.O_RDWR | os.O_CREAT, 0o600)
+    except OSError:
+        yield False
+        return
+    try:
+        try:
+            fcntl.flock(fd, (fcntl.LOCK_EX | fcntl.LOCK_NB) if exclusive else fcntl.LOCK_SH)
+        except OSError:
+            yield False
+            return
+        yield True
+    finally:
+        os.close(fd)
+
+
 def atomic_write_text(path: Path, text: str) -> None:
     """Write ``text`` to ``path`` so a crash leaves the old file or the new one, never a mix."""
     path = Path(path)
+    with _writers_lock(path.parent, exclusive=False):
+        _write_replace(path, text)
+    _fsync_dir(path.parent)
+
+
+def _write_replace(path: Path, text: str) -> None:
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=TEMP_SUFFIX)
     try:
         with os.fdopen(fd, "w", encoding="utf-8") as f:
@@ -158,7 +189,6 @@ def atomic_write_text(path: Path, text: str) -> None:
         except OSError:
             pass
         raise
-    _fsync_dir(path.parent)
 
 
 class PresetStore:
@@ -196,15 +226,19 @@ class PresetStore:
         return sorted(names)
 
     def _remove_stale_temp_files(self) -> None:
-        now = time.time()
+        """Temp files of saves that were killed: every one when no save is under way anywhere
+        (the writer lock is free), else only those older than STALE_TEMP_S."""
         try:
-            entries = list(os.scandir(self.directory))
+            entries = [e for e in os.scandir(self.directory) if e.name.startswith(".") and e.name.endswith(TEMP_SUFFIX)]
         except OSError:
             return
-        for e in entries:
-            if e.name.startswith(".") and e.name.endswith(TEMP_SUFFIX):
+        if not entries:
+            return
+        with _writers_lock(self.directory, exclusive=True) as alone:
+            now = time.time()
+            for e in entries:
                 try:
-                    if now - e.stat().st_mtime > STALE_TEMP_S:
+                    if alone or now - e.stat().st_mtime > STALE_TEMP_S:
                         os.unlink(e.path)
                 except OSError:
                     pass

@@ -171,16 +171,23 @@ def test_odd_directory_entries(store):
     assert not huge.readable and "bytes" in huge.error
 
 
-def test_stale_temp_files_are_removed_when_the_store_opens(tmp_path):
+def test_temp_files_of_killed_saves_are_removed_when_the_store_opens(tmp_path):
+    """With no save under way anywhere (the writer lock is free), every temp file is a killed
+    save's, however fresh; while a save holds the lock, only the old ones are removed."""
     s = PresetStore(tmp_path)
     s.save("a", get_preset("turn_left"))
     stale, fresh = s.directory / ".a.json.old.tmp", s.directory / ".a.json.new.tmp"
-    stale.write_text("{")
-    fresh.write_text("{")
     past = time.time() - 2 * store_mod.STALE_TEMP_S
+    for f in (stale, fresh):
+        f.write_text("{")
     os.utime(stale, (past, past))
+    with store_mod._writers_lock(s.directory, exclusive=False) as held:  # a save in another process
+        assert held
+        PresetStore(tmp_path)
+    assert not stale.exists() and fresh.exists()  # the fresh one may be that save's
     PresetStore(tmp_path)
-    assert not stale.exists() and fresh.exists()  # a fresh one may belong to a save in progress
+    assert not fresh.exists()
+    assert s.get("a").params == get_preset("turn_left")
 
 
 def test_a_failed_save_keeps_the_old_file_and_leaves_no_temp(store, monkeypatch):
@@ -194,7 +201,7 @@ def test_a_failed_save_keeps_the_old_file_and_leaves_no_temp(store, monkeypatch)
         store.save("keep", get_preset("march_in_place"))
     monkeypatch.undo()
     assert store.params("keep") == get_preset("turn_left")
-    assert sorted(p.name for p in store.directory.iterdir()) == ["keep.json"]
+    assert sorted(p.name for p in store.directory.iterdir() if p.name != store_mod.WRITERS_LOCK) == ["keep.json"]
 
 
 def test_save_fsyncs_the_file_and_the_directory(store, monkeypatch):
@@ -306,8 +313,9 @@ def test_kill_9_during_saves_loses_nothing(tmp_path):
         for f in data.joinpath("presets").iterdir():
             if not f.name.startswith("."):
                 json.loads(f.read_text())  # every non-temp file is whole JSON
-    temps = [f.name for f in data.joinpath("presets").iterdir() if f.name.startswith(".")]
+    temps = [f.name for f in data.joinpath("presets").iterdir() if f.name.endswith(store_mod.TEMP_SUFFIX)]
     print(f"kill -9 test: {saves} saves, {mid_save_kills}/8 kills inside a save, temp files left: {len(temps)}")
+    assert temps == []  # the store opened after each kill removed the killed save's temp file
     assert saves > 20
     assert mid_save_kills >= 1, "no kill landed inside a save; the test did not test anything"
 
