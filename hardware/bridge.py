@@ -19,6 +19,7 @@ from __future__ import annotations
 import asyncio
 import itertools
 import logging
+import math
 import secrets
 import threading
 import time
@@ -32,6 +33,7 @@ from websockets.exceptions import ConnectionClosed
 from ..gait.params import GaitParams
 from ..kinematics.profile import RobotProfile
 from . import protocol as P
+from .admission import CLOSE_TRY_LATER, PREAUTH_MAX_BYTES, Admission, PeerFailures, RateLimit, set_frame_limit
 from .auth import token_matches
 from .backends.base import Backend
 from .engine import Engine, EngineConfig, StagedSet
@@ -78,6 +80,8 @@ class Client:
     last_seen: float = field(default_factory=time.monotonic)
     #: the close of a connection that did not authenticate in time (kept: a bare task may be collected)
     auth_close: asyncio.Task | None = None
+    peer: str = ""  # the remote address, for the per-address count of wrong tokens
+    rate: RateLimit = field(default_factory=RateLimit)
 
     @property
     def label(self) -> str:
@@ -119,6 +123,10 @@ class Bridge:
         self._validator = ThreadPoolExecutor(1, thread_name_prefix="gaitdeck-validate")
         self.push_log: list[dict] = []
         self.boot_id = secrets.token_hex(8)  # new at every start: a client can tell a restarted bridge
+        self.admission = Admission()
+        self.peer_failures = PeerFailures()
+        self.refused_connections = 0
+        self._refusal_logged = 0.0
 
     # ------------------------------------------------------------------ life cycle
     def start(self, timeout_s: float = 30.0) -> int:
@@ -180,7 +188,17 @@ class Bridge:
     async def _handle(self, ws: ServerConnection) -> None:
         """One connection's messages, answered in order, except that the few in ``OVERTAKE`` do
         not wait for a push of the same client under validation (at most one is)."""
-        client = Client(ws, next(self._numbers))
+        why = self.admission.refusal(len(self.clients), sum(1 for c in self.clients if not c.authed))
+        if why is not None:  # closed at once: a flood of connections must not hold file descriptors
+            self.refused_connections += 1
+            if time.monotonic() - self._refusal_logged > 10.0:
+                self._refusal_logged = time.monotonic()
+                log.warning("refusing connections: %s (%d refused so far)", why, self.refused_connections)
+            await ws.close(CLOSE_TRY_LATER, why[:120])
+            return
+        set_frame_limit(ws, PREAUTH_MAX_BYTES)  # a hello or an auth is well under 1 kB
+        peer = ws.remote_address[0] if isinstance(ws.remote_address, tuple) else str(ws.remote_address)
+        client = Client(ws, next(self._numbers), peer=str(peer))
         self.clients.add(client)
         pushing: asyncio.Task | None = None
         # a handle, not a task awaiting the close: cancelling it when the handler ends is a no-op
@@ -193,13 +211,20 @@ class Bridge:
                 msg = await self._parse(client, raw)
                 if msg is None:
                     continue
+                if not self._within_rate(client, msg):
+                    await self._send(client, P.error("rate_limited", f"more than {client.rate.rate_hz:g} requests a "
+                                                                     "second; slow down", "type", msg.id))
+                    continue
                 if pushing is not None and msg.type not in OVERTAKE:
                     await pushing  # a start right after a push starts the pushed set
                     pushing = None
                 if msg.type == "push":
                     pushing = asyncio.create_task(self._answer(client, msg))
                     continue
+                was_authed = client.authed
                 await self._answer(client, msg)
+                if client.authed and not was_authed:
+                    set_frame_limit(ws, P.HARD_LIMIT_BYTES)
                 if client.auth_failures >= MAX_AUTH_FAILURES:
                     await ws.close(1008, "too many failed authentications")
                     break
@@ -213,6 +238,10 @@ class Bridge:
             if self.operator is client:
                 self.operator = None  # the watchdog stands the robot if it was walking
                 self._broadcast_status()
+
+    def _within_rate(self, client: Client, msg) -> bool:
+        """The operator and every e-stop are never limited; anyone else's requests are."""
+        return client is self.operator or msg.type == "estop" or client.rate.allow()
 
     def _auth_timeout(self, client: Client, after_s: float) -> None:
         if client.authed or client not in self.clients:
@@ -273,11 +302,17 @@ class Bridge:
         if not client.hello:
             raise P.ProtocolError("hello_first", "say hello first (protocol version check)", "type", msg.id)
         if t == "auth":
+            wait_s = self.peer_failures.blocked_for_s(client.peer)
+            if wait_s > 0:  # not checked: guesses from this address do not count while it waits
+                client.auth_failures = MAX_AUTH_FAILURES
+                raise P.ProtocolError("auth", f"too many wrong tokens from {client.peer}; try again in "
+                                              f"{math.ceil(wait_s):.0f} s", "token", msg.id)
             if token_matches(self.token, msg.token):
                 client.authed = True
                 client.auth_failures = 0
                 return {**ok, "authenticated": True, "status": self.status()}
             client.auth_failures += 1
+            self.peer_failures.failed(client.peer)
             raise P.ProtocolError("auth", "wrong token", "token", msg.id)
         if not client.authed:
             raise P.ProtocolError("auth_required", "authenticate first (auth with the bridge's token)", "type", msg.id)

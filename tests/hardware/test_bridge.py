@@ -708,3 +708,71 @@ def test_unauthenticated_connections_are_not_counted_as_clients(bridge, clients)
         assert op.status()["clients"] == 2
     finally:
         stranger.close()
+
+
+# ---------------------------------------------------------------------------- admission and limits
+
+
+def test_a_large_frame_before_authentication_closes_the_connection_unread(bridge):
+    from gaitdeck.hardware.admission import PREAUTH_MAX_BYTES
+
+    raw = Raw(bridge.url)
+    assert raw.call("hello", protocol=1)["type"] == "hello"
+    raw.send(json.dumps({"v": 1, "type": "auth", "id": 2, "token": "x" * (PREAUTH_MAX_BYTES + 10)}))
+    with pytest.raises(ConnectionClosed) as info:
+        raw.answer(2)
+    assert info.value.rcvd is not None and info.value.rcvd.code == 1009  # message too big
+    ok = Raw(bridge.url).login()  # after auth the full limit holds: a push of a few kB goes through
+    ok.call("lease", id_=3, action="acquire")
+    assert ok.call("push", id_=4, version="v1", params=doc("forward_walk"))["type"] == "accepted"
+    ok.close()
+
+
+def test_connections_over_the_unauthenticated_cap_are_closed_at_once(bridge):
+    from gaitdeck.hardware.admission import CLOSE_TRY_LATER, MAX_UNAUTHENTICATED
+
+    idle = [connect(bridge.url) for _ in range(MAX_UNAUTHENTICATED)]
+    try:
+        wait_until(lambda: len(bridge.clients) == MAX_UNAUTHENTICATED, 5.0, "the idle connections")
+        extra = connect(bridge.url)
+        with pytest.raises(ConnectionClosed) as info:
+            extra.recv(timeout=5.0)
+        assert info.value.rcvd.code == CLOSE_TRY_LATER and "not authenticated" in info.value.rcvd.reason
+        assert bridge.refused_connections == 1
+    finally:
+        for ws in idle:
+            ws.close()
+    wait_until(lambda: len(bridge.clients) == 0, 5.0, "the idle ones gone")
+    Raw(bridge.url).login().close()  # room again
+
+
+def test_wrong_tokens_are_counted_per_address_across_reconnects(bridge):
+    bridge.peer_failures.max_failures = 2
+    answers = []
+    for _ in range(3):  # 3 wrong tokens close a connection; the count goes on in the next one
+        raw = Raw(bridge.url)
+        raw.call("hello", protocol=1)
+        answers.append(raw.call("auth", id_=2, token="wrong-" + "x" * 30))
+        raw.close()
+    assert [a["message"] for a in answers[:2]] == ["wrong token"] * 2
+    assert answers[2]["message"].startswith("too many wrong tokens from 127.0.0.1; try again in")
+    raw = Raw(bridge.url)  # now even the right token waits: guesses are not checked
+    raw.call("hello", protocol=1)
+    assert raw.call("auth", id_=2, token=TOKEN)["code"] == "auth"
+    raw.close()
+    bridge.peer_failures = type(bridge.peer_failures)()
+    Raw(bridge.url).login().close()
+
+
+def test_an_observers_flood_is_rate_limited_while_the_operator_walks(bridge, clients):
+    op, seen = walking(bridge, clients)
+    flood = Raw(bridge.url).login()
+    for i in range(300):
+        flood.send(json.dumps({"v": 1, "type": "status", "id": 100 + i}))
+    answers = [flood.answer(100 + i) for i in range(300)]
+    limited = [a for a in answers if a["type"] == "error"]
+    assert limited and all(a["code"] == "rate_limited" for a in limited)
+    assert len(answers) - len(limited) <= 100 + 5  # the burst, and what the rate refilled meanwhile
+    assert flood.call("estop", id_=999)["state"] == "estop"  # an e-stop is never limited
+    flood.close()
+    assert not events(seen, "watchdog")
