@@ -95,6 +95,14 @@ def test_bad_input_exits_2_naming_what(bridge, token_file, tmp_path, capsys):
     assert "hold" in capsys.readouterr().err
 
 
+def test_a_file_with_a_huge_integer_exits_2_naming_the_field(bridge, token_file, tmp_path, capsys):
+    """It raised ValueError (Python's 4300-digit limit) with a traceback and exit 1."""
+    path = tmp_path / "big.json"
+    path.write_text('{"frequency": ' + "9" * 4301 + "}")
+    assert push(bridge, token_file, params=str(path)) == EXIT_BAD_INPUT
+    assert capsys.readouterr().err.strip() == "gaitdeck push: bad input: frequency: an integer of 4301 digits (at most 30)"
+
+
 def test_a_wrong_token_exits_2_and_no_bridge_exits_3(bridge, tmp_path, capsys):
     wrong = tmp_path / "wrong"
     wrong.write_text("W" * 43 + "\n")
