@@ -5,7 +5,8 @@ interpreter) with the real-time loop, so nothing on the robot's network may make
 without bound. The rules, each a small object with an injectable clock for the tests:
 
 * :class:`Admission`: at most ``max_connections`` open and ``max_unauthenticated`` of them not
-  yet authenticated; one over is closed at once (1013, try again later) rather than held.
+  yet authenticated (``max_unauthenticated_per_peer`` from one address); one over is answered
+  HTTP 503 before the websocket handshake (or closed 1013 if others came meanwhile).
 * :class:`PeerFailures`: wrong tokens counted per peer address across reconnects; after
   ``max_failures`` within ``window_s`` that address is refused without a token check until
   the window has passed (a guesser reconnecting got 134-369 tries a second).
@@ -26,6 +27,7 @@ from typing import Callable
 PREAUTH_MAX_BYTES = 4096
 MAX_CONNECTIONS = 64
 MAX_UNAUTHENTICATED = 16
+MAX_UNAUTHENTICATED_PER_PEER = 8  # one address cannot fill every slot a dashboard elsewhere needs
 CLOSE_TRY_LATER = 1013  # the websocket close code for "try again later"
 
 
@@ -33,14 +35,18 @@ CLOSE_TRY_LATER = 1013  # the websocket close code for "try again later"
 class Admission:
     max_connections: int = MAX_CONNECTIONS
     max_unauthenticated: int = MAX_UNAUTHENTICATED
+    max_unauthenticated_per_peer: int = MAX_UNAUTHENTICATED_PER_PEER
 
-    def refusal(self, open_connections: int, unauthenticated: int) -> str | None:
+    def refusal(self, open_connections: int, unauthenticated: int, unauthenticated_from_peer: int = 0) -> str | None:
         """Why a new connection is refused (it would be one more), or None to take it."""
         if open_connections >= self.max_connections:
             return f"too many connections ({open_connections}; at most {self.max_connections})"
         if unauthenticated >= self.max_unauthenticated:
             return (f"too many connections that have not authenticated ({unauthenticated}; at most "
                     f"{self.max_unauthenticated})")
+        if unauthenticated_from_peer >= self.max_unauthenticated_per_peer:
+            return (f"too many connections from this address that have not authenticated "
+                    f"({unauthenticated_from_peer}; at most {self.max_unauthenticated_per_peer})")
         return None
 
 

@@ -82,6 +82,8 @@ class Client:
     auth_close: asyncio.Task | None = None
     peer: str = ""  # the remote address, for the per-address count of wrong tokens
     rate: RateLimit = field(default_factory=RateLimit)
+    drop_window_start: float = 0.0
+    drops_in_window: int = 0
 
     @property
     def label(self) -> str:
@@ -170,7 +172,7 @@ class Bridge:
         self._stop_async = asyncio.Event()
         try:
             server = await serve(self._handle, self.host, self.port, max_size=P.HARD_LIMIT_BYTES,
-                                 ping_interval=5.0, ping_timeout=5.0)
+                                 ping_interval=5.0, ping_timeout=5.0, process_request=self._admit)
         except OSError as e:
             raise OSError(e.errno, f"cannot listen on {self.host}:{self.port}: {e.strerror}") from None
         async with server:
@@ -188,12 +190,8 @@ class Bridge:
     async def _handle(self, ws: ServerConnection) -> None:
         """One connection's messages, answered in order, except that the few in ``OVERTAKE`` do
         not wait for a push of the same client under validation (at most one is)."""
-        why = self.admission.refusal(len(self.clients), sum(1 for c in self.clients if not c.authed))
-        if why is not None:  # closed at once: a flood of connections must not hold file descriptors
-            self.refused_connections += 1
-            if time.monotonic() - self._refusal_logged > 10.0:
-                self._refusal_logged = time.monotonic()
-                log.warning("refusing connections: %s (%d refused so far)", why, self.refused_connections)
+        why = self._refusal(ws)
+        if why is not None:  # admitted by the handshake, but others came meanwhile
             await ws.close(CLOSE_TRY_LATER, why[:120])
             return
         set_frame_limit(ws, PREAUTH_MAX_BYTES)  # a hello or an auth is well under 1 kB
@@ -208,12 +206,17 @@ class Bridge:
         try:
             async for raw in ws:
                 client.last_seen = time.monotonic()
+                over = client is not self.operator and not client.rate.allow()
+                if over and "estop" not in (raw if isinstance(raw, str) else raw.decode("utf-8", "replace")):
+                    if await self._dropped(client):  # unparsed: a flood costs the read, no more
+                        break
+                    continue
                 msg = await self._parse(client, raw)
                 if msg is None:
                     continue
-                if not self._within_rate(client, msg):
-                    await self._send(client, P.error("rate_limited", f"more than {client.rate.rate_hz:g} requests a "
-                                                                     "second; slow down", "type", msg.id))
+                if over and msg.type != "estop":
+                    if await self._dropped(client):
+                        break
                     continue
                 if pushing is not None and msg.type not in OVERTAKE:
                     await pushing  # a start right after a push starts the pushed set
@@ -239,9 +242,41 @@ class Bridge:
                 self.operator = None  # the watchdog stands the robot if it was walking
                 self._broadcast_status()
 
-    def _within_rate(self, client: Client, msg) -> bool:
-        """The operator and every e-stop are never limited; anyone else's requests are."""
-        return client is self.operator or msg.type == "estop" or client.rate.allow()
+    def _refusal(self, ws) -> str | None:
+        peer = ws.remote_address[0] if isinstance(ws.remote_address, tuple) else str(ws.remote_address)
+        waiting = [c for c in self.clients if not c.authed]
+        why = self.admission.refusal(len(self.clients), len(waiting), sum(1 for c in waiting if c.peer == str(peer)))
+        if why is not None:
+            self.refused_connections += 1
+            if time.monotonic() - self._refusal_logged > 10.0:
+                self._refusal_logged = time.monotonic()
+                log.warning("refusing connections: %s (%d refused so far)", why, self.refused_connections)
+        return why
+
+    def _admit(self, connection, request):
+        """Before the websocket handshake: a connection over the caps gets a plain HTTP 503 and
+        costs neither a handshake nor a handler."""
+        why = self._refusal(connection)
+        return None if why is None else connection.respond(503, f"try again later: {why}\n")
+
+    async def _dropped(self, client: Client) -> bool:
+        """A request over the client's rate is dropped unanswered; once a second the client is
+        told (``rate_limited``, no ``re``: the requests were not read). A client that keeps
+        sending ten times the rate is closed (1008). Returns whether it was closed."""
+        now = time.monotonic()
+        if now - client.drop_window_start >= 1.0:
+            client.drop_window_start, client.drops_in_window = now, 0
+        client.drops_in_window += 1
+        if client.drops_in_window > 10 * client.rate.rate_hz:
+            log.warning("closing %s from %s: a request flood (over %g a second)", client.label, client.peer,
+                        10 * client.rate.rate_hz)
+            await client.ws.close(1008, "request flood: more than ten times the allowed rate")
+            return True
+        if client.drops_in_window == 1:
+            await self._send(client, P.error("rate_limited", f"more than {client.rate.rate_hz:g} requests a second "
+                                                             f"(bursts of {client.rate.burst:g}): requests are dropped "
+                                                             "unanswered; slow down", None, None))
+        return False
 
     def _auth_timeout(self, client: Client, after_s: float) -> None:
         if client.authed or client not in self.clients:

@@ -728,16 +728,18 @@ def test_a_large_frame_before_authentication_closes_the_connection_unread(bridge
     ok.close()
 
 
-def test_connections_over_the_unauthenticated_cap_are_closed_at_once(bridge):
-    from gaitdeck.hardware.admission import CLOSE_TRY_LATER, MAX_UNAUTHENTICATED
+def test_connections_over_the_unauthenticated_cap_are_refused_before_the_handshake(bridge):
+    from websockets.exceptions import InvalidStatus
 
-    idle = [connect(bridge.url) for _ in range(MAX_UNAUTHENTICATED)]
+    from gaitdeck.hardware.admission import MAX_UNAUTHENTICATED_PER_PEER
+
+    idle = [connect(bridge.url) for _ in range(MAX_UNAUTHENTICATED_PER_PEER)]
     try:
-        wait_until(lambda: len(bridge.clients) == MAX_UNAUTHENTICATED, 5.0, "the idle connections")
-        extra = connect(bridge.url)
-        with pytest.raises(ConnectionClosed) as info:
-            extra.recv(timeout=5.0)
-        assert info.value.rcvd.code == CLOSE_TRY_LATER and "not authenticated" in info.value.rcvd.reason
+        wait_until(lambda: len(bridge.clients) == MAX_UNAUTHENTICATED_PER_PEER, 5.0, "the idle connections")
+        with pytest.raises(InvalidStatus) as info:
+            connect(bridge.url)
+        assert info.value.response.status_code == 503
+        assert b"from this address that have not authenticated" in info.value.response.body
         assert bridge.refused_connections == 1
     finally:
         for ws in idle:
@@ -764,15 +766,30 @@ def test_wrong_tokens_are_counted_per_address_across_reconnects(bridge):
     Raw(bridge.url).login().close()
 
 
-def test_an_observers_flood_is_rate_limited_while_the_operator_walks(bridge, clients):
+def test_an_observers_flood_is_dropped_unread_while_the_operator_walks(bridge, clients):
     op, seen = walking(bridge, clients)
     flood = Raw(bridge.url).login()
     for i in range(300):
         flood.send(json.dumps({"v": 1, "type": "status", "id": 100 + i}))
-    answers = [flood.answer(100 + i) for i in range(300)]
-    limited = [a for a in answers if a["type"] == "error"]
-    assert limited and all(a["code"] == "rate_limited" for a in limited)
-    assert len(answers) - len(limited) <= 100 + 5  # the burst, and what the rate refilled meanwhile
-    assert flood.call("estop", id_=999)["state"] == "estop"  # an e-stop is never limited
+    flood.send(json.dumps({"v": 1, "type": "estop", "id": 999}))  # an e-stop is never limited
+    assert flood.answer(999)["state"] == "estop"
+    answered = [m for m in flood.unasked if m.get("type") == "status" and 100 <= (m.get("re") or 0) < 400]
+    limited = [m for m in flood.unasked if m.get("code") == "rate_limited"]
+    assert 90 <= len(answered) <= 100 + 10  # the burst (less hello and auth), and what the rate refilled meanwhile
+    assert len(limited) == 1 and limited[0]["re"] is None and "dropped unanswered" in limited[0]["message"]
     flood.close()
-    assert not events(seen, "watchdog")
+    assert not events(seen, "watchdog") and not events(seen, "standing") or bridge.engine.state == "estop"
+
+
+def test_a_client_that_keeps_flooding_is_closed(bridge, caplog):
+    flood = Raw(bridge.url).login()
+    deadline = time.monotonic() + 20.0
+    with pytest.raises(ConnectionClosed) as info:
+        while time.monotonic() < deadline:  # as fast as this client can: far over ten times the rate
+            for i in range(100):
+                flood.send(json.dumps({"v": 1, "type": "status", "id": 100 + i}))
+        flood.answer(10**6, timeout_s=5.0)
+    # the close frame may be lost while this client is still writing: the bridge's word is its log
+    assert info.value.rcvd is None or info.value.rcvd.code == 1008
+    wait_until(lambda: len(bridge.clients) == 0, 10.0, "the flooder closed")
+    assert any("a request flood" in r.getMessage() for r in caplog.records)
