@@ -40,16 +40,19 @@ def parse_params_document(data) -> GaitParams:
         raise params_error_from_validation(e, prefix) from e
 
 
-def parse_params_text(text: str, fmt: str = "auto") -> GaitParams:
-    """Parse JSON or YAML text (``fmt`` 'json', 'yaml' or 'auto')."""
+def load_document_text(text: str, fmt: str = "auto"):
+    """The parsed JSON or YAML document (``fmt`` 'json', 'yaml' or 'auto'), not yet validated."""
     try:
         if fmt == "json" or (fmt == "auto" and text.lstrip().startswith("{")):
-            data = json.loads(text)
-        else:
-            data = yaml.safe_load(text)
+            return json.loads(text)
+        return yaml.safe_load(text)
     except (json.JSONDecodeError, yaml.YAMLError) as e:
         raise ParamsError("", f"not valid {'JSON' if fmt == 'json' else 'JSON or YAML'}: {e}") from e
-    return parse_params_document(data)
+
+
+def parse_params_text(text: str, fmt: str = "auto") -> GaitParams:
+    """Parse JSON or YAML text (``fmt`` 'json', 'yaml' or 'auto')."""
+    return parse_params_document(load_document_text(text, fmt))
 
 
 def load_params(path: str | Path) -> GaitParams:

@@ -34,6 +34,7 @@ from __future__ import annotations
 import io
 import json
 import math
+import re
 from dataclasses import dataclass
 
 import numpy as np
@@ -63,20 +64,34 @@ class Exported:
     filename: str
 
 
-def export_filename(name: str | None, fmt: str) -> str:
-    return f"{name or 'gaitdeck-params'}.{fmt}"
+_UNSAFE_RUN = re.compile(r"[^A-Za-z0-9_.-]+")
+MAX_STEM = 64
 
 
-def export_params(params: GaitParams, fmt: str, name: str | None = None) -> Exported:
+def safe_file_stem(name: str | None, fallback: str = "gaitdeck-params") -> str:
+    """``name`` as a file name safe on every file system and in an HTTP header (and a valid
+    preset name): each run of other characters becomes ``_``, no leading or trailing dot,
+    at most 64 characters."""
+    stem = _UNSAFE_RUN.sub("_", name or "")[:MAX_STEM].strip(".")
+    return stem or fallback
+
+
+def export_filename(name: str | None, fmt: str, version: int | None = None) -> str:
+    """``NAME.FMT``, or ``NAME-vVERSION.FMT`` for a session's set (its version tells edits apart)."""
+    stem = safe_file_stem(name)
+    return f"{stem}-v{version}.{fmt}" if version is not None else f"{stem}.{fmt}"
+
+
+def export_params(params: GaitParams, fmt: str, name: str | None = None, version: int | None = None) -> Exported:
     """The JSON or YAML parameter file (params_io envelope)."""
     if fmt not in ("json", "yaml"):
         raise ValueError(f"export_params writes json or yaml, not {fmt!r}")
     text = dump_params(params, fmt, name)
-    return Exported(text.encode("utf-8"), MEDIA_TYPES[fmt], export_filename(name, fmt))
+    return Exported(text.encode("utf-8"), MEDIA_TYPES[fmt], export_filename(name, fmt, version))
 
 
-def export_mcap(result: GaitResult, name: str | None = None) -> Exported:
-    return Exported(mcap_bytes(result, name), MEDIA_TYPES["mcap"], export_filename(name, "mcap"))
+def export_mcap(result: GaitResult, name: str | None = None, version: int | None = None) -> Exported:
+    return Exported(mcap_bytes(result, name), MEDIA_TYPES["mcap"], export_filename(name, "mcap", version))
 
 
 # --- JSON schemas ------------------------------------------------------------------------
@@ -394,5 +409,5 @@ def mcap_bytes(result: GaitResult, name: str | None = None) -> bytes:
     return out.getvalue()
 
 
-__all__ = ["FORMATS", "MEDIA_TYPES", "TOPICS", "Exported", "export_filename", "export_mcap", "export_params",
+__all__ = ["FORMATS", "MEDIA_TYPES", "TOPICS", "Exported", "export_filename", "export_mcap", "export_params", "safe_file_stem",
            "leg_frame_names", "mcap_bytes"]

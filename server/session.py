@@ -27,6 +27,20 @@ from ..kinematics.errors import GaitdeckError, InputError, UnreachablePoseError
 from ..kinematics.profile import RobotProfile, default_profile
 
 HISTORY_LIMIT = 200
+START_NAME = "forward_walk"  # the set a session starts with when given none
+UNNAMED = "gaitdeck-session"  # the name of a set whose origin is not known (a bare set from a client)
+
+
+class VersionConflictError(GaitdeckError):
+    """A change made against a version of the live set that is no longer current (HTTP 409)."""
+
+    def __init__(self, expected: int, current: int, set_version: int, label: str):
+        self.expected, self.current, self.set_version, self.label = expected, current, set_version, label
+        if expected > current:
+            why = f"version {expected} is newer than the session's {current} (was the server restarted?)"
+        else:
+            why = f"the live set changed since version {expected} (changed at version {set_version} by {label!r})"
+        super().__init__(f"{why}; GET /api/params again and re-apply the change to that set")
 
 
 def error_info(exc: Exception) -> dict:
@@ -47,6 +61,8 @@ class SessionState:
 
     version: int  # increments with every accepted change
     params: GaitParams
+    name: str  # the set's name: the preset, file or saved set it came from (edits keep it)
+    set_version: int  # the version at which the set itself last changed (a comparison set does not count)
     label: str  # what made the change ("slider x.terms.0.amplitude", "PUT /api/params", "undo", ...)
     result: GaitResult | None  # the last good analysis (of this version if error is None)
     result_version: int  # the version the result belongs to
@@ -60,12 +76,12 @@ class SessionState:
 
 @dataclass
 class _History:
-    entries: list = field(default_factory=list)  # (params, label)
+    entries: list = field(default_factory=list)  # [params, label, name]
     index: int = -1
 
-    def push(self, params: GaitParams, label: str) -> None:
+    def push(self, params: GaitParams, label: str, name: str) -> None:
         del self.entries[self.index + 1:]
-        self.entries.append((params, label))
+        self.entries.append([params, label, name])
         if len(self.entries) > HISTORY_LIMIT:
             del self.entries[0]
         self.index = len(self.entries) - 1
@@ -75,16 +91,17 @@ class TuningSession:
     """The shared session. Thread-safe; ``close()`` stops its worker."""
 
     def __init__(self, profile: RobotProfile | None = None, params: GaitParams | None = None,
-                 options: AnalysisOptions | None = None):
+                 options: AnalysisOptions | None = None, name: str | None = None):
         self.profile = profile or default_profile()
         self.options = options or AnalysisOptions()
         self._lock = threading.RLock()
         self._wake = threading.Condition(self._lock)
         self._listeners: list[Callable[[SessionState], None]] = []
         self._history = _History()
-        initial = params or get_preset("forward_walk")
-        self._history.push(initial, "start")
+        initial = params or get_preset(START_NAME)
+        self._history.push(initial, "start", name or (START_NAME if params is None else UNNAMED))
         self._version = 1
+        self._set_version, self._set_label = 1, "start"
         self._label = "start"
         self._pending = True
         self._result: GaitResult | None = None
@@ -103,10 +120,16 @@ class TuningSession:
         with self._lock:
             return self._history.entries[self._history.index][0]
 
+    @property
+    def name(self) -> str:
+        with self._lock:
+            return self._history.entries[self._history.index][2]
+
     def state(self) -> SessionState:
         with self._lock:
             return SessionState(
-                version=self._version, params=self.params, label=self._label, result=self._result,
+                version=self._version, params=self.params, name=self.name, set_version=self._set_version,
+                label=self._label, result=self._result,
                 result_version=self._result_version, error=self._error, compare=self._compare,
                 compare_label=self._compare_label, can_undo=self._history.index > 0,
                 can_redo=self._history.index < len(self._history.entries) - 1, analysis_ms=self._analysis_ms,
@@ -125,18 +148,28 @@ class TuningSession:
         return unsubscribe
 
     # --- changing ------------------------------------------------------------------------
-    def set_params(self, params, label: str = "set") -> int:
+    def set_params(self, params, label: str = "set", name: str | None = None, if_version: int | None = None) -> int:
         """Make ``params`` (a GaitParams or a mapping) the current set; returns its version.
 
-        Raises ParamsError (nothing changes) if the schema refuses it. Setting the set the
-        session already holds is a no-op that returns the current version.
+        ``name`` names the new set (None: it keeps the current set's name, as an edit does).
+        ``if_version``: refuse with :class:`VersionConflictError` if the set changed after
+        that version (optimistic concurrency). Raises ParamsError (nothing changes) if the
+        schema refuses it. Setting the set the session already holds is a no-op that returns
+        the current version (the name stays too).
         """
         params = coerce_params(params)
         with self._lock:
+            if if_version is not None and not (self._set_version <= if_version <= self._version):
+                raise VersionConflictError(if_version, self._version, self._set_version, self._set_label)
             if params == self.params:
                 return self._version
-            self._history.push(params, label)
-            return self._changed(label)
+            self._history.push(params, label, name if name is not None else self.name)
+            return self._changed(label, set_changed=True)
+
+    def rename(self, name: str) -> None:
+        """Name the current set (e.g. after saving it under that name); not a change of the set."""
+        with self._lock:
+            self._history.entries[self._history.index][2] = name
 
     def update(self, label: str, fn: Callable[[dict], dict]) -> int:
         """Apply ``fn`` to the current set as a JSON dict and make the result current (atomic:
@@ -149,14 +182,14 @@ class TuningSession:
         with self._lock:
             if self._history.index > 0:
                 self._history.index -= 1
-                return self._changed("undo")
+                return self._changed("undo", set_changed=True)
             return self._version
 
     def redo(self) -> int:
         with self._lock:
             if self._history.index < len(self._history.entries) - 1:
                 self._history.index += 1
-                return self._changed("redo")
+                return self._changed("redo", set_changed=True)
             return self._version
 
     def set_compare(self, params: GaitParams | None, label: str | None = None) -> None:
@@ -174,8 +207,10 @@ class TuningSession:
             self._pending = True
             self._wake.notify_all()
 
-    def _changed(self, label: str) -> int:
+    def _changed(self, label: str, set_changed: bool = False) -> int:
         self._version += 1
+        if set_changed:
+            self._set_version, self._set_label = self._version, label
         self._label = label
         self._pending = True
         self._wake.notify_all()

@@ -13,12 +13,15 @@ from __future__ import annotations
 from fastapi import FastAPI
 
 from ..context import AppContext
-from . import analysis, errors, files, health, params, presets, robot, robot_control
+from ...gait.params import GaitParams
+from . import analysis, bodies, errors, files, health, params, presets, robot, robot_control
 
 
 def install_routers(app: FastAPI, ctx: AppContext) -> None:
     # What "reset" goes back to: the set the session holds before anyone changed it.
     ctx.extras.setdefault("start_params", ctx.session.params)
+    ctx.extras.setdefault("start_name", ctx.session.name)
     errors.install(app)
     for module in (health, robot, params, analysis, presets, files, robot_control):
         app.include_router(module.router, prefix="/api")
+    bodies.install_schemas(app, GaitParams, params.LiveSetEnvelope, presets.PresetSave)

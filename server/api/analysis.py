@@ -8,16 +8,16 @@ from typing import Annotated, Any, Literal
 
 import numpy as np
 from fastapi import APIRouter, Body, Depends, Query
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from ...gait.analysis import AnalysisOptions, analyze
-from ...gait.errors import ParamsError, params_error_from_validation
+from ...gait.analysis import analyze
 from ...gait.params import GaitParams
-from ...gait.params_io import KIND, parse_params_document, parse_params_text
 from ...kinematics.leg_fk import foot_pose_in_hip
 from ...kinematics.leg_ik import solve_leg_ik
 from ...kinematics.profile import JOINTS
 from ..context import AppContext
+from ..files import analysis_options
+from .bodies import read_set_body
 from .deps import get_ctx
 from .errors import error_responses
 
@@ -39,8 +39,6 @@ class AnalyzeRequest(BaseModel):
                                          description=RATE_DESCRIPTION)
 
 
-_REQUEST_KEYS = set(AnalyzeRequest.model_fields)
-
 ANALYZE_BODY = {
     "requestBody": {
         "required": False,
@@ -59,35 +57,8 @@ ANALYZE_BODY = {
 
 def _body_to_request(body: Any) -> tuple[GaitParams | None, float | None]:
     """Dispatch the analyze body: nothing / {} / bare set / file envelope / AnalyzeRequest."""
-    if body is None or body == {} or body == b"":
-        return None, None
-    if isinstance(body, (bytes, bytearray)):  # not declared JSON: a parameter file's text
-        try:
-            return parse_params_text(bytes(body).decode("utf-8")), None
-        except UnicodeDecodeError as e:
-            raise ParamsError("", f"the body is not UTF-8 text: {e}") from e
-        except RecursionError as e:
-            raise ParamsError("", "the document is nested too deeply") from e
-    if not isinstance(body, dict):
-        raise ParamsError("", f"the body must be a JSON object (a parameter set or {{params, sample_rate_hz}}), "
-                              f"got {type(body).__name__}")
-    if body.get("gaitdeck") == KIND:
-        return parse_params_document(body), None
-    if set(body) <= _REQUEST_KEYS:
-        try:
-            req = AnalyzeRequest.model_validate(body)
-        except ValidationError as e:
-            raise params_error_from_validation(e) from e
-        return req.params, req.sample_rate_hz
-    try:
-        return GaitParams.model_validate(body), None
-    except ValidationError as e:
-        raise params_error_from_validation(e) from e
-
-
-def analysis_options(ctx: AppContext, rate: float | None) -> AnalysisOptions:
-    base = ctx.session.options
-    return base if rate is None else base.model_copy(update={"sample_rate_hz": float(rate)})
+    got = read_set_body(body, AnalyzeRequest)
+    return got.params, getattr(got.wrapper, "sample_rate_hz", None)
 
 
 @router.post("/analyze", openapi_extra=ANALYZE_BODY, responses=error_responses(422))

@@ -6,19 +6,11 @@ from fastapi import Request
 
 from ...gait.params import GaitParams
 from ..context import AppContext
+from ..files import store_of as get_store  # noqa: F401  (the routers' name for it)
 
 
 def get_ctx(request: Request) -> AppContext:
     return request.app.state.ctx
-
-
-def get_store(ctx: AppContext):
-    """The preset store of the context (opened on the data directory if main did not)."""
-    if ctx.store is None:
-        from ..store import PresetStore
-
-        ctx.store = PresetStore(ctx.data_dir)
-    return ctx.store
 
 
 def start_params(ctx: AppContext) -> GaitParams:

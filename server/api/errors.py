@@ -1,5 +1,6 @@
 """Domain errors -> HTTP, in one place: a bad field or an unreachable pose is 422 with the
-field path and the reason; an unknown preset 404; a read-only or unreadable preset 409; an
+field path and the reason; an unknown preset 404; a read-only or unreadable preset 409, and
+a change against a version of the live set that is no longer current 409; an
 analysis that does not finish in time 503. Nothing the client sends may produce a 5xx.
 
 Every error body has the same shape: ``{"detail": "...", "errors": [{"field", "reason"}]}``
@@ -18,6 +19,7 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 from ...gait.analysis import to_jsonable
 from ...kinematics.errors import InputError, UnreachablePoseError
 from ..robot_link import RobotLinkError
+from ..session import VersionConflictError
 from ..store import PresetNotFoundError, PresetUnreadableError, ReadOnlyPresetError, StoreError
 
 _FIELD_PREFIX = re.compile(r"^([A-Za-z_][A-Za-z0-9_]*(?:\.[A-Za-z0-9_]+)*): (.*)$", re.S)
@@ -41,7 +43,8 @@ class ErrorBody(BaseModel):
 
 def error_responses(*codes: int) -> dict:
     """OpenAPI ``responses`` entries for the given error codes (all share :class:`ErrorBody`)."""
-    what = {404: "unknown preset", 409: "read-only (built-in) or unreadable preset", 413: "body too large",
+    what = {404: "unknown preset", 409: "read-only (built-in) or unreadable preset, or a change based on a version "
+                                        "of the live set that is no longer current", 413: "body too large",
             415: "unsupported media type", 422: "invalid field (path and reason) or unreachable pose",
             503: "the analysis did not finish in time, or the link to the robot bridge failed"}
     return {c: {"model": ErrorBody, "description": what.get(c, "error")} for c in codes}
@@ -109,6 +112,10 @@ def install(app: FastAPI) -> None:
     @app.exception_handler(PresetUnreadableError)
     async def unreadable(request: Request, exc: PresetUnreadableError):
         return _error(409, str(exc), "name", exc.reason, file=str(exc.path))
+
+    @app.exception_handler(VersionConflictError)
+    async def version_conflict(request: Request, exc: VersionConflictError):
+        return _error(409, str(exc), "version", str(exc), current_version=exc.current, set_version=exc.set_version)
 
     @app.exception_handler(StoreError)
     async def store_error(request: Request, exc: StoreError):

@@ -11,20 +11,17 @@ from fastapi import APIRouter, Depends, Query, Request
 from fastapi.responses import Response
 from pydantic import BaseModel, Field
 
-from ...gait.analysis import analyze
 from ...gait.errors import ParamsError
-from ...gait.params_io import parse_params_text
 from ..context import AppContext
-from ..export import export_mcap, export_params
+from ..files import MAX_FILE_BYTES as MAX_IMPORT_BYTES
+from ..files import ParamsFile, export_set, format_of_filename, import_set, read_params_bytes
 from ..store import MAX_DESCRIPTION, NAME_PATTERN
-from .analysis import MAX_RATE_HZ, MIN_RATE_HZ, RATE_DESCRIPTION, analysis_options
-from .deps import get_ctx, get_store
+from .analysis import MAX_RATE_HZ, MIN_RATE_HZ, RATE_DESCRIPTION
+from .deps import get_ctx
 from .errors import ErrorBody, PayloadTooLargeError, error_responses
-from .params import apply_params
+from .params import state_doc
 
 router = APIRouter(tags=["files"])
-
-MAX_IMPORT_BYTES = 1 << 20  # a parameter file is ~2 kB
 _JSON_TYPES = ("application/json",)
 _YAML_TYPES = ("application/yaml", "application/x-yaml", "text/yaml", "text/x-yaml")
 
@@ -44,15 +41,10 @@ def export(format: Literal["json", "yaml", "mcap"] = Query(default="json", descr
            ctx: AppContext = Depends(get_ctx)) -> Response:
     """The session's current set, or a preset, as a parameter file (json / yaml: the envelope
     with units and schema version) or as an MCAP of the whole analysed cycle (Foxglove
-    scene, frames, joints, torques, balance, summary; see ``server/export.py``)."""
-    if preset is not None:
-        params, name = get_store(ctx).params(preset), preset
-    else:
-        params, name = ctx.session.params, "gaitdeck-session"
-    if format == "mcap":
-        out = export_mcap(analyze(params, ctx.profile, analysis_options(ctx, sample_rate_hz)), name)
-    else:
-        out = export_params(params, format, name)
+    scene, frames, joints, torques, balance, summary; see ``server/export.py``). File name:
+    ``NAME-vVERSION.FMT`` for the session's set (its name and the session version),
+    ``NAME.FMT`` for a preset."""
+    out = export_set(ctx, format, preset, sample_rate_hz)
     return Response(out.content, media_type=out.media_type,
                     headers={"Content-Disposition": f'attachment; filename="{out.filename}"'})
 
@@ -98,12 +90,9 @@ def _media_type(content_type: str) -> str:
 
 
 def _format_of(media_type: str, filename: str | None = None) -> str:
-    if filename:
-        low = filename.lower()
-        if low.endswith(".json"):
-            return "json"
-        if low.endswith((".yaml", ".yml")):
-            return "yaml"
+    by_name = format_of_filename(filename)
+    if by_name:
+        return by_name
     if media_type in _JSON_TYPES or media_type.endswith("+json"):
         return "json"
     if media_type in _YAML_TYPES:
@@ -111,8 +100,8 @@ def _format_of(media_type: str, filename: str | None = None) -> str:
     return "auto"
 
 
-def _uploaded_file(body: bytes, content_type: str) -> tuple[bytes, str]:
-    """The 'file' part of a multipart/form-data body (stdlib parser) and its format."""
+def _uploaded_file(body: bytes, content_type: str) -> tuple[bytes, str, str | None]:
+    """The 'file' part of a multipart/form-data body (stdlib parser), its format and file name."""
     try:
         header = f"Content-Type: {content_type}\r\nMIME-Version: 1.0\r\n\r\n".encode("ascii")
         msg = BytesParser(policy=policy.HTTP).parsebytes(header + body)
@@ -138,32 +127,16 @@ def _uploaded_file(body: bytes, content_type: str) -> tuple[bytes, str]:
         media = chosen.get_content_type()
     except Exception as e:
         raise ParamsError("file", f"malformed multipart part: {e}") from e
-    return payload, _format_of(media if media != "text/plain" else "", filename)
+    return payload, _format_of(media if media != "text/plain" else "", filename), filename
 
 
-def read_params_file(body: bytes, content_type: str):
-    """(GaitParams, format) of an uploaded or raw parameter file; ParamsError names the field."""
+def read_params_file(body: bytes, content_type: str) -> ParamsFile:
+    """An uploaded (multipart 'file') or raw parameter file; ParamsError names the field."""
     media = _media_type(content_type)
-    field_prefix = ""
     if media == "multipart/form-data":
-        body, fmt = _uploaded_file(body, content_type)
-        field_prefix = "file"
-    else:
-        fmt = _format_of(media)
-    if not body.strip():
-        raise ParamsError(field_prefix, "the file is empty")
-    try:
-        text = body.decode("utf-8-sig")
-    except UnicodeDecodeError as e:
-        raise ParamsError(field_prefix, f"the file is not UTF-8 text: {e}") from e
-    try:
-        return parse_params_text(text, fmt), fmt
-    except RecursionError as e:
-        raise ParamsError(field_prefix, "the document is nested too deeply") from e
-    except ParamsError:
-        raise
-    except (ValueError, TypeError) as e:  # e.g. a YAML tag PyYAML refuses in a way it does not wrap
-        raise ParamsError(field_prefix, f"not a parameter file: {e}") from e
+        body, fmt, filename = _uploaded_file(body, content_type)
+        return read_params_bytes(body, fmt, "file", filename)
+    return read_params_bytes(body, _format_of(media))
 
 
 @router.post("/import", response_model=ImportResult, openapi_extra=IMPORT_BODY,
@@ -177,11 +150,8 @@ def import_file(upload: tuple[bytes, str] = Depends(raw_body),
                 ctx: AppContext = Depends(get_ctx)) -> ImportResult:
     """Read a parameter file (JSON or YAML, bare set or the export envelope); optionally make
     it live and / or save it as a preset. A malformed file is 422 naming the field."""
-    params, fmt = read_params_file(*upload)
-    out = ImportResult(params=params.model_dump(mode="json"), format=fmt)
-    if save_as is not None:
-        info, created = get_store(ctx).save(save_as, params, description)
-        out.saved, out.created = info.to_dict(), created
-    if apply:
-        out.applied = apply_params(ctx, params, "import")
-    return out
+    file = read_params_file(*upload)
+    info, created, state = import_set(ctx, file, apply=apply, save_as=save_as, description=description)
+    return ImportResult(params=file.params.model_dump(mode="json"), format=file.format,
+                        saved=info.to_dict() if info is not None else None, created=created,
+                        applied=state_doc(state) if state is not None else None)

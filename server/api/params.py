@@ -3,17 +3,27 @@
 Every change goes through the shared session (the browsers follow it) and the answer comes
 after its analysis: ``error`` says why the set cannot be analysed (the last good drawing is
 kept), ``summary`` is the verdict of the set when it can.
+
+PUT takes back what GET gives: the envelope ``{version, params, ...}`` (its ``version`` is an
+optimistic-concurrency check: 409 when the live set changed after that version), a bare set
+(no check) or a parameter file as ``GET /api/export`` writes it.
 """
 
 from __future__ import annotations
+
+from typing import Any
 
 from fastapi import APIRouter, Body, Depends
 from pydantic import BaseModel, ConfigDict, Field
 
 from ...gait.analysis import to_jsonable
+from ...gait.errors import ParamsError
 from ...gait.params import GaitParams
 from ..context import AppContext
+from ..files import apply_set
+from ..session import UNNAMED
 from ..store import NAME_PATTERN
+from .bodies import GAIT_PARAMS_REF, PARAMS_FILE_SCHEMA, read_set_body, schema_ref
 from .deps import get_ctx, get_store, start_params
 from .errors import error_responses
 
@@ -27,29 +37,66 @@ class ResetRequest(BaseModel):
                                description="a built-in or saved preset; omitted: the set the session started with")
 
 
+class LiveSetEnvelope(BaseModel):
+    """What GET /api/params returns, as a PUT body: ``params`` is the set; ``version``, when
+    given, must still be current for the set (409 otherwise); ``name`` renames the set; the
+    other fields are GET's read-only ones, accepted and ignored."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    params: GaitParams
+    version: int | None = Field(default=None, ge=1, description="the version this change is based on (from GET); "
+                                                                 "409 if the live set changed after it")
+    name: str | None = Field(default=None, pattern=NAME_PATTERN, description="the set's name (used in export file names)")
+    error: dict | None = Field(default=None, description="read-only (ignored)")
+    summary: dict | None = Field(default=None, description="read-only (ignored)")
+    can_undo: bool | None = Field(default=None, description="read-only (ignored)")
+    can_redo: bool | None = Field(default=None, description="read-only (ignored)")
+    label: str | None = Field(default=None, description="read-only (ignored)")
+
+
+PUT_BODY = {
+    "requestBody": {
+        "required": True,
+        "description": "what GET /api/params returned (optionally changed; its version is checked), "
+                       "a bare parameter set (no check), or a parameter file as GET /api/export?format=json writes it",
+        "content": {"application/json": {"schema": {"anyOf": [schema_ref(LiveSetEnvelope), GAIT_PARAMS_REF, PARAMS_FILE_SCHEMA]}}},
+    }
+}
+
+
 def state_doc(state) -> dict:
     """The JSON answer of every params endpoint (and of an import that applies its set)."""
     s = state.result.summary.to_dict() if state.result is not None and state.error is None else None
-    return to_jsonable({"version": state.version, "params": state.params.model_dump(mode="json"), "error": state.error,
-                        "summary": s, "can_undo": state.can_undo, "can_redo": state.can_redo, "label": state.label})
+    return to_jsonable({"version": state.version, "params": state.params.model_dump(mode="json"), "name": state.name,
+                        "error": state.error, "summary": s, "can_undo": state.can_undo, "can_redo": state.can_redo,
+                        "label": state.label})
 
 
-def apply_params(ctx: AppContext, params, label: str) -> dict:
-    version = ctx.session.set_params(params, label)
-    return state_doc(ctx.session.wait_for(version))
+def apply_params(ctx: AppContext, params, label: str, name: str | None = None, if_version: int | None = None) -> dict:
+    return state_doc(apply_set(ctx, params, label, name=name, if_version=if_version))
 
 
 @router.get("/params")
 def get_params(ctx: AppContext = Depends(get_ctx)) -> dict:
-    """The session's current parameter set, its version and the last analysis verdict."""
+    """The session's current parameter set, its version, its name and the last analysis verdict."""
     return state_doc(ctx.session.state())
 
 
-@router.put("/params", responses=error_responses(422, 503))
-def put_params(params: GaitParams = Body(...), ctx: AppContext = Depends(get_ctx)) -> dict:
-    """Make ``params`` the live set; every open dashboard follows. Returns after the analysis:
-    ``error`` says why the set cannot be analysed (the last good drawing is kept)."""
-    return apply_params(ctx, params, "PUT /api/params")
+@router.put("/params", openapi_extra=PUT_BODY, responses=error_responses(409, 422, 503))
+def put_params(body: Any = Body(default=None), ctx: AppContext = Depends(get_ctx)) -> dict:
+    """Make a set the live set; every open dashboard follows. The body is what GET returned
+    (``version`` checked: 409 when the live set changed after it), a bare set, or a parameter
+    file. Returns after the analysis: ``error`` says why the set cannot be analysed (the
+    last good drawing is kept)."""
+    got = read_set_body(body, LiveSetEnvelope)
+    if got.params is None:
+        raise ParamsError("params", "the body carries no parameter set (send GET /api/params' body, a set or a file)")
+    if got.file is not None:
+        name = got.file.name if got.file.envelope else UNNAMED  # a bare set: where it came from is not known
+        return apply_params(ctx, got.params, "PUT /api/params", name=name)
+    env = got.wrapper
+    return apply_params(ctx, env.params, "PUT /api/params", name=env.name, if_version=env.version)
 
 
 @router.post("/params/undo", responses=error_responses(503))
@@ -69,5 +116,5 @@ def reset(req: ResetRequest | None = Body(default=None), ctx: AppContext = Depen
     """Make a preset (built-in or saved) the live set, or with no body the set the session
     started with. Undoable like any change."""
     if req is None or req.preset is None:
-        return apply_params(ctx, start_params(ctx), "reset to the start set")
-    return apply_params(ctx, get_store(ctx).params(req.preset), f"reset to {req.preset}")
+        return apply_params(ctx, start_params(ctx), "reset to the start set", name=ctx.extras.get("start_name"))
+    return apply_params(ctx, get_store(ctx).params(req.preset), f"reset to {req.preset}", name=req.preset)

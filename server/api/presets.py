@@ -2,17 +2,23 @@
 
 GET /api/presets lists both (a corrupt saved file is listed as unreadable with the reason);
 GET / PUT / DELETE /api/presets/{name}. Built-ins cannot be overwritten or deleted (409);
-names are 1-64 of ``A-Z a-z 0-9 _ . -`` not starting with a dot (422 otherwise).
+names are 1-64 of ``A-Z a-z 0-9 _ . -`` not starting with a dot (422 otherwise). PUT takes
+``{params, description}`` (either may be omitted: no params saves the live set) or the exact
+file ``GET /api/export?format=json|yaml`` wrote (or any parameter file, bare or envelope).
 """
 
 from __future__ import annotations
+
+from typing import Any
 
 from fastapi import APIRouter, Body, Depends, Path, Response
 from pydantic import BaseModel, ConfigDict, Field
 
 from ...gait.params import GaitParams
 from ..context import AppContext
+from ..files import delete_set, save_set
 from ..store import MAX_DESCRIPTION, NAME_PATTERN
+from .bodies import GAIT_PARAMS_REF, PARAMS_FILE_SCHEMA, YAML_FILE_SCHEMA, read_set_body, schema_ref
 from .deps import get_ctx, get_store
 from .errors import error_responses
 
@@ -62,15 +68,32 @@ def get_preset(name: str = NAME, ctx: AppContext = Depends(get_ctx)) -> PresetDo
     return PresetDoc(**p.info.to_dict(), params=p.params.model_dump(mode="json"))
 
 
-@router.put("/presets/{name}", response_model=PresetInfoModel, status_code=200,
+PUT_BODY = {
+    "requestBody": {
+        "required": False,
+        "description": "{params, description} (no params: the live set, which then bears this name), or a "
+                       "parameter file exactly as GET /api/export?format=json|yaml wrote it (bare sets too)",
+        "content": {
+            "application/json": {"schema": {"anyOf": [
+                schema_ref(PresetSave), PARAMS_FILE_SCHEMA, GAIT_PARAMS_REF]}},
+            "application/yaml": {"schema": YAML_FILE_SCHEMA},
+        },
+    }
+}
+
+
+@router.put("/presets/{name}", response_model=PresetInfoModel, status_code=200, openapi_extra=PUT_BODY,
             responses={201: {"model": PresetInfoModel, "description": "created"}, **error_responses(409, 422)})
-def put_preset(response: Response, name: str = NAME, body: PresetSave | None = Body(default=None),
+def put_preset(response: Response, name: str = NAME, body: Any = Body(default=None),
                ctx: AppContext = Depends(get_ctx)) -> PresetInfoModel:
     """Save a set under ``name`` (atomically; replaces a saved preset of that name). 201 when
     new, 200 when replaced; 409 for a built-in name."""
-    body = body or PresetSave()
-    params = body.params if body.params is not None else ctx.session.params
-    info, created = get_store(ctx).save(name, params, body.description)
+    got = read_set_body(body, PresetSave)
+    if got.file is not None:
+        params, description = got.file.params, got.file.description
+    else:
+        params, description = got.params, (got.wrapper.description if got.wrapper is not None else "")
+    info, created = save_set(ctx, name, params, description)
     if created:
         response.status_code = 201
     return PresetInfoModel(**info.to_dict())
@@ -80,5 +103,5 @@ def put_preset(response: Response, name: str = NAME, body: PresetSave | None = B
                responses=error_responses(404, 409, 422))
 def delete_preset(name: str = NAME, ctx: AppContext = Depends(get_ctx)) -> Response:
     """Delete a saved preset (also an unreadable one); built-ins cannot be deleted (409)."""
-    get_store(ctx).delete(name)
+    delete_set(ctx, name)
     return Response(status_code=204)

@@ -503,7 +503,7 @@ def test_export_the_session_set(client, ctx, fmt):
     r = client.get(f"/api/export?format={fmt}")
     assert r.status_code == 200
     assert r.headers["content-type"].startswith({"json": "application/json", "yaml": "application/yaml"}[fmt])
-    assert r.headers["content-disposition"] == f'attachment; filename="gaitdeck-session.{fmt}"'
+    assert r.headers["content-disposition"] == f'attachment; filename="gaitdeck-session-v{ctx.session.state().version}.{fmt}"'
     data = json.loads(r.text) if fmt == "json" else yaml.safe_load(r.text)
     assert data["gaitdeck"] == "gait-params" and data["schema_version"] == 1 and data["units"]["frequency"] == "Hz"
     assert parse_params_document(data) == get_preset("side_step_left") == parse_params_text(r.text, fmt)

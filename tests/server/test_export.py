@@ -170,7 +170,8 @@ def test_mcap_from_the_api_equals_post_analyze(client):
     client.put("/api/params", json=get_preset("side_step_left").model_dump(mode="json"))
     r = client.get("/api/export?format=mcap&sample_rate_hz=80")
     assert r.status_code == 200 and r.headers["content-type"] == "application/octet-stream"
-    assert r.headers["content-disposition"] == 'attachment; filename="gaitdeck-session.mcap"'
+    version = client.get("/api/params").json()["version"]
+    assert r.headers["content-disposition"] == f'attachment; filename="gaitdeck-session-v{version}.mcap"'
     messages, schemas, _, _ = read_mcap(r.content)
     analysed = client.post("/api/analyze?sample_rate_hz=80").json()
     joints = messages["/gaitdeck/joints"]
