@@ -143,3 +143,20 @@ def import_set(ctx, file: ParamsFile, *, apply: bool = False, save_as: str | Non
     if apply:
         state = apply_set(ctx, file.params, label, name=save_as or file.name)
     return info, created, state
+
+
+def field_errors(exc: Exception) -> list[dict]:
+    """The ``[{field, reason}]`` of a refusal: what the API's error bodies list and the page shows."""
+    from ..kinematics.errors import InputError
+    from .session import VersionConflictError
+    from .store import PresetUnreadableError, StoreError
+
+    if isinstance(exc, InputError):
+        return getattr(exc, "errors", None) or [exc.to_dict()]
+    if isinstance(exc, PresetUnreadableError):
+        return [{"field": "name", "reason": exc.reason}]
+    if isinstance(exc, StoreError):
+        return [{"field": "name", "reason": str(exc)}]
+    if isinstance(exc, VersionConflictError):
+        return [{"field": "version", "reason": str(exc)}]
+    return [{"field": "", "reason": str(exc)}]

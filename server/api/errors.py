@@ -19,6 +19,7 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 from ...gait.analysis import to_jsonable
 from ...kinematics.errors import InputError, UnreachablePoseError
 from ..robot_link import RobotLinkError
+from ..files import field_errors
 from ..session import VersionConflictError
 from ..store import PresetNotFoundError, PresetUnreadableError, ReadOnlyPresetError, StoreError
 
@@ -80,11 +81,15 @@ def _error(status: int, detail: str, field: str, reason: str, **extra) -> JSONRe
         {"field": field, "reason": reason}], **extra}))
 
 
+def _refused(status: int, exc: Exception, **extra) -> JSONResponse:
+    return JSONResponse(status_code=status, content=to_jsonable({"detail": str(exc), "errors": field_errors(exc),
+                                                                 **extra}))
+
+
 def install(app: FastAPI) -> None:
     @app.exception_handler(InputError)
     async def input_error(request: Request, exc: InputError):
-        errors = getattr(exc, "errors", None) or [{"field": exc.field, "reason": exc.reason}]
-        return JSONResponse(status_code=422, content=to_jsonable({"detail": str(exc), "errors": errors}))
+        return _refused(422, exc)
 
     @app.exception_handler(PayloadTooLargeError)
     async def too_large(request: Request, exc: PayloadTooLargeError):
@@ -103,23 +108,23 @@ def install(app: FastAPI) -> None:
 
     @app.exception_handler(PresetNotFoundError)
     async def not_found(request: Request, exc: PresetNotFoundError):
-        return _error(404, str(exc), "name", str(exc))
+        return _refused(404, exc)
 
     @app.exception_handler(ReadOnlyPresetError)
     async def read_only(request: Request, exc: ReadOnlyPresetError):
-        return _error(409, str(exc), "name", str(exc))
+        return _refused(409, exc)
 
     @app.exception_handler(PresetUnreadableError)
     async def unreadable(request: Request, exc: PresetUnreadableError):
-        return _error(409, str(exc), "name", exc.reason, file=str(exc.path))
+        return _refused(409, exc, file=str(exc.path))
 
     @app.exception_handler(VersionConflictError)
     async def version_conflict(request: Request, exc: VersionConflictError):
-        return _error(409, str(exc), "version", str(exc), current_version=exc.current, set_version=exc.set_version)
+        return _refused(409, exc, current_version=exc.current, set_version=exc.set_version)
 
     @app.exception_handler(StoreError)
     async def store_error(request: Request, exc: StoreError):
-        return _error(409, str(exc), "name", str(exc))
+        return _refused(409, exc)
 
     @app.exception_handler(StarletteHTTPException)
     async def http_error(request: Request, exc: StarletteHTTPException):

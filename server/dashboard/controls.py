@@ -337,7 +337,7 @@ class SessionControls:
         self.gui = gui
         self.session = session
         self.store = store
-        self._base = (session.params, "start")
+        self._base = (session.params, session.name)
         self._snapshot: GaitParams | None = None
         names = preset_names()
         self.preset = gui.add_dropdown("preset", names, initial_value="forward_walk" if "forward_walk" in names else names[0],
@@ -388,7 +388,7 @@ class SessionControls:
         try:
             params = self._params_of(name)
             self._base = (params, name)
-            self.session.set_params(params, f"preset {name}")
+            self.session.set_params(params, f"preset {name}", name=name.removeprefix("saved: "))
         except (GaitdeckError, KeyError, ValueError) as e:
             event.client.add_notification("Cannot load", str(e), color="red", auto_close_seconds=6.0)
 
@@ -396,7 +396,7 @@ class SessionControls:
         if event.client is None:
             return
         params, name = self._base
-        self.session.set_params(params, f"reset to {name}")
+        self.session.set_params(params, f"reset to {name}", name=name.removeprefix("saved: "))
 
     def _on_compare(self, event) -> None:
         if event.client is None:

@@ -26,6 +26,7 @@ import viser
 from ...gait.analysis import GaitResult
 from . import page
 from .controls import EDIT_GRACE_S, ParamControls, PlaybackControls, SessionControls, ViewControls
+from .files_panel import FilesPanel
 from .panels import PlotsPanel, ReadoutPanels
 from .robot_panel import RobotPanel
 from .scene import SceneView
@@ -159,6 +160,8 @@ class Dashboard:
             self.view = ViewControls(gui, self.scene.layers, self._wake_view)
         with tabs.add_tab("Robot", viser.Icon.ROBOT):
             self.robot_panel = RobotPanel(self, gui)
+        with tabs.add_tab("Files", viser.Icon.FILES):
+            self.files_panel = FilesPanel(self.ctx, gui, on_sets_changed=lambda: self._on_connect(None))
         gui.main_panel.dock_left()
         gui.main_panel.set_width(380)
 
@@ -253,6 +256,7 @@ class Dashboard:
                 now = time.monotonic()
                 if refresh:
                     self.session_controls.refresh_sources()
+                    self.files_panel.refresh_sources()
                 if state is not None or view:
                     self._redraw(state or self._state)
                     last_redraw = time.monotonic()
@@ -305,6 +309,7 @@ class Dashboard:
             self.readouts.update(state)
             pending = self.controls.sync(state.params)
             self.session_controls.sync(state)
+            self.files_panel.sync(state)
         self.server.flush()
         t1 = time.perf_counter()
         if pending and self._resync_at is None:
