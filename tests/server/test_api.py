@@ -622,3 +622,128 @@ def test_framework_errors_have_the_same_shape(client):
     assert r.status_code == 405 and fields(r) == [""]
     r = client.put("/api/params", content=b'{"frequency": "\xff"}', headers={"content-type": "application/json"})
     assert r.status_code == 400 and fields(r) == [""]
+
+
+# --- PUT takes back what GET /api/params and GET /api/export give ---------------------------
+
+def test_put_params_of_what_get_returned_with_one_field_changed(client, ctx):
+    body = client.get("/api/params").json()
+    body["params"]["stance_width"] = 0.21
+    r = client.put("/api/params", json=body)
+    assert r.status_code == 200, r.text
+    assert r.json()["version"] > body["version"] and r.json()["params"]["stance_width"] == 0.21
+    assert ctx.session.params.stance_width == 0.21
+    assert r.json()["name"] == body["name"] == "forward_walk"  # an edit keeps the set's name
+
+
+def test_put_params_based_on_a_version_that_moved_on_is_409_and_changes_nothing(client, ctx):
+    seen = client.get("/api/params").json()
+    client.put("/api/params", json=doc("turn_left"))  # someone else changes the live set
+    now = ctx.session.state()
+    seen["params"]["stance_width"] = 0.21
+    r = client.put("/api/params", json=seen)
+    assert r.status_code == 409 and fields(r) == ["version"]
+    assert f"changed since version {seen['version']}" in r.json()["detail"]
+    assert r.json()["current_version"] == now.version
+    assert ctx.session.state().version == now.version and ctx.session.params == get_preset("turn_left")
+    # GET again and re-apply: accepted
+    fresh = client.get("/api/params").json()
+    fresh["params"]["stance_width"] = 0.21
+    assert client.put("/api/params", json=fresh).status_code == 200
+
+
+def test_a_comparison_change_does_not_make_the_version_stale(client, ctx):
+    seen = client.get("/api/params").json()
+    ctx.session.set_compare(get_preset("turn_left"), "turn_left")  # bumps the version, not the set
+    assert ctx.session.state().version > seen["version"]
+    seen["params"]["frequency"] = 0.7
+    assert client.put("/api/params", json=seen).status_code == 200
+
+
+def test_a_version_the_session_never_reached_is_409(client):
+    body = client.get("/api/params").json()
+    body["version"] += 1000  # e.g. from before a server restart
+    r = client.put("/api/params", json=body)
+    assert r.status_code == 409 and fields(r) == ["version"] and "newer than" in r.json()["detail"]
+
+
+def test_put_params_envelope_without_version_or_bare_is_not_checked(client, ctx):
+    client.put("/api/params", json=doc("turn_left"))
+    r = client.put("/api/params", json={"params": doc("march_in_place")})
+    assert r.status_code == 200 and ctx.session.params == get_preset("march_in_place")
+    r = client.put("/api/params", json=doc("side_step_left"))
+    assert r.status_code == 200 and r.json()["name"] == "gaitdeck-session"  # a bare set: origin unknown
+
+
+@pytest.mark.parametrize("change, field", [
+    (lambda b: b["params"].update(frequency=9.0), "params.frequency"),
+    (lambda b: b.update(version="seven"), "version"),
+    (lambda b: b.update(version=0), "version"),
+    (lambda b: b.update(colour="blue"), "colour"),
+    (lambda b: b.update(name="../up"), "name"),
+    (lambda b: b.update(params=[1, 2]), "params"),
+])
+def test_put_params_envelope_errors_name_the_field(client, ctx, change, field):
+    body = client.get("/api/params").json()
+    version = ctx.session.state().version
+    change(body)
+    r = client.put("/api/params", json=body)
+    assert r.status_code == 422 and field in fields(r), r.text
+    assert ctx.session.state().version == version
+
+
+def test_put_params_of_an_exported_file_makes_it_live_under_its_name(client, ctx):
+    exported = client.get("/api/export?format=json&preset=turn_left").content
+    r = client.put("/api/params", content=exported, headers={"content-type": "application/json"})
+    assert r.status_code == 200 and ctx.session.params == get_preset("turn_left")
+    assert r.json()["name"] == "turn_left"
+    r = client.get("/api/export?format=yaml")
+    assert f'filename="turn_left-v{ctx.session.state().version}.yaml"' in r.headers["content-disposition"]
+
+
+def test_put_params_with_no_body_is_422(client):
+    r = client.put("/api/params")
+    assert r.status_code == 422 and fields(r) == ["params"]
+
+
+@pytest.mark.parametrize("fmt, media", [("json", "application/json"), ("yaml", "application/yaml")])
+def test_put_preset_accepts_the_exact_exported_file(client, ctx, fmt, media):
+    client.put("/api/params", json=doc("side_step_left"))
+    exported = client.get(f"/api/export?format={fmt}")
+    assert exported.status_code == 200
+    r = client.put("/api/presets/from_export", content=exported.content, headers={"content-type": media})
+    assert r.status_code == 201, r.text
+    saved = client.get("/api/presets/from_export").json()
+    assert GaitParams.model_validate(saved["params"]) == get_preset("side_step_left")
+    # and today's envelope still works, replacing it (200)
+    r = client.put("/api/presets/from_export", json={"params": doc("turn_left"), "description": "left"})
+    assert r.status_code == 200 and ctx.store.params("from_export") == get_preset("turn_left")
+
+
+def test_put_preset_of_an_exported_file_with_a_bad_field_names_it(client, ctx):
+    text = client.get("/api/export?format=yaml").text.replace("frequency: 0.666667", "frequency: 9.0")
+    assert "frequency: 9.0" in text
+    r = client.put("/api/presets/too_fast", content=text, headers={"content-type": "application/yaml"})
+    assert r.status_code == 422 and fields(r) == ["params.frequency"]
+    r = client.put("/api/presets/broken", content=b"gaitdeck: [unclosed", headers={"content-type": "application/yaml"})
+    assert r.status_code == 422 and "not valid" in r.json()["detail"]
+    assert "too_fast" not in ctx.store.names() and "broken" not in ctx.store.names()
+
+
+def test_put_preset_of_the_live_set_names_the_live_set(client, ctx):
+    assert client.put("/api/presets/tuned", json={"description": "mine"}).status_code == 201
+    assert client.get("/api/params").json()["name"] == "tuned"
+    r = client.get("/api/export?format=json")
+    assert f'filename="tuned-v{ctx.session.state().version}.json"' in r.headers["content-disposition"]
+    # a set given in the body is saved without touching the live set's name
+    client.put("/api/presets/other", json={"params": doc("turn_left")})
+    assert client.get("/api/params").json()["name"] == "tuned"
+
+
+def test_import_and_apply_names_the_live_set_after_the_file(client, ctx):
+    text = dump_params(get_preset("turn_left"), "yaml", "left_turn")
+    r = client.post("/api/import?apply=true", content=text, headers={"content-type": "application/yaml"})
+    assert r.status_code == 200 and r.json()["applied"]["name"] == "left_turn"
+    bare = json.dumps(doc("march_in_place"))
+    r = client.post("/api/import?apply=true", files={"file": ("my march.json", bare, "application/json")})
+    assert r.status_code == 200 and r.json()["applied"]["name"] == "my_march"
