@@ -7,6 +7,7 @@ from fastapi.responses import Response
 
 from ...gait.analysis import to_jsonable
 from ..context import AppContext
+from ..export import safe_file_stem
 from .deps import get_ctx
 
 router = APIRouter(tags=["robot"])
@@ -29,9 +30,7 @@ def get_urdf(ctx: AppContext = Depends(get_ctx)) -> Response:
         from ...kinematics.robot_model import urdf_from_profile
 
         urdf = ctx.extras["urdf"] = urdf_from_profile(ctx.profile)
+    filename = safe_file_stem(ctx.profile.name, "robot") + ".urdf"
     return Response(urdf, media_type="application/xml",
-                    headers={"Content-Disposition": f'inline; filename="{_safe(ctx.profile.name)}.urdf"'})
+                    headers={"Content-Disposition": f'inline; filename="{filename}"'})
 
-
-def _safe(name: str) -> str:
-    return "".join(c if c.isalnum() or c in "-_." else "_" for c in name) or "robot"
