@@ -23,7 +23,7 @@ from ..context import AppContext
 from ..files import apply_set
 from ..session import UNNAMED
 from ..store import NAME_PATTERN
-from .bodies import GAIT_PARAMS_REF, PARAMS_FILE_SCHEMA, read_set_body, schema_ref
+from .bodies import GAIT_PARAMS_REF, PARAMS_FILE_SCHEMA, YAML_FILE_SCHEMA, read_set_body, schema_ref
 from .deps import get_ctx, get_store, start_params
 from .errors import error_responses
 
@@ -59,8 +59,10 @@ PUT_BODY = {
     "requestBody": {
         "required": True,
         "description": "what GET /api/params returned (optionally changed; its version is checked), "
-                       "a bare parameter set (no check), or a parameter file as GET /api/export?format=json writes it",
-        "content": {"application/json": {"schema": {"anyOf": [schema_ref(LiveSetEnvelope), GAIT_PARAMS_REF, PARAMS_FILE_SCHEMA]}}},
+                       "a bare parameter set (no check), or a parameter file as GET /api/export?format=json|yaml "
+                       "writes it",
+        "content": {"application/json": {"schema": {"anyOf": [schema_ref(LiveSetEnvelope), GAIT_PARAMS_REF, PARAMS_FILE_SCHEMA]}},
+                    "application/yaml": {"schema": YAML_FILE_SCHEMA}},
     }
 }
 
@@ -79,7 +81,10 @@ def apply_params(ctx: AppContext, params, label: str, name: str | None = None, i
 
 @router.get("/params")
 def get_params(ctx: AppContext = Depends(get_ctx)) -> dict:
-    """The session's current parameter set, its version, its name and the last analysis verdict."""
+    """The session's current set: ``version`` (PUT it back to change the set only if nobody
+    else did meanwhile), ``params``, ``name`` (the preset, file or saved set it came from;
+    export file names carry it), ``error`` / ``summary`` of its analysis, ``can_undo`` /
+    ``can_redo`` and ``label`` (what made the last change)."""
     return state_doc(ctx.session.state())
 
 

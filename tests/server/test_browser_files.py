@@ -30,6 +30,7 @@ def page(browser, live_server):
     s = live_server.session
     v = s.set_params(get_preset("forward_walk"), "test reset", name="forward_walk")
     live_server.dashboard.wait_drawn(max(v, s.state().version), timeout=10)
+    live_server.dashboard.files_panel.message.content = ""  # the tab's message is shared: no stale outcome
     context = browser.new_context(accept_downloads=True, viewport={"width": VIEWPORT[0], "height": VIEWPORT[1]})
     p = context.new_page()
     p.goto(live_server.base_url + "/")
@@ -120,7 +121,7 @@ def test_export_downloads_the_live_set_named_for_it_and_its_version(page, live_s
     doc = yaml.safe_load(content) if fmt == "yaml" else json.loads(content)
     assert doc["name"] == "forward_walk"
     assert parse_params_document(doc) == state.params == live_server.session.params
-    assert f"exported {filename}" in _message(page, "exported")
+    _message(page, f"exported {filename}")
     assert filename in page.locator(".gd-files-filename").inner_text()
 
 
@@ -141,10 +142,10 @@ def test_a_downloaded_file_uploaded_and_applied_is_the_same_set(page, live_serve
     v = live_server.session.set_params(get_preset("turn_left"), "test: another set", name="turn_left")
     live_server.session.wait_for(v)
     _upload(page, filename, content, "application/json" if fmt == "json" else "application/yaml")
-    assert f"read {filename}" in _message(page, "read")
+    _message(page, f"read {filename}")
     assert "a valid set named forward_walk" in page.locator(".gd-files-imported").inner_text()
     _click(page, "Apply imported set")
-    assert "applied" in _message(page, "applied")
+    _message(page, f"applied {filename}")
     state = live_server.session.state()
     assert state.params == exported.params  # exactly: every float back as it went out
     assert state.name == "forward_walk"
@@ -161,12 +162,12 @@ def test_save_imported_set_as_a_name_then_delete_it(page, live_server):
     _wait(lambda: live_server.dashboard.files_panel.name.value == "march", "the name field to show the file's name")
     _type_name(page, live_server, "my_march")
     _click(page, "Save imported set as name")
-    assert "saved my_march" in _message(page, "saved my_march")
+    _message(page, "saved my_march (from march.json)")
     assert store.params("my_march") == get_preset("march_in_place")
     assert live_server.session.params == get_preset("forward_walk")  # saving did not apply it
     _choose(page, "saved set", "my_march")
     _click(page, "Delete saved set")
-    assert "deleted the saved set my_march" in _message(page, "deleted")
+    _message(page, "deleted the saved set my_march")
     assert "my_march" not in store.names()
 
 
@@ -175,7 +176,7 @@ def test_save_the_live_set_as_a_name_then_delete_it(page, live_server):
     store = live_server.ctx.store
     _type_name(page, live_server, "tuned_walk")
     _click(page, "Save live set as name")
-    assert "saved the live set as tuned_walk" in _message(page, "tuned_walk")
+    _message(page, "saved the live set as tuned_walk")
     assert store.params("tuned_walk") == state.params
     # the live set bears its new name: the next export is named for it
     _wait(lambda: live_server.session.name == "tuned_walk", "the live set to be named tuned_walk")
@@ -196,8 +197,8 @@ def test_refusals_are_shown_in_the_page_with_the_field_and_the_reason(page, live
     before = store.names()
     _type_name(page, live_server, "forward_walk")
     _click(page, "Save live set as name")
-    text = _message(page, "refused")
-    assert "Save refused" in text and "name" in text and "built-in preset and read-only" in text
+    text = _message(page, "built-in preset and read-only")
+    assert "Save refused" in text and "name" in text
 
     _type_name(page, live_server, "../escape")
     _click(page, "Save live set as name")
@@ -213,6 +214,6 @@ def test_refusals_are_shown_in_the_page_with_the_field_and_the_reason(page, live
     assert page.get_by_role("button", name="Apply imported set", exact=True).is_disabled()
 
     _upload(page, "notes.yaml", b"just: [some, notes")
-    text = _message(page, "not valid")
+    text = _message(page, "Import of notes.yaml refused")
     assert "Import of notes.yaml refused" in text and "JSON or YAML" in text
     assert live_server.session.params == get_preset("forward_walk")  # nothing was applied
