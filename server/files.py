@@ -17,10 +17,10 @@ from dataclasses import dataclass
 from ..gait.analysis import AnalysisOptions, analyze
 from ..gait.errors import ParamsError
 from ..gait.params import GaitParams
-from ..gait.params_io import KIND, load_document_text, parse_params_document
+from ..gait.params_io import KIND, PARAMS_LIMITS, load_document_text, parse_params_document
+from ..kinematics.documents import DocumentTooLargeError
+from ..kinematics.errors import InputError
 from .export import Exported, export_mcap, export_params, safe_file_stem
-
-MAX_FILE_BYTES = 1 << 20  # a parameter file is ~2 kB
 
 
 def store_of(ctx):
@@ -93,8 +93,9 @@ def read_params_document(doc, fmt: str = "auto", filename: str | None = None) ->
 
 def read_params_bytes(content: bytes, fmt: str = "auto", field: str = "", filename: str | None = None) -> ParamsFile:
     """A JSON or YAML parameter file's bytes; ParamsError (the whole file: ``field``) says what is wrong."""
-    if len(content) > MAX_FILE_BYTES:
-        raise ParamsError(field, f"the file is larger than {MAX_FILE_BYTES} bytes; a parameter file is a few kB")
+    if len(content) > PARAMS_LIMITS.max_bytes:
+        raise DocumentTooLargeError(field, f"the file is {len(content)} bytes; at most {PARAMS_LIMITS.max_bytes} "
+                                           "are read (a parameter file is a few kB)")
     if not content.strip():
         raise ParamsError(field, "the file is empty")
     try:
@@ -105,7 +106,7 @@ def read_params_bytes(content: bytes, fmt: str = "auto", field: str = "", filena
         return read_params_document(load_document_text(text, fmt), fmt, filename)
     except RecursionError as e:
         raise ParamsError(field, "the document is nested too deeply") from e
-    except ParamsError:
+    except InputError:  # ParamsError, or a DocumentError naming the place
         raise
     except (ValueError, TypeError) as e:  # e.g. a YAML tag PyYAML refuses in a way it does not wrap
         raise ParamsError(field, f"not a parameter file: {e}") from e
@@ -147,7 +148,6 @@ def import_set(ctx, file: ParamsFile, *, apply: bool = False, save_as: str | Non
 
 def field_errors(exc: Exception) -> list[dict]:
     """The ``[{field, reason}]`` of a refusal: what the API's error bodies list and the page shows."""
-    from ..kinematics.errors import InputError
     from .session import VersionConflictError
     from .store import PresetUnreadableError, StoreError
 

@@ -17,6 +17,7 @@ from pydantic import BaseModel, Field
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from ...gait.analysis import to_jsonable
+from ...kinematics.documents import DocumentTooLargeError
 from ...kinematics.errors import InputError, UnreachablePoseError
 from ..robot_link import RobotLinkError
 from ..files import field_errors
@@ -92,7 +93,8 @@ def install(app: FastAPI) -> None:
         return _refused(422, exc)
 
     @app.exception_handler(PayloadTooLargeError)
-    async def too_large(request: Request, exc: PayloadTooLargeError):
+    @app.exception_handler(DocumentTooLargeError)
+    async def too_large(request: Request, exc: InputError):
         return _error(413, str(exc), exc.field, exc.reason)
 
     @app.exception_handler(UnreachablePoseError)

@@ -13,8 +13,8 @@ from pydantic import BaseModel, Field
 
 from ...gait.errors import ParamsError
 from ..context import AppContext
-from ..files import MAX_FILE_BYTES as MAX_IMPORT_BYTES
 from ..files import ParamsFile, export_set, format_of_filename, import_set, read_params_bytes
+from ..limits import MAX_BODY_BYTES as MAX_IMPORT_BYTES
 from ..store import MAX_DESCRIPTION, NAME_PATTERN
 from .analysis import MAX_RATE_HZ, MIN_RATE_HZ, RATE_DESCRIPTION
 from .deps import get_ctx

@@ -215,5 +215,5 @@ def test_refusals_are_shown_in_the_page_with_the_field_and_the_reason(page, live
 
     _upload(page, "notes.yaml", b"just: [some, notes")
     text = _message(page, "Import of notes.yaml refused")
-    assert "Import of notes.yaml refused" in text and "JSON or YAML" in text
+    assert "not valid YAML" in text
     assert live_server.session.params == get_preset("forward_walk")  # nothing was applied

@@ -9,7 +9,7 @@ import json
 import pytest
 import yaml
 
-from gaitdeck.gait.errors import ParamsError
+from gaitdeck.kinematics.errors import InputError
 from gaitdeck.gait.params_io import dump_params
 from gaitdeck.gait.presets import get_preset
 from gaitdeck.server.context import AppContext
@@ -75,11 +75,14 @@ def test_a_read_file_is_named_by_its_envelope_else_its_file_name(content, filena
 @pytest.mark.parametrize("content, field, reason", [
     (b"", "file", "empty"),
     (b"\xff\xfe\x00", "file", "not UTF-8"),
-    (b"[1, 2", "", "not valid"),
+    (b"[1, 2", "", "not valid JSON"),
+    (b"a: [1, 2", "", "not valid YAML"),
+    (b"a: 1\na: 2\n", "a", "appears twice"),
+    (b" " * 70_000 + b"{}", "file", "at most 65536"),
     (b"- a\n- b\n", "", "must be a mapping"),
 ])
 def test_bad_files_are_refused_with_the_field(content, field, reason):
-    with pytest.raises(ParamsError) as e:
+    with pytest.raises(InputError) as e:  # ParamsError, or DocumentError from the bounded parser
         read_params_bytes(content, field="file")
     assert e.value.field == field and reason in str(e.value)
 
