@@ -124,9 +124,10 @@ def save_set(ctx, name: str, params: GaitParams | None = None, description: str 
     """Save ``params`` as preset ``name`` (store rules: the name, read-only built-ins).
     With no params the live set is saved, and from then on it bears that name."""
     live = params is None
-    info, created = store_of(ctx).save(name, ctx.session.params if live else params, description)
+    saved = ctx.session.params if live else params
+    info, created = store_of(ctx).save(name, saved, description)
     if live:
-        ctx.session.rename(name)
+        ctx.session.rename(name, saved)  # unless the live set moved on meanwhile
     return info, created
 
 

@@ -166,10 +166,15 @@ class TuningSession:
             self._history.push(params, label, name if name is not None else self.name)
             return self._changed(label, set_changed=True)
 
-    def rename(self, name: str) -> None:
-        """Name the current set (e.g. after saving it under that name); not a change of the set."""
+    def rename(self, name: str, params: GaitParams | None = None) -> bool:
+        """Name the current set (e.g. after saving it under that name): not a change of the set.
+        With ``params``, only if the current set still is that set; returns whether it was named."""
         with self._lock:
-            self._history.entries[self._history.index][2] = name
+            entry = self._history.entries[self._history.index]
+            if params is not None and entry[0] != params:
+                return False
+            entry[2] = name
+            return True
 
     def update(self, label: str, fn: Callable[[dict], dict]) -> int:
         """Apply ``fn`` to the current set as a JSON dict and make the result current (atomic:

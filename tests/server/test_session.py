@@ -69,3 +69,10 @@ def test_undo_moves_the_set_on_but_a_comparison_does_not(session):
 def test_a_version_from_the_future_is_refused(session):
     with pytest.raises(VersionConflictError, match="newer than"):
         session.set_params(get_preset("turn_left"), "client", if_version=session.state().version + 1)
+
+
+def test_a_rename_for_a_set_that_moved_on_names_nothing(session):
+    saved = session.params
+    session.update("edit", _amplitude(0.03))
+    assert not session.rename("mine", saved) and session.name == "forward_walk"
+    assert session.rename("mine", session.params) and session.name == "mine"
