@@ -1,6 +1,7 @@
 """HTTP routers under ``/api``, one module per resource.
 
-health (GET /api/health), robot (GET /api/profile, GET /api/urdf), params (GET / PUT
+health (GET /api/health), robot (GET /api/profile, GET /api/urdf), bounds (GET / POST /api/bounds: the
+robot-aware ranges of the stance fields), params (GET / PUT
 /api/params, undo, redo, reset), analysis (POST /api/analyze, POST /api/ik), presets
 (GET /api/presets, GET / PUT / DELETE /api/presets/{name}), files (GET /api/export,
 POST /api/import), robot_control (GET /api/robot, POST /api/robot/connect, push, start,
@@ -13,12 +14,12 @@ from __future__ import annotations
 from fastapi import FastAPI
 
 from ..context import AppContext
-from . import analysis, errors, files, health, params, presets, robot, robot_control
+from . import analysis, bounds, errors, files, health, params, presets, robot, robot_control
 
 
 def install_routers(app: FastAPI, ctx: AppContext) -> None:
     # What "reset" goes back to: the set the session holds before anyone changed it.
     ctx.extras.setdefault("start_params", ctx.session.params)
     errors.install(app)
-    for module in (health, robot, params, analysis, presets, files, robot_control):
+    for module in (health, robot, bounds, params, analysis, presets, files, robot_control):
         app.include_router(module.router, prefix="/api")

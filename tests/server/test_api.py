@@ -622,3 +622,36 @@ def test_framework_errors_have_the_same_shape(client):
     assert r.status_code == 405 and fields(r) == [""]
     r = client.put("/api/params", content=b'{"frequency": "\xff"}', headers={"content-type": "application/json"})
     assert r.status_code == 400 and fields(r) == [""]
+
+
+# --- robot-aware bounds ------------------------------------------------------------------------------
+
+def test_bounds_of_the_live_set_are_the_robots_reach(client, ctx):
+    from gaitdeck.gait.bounds import stance_bounds
+
+    r = client.get("/api/bounds")
+    assert r.status_code == 200
+    body = r.json()
+    assert body["profile"] == "CHARLI-2" and body["version"] == ctx.session.state().version
+    hip = body["bounds"]["hip_height"]
+    expected = stance_bounds(ctx.session.params, ctx.profile)["hip_height"]
+    assert hip["minimum"] == pytest.approx(expected.minimum) and hip["maximum"] == pytest.approx(expected.maximum)
+    assert hip["maximum"] < ctx.profile.leg_length_m < hip["schema_maximum"] == 1.5
+    assert "straight" in hip["max_reason"] and "knee" in hip["min_reason"]
+    assert set(body["bounds"]) == {"hip_height", "stance_width", "x_offset", "torso_pitch"}
+    spec = client.get("/openapi.json").json()
+    assert {"get", "post"} <= set(spec["paths"]["/api/bounds"])
+    props = spec["components"]["schemas"]["FieldBoundOut"]["properties"]
+    assert {"minimum", "maximum", "min_reason", "max_reason", "schema_minimum", "schema_maximum"} <= set(props)
+
+
+def test_bounds_of_a_posted_set_follow_its_stance_and_leave_the_session_alone(client, ctx):
+    version = ctx.session.state().version
+    wide = doc("forward_walk") | {"stance_width": 0.4}
+    r = client.post("/api/bounds", json=wide)
+    assert r.status_code == 200 and r.json()["version"] is None
+    live = client.get("/api/bounds").json()["bounds"]["hip_height"]["maximum"]
+    assert r.json()["bounds"]["hip_height"]["maximum"] < live  # feet further out: a lower straight-leg hip
+    assert ctx.session.state().version == version
+    bad = client.post("/api/bounds", json=doc("forward_walk") | {"stance_width": "wide"})
+    assert bad.status_code == 422 and "stance_width" in fields(bad)
