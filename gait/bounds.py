@@ -38,7 +38,7 @@ from .world import pelvis_and_foot_poses
 STANCE_FIELDS: dict[str, str] = {"hip_height": "m", "stance_width": "m", "x_offset": "m", "torso_pitch": "rad"}
 #: Scan points per field before bisection, and the precision of a refined edge [m or rad].
 SCAN_POINTS = 129
-BOUND_TOL = 1e-7
+BOUND_TOL = 1e-9
 
 
 @dataclass(frozen=True)
@@ -143,7 +143,7 @@ class FieldBound:
             side, bound, why = "below", self.minimum, self.min_reason
         else:
             return ""
-        return f"{self.field}: {value:g} {self.unit} is {side} the robot's {bound:.3f} {self.unit} ({why})"
+        return f"{self.field}: {value:g} {self.unit} is {side} the robot's {bound:.3f} {self.unit}: {why}"
 
     def to_dict(self) -> dict:
         return dict(self.__dict__)
@@ -164,15 +164,15 @@ def _check_along(profile: RobotProfile, values: dict[str, float], fields: list[s
     return check_stance(profile, **args)
 
 
-def stance_bounds(params: GaitParams, profile: RobotProfile) -> dict[str, FieldBound]:
-    """The reachable range of each of :data:`STANCE_FIELDS` for ``params``' stance (each with
-    the other three held), inside the schema's bounds.
+def stance_bounds(params: GaitParams, profile: RobotProfile, fields=None) -> dict[str, FieldBound]:
+    """The reachable range of each of :data:`STANCE_FIELDS` (or of ``fields``) for ``params``'
+    stance (each with the other three held), inside the schema's bounds.
 
     All fields are scanned in one vectorised check, then the edges of each field's reachable
     run holding its current value (or the run nearest it) are bisected together.
     """
     values = {k: float(getattr(params, k)) for k in STANCE_FIELDS}
-    names = list(STANCE_FIELDS)
+    names = [k for k in STANCE_FIELDS if fields is None or k in fields]
     ranges = {k: _schema_range(k) for k in names}
     grids = {k: np.linspace(*ranges[k], SCAN_POINTS) for k in names}
     ok_all = _check_along(profile, values, [k for k in names for _ in range(SCAN_POINTS)],

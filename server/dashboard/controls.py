@@ -5,6 +5,17 @@ and unit come from ``GaitParams.model_json_schema()`` (the per-axis amplitude bo
 ``AMPLITUDE_BOUND``), the description becomes the hover hint. Terms can be added and
 removed per axis.
 
+What a slider allows is the robot's range where the robot sets one: the stance fields
+(hip height, stance width, x offset, torso pitch) are bounded by what the legs reach
+(:func:`gaitdeck.gait.bounds.stance_bounds`), shown in a line under the slider; the schema
+stays the outer limit. With "fine sliders" on (the default), a continuous slider spans a
+window of 1/``FINE_DIVISIONS`` of that range around its value, so a pixel of drag is a
+fraction of a millimetre; the window follows the value (:func:`slider_window`,
+:func:`needs_recentre`): when a value arrives from elsewhere or is typed outside it, at once;
+when a drag holds the handle near a window edge, after ``RECENTRE_QUIET_S`` without a change,
+so it never moves under a moving drag. A browser value outside the allowed range is refused
+with its reason written under the control (``FieldNotes``).
+
 The server holds the truth. A browser edit goes to the session as an atomic edit of one
 field (``session.update``), reading the handle's *latest* value so out-of-order pool
 threads cannot land a stale one. The session's values are written back to the handles by
@@ -16,6 +27,7 @@ flight); the next sync fixes it if the session refused it.
 
 from __future__ import annotations
 
+import html
 import math
 import threading
 import time
@@ -24,6 +36,7 @@ from typing import Any, Callable
 
 import viser
 
+from ...gait.bounds import BOUND_TOL, STANCE_FIELDS, FieldBound, stance_bounds
 from ...gait.errors import ParamsError
 from ...gait.params import AMPLITUDE_BOUND, AXES, AXIS_UNITS, MAX_MULTIPLE, MAX_TERMS, GaitParams
 from ...gait.presets import PRESET_DESCRIPTIONS, get_preset, preset_names
@@ -31,6 +44,15 @@ from ...kinematics.errors import GaitdeckError
 from ._props import assign
 
 EDIT_GRACE_S = 0.3
+#: Fine sliders span this fraction of the allowed range (x amplitude: 50 mm of 300 mm).
+FINE_DIVISIONS = 6
+#: A drag held this long within EDGE_FRACTION of a window edge moves the window [s].
+RECENTRE_QUIET_S = 0.6
+EDGE_FRACTION = 0.1
+#: A refusal note stays this long unless a later edit of its field replaces it [s]; an
+#: accepted edit within NOTE_HOLD_S of the refusal (the number box clamping) leaves it.
+NOTE_S = 15.0
+NOTE_HOLD_S = 1.0
 LEGS_OPTIONS = ("in_phase", "anti_phase")
 TERM_LEGS_OPTIONS = ("axis", "in_phase", "anti_phase")  # "axis" = follow the axis (None)
 GROUPS = (("timing", "Timing"), ("body", "Body"), ("offsets", "Offsets"), ("stabiliser", "Stabiliser (IMU, section 4.4)"))
@@ -111,9 +133,130 @@ def set_path(doc: dict, path: str, value: Any) -> dict:
 
 
 def _to_gui(spec: FieldSpec, value: float) -> float | int:
-    if spec.integer:
-        return int(value)
-    return min(max(float(value), spec.minimum), spec.maximum)
+    return int(value) if spec.integer else float(value)
+
+
+def slider_window(value: float, lo: float, hi: float, width: float, step: float) -> tuple[float, float]:
+    """The slider range for ``value``: ``width`` wide around it inside [lo, hi] (whole steps
+    from ``lo``), or [lo, hi] when that is narrower; always holding ``value``, so a value from
+    elsewhere outside the allowed range is shown as it is."""
+    lo, hi = min(lo, value), max(hi, value)
+    if width >= hi - lo:
+        return lo, hi
+    start = min(max(value - width / 2, lo), hi - width)
+    start = lo + math.floor((start - lo) / step + 1e-9) * step
+    end = min(start + math.ceil(width / step - 1e-9) * step, hi)
+    return round(start, 12), round(end, 12)
+
+
+def needs_recentre(value: float, window: tuple[float, float], quiet_s: float) -> bool:
+    """Whether a window should move to ``value``: it is outside, or it sits within
+    EDGE_FRACTION of an edge and the field has had no browser change for RECENTRE_QUIET_S."""
+    lo, hi = window
+    if value < lo or value > hi:
+        return True
+    edge = EDGE_FRACTION * (hi - lo)
+    return quiet_s >= RECENTRE_QUIET_S and (value - lo < edge or hi - value < edge)
+
+
+class StanceBounds:
+    """Robot-aware bounds of the stance fields, cached per field on the other three values
+    (dragging hip height recomputes the other fields' bounds, not its own).
+
+    :meth:`of` computes what is missing at once; :meth:`latest` never waits: it answers from
+    the cache (or the last bounds computed) and has a background thread compute the missing
+    ones, at most every ``min_interval_s``, latest set wins, then calls ``on_ready``. The
+    render thread uses :meth:`latest`, so a drag of a stance field is drawn as fast as any.
+    """
+
+    def __init__(self, profile, on_ready: Callable[[], None] | None = None, min_interval_s: float = 0.2):
+        self.profile = profile
+        self.on_ready = on_ready
+        self.min_interval_s = min_interval_s
+        self._cache: dict[tuple, FieldBound] = {}
+        self._last: dict[str, FieldBound] = {}
+        self._cond = threading.Condition()
+        self._wanted: GaitParams | None = None
+        self._thread: threading.Thread | None = None
+        self._closed = False
+
+    @staticmethod
+    def _keys(params: GaitParams) -> dict[str, tuple]:
+        values = {k: float(getattr(params, k)) for k in STANCE_FIELDS}
+        return {k: (k, *(v for f, v in values.items() if f != k)) for k in STANCE_FIELDS}
+
+    def _lookup(self, params: GaitParams) -> tuple[dict[str, tuple], dict[str, FieldBound | None]]:
+        keys = self._keys(params)
+        with self._cond:
+            return keys, {k: self._cache.get(key) for k, key in keys.items()}
+
+    def of(self, params: GaitParams) -> dict[str, FieldBound]:
+        keys, hit = self._lookup(params)
+        missing = [k for k, b in hit.items() if b is None]
+        if missing:
+            fresh = stance_bounds(params, self.profile, missing)
+            with self._cond:
+                if len(self._cache) > 1024:
+                    self._cache.clear()
+                for k in missing:
+                    self._cache[keys[k]] = hit[k] = fresh[k]
+        with self._cond:
+            self._last = dict(hit)
+        return hit
+
+    def latest(self, params: GaitParams) -> dict[str, FieldBound]:
+        _, hit = self._lookup(params)
+        if all(b is not None for b in hit.values()):
+            return hit
+        with self._cond:
+            self._wanted = params
+            if self._thread is None and not self._closed:
+                self._thread = threading.Thread(target=self._run, name="gaitdeck-bounds", daemon=True)
+                self._thread.start()
+            self._cond.notify_all()
+            last = dict(self._last)
+        if not last:
+            return self.of(params)
+        return {k: hit[k] or last[k] for k in STANCE_FIELDS}
+
+    def _run(self) -> None:
+        while True:
+            with self._cond:
+                while self._wanted is None and not self._closed:
+                    self._cond.wait()
+                if self._closed:
+                    return
+                params, self._wanted = self._wanted, None
+            try:
+                self.of(params)
+            except Exception:  # a bug in the bounds must not stop the dashboard: keep the last ones
+                continue
+            if self.on_ready is not None:
+                self.on_ready()
+            time.sleep(self.min_interval_s)
+
+    def close(self) -> None:
+        with self._cond:
+            self._closed = True
+            self._cond.notify_all()
+
+    def refusal(self, params: GaitParams, path: str, value: float) -> str:
+        """Why a browser value of a stance field is refused (empty when it is allowed)."""
+        if path not in STANCE_FIELDS:
+            return ""
+        b = self.of(params)[path]
+        return "" if b.contains(value) else b.describe(value)
+
+
+_NOTE_STYLE = "font-size:0.75em;line-height:1.25;margin:-0.35em 0 0.45em 0.6em;"
+
+
+def _range_note(b: FieldBound) -> str:
+    """The line under a stance slider: the robot's range, each end's cause on hover."""
+    def end(value, why):
+        return f'<span title="{html.escape(why)}">{value:.3f}</span>'
+    return (f'<div class="gd-range" style="{_NOTE_STYLE}color:#555">robot range {end(b.minimum, b.min_reason)} – {end(b.maximum, b.max_reason)} '
+            f'{b.unit}</div>')
 
 
 class ParamControls:
@@ -126,41 +269,80 @@ class ParamControls:
         self.on_edit = on_edit  # (path, version, t_received) for the latency metrics
         self.on_refused = on_refused  # asks for a write-back of the server's values
         self.schema = GaitParams.model_json_schema()
+        self.bounds = StanceBounds(session.profile, on_ready=lambda: self.on_refused and self.on_refused())
         self.handles: dict[str, Any] = {}  # path -> viser handle
         self.specs: dict[str, FieldSpec] = {}
+        self.notes: dict[str, Any] = {}  # path -> the html line under a number field
+        self._note_text: dict[str, str] = {}
+        self._windows: dict[str, tuple[float, float]] = {}
         self._client_edit: dict[str, float] = {}
+        self._refusals: dict[str, tuple[str, float]] = {}  # path -> (why, monotonic time)
+        self._accepted: dict[str, float] = {}  # path -> monotonic time of the last accepted browser edit
         self._lock = threading.Lock()
         self._axis_folders: dict[str, viser.GuiFolderHandle] = {}
         self._term_folders: dict[str, list[viser.GuiFolderHandle]] = {a: [] for a in AXES}
         self._add_buttons: dict[str, viser.GuiButtonHandle] = {}
         self._remove_buttons: dict[str, list[viser.GuiButtonHandle]] = {a: [] for a in AXES}
-        params = session.params.model_dump(mode="json")
+        self.fine = gui.add_checkbox(
+            "fine sliders", True,
+            hint=f"each slider spans 1/{FINE_DIVISIONS} of its range around its value and follows it "
+                 "(hold the handle at an end to move on); off: the whole range. Arrow keys move one step.")
+        self.fine.on_update(lambda e: self.on_refused is not None and e.client is not None and self.on_refused())
+        params = session.params
+        self._stance = self.bounds.of(params)
+        doc = params.model_dump(mode="json")
         specs = scalar_specs(self.schema)
         for group, title in GROUPS:
             with gui.add_folder(title):
                 for spec in (s for s in specs if s.group == group):
-                    self._add_number(spec, get_path(params, spec.path))
+                    self._add_number(spec, get_path(doc, spec.path))
         for axis in AXES:
             folder = gui.add_folder(AXIS_TITLES[axis])
             self._axis_folders[axis] = folder
             with folder:
                 path = f"{axis}.legs"
-                h = gui.add_dropdown(f"{axis} legs", LEGS_OPTIONS, initial_value=params[axis]["legs"], order=1.0,
+                h = gui.add_dropdown(f"{axis} legs", LEGS_OPTIONS, initial_value=doc[axis]["legs"], order=1.0,
                                      hint=self.schema["$defs"]["AxisTrajectory"]["properties"]["legs"]["description"])
                 self._bind(path, h, lambda v: v)
                 add = gui.add_button(f"add {axis} term", order=1000.0, icon=viser.Icon.PLUS,
                                      hint=f"add a sinusoid term to {axis} (at most {MAX_TERMS})")
                 add.on_click(self._adder(axis))
                 self._add_buttons[axis] = add
-            self._build_terms(axis, params[axis]["terms"])
+            self._build_terms(axis, doc[axis]["terms"])
+
+    # --- ranges ------------------------------------------------------------------------------
+    def allowed(self, path: str) -> tuple[float, float]:
+        """What a browser may set ``path`` to: the robot's range for a stance field (as of the
+        last sync), the schema's otherwise."""
+        spec = self.specs[path]
+        b = self._stance.get(path) if hasattr(self, "_stance") else None
+        if b is None:
+            return spec.minimum, spec.maximum
+        lo, hi = max(b.minimum, spec.minimum), min(b.maximum, spec.maximum)
+        # whole steps inside the reachable range, so the slider's ends are reachable
+        lo_s = math.ceil((lo - 2 * BOUND_TOL) / spec.step) * spec.step
+        hi_s = math.floor((hi + 2 * BOUND_TOL) / spec.step) * spec.step
+        return (round(lo_s, 12), round(hi_s, 12)) if lo_s <= hi_s else (lo, hi)
+
+    def window(self, path: str, value: float) -> tuple[float, float]:
+        spec = self.specs[path]
+        lo, hi = self.allowed(path)
+        if spec.integer or not self.fine.value:
+            return min(lo, value), max(hi, value)
+        return slider_window(value, lo, hi, (hi - lo) / FINE_DIVISIONS, spec.step)
 
     # --- building ------------------------------------------------------------------------
     def _add_number(self, spec: FieldSpec, value, order: float | None = None):
         kind = int if spec.integer else float
-        h = self.gui.add_slider(spec.label, kind(spec.minimum), kind(spec.maximum), kind(spec.step),
-                                _to_gui(spec, value), hint=spec.description, order=order)
         self.specs[spec.path] = spec
+        lo, hi = self.window(spec.path, _to_gui(spec, value))
+        self._windows[spec.path] = (lo, hi)
+        h = self.gui.add_slider(spec.label, kind(lo), kind(hi), kind(spec.step), _to_gui(spec, value),
+                                hint=spec.description, order=order)
         self._bind(spec.path, h, (lambda v: int(v)) if spec.integer else (lambda v: float(v)))
+        text = self._note_for(spec.path)
+        self.notes[spec.path] = self.gui.add_html(text, visible=bool(text))
+        self._note_text[spec.path] = text
         return h
 
     def _bind(self, path: str, handle, convert: Callable[[Any], Any]) -> None:
@@ -172,31 +354,64 @@ class ParamControls:
             t_in = time.perf_counter()
             with self._lock:
                 self._client_edit[path] = time.monotonic()
+            # the robot's range, from the set as it is now (outside the session lock: a bound
+            # not cached yet takes a few ms to compute)
+            why = self.bounds.refusal(self.session.params, path, convert(handle.value)) if path in STANCE_FIELDS else ""
 
             def edit(doc: dict) -> dict:  # runs under the session lock: the latest value wins
                 value = handle.value
                 if path.endswith(".legs") and ".terms." in path:
                     value = None if value == "axis" else value
+                if why:
+                    raise ParamsError(path, why.split(": ", 1)[1])
                 return set_path(doc, path, convert(value) if value is not None else None)
 
             try:
                 version = self.session.update(f"slider {path}", edit)
             except (ParamsError, GaitdeckError) as e:
-                event.client.add_notification("Value refused", str(e), color="red", auto_close_seconds=6.0)
+                with self._lock:
+                    self._refusals[path] = (f"{e}; kept {self._shown(path)}", time.monotonic())
                 if self.on_refused is not None:
                     self.on_refused()
                 return
+            with self._lock:
+                self._accepted[path] = time.monotonic()
             if self.on_edit is not None:
                 self.on_edit(path, version, t_in)
 
         handle.on_update(on_update)
+
+    def _shown(self, path: str) -> str:
+        """The server's value of ``path`` with its unit, for a refusal note."""
+        value = get_path(self.session.params.model_dump(mode="json"), path)
+        spec = self.specs.get(path)
+        unit = spec.label.rsplit("[", 1)[1].rstrip("]") if spec is not None and "[" in spec.label else ""
+        return f"{value:g} {unit}".strip() if isinstance(value, (int, float)) else str(value)
+
+    def _note_for(self, path: str, now: float | None = None) -> str:
+        """The line under a number field: a recent refusal with its reason, else the robot's
+        range of a stance field, else nothing."""
+        now = time.monotonic() if now is None else now
+        with self._lock:
+            refusal = self._refusals.get(path)
+            accepted = self._accepted.get(path, -1e9)
+        if refusal is not None:
+            why, t = refusal
+            if now - t < NOTE_S and not accepted - t > NOTE_HOLD_S:
+                return f'<div class="gd-refused" role="status" style="{_NOTE_STYLE}color:#c92a2a">✗ {html.escape(why, quote=False)}</div>'
+            with self._lock:
+                if self._refusals.get(path) is refusal:
+                    del self._refusals[path]
+        b = self._stance.get(path) if hasattr(self, "_stance") else None
+        return _range_note(b) if b is not None else ""
 
     def _build_terms(self, axis: str, terms: list[dict]) -> None:
         for folder in self._term_folders[axis]:
             folder.remove()
         for path in [p for p in self.handles if p.startswith(f"{axis}.terms.")]:
             self.handles.pop(path)
-            self.specs.pop(path, None)
+            for table in (self.specs, self.notes, self._note_text, self._windows):
+                table.pop(path, None)
         self._term_folders[axis] = []
         self._remove_buttons[axis] = []
         with self._axis_folders[axis]:
@@ -261,9 +476,11 @@ class ParamControls:
 
     # --- writing the server's values back --------------------------------------------------
     def sync(self, params: GaitParams) -> bool:
-        """Show ``params`` in every handle (render thread). Returns True when a handle was
-        skipped because a browser changed it a moment ago (call again shortly)."""
+        """Show ``params`` in every handle, with its slider range and the line under it (render
+        thread). Returns True when something waits on time (a handle a browser changed a moment
+        ago, a window to move once a drag rests): call again shortly."""
         doc = params.model_dump(mode="json")
+        self._stance = self.bounds.latest(params)
         for axis in AXES:
             if len(doc[axis]["terms"]) != len(self._term_folders[axis]):
                 self._build_terms(axis, doc[axis]["terms"])
@@ -273,18 +490,62 @@ class ParamControls:
             value = get_path(doc, path)
             if path.endswith(".legs") and ".terms." in path:
                 value = value or "axis"
+            with self._lock:
+                since_edit = now - self._client_edit.get(path, -1e9)
+            recent = since_edit < EDIT_GRACE_S
             spec = self.specs.get(path)
             if spec is not None:
                 value = _to_gui(spec, value)
+                pending |= self._sync_range(path, handle, handle.value if recent else value, since_edit)
+                self._sync_note(path, now)
             if handle.value == value or (isinstance(value, float) and math.isclose(handle.value, value, abs_tol=1e-12)):
                 continue
-            with self._lock:
-                recent = now - self._client_edit.get(path, -1e9) < EDIT_GRACE_S
             if recent:
                 pending = True
                 continue
             handle.value = value
         return pending
+
+    def _sync_range(self, path: str, handle, value: float, quiet_s: float) -> bool:
+        """Move the slider's window when it must (see :func:`needs_recentre`); True when it
+        will have to once the drag rests."""
+        current = self._windows.get(path)
+        target = self.window(path, value)
+        if current is None or current == target:
+            moved, later = current is None, False
+        else:
+            same_width = math.isclose(current[1] - current[0], target[1] - target[0], abs_tol=self.specs[path].step / 2)
+            lo, hi = self.allowed(path)
+            inside = min(lo, value) - 1e-12 <= current[0] and current[1] <= max(hi, value) + 1e-12
+            moved = not (same_width and inside) or needs_recentre(value, current, quiet_s)
+            later = not moved and needs_recentre(value, current, RECENTRE_QUIET_S)
+        if moved:
+            self._windows[path] = target
+            kind = int if self.specs[path].integer else float
+            if handle.min != kind(target[0]):
+                handle.min = kind(target[0])
+            if handle.max != kind(target[1]):
+                handle.max = kind(target[1])
+        return later
+
+    def _sync_note(self, path: str, now: float) -> None:
+        text = self._note_for(path, now)
+        if self._note_text.get(path) == text:
+            return
+        self._note_text[path] = text
+        note = self.notes[path]
+        if text:
+            note.content = text
+        note.visible = bool(text)
+
+    def close(self) -> None:
+        self.bounds.close()
+
+    def refusal(self, path: str) -> str:
+        """The refusal shown under ``path`` now (empty when none): for tests and the page."""
+        with self._lock:
+            got = self._refusals.get(path)
+        return got[0] if got else ""
 
 
 def _saved_sets(store) -> dict[str, Callable[[], GaitParams]]:

@@ -133,6 +133,7 @@ class Dashboard:
             self._unsubscribe()
             self._unsubscribe = None
         self.robot_panel.stop()
+        self.controls.close()
         with self._cond:
             self._stopping = True
             self._cond.notify_all()

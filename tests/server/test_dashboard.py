@@ -16,7 +16,8 @@ from gaitdeck.gait.analysis import analyze
 from gaitdeck.gait.params import AMPLITUDE_BOUND, GaitParams
 from gaitdeck.gait.presets import get_preset
 from gaitdeck.server.dashboard import geometry as geo
-from gaitdeck.server.dashboard.controls import get_path, scalar_specs, set_path, term_specs
+from gaitdeck.server.dashboard.controls import (get_path, needs_recentre, scalar_specs, set_path, slider_window,
+                                                 term_specs)
 from gaitdeck.server.dashboard.panels import energy_html, status_html, summary_rows, top_view_svg, verdict_line
 
 
@@ -130,6 +131,24 @@ def test_paths_in_the_parameter_document():
     assert doc == before
 
 
+def test_a_slider_window_holds_the_value_inside_the_allowed_range():
+    assert slider_window(0.05, -0.15, 0.15, 0.05, 0.001) == (0.025, 0.075)
+    assert slider_window(0.149, -0.15, 0.15, 0.05, 0.001) == (0.1, 0.15)  # pushed inside at the top
+    assert slider_window(-0.15, -0.15, 0.15, 0.05, 0.001) == (-0.15, -0.1)
+    assert slider_window(0.6, 0.532, 0.679, 0.2, 0.001) == (0.532, 0.679)  # wider than the range: the range
+    assert slider_window(0.7, 0.532, 0.679, 0.5, 0.001) == (0.532, 0.7)  # a value from elsewhere is shown as it is
+    lo, hi = slider_window(0.0123, -0.15, 0.15, 0.05, 0.001)
+    assert lo <= 0.0123 <= hi and hi - lo == pytest.approx(0.05) and round(lo / 0.001) * 0.001 == pytest.approx(lo)
+
+
+def test_a_window_moves_at_once_for_an_outside_value_and_at_an_edge_only_at_rest():
+    window = (0.0, 0.05)
+    assert needs_recentre(0.06, window, 0.0) and needs_recentre(-0.01, window, 0.0)
+    assert not needs_recentre(0.025, window, 10.0)  # the middle: never
+    assert not needs_recentre(0.049, window, 0.1) and needs_recentre(0.049, window, 1.0)
+    assert needs_recentre(0.001, window, 1.0)
+
+
 # --- text panels ------------------------------------------------------------------------------------
 def test_status_texts(walk):
     assert "stable" in verdict_line(walk.summary, None) and "13.8 mm" in verdict_line(walk.summary, None)
@@ -222,16 +241,80 @@ def test_a_browser_edit_goes_to_the_session(dash):
     assert s.params.x.terms[0].legs is None
 
 
-def test_a_refused_value_is_reported_and_written_back(dash):
+def test_a_refused_value_is_reported_under_its_control_and_written_back(dash):
     s = dash.session
     v0 = s.state().version
     h = dash.controls.handles["hip_height"]
-    client = _browser_edit(h, 1.6)  # the number box lets a user type past the slider's bound
-    assert s.state().version == v0 and client.notes and "hip_height" in client.notes[0][1]
-    deadline = time.monotonic() + 3
-    while h.value != pytest.approx(0.59) and time.monotonic() < deadline:
-        time.sleep(0.05)
-    assert h.value == pytest.approx(0.59)  # the server's value, once the edit's grace is over
+    note = dash.controls.notes["hip_height"]
+    _browser_edit(h, 1.6)  # the number box lets a user type past the slider's bound
+    assert s.state().version == v0
+    _wait_until(lambda: note.visible and "1.6 m" in note.content)
+    assert "hip_height: 1.6 m is above the robot's 0.679 m" in note.content and "straight" in note.content
+    assert "kept 0.59 m" in note.content
+    _wait_until(lambda: h.value == pytest.approx(0.59))  # the server's value, once the edit's grace is over
+    amp = dash.controls.handles["x.terms.0.amplitude"]
+    _browser_edit(amp, 0.2)
+    amp_note = dash.controls.notes["x.terms.0.amplitude"]
+    _wait_until(lambda: amp_note.visible and "0.2 m exceeds the x bound of 0.15" in amp_note.content)
+    assert "x.terms.0.amplitude" in amp_note.content and s.state().version == v0
+
+
+def test_a_refusal_note_outlives_the_number_box_clamp_and_goes_with_the_next_edit(dash, monkeypatch):
+    from gaitdeck.server.dashboard import controls
+
+    monkeypatch.setattr(controls, "NOTE_HOLD_S", 0.4)
+    s = dash.session
+    h = dash.controls.handles["hip_height"]
+    note = dash.controls.notes["hip_height"]
+    _browser_edit(h, 0.7)  # within the schema, above the straight leg
+    _browser_edit(h, 0.679)  # the box clamps to the slider's end at once (on blur)
+    _drawn(dash, s.state().version)
+    assert s.params.hip_height == pytest.approx(0.679)
+    _wait_until(lambda: "0.7 m is above the robot's 0.679 m" in note.content and note.visible)
+    time.sleep(0.5)
+    _drawn(dash, s.update("test", lambda d: d))
+    _browser_edit(h, 0.65)
+    _drawn(dash, s.state().version)
+    _wait_until(lambda: "robot range <span" in note.content and "0.532</span>" in note.content)  # back to the range line
+    assert "0.7 m" not in note.content
+
+
+def test_the_stance_sliders_offer_the_robots_range(dash):
+    c = dash.controls
+    assert c.allowed("hip_height") == (0.532, 0.679)  # whole millimetres inside the reach
+    assert c.allowed("stance_width") == (0.14, 0.5)  # the soles, then the schema
+    assert "robot range <span" in c.notes["hip_height"].content and "0.679</span> m" in c.notes["hip_height"].content
+    h = c.handles["hip_height"]
+    assert 0.532 <= h.min < h.value < h.max <= 0.679
+    _browser_edit(c.fine, False)
+    _wait_until(lambda: (h.min, h.max) == (0.532, 0.679))
+    # a wider stance lowers the straight-leg hip: the range follows
+    _drawn(dash, dash.session.update("test", lambda d: {**d, "stance_width": 0.4}))
+    _wait_until(lambda: h.max < 0.67)
+    assert c.allowed("hip_height")[1] == h.max
+
+
+def test_fine_sliders_span_a_window_that_follows_the_value(dash):
+    from gaitdeck.server.dashboard import controls
+
+    c = dash.controls
+    amp = c.handles["x.terms.0.amplitude"]
+    assert amp.max - amp.min == pytest.approx(0.3 / controls.FINE_DIVISIONS)
+    assert amp.min < amp.value < amp.max
+    # a value from elsewhere, outside the window: the window moves at once
+    _drawn(dash, dash.session.update("test", lambda d: set_path(d, "x.terms.0.amplitude", -0.1)))
+    _wait_until(lambda: amp.value == pytest.approx(-0.1) and amp.min < -0.1 < amp.max)
+    # a drag in the middle of the window leaves it where it is
+    lo, hi = amp.min, amp.max
+    _browser_edit(amp, -0.1 + 0.004)
+    _drawn(dash, dash.session.state().version)
+    time.sleep(controls.RECENTRE_QUIET_S + 0.4)
+    assert (amp.min, amp.max) == (lo, hi)
+    # held at the window's end, it moves on once the drag rests
+    _browser_edit(amp, hi)
+    _drawn(dash, dash.session.state().version)
+    assert (amp.min, amp.max) == (lo, hi)  # not under a moving drag
+    _wait_until(lambda: amp.min > lo and amp.min < hi < amp.max, timeout=controls.RECENTRE_QUIET_S + 3)
 
 
 def test_terms_are_added_and_removed(dash):
