@@ -44,6 +44,13 @@ NEAR_EDGE_COLOR = (235, 160, 20)  # inside, but within NEAR_EDGE_M of the thresh
 OUTSIDE_COLOR = (220, 40, 40)
 NEAR_EDGE_M = 0.01
 MAX_LABELS = 8
+#: Warning labels: warnings closer than PLACE_RADIUS_M (x-y) share one label, at most
+#: LABEL_MAX_LINES lines; labels within STACK_RADIUS_M of each other are stacked upwards,
+#: LABEL_LINE_M a line (the 0.8 screen-scale font at the default camera distance).
+PLACE_RADIUS_M = 0.1
+STACK_RADIUS_M = 0.35
+LABEL_LINE_M = 0.045
+LABEL_MAX_LINES = 4
 PATH_WIDTH = 0.009  # [m] drawn width of the paths
 OUTLINE_WIDTH = 0.006
 #: three.js MeshToonMaterial: lit by the hemisphere light alone it looks like the standard
@@ -71,6 +78,50 @@ class Layers:
     com: bool = True
     ghosts: bool = True
     labels: bool = True
+
+
+def layout_labels(items: list[tuple[np.ndarray, str]], max_labels: int = MAX_LABELS,
+                  place_radius_m: float = PLACE_RADIUS_M, stack_radius_m: float = STACK_RADIUS_M,
+                  line_m: float = LABEL_LINE_M, max_lines: int = LABEL_MAX_LINES) -> list[tuple[np.ndarray, str]]:
+    """Readable warning labels: ``items`` are (anchor (3,) [m], one-line text), most important
+    first. Returns at most ``max_labels`` (position, text) labels, anchored at their bottom.
+
+    Items within ``place_radius_m`` (x-y) of a place's first item join that place: one label,
+    a line each, at most ``max_lines`` (the last says how many more). A place within
+    ``stack_radius_m`` of a lower one starts above that one's text, so no two labels near each
+    other cover each other. Places past ``max_labels`` are counted on the last label.
+    """
+    places: list[tuple[np.ndarray, list[str]]] = []
+    for pos, text in items:
+        pos = np.asarray(pos, dtype=float)
+        for anchor, lines in places:
+            if np.hypot(*(anchor[:2] - pos[:2])) <= place_radius_m:
+                lines.append(text)
+                break
+        else:
+            places.append((pos.copy(), [text]))
+    dropped = max(0, len(places) - max_labels)
+    places = places[:max_labels]
+    if dropped:
+        places[-1][1].append(f"+{dropped} more place{'s' if dropped > 1 else ''} with warnings")
+    blocks = []
+    for anchor, lines in places:
+        if len(lines) > max_lines:
+            lines = lines[:max_lines - 1] + [f"+{len(lines) - max_lines + 1} more here"]
+        blocks.append((anchor, lines))
+    out: list[tuple[np.ndarray, str]] = []
+    spans: list[tuple[np.ndarray, float, float]] = []  # x-y anchor, bottom z, top z of placed labels
+    for anchor, lines in sorted(blocks, key=lambda b: b[0][2]):
+        z, height = float(anchor[2]), len(lines) * line_m
+        moved = True
+        while moved:  # rise above every nearby label it would cover
+            moved = False
+            for xy, bottom, top in spans:
+                if np.hypot(*(xy - anchor[:2])) <= stack_radius_m and z < top and z + height > bottom:
+                    z, moved = top, True
+        spans.append((anchor[:2], z, z + height))
+        out.append((np.array([anchor[0], anchor[1], z]), "\n".join(lines)))
+    return out
 
 
 _EMPTY_V = np.zeros((3, 3), np.float32)
@@ -226,9 +277,11 @@ class SceneView:
             mark = "✗" if w.severity == "error" else "⚠"
             items.append((self._where(result, w.time_s, w.leg, w.code),
                           f"{mark} {w.code.replace('_', ' ')}{' · ' + who if who else ''} · t = {w.time_s:.2f} s"))
+        errors_first = [it for it in items if it[1].startswith("✗")] + [it for it in items if not it[1].startswith("✗")]
+        placed = layout_labels(errors_first, len(self.labels))
         for k, label in enumerate(self.labels):
-            if k < len(items) and self.layers.labels:
-                pos, text = items[k]
+            if k < len(placed) and self.layers.labels:
+                pos, text = placed[k]
                 assign(label, "text", text)
                 label.position = tuple(float(v) for v in pos)
                 show(label, True)

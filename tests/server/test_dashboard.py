@@ -102,6 +102,56 @@ def test_mesh_buffers(walk):
     assert crosses.shape[1:] == (2, 3) and np.allclose(np.linalg.norm(crosses[:, 1] - crosses[:, 0], axis=1), 0.06)
 
 
+def _label_boxes(placed, line_m):
+    """(x, y, bottom z, top z) of each placed label."""
+    return [(p[0], p[1], p[2], p[2] + (t.count("\n") + 1) * line_m) for p, t in placed]
+
+
+def test_warnings_at_one_place_share_one_label_with_a_line_each():
+    from gaitdeck.server.dashboard.scene import layout_labels
+
+    here = np.array([0.1, -0.09, 0.12])
+    placed = layout_labels([(here, "✗ joint limit"), (here + [0.02, 0.01, 0.0], "⚠ hard touchdown")])
+    assert len(placed) == 1
+    assert placed[0][1] == "✗ joint limit\n⚠ hard touchdown" and np.allclose(placed[0][0], here)
+    many = layout_labels([(here, f"⚠ warning {k}") for k in range(7)], max_lines=4)
+    assert len(many) == 1 and many[0][1].split("\n") == ["⚠ warning 0", "⚠ warning 1", "⚠ warning 2", "+4 more here"]
+
+
+def test_labels_near_each_other_stack_and_far_ones_stay_put():
+    from gaitdeck.server.dashboard.scene import layout_labels
+
+    a, b = np.array([0.0, -0.09, 0.12]), np.array([0.0, 0.09, 0.12])  # the two feet
+    placed = layout_labels([(a, "✗ one\n".rstrip("\n")), (a, "⚠ two"), (b, "⚠ three")], line_m=0.05)
+    (pa, ta), (pb, tb) = placed
+    assert ta == "✗ one\n⚠ two" and np.allclose(pa, a)
+    assert pb[2] == pytest.approx(a[2] + 2 * 0.05) and np.allclose(pb[:2], b[:2])  # above the two lines
+    far = layout_labels([(a, "x"), (a + [1.0, 0, 0], "y")], line_m=0.05)
+    assert np.allclose(far[0][0], a) and np.allclose(far[1][0], a + [1.0, 0, 0])
+
+
+def test_label_layout_never_covers_a_nearby_label_and_counts_what_it_drops(rng):
+    from gaitdeck.server.dashboard.scene import STACK_RADIUS_M, layout_labels
+
+    for _ in range(200):
+        n = int(rng.integers(1, 25))
+        items = [(rng.uniform([-0.3, -0.3, 0.0], [0.3, 0.3, 0.15]), f"w{k}") for k in range(n)]
+        placed = layout_labels(items, max_labels=8, line_m=0.04)
+        assert 1 <= len(placed) <= 8
+        boxes = _label_boxes(placed, 0.04)
+        for i in range(len(boxes)):
+            for j in range(i + 1, len(boxes)):
+                xi, yi, bi, ti = boxes[i]
+                xj, yj, bj, tj = boxes[j]
+                if math.hypot(xi - xj, yi - yj) <= STACK_RADIUS_M:
+                    assert ti <= bj + 1e-12 or tj <= bi + 1e-12
+        lines = [line for _, t in placed for line in t.split("\n")]
+        shown = sum(1 for line in lines if line.startswith("w"))
+        counted = sum(int(line.split()[0][1:]) for line in lines if line.startswith("+") and "here" in line)
+        dropped_places = [line for line in lines if "more place" in line]
+        assert shown + counted <= n and (shown + counted == n or dropped_places)
+
+
 # --- controls from the schema ------------------------------------------------------------------
 def test_every_number_field_gets_a_slider_with_schema_bounds():
     schema = GaitParams.model_json_schema()
