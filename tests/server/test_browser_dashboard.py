@@ -169,22 +169,29 @@ def test_two_pages_share_one_session(fresh, open_page):
 def test_an_invalid_value_shows_the_error_and_keeps_the_last_good_drawing(fresh, open_page):
     page = open_page()
     nodes = ("/gaitdeck/paths/feet_right", "/gaitdeck/robot/body", "/gaitdeck/footprints/outline_left")
-    before = {n: br.signature(page, n) for n in nodes}
     hip = br.Slider(page, "hip height [m]")
-    hip.type_number(0.7)  # above the straight leg (0.68 m): the session cannot analyse it
+    hip.type_number(0.66)  # inside the robot's range standing ...
+    _wait(lambda: _api(fresh)["params"]["hip_height"] == pytest.approx(0.66), what="the hip height")
+    state = fresh.session.wait_for(fresh.session.state().version)
+    assert state.error is None
+    fresh.dashboard.wait_drawn(state.version, timeout=10)
+    time.sleep(0.5)
+    before = {n: br.signature(page, n) for n in nodes}
+    br.pause()
+    amp = br.Slider(page, "x1 amplitude [m]")
+    amp.type_number(0.15)  # ... but this stride takes a foot out of the leg's reach
     page.wait_for_selector(".gd-verdict[data-verdict=error]", timeout=10000)
-    assert "hip_height" in page.locator(".gd-verdict").first.inner_text()
     state = _api(fresh)
-    assert state["params"]["hip_height"] == pytest.approx(0.7)
-    assert state["error"]["field"] == "hip_height" and "straight-leg" in state["error"]["message"]
+    assert state["params"]["x"]["terms"][0]["amplitude"] == pytest.approx(0.15)
+    assert state["error"]["kind"] == "unreachable_pose" and "reach" in state["error"]["message"]
     page.get_by_role("tab", name="Status", exact=True).click()
     page.get_by_text("This set cannot be analysed").wait_for(timeout=5000)
     time.sleep(0.3)
     assert {n: br.signature(page, n) for n in nodes} == before  # the last good drawing stays
-    assert hip.value() == pytest.approx(0.7)  # and the slider shows what the server holds
+    assert amp.value() == pytest.approx(0.15)  # and the slider shows what the server holds
     br.pause()
-    hip.type_number(0.6)
-    page.wait_for_selector(".gd-verdict[data-verdict=ok]", timeout=10000)
+    amp.type_number(0.05)
+    page.wait_for_selector(".gd-verdict:not([data-verdict=error])", timeout=10000)
     assert _api(fresh)["error"] is None
 
 
