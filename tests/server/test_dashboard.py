@@ -122,7 +122,7 @@ def test_labels_near_each_other_stack_and_far_ones_stay_put():
     from gaitdeck.server.dashboard.scene import layout_labels
 
     a, b = np.array([0.0, -0.09, 0.12]), np.array([0.0, 0.09, 0.12])  # the two feet
-    placed = layout_labels([(a, "✗ one\n".rstrip("\n")), (a, "⚠ two"), (b, "⚠ three")], line_m=0.05)
+    placed = layout_labels([(a, "✗ one"), (a, "⚠ two"), (b, "⚠ three")], line_m=0.05)
     (pa, ta), (pb, tb) = placed
     assert ta == "✗ one\n⚠ two" and np.allclose(pa, a)
     assert pb[2] == pytest.approx(a[2] + 2 * 0.05) and np.allclose(pb[:2], b[:2])  # above the two lines
