@@ -38,7 +38,7 @@ def _operations():
     # makes a forgotten endpoint fail test_every_operation_is_fuzzed.
     return ["GET /api/health", "GET /api/profile", "GET /api/urdf", "GET /api/params", "PUT /api/params",
             "POST /api/params/undo", "POST /api/params/redo", "POST /api/params/reset", "POST /api/analyze",
-            "POST /api/ik", "GET /api/presets", "GET /api/presets/{name}", "PUT /api/presets/{name}",
+            "POST /api/ik", "GET /api/bounds", "POST /api/bounds", "GET /api/presets", "GET /api/presets/{name}", "PUT /api/presets/{name}",
             "DELETE /api/presets/{name}", "GET /api/export", "POST /api/import",
             # no robot is connected in this app: each must answer 4xx (409 not connected, 422), never 5xx
             "GET /api/robot", "POST /api/robot/push", "POST /api/robot/start", "POST /api/robot/stop",
