@@ -46,10 +46,10 @@ NEAR_EDGE_M = 0.01
 MAX_LABELS = 8
 #: Warning labels: warnings closer than PLACE_RADIUS_M (x-y) share one label, at most
 #: LABEL_MAX_LINES lines; labels within STACK_RADIUS_M of each other are stacked upwards,
-#: LABEL_LINE_M a line (the 0.8 screen-scale font at the default camera distance).
+#: LABEL_LINE_M a line (the 0.8 screen-scale font seen from about 2.5 m, with a margin).
 PLACE_RADIUS_M = 0.1
 STACK_RADIUS_M = 0.35
-LABEL_LINE_M = 0.045
+LABEL_LINE_M = 0.07
 LABEL_MAX_LINES = 4
 PATH_WIDTH = 0.009  # [m] drawn width of the paths
 OUTLINE_WIDTH = 0.006
