@@ -34,11 +34,11 @@ from ..kinematics.profile import RobotProfile
 from . import protocol as P
 from .auth import token_matches
 from .backends.base import Backend
-from .engine import Engine, EngineConfig, StagedSet
+from .engine import Engine, EngineConfig, StagedSet, Ticket
 from .safety import SafetyConfig, validate_push
 
 log = logging.getLogger("gaitdeck.bridge")
-BRIDGE_VERSION = "0.4"
+BRIDGE_VERSION = "0.5"
 MAX_AUTH_FAILURES = 3
 #: a connection that has not authenticated this long after it opened is closed (1008): anything on
 #: the robot's network could otherwise hold connections open for ever. Authenticated clients stay
@@ -301,16 +301,43 @@ class Bridge:
         if t == "push":
             return await self._push(client, msg, ok)
         if t in ("start", "stop", "reset"):
+            # answered with what the engine did on its next tick (10 ms at 100 Hz), awaited here:
+            # what this client sends next waits for it, so an estop after a reset is taken after it
             if t == "start":
                 self.engine.heartbeat()
-            self.engine.submit(t)
-            return ok
+            done, reasons, detail = await self._engine_command(t, msg.id)
+            if not done:
+                raise P.ProtocolError("refused", f"{t} refused: {'; '.join(reasons)}", "type", msg.id,
+                                      reasons=reasons, state=detail)
+            return {**ok, "state": self.engine.state, "detail": detail}
         if t == "disturb":
             if not self.engine.backend.simulated_time:
                 raise P.ProtocolError("not_supported", "disturb is for the physics backend only", "type", msg.id)
             self.engine.submit("disturb", impulse_n_s=np.array(msg.impulse_n_s))
             return ok
         raise P.ProtocolError("unknown_type", f"unhandled message type {t!r}", "type", msg.id)
+
+    async def _engine_command(self, kind: str, re, **args) -> tuple[bool, list[str], str]:
+        """Submit ``kind`` and wait for the engine's answer ``(done, reasons, detail)``. If the
+        engine has not taken it within ``STAGE_TIMEOUT_S`` it is cancelled (never carried out
+        later) and answered ``engine_timeout``."""
+        loop = asyncio.get_running_loop()
+        outcome: asyncio.Future = loop.create_future()
+
+        def reply(done: bool, reasons: list[str], detail: str) -> None:  # engine thread
+            loop.call_soon_threadsafe(lambda: outcome.done() or outcome.set_result((done, list(reasons), detail)))
+
+        ticket = Ticket()
+        self.engine.submit(kind, reply=reply, ticket=ticket, **args)
+        try:
+            return await asyncio.wait_for(asyncio.shield(outcome), STAGE_TIMEOUT_S)
+        except asyncio.TimeoutError:
+            if not ticket.cancel():  # taken in the very last moment: it is being carried out, its answer stands
+                return await outcome
+            what, undone = ("the set", "staged") if kind == "stage" else (f"the {kind}", "carried out")
+            raise P.ProtocolError("engine_timeout", f"the engine did not take {what} within {STAGE_TIMEOUT_S:g} s "
+                                                    f"(its loop is not running); it was not {undone}", "type",
+                                  re) from None
 
     def _lease(self, client: Client, msg, ok: dict) -> dict:
         if msg.action == "release":
@@ -331,44 +358,42 @@ class Bridge:
         return {**ok, "operator": True}
 
     async def _push(self, client: Client, msg, ok: dict) -> dict:
+        """The verdict on a push. A refused one carries ``code`` (see :data:`protocol.REFUSAL_CODES`):
+        ``invalid`` (the set fails its checks), ``robot_state`` (the engine will not stage it now:
+        e-stop, fault, fall, or its starting motion changed during the check), ``lease`` (the
+        lease went to another client during the check) or ``engine_timeout``."""
         loop = asyncio.get_running_loop()
         if self.engine.state in ("estop", "fault", "fallen"):
             reason = f"the robot is in {self.engine.state}: reset first"
             self.push_log.append({"version": msg.version, "accepted": False, "reasons": [reason], "time": time.time()})
-            return {**ok, "type": "refused", "accepted": False, "version": msg.version, "reasons": [reason],
-                    "errors": [], "summary": None, "changes": []}
+            return {**ok, "type": "refused", "code": "robot_state", "accepted": False, "version": msg.version,
+                    "reasons": [reason], "errors": [], "summary": None, "changes": []}
         previous = self.walk_params
         # Checked from where the engine will really start the ramp into it (taken in the
         # validator thread just before the check; Engine.transition_origin is thread-safe).
         verdict = await loop.run_in_executor(
             self._validator, lambda: validate_push(msg.params, msg.version, self.profile,
                                                    self.engine.transition_origin(), self.safety, previous))
+        code = "invalid"
         if verdict.accepted and client is not self.operator:  # the lease was taken meanwhile
-            verdict.accepted, verdict.staged = False, None
+            verdict.accepted, verdict.staged, code = False, None, "lease"
             holder = self.operator.label if self.operator else "nobody"
             verdict.reasons = [f"the operator lease went to {holder} while the set was checked"]
         applies = ""
         if verdict.accepted:
             # The answer is what the engine did with it on its next tick: it refuses a set whose
             # starting motion changed during the check, or any set after an e-stop / fault / fall.
-            outcome: asyncio.Future = loop.create_future()
-
-            def reply(staged: bool, reasons: list[str], when: str) -> None:  # engine thread
-                loop.call_soon_threadsafe(lambda: outcome.done() or outcome.set_result((staged, reasons, when)))
-
-            self.engine.submit("stage", staged=verdict.staged, reply=reply)
             try:
-                staged, reasons, applies = await asyncio.wait_for(outcome, STAGE_TIMEOUT_S)
-            except asyncio.TimeoutError:
-                staged, reasons = False, [f"the engine did not take the set within {STAGE_TIMEOUT_S:g} s "
-                                          "(its loop is not running); it was not staged"]
-                self.engine.submit("unstage", version=msg.version)
+                staged, reasons, applies = await self._engine_command("stage", msg.id, staged=verdict.staged)
+                code = "robot_state"
+            except P.ProtocolError as e:  # engine_timeout: cancelled, never staged
+                staged, reasons, code = False, [e.message], e.code
             if not staged:
                 verdict.accepted, verdict.reasons = False, list(reasons)
         self.push_log.append({"version": msg.version, "accepted": verdict.accepted, "reasons": verdict.reasons,
                               "time": time.time()})
         if not verdict.accepted:
-            return {**ok, "type": "refused", **verdict.to_dict()}
+            return {**ok, "type": "refused", "code": code, **verdict.to_dict()}
         self.walk_params = verdict.staged.gait.params
         return {**ok, "type": "accepted", **verdict.to_dict(), "applies": applies}
 

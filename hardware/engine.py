@@ -19,7 +19,11 @@ keep it on). The stabiliser of section 4.4 adds gain x the torso's angular veloc
 hip / ankle roll and pitch goals while the gait or the stand pose is followed.
 
 Commands arrive from other threads through :meth:`Engine.submit` and are taken at the start
-of the next tick, so "from the next control tick" is literal. Events (applied, refused,
+of the next tick, so "from the next control tick" is literal. A command submitted with
+``reply=`` is answered from the engine thread with what the engine did (``reply(done,
+reasons, detail)``), so the bridge can answer its client with the engine's decision; one
+submitted with a :class:`Ticket` is carried out only if the engine takes the ticket before its
+sender cancels it (the bridge gave up waiting and told its client so): never both. Events (applied, refused,
 standing, estop, fault, fallen, watchdog, interrupted, abandoned) go to ``on_event`` from the
 engine thread. "interrupted": a stop (or estop, fault, fall) came while a set was being ramped
 in; it was not applied, but it is still the set that walks on the next start. "abandoned": a
@@ -64,6 +68,29 @@ from .gait_player import (GAIN_SLICE, CompiledGait, Mixture, hip_y_of, joint_goa
                           sway_params)
 
 STATES = ("starting", "standing", "walking", "estop", "fault", "fallen", "closed")
+#: the status' reason once a stand-down ended, by its cause (the "standing" event's ``cause``)
+STOOD_DOWN = {"stop": "stood down after a stop", "watchdog": "stood down: heartbeat lost (watchdog)"}
+
+
+class Ticket:
+    """A submitted command's claim: taken by the engine or cancelled by its sender, whichever
+    comes first (under a lock, so a command answered "not taken" is never carried out)."""
+
+    def __init__(self):
+        self._lock = threading.Lock()
+        self.state = "pending"
+
+    def _settle(self, to: str) -> bool:
+        with self._lock:
+            if self.state == "pending":
+                self.state = to
+            return self.state == to
+
+    def take(self) -> bool:
+        return self._settle("taken")
+
+    def cancel(self) -> bool:
+        return self._settle("cancelled")
 
 
 @dataclass(frozen=True)
@@ -197,6 +224,8 @@ class Engine:
         self.walk: StagedSet | None = None  # the set walked (or to walk on start)
         self.applied_version: str | None = None
         self.stop_request: str | None = None  # "stop" (cycle boundary) or "watchdog" (half cycle)
+        #: the last staged set dropped before it walked ({"version", "reason"}), for a start's refusal
+        self.abandoned: dict | None = None
         self.faults: list[dict] = []
         self.last_heartbeat = clock()
         self.goal = self._stand_goal(stand)
@@ -224,7 +253,7 @@ class Engine:
     def open(self) -> Measurement:
         self.measurement = self.backend.open(self.goal.copy())
         self.state = "standing"
-        self._event("standing", reason="opened")
+        self._event("standing", reason="opened", cause="opened")
         return self.measurement
 
     def tick(self, dt_s: float | None = None, late_s: float = 0.0) -> None:
@@ -240,8 +269,9 @@ class Engine:
         if self.state == "walking" and self.stop_request is None \
                 and self.clock() - self.last_heartbeat > self.config.heartbeat_timeout_s:
             self.stop_request = "watchdog"
-            self._event("watchdog", reason=f"no heartbeat for {self.config.heartbeat_timeout_s:g} s: "
-                                           "finishing the step, then standing")
+            self.reason = (f"watchdog: no heartbeat for {self.config.heartbeat_timeout_s:g} s: finishing the step, "
+                           "then standing")
+            self._event("watchdog", reason=self.reason[len("watchdog: "):])
 
         desired, torque = self._desired(dt)
         if desired is not None and self.state in ("walking", "standing") and self.measurement is not None \
@@ -334,11 +364,12 @@ class Engine:
             self._event("applied", version=ramp.target.version, phase=self.phase)
         else:
             self.stand = ramp.target
-            why = self.stop_request or "stop"
+            cause = self.stop_request or "stop"
             self.stop_request = None
             self.state = "standing"
             self.phase = 0.0
-            self._event("standing", reason="heartbeat lost" if why == "watchdog" else "stopped")
+            self.reason = STOOD_DOWN[cause]
+            self._event("standing", reason="heartbeat lost" if cause == "watchdog" else "stopped", cause=cause)
 
     def _effective_mix(self, phase: float) -> Mixture:
         # read once: other threads call this (effective_mixture) while the engine ticks
@@ -368,7 +399,7 @@ class Engine:
         self.stop_request = None
         dropped, self.staged = self.staged, None
         if dropped is not None:
-            self._event("abandoned", version=dropped.gait.version, reason=f"dropped by the {state}: push it again")
+            self._abandon(dropped.gait.version, f"dropped by the {state}: push it again")
         stand = self.stand_of_current()
         if stand is not self.stand:
             try:
@@ -385,7 +416,21 @@ class Engine:
                 kind, args = self._commands.get_nowait()
             except queue.Empty:
                 return
+            ticket = args.pop("ticket", None)
+            if ticket is not None and not ticket.take():
+                continue  # its sender gave up waiting and answered it as not carried out
             getattr(self, f"_cmd_{kind}")(**args)
+
+    def _abandon(self, version: str, reason: str) -> None:
+        self.abandoned = {"version": version, "reason": reason}
+        self._event("abandoned", version=version, reason=reason)
+
+    def _refuse(self, command: str, reasons: list[str], reply) -> None:
+        """A command the engine does not carry out in its state: an event for every client, and
+        the answer to the one that sent it."""
+        self._event("refused", command=command, reasons=reasons)
+        if reply is not None:
+            reply(False, reasons, self.state)
 
     def _cmd_stage(self, staged: StagedSet, reply: Callable[[bool, list[str], str], None] | None = None) -> None:
         """Stage ``staged`` for the next cycle boundary (or the next start). ``reply(staged?,
@@ -405,30 +450,44 @@ class Engine:
                 reply(False, reasons, "")
             return
         self.staged = staged
+        self.abandoned = None
         soon = self.state == "walking" and self.stop_request is None  # a stopping robot stands first
         applies = "at the next cycle boundary" if soon else "on start"
         self._event("staged", version=staged.gait.version, applies=applies)
         if reply is not None:
             reply(True, [], applies)
 
-    def _cmd_unstage(self, version: str) -> None:
-        """Drop the staged set ``version`` (a push the bridge answered as refused after all)."""
-        if self.staged is not None and self.staged.gait.version == version:
-            self.staged = None
-            self._event("abandoned", version=version, reason="the bridge gave up waiting for the engine to stage it")
+    def start_refusal(self) -> list[str]:
+        """Why a start now would be refused ([]: it would walk, or walks already)."""
+        state = self.state
+        if state == "walking":
+            return ["the robot is stopping (finishing the cycle, then standing): start again once it stands"] \
+                if self.stop_request is not None else []
+        if state in ("estop", "fault", "fallen"):
+            return [f"the robot is in {state}" + (f" ({self.reason})" if self.reason else "") + ": reset first"]
+        if state != "standing":
+            return [f"cannot start while {state}"]
+        if self.staged is None and self.walk is None:
+            if self.abandoned is not None:
+                return [f"nothing to walk: {self.abandoned['version']} was {self.abandoned['reason']}"]
+            return ["no parameter set pushed yet: push one first"]
+        return []
 
-    def _cmd_start(self) -> None:
-        if self.state != "standing":
-            self._event("refused", command="start", reasons=[f"cannot start while {self.state}"])
+    def _cmd_start(self, reply=None) -> None:
+        reasons = self.start_refusal()
+        if reasons:
+            self._refuse("start", reasons, reply)
+            return
+        if self.state == "walking":  # walking already: a set pushed meanwhile applies at the next boundary
+            if reply is not None:
+                reply(True, [], "walking already")
             return
         chosen = self.staged if self.staged is not None else self.walk
-        if chosen is None:
-            self._event("refused", command="start", reasons=["no parameter set pushed yet"])
-            return
         self.staged = None
         self.walk = chosen
         target = chosen.gait
         self.state = "walking"
+        self.reason = ""
         self.phase = 0.0
         self.last_heartbeat = self.clock()
         self.mix = Mixture.single(self.stand)
@@ -439,11 +498,21 @@ class Engine:
             self.ramp = Ramp(self.mix, target, 0.0, self.config.ramp_cycles, "apply")
             self._event("walking", version=target.version)
             self._event("applying", version=target.version, at_phase=0.0, ramp_cycles=self.config.ramp_cycles)
+        if reply is not None:
+            reply(True, [], f"walking {target.version}")
 
-    def _cmd_stop(self) -> None:
+    def _cmd_stop(self, reply=None) -> None:
         if self.state == "walking" and self.stop_request is None:
             self.stop_request = "stop"
-            self._event("stopping", reason="stop: finishing the cycle, then standing")
+            self.reason = "stop: finishing the cycle, then standing"
+            self._event("stopping", reason=self.reason)
+            detail = "stopping: finishing the cycle, then standing"
+        elif self.state == "walking":
+            detail = "stopping already"
+        else:
+            detail = f"not walking ({self.state}): nothing to stop"
+        if reply is not None:
+            reply(True, [], detail)
 
     def _cmd_estop(self) -> None:
         if self.state == "closed":
@@ -451,18 +520,23 @@ class Engine:
         self.faults = []
         self._safe_stop("estop", "e-stop: goals move to the stand pose at the servos' speed limit")
 
-    def _cmd_reset(self) -> None:
+    def _cmd_reset(self, reply=None) -> None:
         if self.state not in ("estop", "fault", "fallen"):
+            if reply is not None:
+                reply(True, [], f"nothing to reset ({self.state})")
             return
         if self.state == "fallen" and self.backend.simulated_time:
             self.measurement = self.backend.open(self._stand_goal(self.stand))
             self.goal = self._stand_goal(self.stand)
+        was = self.state
         self.state = "standing"
         self.reason = ""
         self.faults = []
         self.phase = 0.0
         self.mix = Mixture.single(self.stand)
-        self._event("standing", reason="reset")
+        self._event("standing", reason="reset", cause="reset")
+        if reply is not None:
+            reply(True, [], f"standing (reset from {was})")
 
     def _cmd_disturb(self, impulse_n_s) -> None:
         try:
@@ -508,7 +582,8 @@ class Engine:
         # called from other threads: each attribute the engine may set to None is read once
         staged, walk, ramp, phase = self.staged, self.walk, self.ramp, self.phase
         return {
-            "state": self.state, "reason": self.reason, "phase": phase, "time_s": self.time_s,
+            # phase: where in the gait cycle [0, 1); cycles: cycles walked since the start
+            "state": self.state, "reason": self.reason, "phase": phase % 1.0, "cycles": phase, "time_s": self.time_s,
             "applied_version": self.applied_version,
             "staged_version": None if staged is None else staged.gait.version,
             "walking_version": None if walk is None else walk.gait.version,

@@ -20,8 +20,13 @@ subscribe               ``telemetry`` (bool)                                    
 ======================  ==========================================================  ======
 
 Answers: ``{"type": "ok", "re": id, ...}`` or ``{"type": "error", "re": id, "code": ...,
-"message": ..., "field": ...}``. Pushed sets are answered ``accepted`` or ``refused`` (with the
-reasons and the analysis summary). The bridge also sends, unasked: ``event`` (applying,
+"message": ..., "field": ...}`` (codes: :data:`ERROR_CODES`). Pushed sets are answered
+``accepted`` or ``refused`` (with the reasons, the analysis summary and, from bridge 0.5, the
+refusal's ``code``: :data:`REFUSAL_CODES`). From bridge 0.5 start, stop and reset are answered
+with what the engine did on its next tick: ``ok`` with ``state`` (after it) and ``detail``, or
+the error ``refused`` with ``reasons`` and ``state`` (a start with nothing pushed, during an
+e-stop, fault or fall, or while stopping); an older bridge answers ``ok`` at once and sends the
+refusal only as a ``refused`` event. The bridge also sends, unasked: ``event`` (applying,
 applied, staged, standing, watchdog, estop, fault, fallen, ...), ``status`` (on every state
 change) and ``telemetry`` (batches of samples, 25 per second, to subscribers).
 
@@ -99,15 +104,43 @@ MESSAGE_TYPES = ("hello", "auth", "lease", "push", "start", "stop", "reset", "es
                  "disturb", "subscribe")
 
 
-class ProtocolError(Exception):
-    """A message the bridge cannot take: code, message and the field at fault."""
+#: every ``code`` of an ``error`` answer, and what it means
+ERROR_CODES = {
+    "malformed": "not a JSON object (or not UTF-8)",
+    "too_big": f"larger than {MAX_MESSAGE_BYTES} bytes",
+    "version": "a protocol version this bridge does not speak",
+    "unknown_type": "a message type this bridge does not know",
+    "invalid": "a field is missing or wrong (``field`` names it)",
+    "hello_first": "hello must come first",
+    "auth": "wrong token (3 in a row close the connection)",
+    "auth_required": "authenticate first",
+    "lease_held": "another client holds the operator lease (take it with force)",
+    "lease_required": "the command needs the operator lease, which this client does not hold",
+    "not_supported": "the backend cannot do it (disturb on a real robot)",
+    "refused": "the engine did not carry out start / stop / reset in the robot's state (``reasons``, ``state``)",
+    "engine_timeout": "the engine did not take the command within 2 s (its loop is not running); not carried out",
+    "internal": "a bug on the bridge (logged there); the link stays",
+}
+#: the ``code`` of a ``refused`` push verdict (bridge 0.5 on; an older bridge sends none)
+REFUSAL_CODES = {
+    "invalid": "the set fails its checks (schema, ZMP margin, joint limits, the transition)",
+    "robot_state": "the engine does not stage it now: e-stop, fault or fall (reset first), or the robot's "
+                   "motion changed while the set was checked (push it again)",
+    "lease": "the operator lease went to another client while the set was checked",
+    "engine_timeout": "the engine did not take the set within 2 s; it was not staged",
+}
 
-    def __init__(self, code: str, message: str, field: str | None = None, re: Any = None):
+
+class ProtocolError(Exception):
+    """A message the bridge cannot take: code (:data:`ERROR_CODES`), message and the field at
+    fault; ``extra`` fields go into the error answer as they are (``reasons``, ``state``)."""
+
+    def __init__(self, code: str, message: str, field: str | None = None, re: Any = None, **extra):
         super().__init__(message)
-        self.code, self.message, self.field, self.re = code, message, field, re
+        self.code, self.message, self.field, self.re, self.extra = code, message, field, re, extra
 
     def to_message(self) -> dict:
-        return error(self.code, self.message, self.field, self.re)
+        return {**error(self.code, self.message, self.field, self.re), **self.extra}
 
 
 def error(code: str, message: str, field: str | None = None, re: Any = None) -> dict:

@@ -217,11 +217,13 @@ def test_observers_can_estop_but_not_move_the_robot(bridge, clients):
     assert bridge.engine.state == "walking"
     assert obs.estop()["state"] == "estop"
     wait_until(lambda: bridge.engine.state == "estop", 1.0, "the e-stop")
-    op.start()  # refused by the engine until reset
-    time.sleep(0.05)
+    with pytest.raises(BridgeError) as info:  # refused by the engine until reset, and answered so
+        op.start()
+    assert info.value.code == "refused" and info.value.reply["state"] == "estop"
+    assert "reset first" in info.value.reply["reasons"][0]
     assert bridge.engine.state == "estop"
-    op.reset()
-    wait_until(lambda: bridge.engine.state == "standing", 1.0, "the reset")
+    assert op.reset()["state"] == "standing"  # answered once the engine did it
+    assert bridge.engine.state == "standing"
 
 
 # ---------------------------------------------------------------------------- pushes
