@@ -491,6 +491,7 @@ def test_heartbeats_and_an_estop_do_not_wait_behind_a_push(bridge, clients, slow
     assert pushed and pushed[0]["version"] == "v2"
     # the answer is what the engine did: an e-stop during the check means the set was not staged
     assert pushed[0]["type"] == "refused" and "estop" in pushed[0]["reasons"][0], pushed[0]
+    assert pushed[0]["code"] == "robot_state"  # the robot's state, not the set: a 409 for the dashboard
     assert bridge.engine.staged is None and bridge.walk_params.frequency == get_preset("forward_walk").frequency
 
 
@@ -504,6 +505,7 @@ def test_a_lease_taken_during_the_check_refuses_the_push(bridge, clients, slow_v
     clients("other").acquire_lease(force=True)
     pusher.join(5.0)
     assert pushed[0]["type"] == "refused" and "lease went to other" in pushed[0]["reasons"][0], pushed[0]
+    assert pushed[0]["code"] == "lease"
     assert bridge.engine.staged is None
 
 
@@ -524,9 +526,94 @@ def test_a_push_the_engine_does_not_take_is_refused_and_never_staged(bridge, cli
     bridge.engine._running.clear()  # the engine loop stops taking commands
     bridge.engine._thread.join(2.0)
     v = op.push(doc("forward_walk"), "v1")
-    assert v["type"] == "refused" and "did not take the set" in v["reasons"][0]
+    assert v["type"] == "refused" and "did not take the set" in v["reasons"][0] and v["code"] == "engine_timeout"
     bridge.engine.tick()  # it comes back: the stale stage is dropped, not walked
     assert bridge.engine.staged is None
+
+
+def test_a_start_with_nothing_pushed_is_answered_refused_with_the_reason(bridge, clients):
+    op = clients("operator")
+    seen = collect(op)
+    op.acquire_lease()
+    with pytest.raises(BridgeError) as info:
+        op.start()
+    e = info.value
+    assert e.code == "refused" and e.field == "type" and e.reply["state"] == "standing"
+    assert e.reply["reasons"] == ["no parameter set pushed yet: push one first"]
+    assert e.message == "start refused: no parameter set pushed yet: push one first"
+    wait_until(lambda: events(seen, "refused"), 2.0, "the refused event for the other clients")
+    assert events(seen, "refused")[0]["command"] == "start" and bridge.engine.state == "standing"
+
+
+def test_start_stop_and_reset_answer_with_the_state_the_engine_left(bridge, clients):
+    op = clients("operator")
+    op.acquire_lease()
+    assert op.push(doc("forward_walk"), "v1")["type"] == "accepted"
+    started = op.start()
+    assert started["state"] == "walking" and started["detail"] == "walking v1"
+    assert op.start()["detail"] == "walking already"
+    stopped = op.stop()
+    assert stopped["state"] == "walking" and stopped["detail"].startswith("stopping")
+    with pytest.raises(BridgeError) as info:  # a start now would be ignored by the stand-down
+        op.start()
+    assert info.value.code == "refused" and "once it stands" in info.value.reply["reasons"][0]
+    assert op.reset()["detail"] == "nothing to reset (walking)"
+
+
+def test_a_refused_push_says_whether_the_set_or_the_robots_state_was_at_fault(bridge, clients):
+    op = clients("operator")
+    op.acquire_lease()
+    bad = get_preset("forward_walk").model_dump(mode="json")
+    bad["x"]["terms"][0]["amplitude"] = 0.2  # far outside the support polygon
+    assert op.push(bad, "bad")["code"] == "invalid"
+    op.estop()
+    wait_until(lambda: bridge.engine.state == "estop", 2.0, "the e-stop")
+    v = op.push(doc("forward_walk"), "v2")
+    assert v["type"] == "refused" and v["code"] == "robot_state" and "reset first" in v["reasons"][0]
+
+
+def test_a_command_the_engine_does_not_take_is_answered_and_never_carried_out(bridge, clients, monkeypatch):
+    import gaitdeck.hardware.bridge as bridge_module
+
+    monkeypatch.setattr(bridge_module, "STAGE_TIMEOUT_S", 0.3)
+    op = clients("operator")
+    op.acquire_lease()
+    assert op.push(doc("forward_walk"), "v1")["type"] == "accepted"
+    bridge.engine._running.clear()  # the engine loop stops taking commands
+    bridge.engine._thread.join(2.0)
+    with pytest.raises(BridgeError) as info:
+        op.start()
+    assert info.value.code == "engine_timeout" and "did not take the start within 0.3 s" in info.value.message
+    bridge.engine.tick()  # it comes back: the start it was not seen to take does not walk
+    assert bridge.engine.state == "standing"
+
+
+def test_a_push_without_the_lease_is_refused_with_its_holder(bridge, clients):
+    holder = clients("holder")
+    holder.acquire_lease()
+    other = clients("other")
+    with pytest.raises(BridgeError) as info:
+        other.push(doc("forward_walk"), "v1")
+    assert info.value.code == "lease_required" and "held by holder#" in info.value.message
+    with pytest.raises(BridgeError) as info:
+        other.acquire_lease()
+    assert info.value.code == "lease_held" and "holder#" in info.value.message
+
+
+def test_every_error_code_the_bridge_sends_is_documented():
+    """protocol.ERROR_CODES is the table the README copies: a code sent and not listed is a bug."""
+    import ast
+    import inspect
+
+    import gaitdeck.hardware.bridge as bridge_module
+
+    sent = set()
+    for module in (bridge_module, P):
+        for node in ast.walk(ast.parse(inspect.getsource(module))):
+            if isinstance(node, ast.Call) and getattr(node.func, "attr", getattr(node.func, "id", "")) in (
+                    "ProtocolError", "error") and node.args and isinstance(node.args[0], ast.Constant):
+                sent.add(node.args[0].value)
+    assert sent and sent <= set(P.ERROR_CODES), sent - set(P.ERROR_CODES)
 
 
 def test_what_follows_a_push_waits_for_its_verdict(bridge, slow_validation):

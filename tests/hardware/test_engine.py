@@ -1023,3 +1023,129 @@ def test_a_simulated_robot_runs_in_lockstep_through_a_stall(profile):
     walking = [s for s in engine.telemetry if s["state"] == "walking"]
     phases = np.array([s["phase"] for s in walking])
     assert np.allclose(np.diff(phases), params.frequency * 0.01, rtol=1e-6)  # no slowed tick either
+
+
+# ---------------------------------------------------------------------------- answers to commands
+
+
+class Answers:
+    """``reply`` callbacks of submitted commands, in the order the engine answered them."""
+
+    def __init__(self):
+        self.got: list[tuple[bool, list[str], str]] = []
+
+    def __call__(self, done, reasons, detail):
+        self.got.append((done, list(reasons), detail))
+
+    @property
+    def last(self):
+        return self.got[-1]
+
+
+def test_a_start_is_answered_with_the_engines_decision_in_each_state(profile):
+    """The reasons an operator must see: nothing pushed, an e-stop / fault / fall, a stand-down
+    under way; a start while walking is no refusal (a set pushed meanwhile applies at the next
+    cycle boundary)."""
+    rig = Rig(profile)
+    e, answers = rig.engine, Answers()
+    e.submit("start", reply=answers)
+    rig.tick()
+    assert answers.last == (False, ["no parameter set pushed yet: push one first"], "standing")
+    assert rig.events_of("refused")[-1] == {**rig.events_of("refused")[-1], "command": "start",
+                                            "reasons": answers.last[1]}
+    rig.stage(get_preset("forward_walk"), "v1")
+    e.submit("start", reply=answers)
+    rig.tick()
+    assert answers.last == (True, [], "walking v1") and e.state == "walking"
+    e.submit("start", reply=answers)
+    rig.tick()
+    assert answers.last == (True, [], "walking already") and len(rig.events_of("refused")) == 1
+    e.submit("stop", reply=answers)
+    rig.tick()
+    assert answers.last == (True, [], "stopping: finishing the cycle, then standing")
+    e.submit("start", reply=answers)
+    rig.tick()
+    done, reasons, state = answers.last
+    assert not done and state == "walking" and "stopping" in reasons[0] and "once it stands" in reasons[0]
+    e.submit("estop")
+    e.submit("start", reply=answers)
+    rig.tick()
+    done, reasons, state = answers.last
+    assert not done and state == "estop" and reasons[0].startswith("the robot is in estop (e-stop") \
+        and reasons[0].endswith("reset first")
+    e.submit("reset", reply=answers)
+    rig.tick()
+    assert answers.last == (True, [], "standing (reset from estop)")
+    e.submit("reset", reply=answers)
+    e.submit("stop", reply=answers)
+    rig.tick()
+    assert answers.got[-2:] == [(True, [], "nothing to reset (standing)"),
+                                (True, [], "not walking (standing): nothing to stop")]
+
+
+def test_a_start_after_the_staged_set_was_abandoned_names_it(profile):
+    """The set pushed while standing was dropped by an e-stop: "no parameter set pushed" would
+    tell the operator the push never happened."""
+    rig = Rig(profile)
+    e, answers = rig.engine, Answers()
+    rig.stage(get_preset("forward_walk"), "v7")
+    rig.tick()
+    e.submit("estop")
+    e.submit("reset")
+    e.submit("start", reply=answers)
+    rig.tick()
+    assert rig.events_of("abandoned")[-1]["version"] == "v7"
+    assert answers.last == (False, ["nothing to walk: v7 was dropped by the estop: push it again"], "standing")
+    rig.stage(get_preset("forward_walk"), "v8")  # pushed again: it walks
+    e.submit("start", reply=answers)
+    rig.tick()
+    assert answers.last == (True, [], "walking v8")
+
+
+def test_a_cancelled_ticket_is_never_carried_out(profile):
+    """The bridge answered "engine_timeout": the command must not run when the engine comes back."""
+    from gaitdeck.hardware.engine import Ticket
+
+    rig = Rig(profile)
+    e, answers = rig.engine, Answers()
+    rig.stage(get_preset("forward_walk"), "v1")
+    rig.tick()
+    late = Ticket()
+    e.submit("start", reply=answers, ticket=late)
+    assert late.cancel() and not late.take()
+    rig.tick()
+    assert e.state == "standing" and answers.got == []
+    taken = Ticket()
+    e.submit("start", reply=answers, ticket=taken)
+    rig.tick()
+    assert taken.state == "taken" and not taken.cancel() and e.state == "walking" and answers.last[0]
+
+
+def test_the_status_says_why_the_robot_stood_down(profile):
+    rig = Rig(profile)
+    e = rig.engine
+    rig.walk()
+    e.submit("stop")
+    rig.tick()
+    assert e.status()["reason"] == "stop: finishing the cycle, then standing"
+    rig.run_until(lambda: e.state == "standing")
+    assert e.status()["reason"] == "stood down after a stop"
+    assert rig.events_of("standing")[-1]["cause"] == "stop"
+    e.submit("start")
+    rig.tick()
+    assert e.status()["reason"] == ""
+    rig.run_until(lambda: bool(rig.events_of("watchdog")), heartbeat=False)
+    assert e.status()["reason"].startswith("watchdog: no heartbeat for 0.5 s")
+    rig.run_until(lambda: e.state == "standing", heartbeat=False)
+    assert e.status()["reason"] == "stood down: heartbeat lost (watchdog)"
+    assert rig.events_of("standing")[-1]["cause"] == "watchdog"
+
+
+def test_the_status_phase_is_within_the_cycle_and_cycles_count_them(profile):
+    rig = Rig(profile)
+    e = rig.engine
+    rig.walk()
+    rig.run_until(lambda: e.phase > 3.25)
+    s = e.status()
+    assert s["cycles"] == e.phase and 0.0 <= s["phase"] < 1.0
+    assert s["phase"] == pytest.approx(e.phase - math.floor(e.phase), abs=1e-12)
