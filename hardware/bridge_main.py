@@ -170,7 +170,9 @@ def run_push(params: str, bridge_url: str, token_file: str | None, version: str 
             print(json.dumps({"version": version, "accepted": True}))
     except BridgeError as e:
         print(f"gaitdeck push: {e}", file=sys.stderr)
-        return EXIT_BAD_INPUT if e.code == "auth" else (EXIT_REFUSED if e.code.startswith("lease") else EXIT_LINK)
+        # refused: the robot did not start (e-stop, fault, fall, stopping): what the exit code 1 says
+        return EXIT_BAD_INPUT if e.code == "auth" else (
+            EXIT_REFUSED if e.code.startswith("lease") or e.code == "refused" else EXIT_LINK)
     return EXIT_OK
 
 

@@ -46,7 +46,9 @@ RECONNECT_DELAYS_S = (0.5, 1.0, 2.0, 5.0)
 
 
 class RobotLinkError(GaitdeckError):
-    """A robot call that cannot be done now: ``kind`` is not_connected, refused, lease, link,
+    """A robot call that cannot be done now: ``kind`` is not_connected, refused (the set fails
+    the bridge's checks), state (the robot's state does not allow it now: a start with nothing
+    pushed, during an e-stop / fault / fall, while stopping; a push during one), lease, link,
     bad_url or not_recorded; ``reasons`` lists why (the bridge's verdict for a refused push)."""
 
     def __init__(self, kind: str, message: str, reasons: list[str] | None = None, field: str = "", detail=None):
@@ -90,6 +92,29 @@ def telemetry_sample_problem(s) -> str | None:
     if not isinstance(s.get("state", ""), str):
         return "state is not a string"
     return None
+
+
+def live_bridge_status(bridge: dict, sample: dict | None) -> dict:
+    """The bridge's status with what moves every tick taken from the latest telemetry sample.
+
+    The bridge sends its status on every state change only (and answers a status call), so
+    while the robot walks its ``phase``, ``time_s`` and ``ramp`` stood where the last event
+    left them (``phase`` 4.00: the end of the start's two ramps). A sample at least as new as
+    the status (the same engine clock) replaces them: ``phase`` is where in the cycle [0, 1),
+    ``cycles`` the cycles walked since the start (the sample's phase; a bridge before 0.5 sent
+    that as ``phase``, so it is folded into [0, 1) here too)."""
+    out = dict(bridge)
+    t_status = out.get("time_s")
+    if sample is not None and (not isinstance(t_status, (int, float)) or sample["t"] >= t_status):
+        out["time_s"], out["ramp"] = sample["t"], sample.get("ramp")
+        if sample.get("phase") is not None:
+            out["cycles"] = sample["phase"]
+            out["phase"] = sample["phase"]
+    phase = out.get("phase")
+    if isinstance(phase, (int, float)) and not isinstance(phase, bool) and math.isfinite(phase):
+        out.setdefault("cycles", phase)
+        out["phase"] = phase % 1.0
+    return out
 
 
 class RobotLink:
@@ -278,14 +303,40 @@ class RobotLink:
 
     @staticmethod
     def _error(e: BridgeError) -> RobotLinkError:
-        kind = {"lease_required": "lease", "lease_held": "lease", "link": "link", "timeout": "link"}.get(e.code, "refused")
-        return RobotLinkError(kind, e.message, [e.message], field=e.field or "")
+        kind = {"lease_required": "lease", "lease_held": "lease", "link": "link", "timeout": "link",
+                "engine_timeout": "link", "refused": "state"}.get(e.code, "refused")
+        reasons = e.reply.get("reasons") if isinstance(e.reply.get("reasons"), list) else None
+        return RobotLinkError(kind, e.message, [str(r) for r in reasons] if reasons else [e.message],
+                              field="state" if kind == "state" else e.field or "")
 
     def _call(self, fn, *args):
         try:
             return fn(*args)
         except BridgeError as e:
             raise self._error(e) from None
+
+    #: how long a start waits for an older bridge's refused / walking event (it answers ok at once) [s]
+    OLD_BRIDGE_START_WAIT_S = 1.0
+
+    def _command(self, client: BridgeClient, name: str) -> dict:
+        """start / stop / reset; a refusal raises RobotLinkError("state") with the engine's reasons.
+        A bridge of 0.5 on answers with what the engine did (``state`` in its answer); an older
+        one answers ok before its engine has seen the command and only broadcasts a refused
+        event, so for a start the event is awaited a moment (it comes on the next tick)."""
+        mark = client.mark()
+        reply = self._call(getattr(client, name))
+        if "state" in reply or name != "start":
+            return reply
+        try:
+            event = client.wait_for(lambda m: m.get("type") == "event" and (
+                m.get("event") == "walking" or (m.get("event") == "refused" and m.get("command") == "start")),
+                self.OLD_BRIDGE_START_WAIT_S, since=mark)
+        except BridgeError:
+            return reply  # no word within the wait: its status will tell
+        if event.get("event") == "refused":
+            reasons = [str(r) for r in event.get("reasons") or []] or ["refused by the engine"]
+            raise RobotLinkError("state", f"start refused: {'; '.join(reasons)}", reasons, field="state")
+        return reply
 
     def push(self, params: GaitParams, version: str | None = None) -> dict:
         """Push a set; returns the bridge's verdict (accepted or refused, reasons, summary,
@@ -318,23 +369,27 @@ class RobotLink:
             self._recorder.add_push(version, doc, verdict)
         self.on_change()
         if verdict.get("type") != "accepted":
-            raise RobotLinkError("refused", f"the bridge refused {version}", verdict.get("reasons", []),
+            # the robot's state (or the lease), not the set: a conflict, not a bad set; an older
+            # bridge sends no code (refused)
+            kind = {"robot_state": "state", "lease": "lease", "engine_timeout": "link"}.get(verdict.get("code"),
+                                                                                            "refused")
+            raise RobotLinkError(kind, f"the bridge refused {version}", verdict.get("reasons", []),
                                  field="params", detail=verdict)
         self.pushed_versions.append(version)
         self.last_pushed_params = params
         return verdict
 
     def start(self) -> dict:
-        return self._call(self._operator().start)
+        return self._command(self._operator(), "start")
 
     def stop(self) -> dict:
-        return self._call(self._operator().stop)
+        return self._command(self._operator(), "stop")
 
     def estop(self) -> dict:
         return self._call(self._need().estop)  # any client may e-stop
 
     def reset(self) -> dict:
-        return self._call(self._operator().reset)
+        return self._command(self._operator(), "reset")
 
     def disturb(self, impulse_n_s) -> dict:
         return self._call(self._operator().disturb, impulse_n_s)
@@ -343,6 +398,8 @@ class RobotLink:
     def status(self) -> dict:
         client = self.client
         bridge = client.last_status if client is not None else {}
+        if bridge:
+            bridge = live_bridge_status(bridge, self.samples[-1] if self.samples else None)
         return {
             "connected": self.connected, "url": self.url, "builtin": self.builtin is not None,
             "backend": (bridge.get("backend") or {}).get("name") if bridge else None,

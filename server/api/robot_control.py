@@ -4,7 +4,12 @@ reset, disturb, telemetry and the MCAP recording.
 Thin: every call goes to the server's :class:`~gaitdeck.server.robot_link.RobotLink`, which
 speaks the bridge protocol. A push sends the session's set unless the body carries one; the
 bridge validates it again and answers accepted (applied at the next cycle boundary) or
-refused (422, with its reasons; the robot goes on with what it walks).
+refused: 422 when the set fails its checks (with the reasons; the robot goes on with what it
+walks), 409 when the robot's state or the lease is why (an e-stop, fault or fall; the motion
+changed during the check; the lease went to another client). A start, stop or reset the robot
+does not carry out in its state is a 409 with the engine's reason (a start with nothing pushed,
+during an e-stop, fault or fall, or while it stands down). Every 409 body carries ``kind``
+(``state``, ``lease``, ``not_connected``, ``recording``) and the reasons in ``errors``.
 """
 
 from __future__ import annotations
@@ -105,7 +110,9 @@ def connect(req: ConnectRequest | None = Body(default=None), robot: RobotLink = 
 def push(req: PushRequest | None = Body(default=None), robot: RobotLink = Depends(get_robot),
          ctx: AppContext = Depends(get_ctx)) -> dict:
     """Push a set (default: the session's). 200 with the verdict when accepted; 422 with the
-    bridge's reasons when refused (nothing changes on the robot)."""
+    bridge's reasons when the set fails its checks; 409 when the robot's state (e-stop, fault,
+    fall, its motion changed during the check) or the lease (held by another client, or taken
+    during the check) refused it. Nothing changes on the robot when refused."""
     req = req or PushRequest()
     params = req.params if req.params is not None else ctx.session.params
     return to_jsonable(robot.push(params, req.version))
@@ -113,14 +120,16 @@ def push(req: PushRequest | None = Body(default=None), robot: RobotLink = Depend
 
 @router.post("/start", responses=ERRORS)
 def start(robot: RobotLink = Depends(get_robot)) -> dict:
-    """Start walking the pushed set (ramped in from the stand pose)."""
+    """Start walking the pushed set (ramped in from the stand pose). 409 with the engine's reason
+    when it does not: nothing pushed (or the pushed set was abandoned), an e-stop, fault or fall
+    (reset first), or a stand-down under way; the lease held by another client."""
     robot.start()
     return _state(robot)
 
 
 @router.post("/stop", responses=ERRORS)
 def stop(robot: RobotLink = Depends(get_robot)) -> dict:
-    """Finish the cycle, then stand."""
+    """Finish the cycle, then stand (a robot that does not walk: nothing to do, 200)."""
     robot.stop()
     return _state(robot)
 

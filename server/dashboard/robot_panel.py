@@ -39,6 +39,11 @@ from .panels import BAD, GOOD, WARN, _b, _series, _table, assign_data
 log = logging.getLogger("gaitdeck.dashboard.robot")
 REFRESH_HZ = 5.0
 PLOT_WINDOW_S = 10.0
+#: a bus backend reads the joints in rotation (a joint every 4-5 ticks, its current maybe every few
+#: rounds): the plots draw a line through the readings across gaps up to this long; a longer one
+#: (a servo that stopped answering) stays a gap [s]
+PLOT_MAX_GAP_S = 0.5
+EVENTS_SHOWN = 8
 MEASURED_COLOR = (20, 20, 20)
 COP_COLOR = (240, 160, 0)
 
@@ -67,6 +72,7 @@ class RobotPanel:
             self.record = gui.add_checkbox("record telemetry to MCAP", False)
             self.recording_link = gui.add_html("")
         self.message = gui.add_html("")
+        self.happenings = gui.add_html("")
         self.connect_button.on_click(lambda e: self._do(self._connect))
         self.push_button.on_click(lambda e: self._do(self._push))
         self.start_button.on_click(lambda e: self._do(self._robot().start))
@@ -172,6 +178,7 @@ class RobotPanel:
             self._set(self.status, status_html(st))
             self._set(self.preflight, self._preflight(robot, st))
             self._set(self.recording_link, recording_html(st.get("recording"), st.get("last_recording")))
+            self._set(self.happenings, events_html(st.get("events") if st.get("connected") else None))
             if robot is not None and robot.connected:
                 self._plots(robot)
                 self._overlay(robot)
@@ -188,15 +195,9 @@ class RobotPanel:
         if len(samples) < 2:
             return
         leg_name, joint_name = self.joint.value.split(" ")
-        li, ji = LEGS.index(leg_name), JOINTS.index(joint_name)
-        t = np.array([s["t"] for s in samples], dtype=float)
-        goal = np.array([s["goal_rad"][li][ji] for s in samples], dtype=float)
-        meas = np.array([np.nan if s["measured_rad"] is None or s["measured_rad"][li][ji] is None
-                         else s["measured_rad"][li][ji] for s in samples], dtype=float)
-        assign_data(self.tracking, (t - t[-1], np.degrees(goal), np.degrees(meas)))
-        cur = np.array([[np.nan if c is None else c for c in (s["current_a"] or [[None] * 6] * 2)[li]]
-                        for s in samples], dtype=float)
-        assign_data(self.current, (t - t[-1],) + tuple(cur[:, j] for j in range(6)))
+        tracking, current = plot_data(samples, LEGS.index(leg_name), JOINTS.index(joint_name))
+        assign_data(self.tracking, tracking)
+        assign_data(self.current, current)
         self._set(self.energy, energy_comparison_html(self.dashboard.session.state().result, robot.measured_energy()))
 
     def _overlay(self, robot) -> None:
@@ -248,6 +249,40 @@ class RobotPanel:
             self._cop.visible = False
 
 
+# ---------------------------------------------------------------------- the plots
+
+def through_readings(t_s: np.ndarray, y: np.ndarray, max_gap_s: float = PLOT_MAX_GAP_S) -> np.ndarray:
+    """``y`` with the samples between two readings (NaN: not read that tick) on the straight line
+    between them, where they are at most ``max_gap_s`` apart; NaN elsewhere (before the first
+    reading, after the last, inside a longer gap). A line chart draws that line anyway, but
+    only between neighbouring points: a joint read every 4th tick was a row of lone dots."""
+    y = np.asarray(y, dtype=float)
+    ok = np.isfinite(y)
+    if ok.sum() < 2:
+        return y
+    tk, yk = t_s[ok], y[ok]
+    nxt = np.searchsorted(tk, t_s, side="right")  # the first reading after each sample
+    inside = (nxt > 0) & (nxt < len(tk))
+    lo, hi = tk[np.clip(nxt - 1, 0, len(tk) - 1)], tk[np.clip(nxt, 0, len(tk) - 1)]
+    line = np.where(inside & (hi - lo <= max_gap_s), np.interp(t_s, tk, yk), np.nan)
+    return np.where(ok, y, line)
+
+
+def plot_data(samples: list[dict], li: int, ji: int) -> tuple[tuple, tuple]:
+    """The two plots' columns from telemetry samples (as they come from the bridge: any value may
+    be null): time [s] relative to the latest sample; commanded and measured angle of joint
+    (li, ji) [deg]; the chosen leg's six measured currents [A]."""
+    t = np.array([s["t"] for s in samples], dtype=float)
+    goal = np.array([s["goal_rad"][li][ji] for s in samples], dtype=float)
+    meas = np.array([np.nan if s["measured_rad"] is None or s["measured_rad"][li][ji] is None
+                     else s["measured_rad"][li][ji] for s in samples], dtype=float)
+    cur = np.array([[np.nan if c is None else c for c in (s["current_a"] or [[None] * 6] * 2)[li]]
+                    for s in samples], dtype=float)
+    rel = t - t[-1]
+    return ((rel, np.degrees(goal), np.degrees(through_readings(t, meas))),
+            (rel,) + tuple(through_readings(t, cur[:, j]) for j in range(6)))
+
+
 # ---------------------------------------------------------------------- the text panels (HTML)
 # Every string from the bridge or the user goes through _e; numbers through _num (a remote
 # bridge's status is not trusted to hold numbers where numbers belong).
@@ -297,6 +332,14 @@ def status_html(st: dict) -> str:
     rtt = st.get("rtt_ms")
     items = [
         f"state {word}" + (f" — {_e(b['reason'])}" if b.get("reason") else ""),
+    ]
+    if state == "walking":  # the phase within the cycle, live (RobotLink.status takes it from the telemetry)
+        cycles = b.get("cycles")
+        items.append(f'gait phase <span class="gd-robot-phase">{_num(b.get("phase"), ".2f")}</span>'
+                     + (f" (cycle {_num(math.floor(cycles) + 1, '.0f')})"
+                        if isinstance(cycles, (int, float)) and not isinstance(cycles, bool) and math.isfinite(cycles)
+                        else ""))
+    items += [
         f"applied {_code(b.get('applied_version') or '—')}, staged {_code(b.get('staged_version') or '—')}"
         + (f", ramp {_e(ramp.get('kind'))} {_pct(ramp.get('progress'))} %" if ramp else ""),
         f"operator lease: {_e(b.get('operator') or 'free')}; {_e(b.get('clients', 0))} client(s)",
@@ -345,6 +388,66 @@ def message_html(text: str, reasons=()) -> str:
     """A refused or failed action (the link's error and the bridge's reasons)."""
     return (f'<div class="gd-panel gd-robot-message"><p><b style="color:{BAD}">Refused / failed:</b> {_e(text)}</p>'
             + _reasons(reasons) + "</div>")
+
+
+#: how an old bridge's "standing" event (no ``cause``) names its cause in its reason
+_STANDING_CAUSE = {"heartbeat lost": "watchdog", "stopped": "stop", "reset": "reset", "opened": "opened"}
+
+
+def _join(reasons) -> str:
+    return "; ".join(str(r) for r in reasons) if isinstance(reasons, list) and reasons else "no reason given"
+
+
+def event_words(ev: dict) -> tuple[str, str, str] | None:
+    """(kind, cause, sentence) for an event an operator must see (a refusal, an abandoned or
+    interrupted set, a stand-down with its cause, an e-stop, fault or fall, the lease taken),
+    None for the rest (staged, applying, applied, ...). Plain text: escaped by the caller."""
+    kind, reason, version = ev.get("event"), ev.get("reason") or "", ev.get("version") or "?"
+    if kind == "refused":
+        what = f"{ev['command']}" if ev.get("command") else f"push of {version}"
+        return kind, "", f"{what} refused: {_join(ev.get('reasons'))}"
+    if kind == "abandoned":
+        return kind, "", f"{version} abandoned: {reason}"
+    if kind == "interrupted":
+        return kind, "", f"{version} interrupted during its {ev.get('ramp') or '?'} ramp: {reason}"
+    if kind == "watchdog":
+        return kind, "watchdog", f"watchdog (heartbeat lost): {reason}"
+    if kind == "stopping":
+        return kind, "stop", f"stop: {reason.removeprefix('stop: ') or 'finishing the cycle, then standing'}"
+    if kind == "standing":
+        cause = ev.get("cause") or _STANDING_CAUSE.get(reason, "")
+        words = {"watchdog": "stood down: heartbeat lost (watchdog)", "stop": "stood down after a stop",
+                 "reset": "reset: standing again"}.get(cause)
+        return (kind, cause, words) if words else None
+    if kind in ("estop", "fault", "fallen"):
+        label = {"estop": "e-stop", "fault": "fault", "fallen": "fell"}[kind]
+        return kind, kind, f"{label}: {reason}"
+    if kind == "lease_lost":
+        return kind, "", f"the operator lease was taken by {ev.get('by') or '?'}: commands need it again"
+    return None
+
+
+_EVENT_COLORS = {"refused": BAD, "abandoned": BAD, "watchdog": BAD, "estop": BAD, "fault": BAD, "fallen": BAD,
+                 "lease_lost": WARN, "interrupted": WARN, "stopping": WARN, "standing": GOOD}
+
+
+def events_html(events) -> str:
+    """What the robot did that an operator must see, newest first, in words (event_words)."""
+    items = []
+    for ev in reversed(list(events or [])):
+        said = event_words(ev) if isinstance(ev, dict) else None
+        if said is None:
+            continue
+        kind, cause, words = said
+        color = _EVENT_COLORS.get(kind)
+        items.append(f'<li data-event="{_e(kind)}" data-cause="{_e(cause)}"'
+                     + (f' style="color:{color}"' if color else "") + f">{_e(words)}</li>")
+        if len(items) == EVENTS_SHOWN:
+            break
+    if not items:
+        return ""
+    return ('<div class="gd-panel gd-robot-events"><p><b>What the robot did</b> (newest first)</p><ul>'
+            + "".join(items) + "</ul></div>")
 
 
 def recording_html(recording: dict | None, last_recording: str | None) -> str:
