@@ -273,3 +273,69 @@ def test_a_refusal_with_markup_in_its_reason_is_shown_as_text(robot_server, brow
         assert _robot(srv)["bridge"]["state"] == "standing"  # nothing reached the robot
     finally:
         page.close()
+
+
+# --- the plots ----------------------------------------------------------------------------------------
+def _servo_sim_samples(profile, ticks: int = 120) -> list[dict]:
+    """Telemetry of the emulated Dynamixel bus (the real bus backend on a pty) as it reaches the
+    dashboard: through the protocol's JSON, so a joint not read on a tick is null."""
+    import json
+
+    from gaitdeck.hardware import protocol as P
+    from gaitdeck.hardware.backends.servo_sim import ServoSimBackend
+    from gaitdeck.hardware.engine import Engine, StagedSet
+
+    backend = ServoSimBackend(profile, manual_clock=True)
+    engine = Engine(backend, profile, StagedSet.of(get_preset("forward_walk"), "v1"))
+    try:
+        engine.open()
+        for _ in range(ticks):
+            engine.tick()
+    finally:
+        backend.close()
+    return json.loads(P.dumps({"samples": list(engine.telemetry)}))["samples"]
+
+
+def _lone_points(y) -> int:
+    """Finite values with no finite neighbour: what uPlot draws as a dot, not a line."""
+    import numpy as np
+
+    ok = np.isfinite(np.asarray(y, dtype=float))
+    left, right = np.r_[False, ok[:-1]], np.r_[ok[1:], False]
+    return int(np.sum(ok & ~left & ~right))
+
+
+def test_the_plots_of_a_bus_backend_are_lines_not_dots(profile):
+    """A bus backend reads the joints in rotation (each every 4-5 ticks here): the current plot of
+    an external servo-sim bridge was a row of lone dots, as was the measured angle."""
+    import numpy as np
+
+    samples = _servo_sim_samples(profile)
+    raw = np.array([[np.nan if c is None else c for c in s["current_a"][1]] for s in samples], dtype=float)
+    assert all(_lone_points(raw[:, j]) > 10 for j in range(6))  # what the plot was given before
+    (t, goal, meas), current = rp.plot_data(samples, 1, 3)  # right knee
+    assert t[-1] == 0.0 and np.all(np.diff(t) > 0)
+    for y in (meas, *current[1:]):
+        assert _lone_points(y) == 0
+        finite = np.flatnonzero(np.isfinite(y))
+        assert np.all(np.isfinite(y[finite[0]:finite[-1] + 1]))  # one line from the first reading to the last
+    # every real reading is kept as it was; the points between lie on the line between two readings
+    read = np.isfinite(raw[:, 3])
+    np.testing.assert_array_equal(current[4][read], raw[read, 3])
+    k = np.flatnonzero(read)[:2]
+    mid = (k[0] + k[1]) // 2
+    ts = np.array([s["t"] for s in samples])
+    expected = raw[k[0], 3] + (raw[k[1], 3] - raw[k[0], 3]) * (ts[mid] - ts[k[0]]) / (ts[k[1]] - ts[k[0]])
+    assert current[4][mid] == pytest.approx(expected, rel=1e-12)
+
+
+def test_a_long_gap_in_the_readings_stays_a_gap():
+    import numpy as np
+
+    t = np.arange(0.0, 2.0, 0.01)
+    y = np.where(np.arange(t.size) % 4 == 0, np.sin(t), np.nan)
+    y[50:150] = np.nan  # a servo silent for 1 s
+    out = rp.through_readings(t, y)
+    assert np.all(np.isnan(out[53:148])) and np.isfinite(out[1:47]).all() and np.isfinite(out[153:197]).all()
+    assert np.isnan(out[-1]) or np.isfinite(y[-1])  # nothing is drawn past the last reading
+    assert np.array_equal(rp.through_readings(t, np.full(t.size, np.nan)), np.full(t.size, np.nan), equal_nan=True)

@@ -138,7 +138,10 @@ def test_the_link_reconnects_when_the_bridge_restarts(bridges, link):
     assert all(s["t"] <= t_new + 5.0 for s in link.samples)  # the old bridge's samples (its clock) are gone
     # the recording was of the old bridge's clock: finished on reconnecting, not continued
     assert not link.recording and link.last_recording is not None and link.last_recording.exists()
-    assert link.start()["type"] == "ok" and b.operator is not None  # commands work again
+    assert link.stop()["type"] == "ok" and b.operator is not None  # commands work again
+    with pytest.raises(RobotLinkError) as info:  # and the restarted bridge says it holds no set
+        link.start()
+    assert info.value.kind == "state" and "no parameter set pushed yet" in info.value.reasons[0]
 
 
 def test_no_reconnect_after_a_disconnect(bridges, link):
@@ -284,3 +287,39 @@ def test_a_telemetry_message_whose_samples_are_not_a_list_is_dropped(profile, tm
     link.client = source = object()
     link._on_message({"type": "telemetry", "samples": {"t": 1}}, source)
     assert link.telemetry() == [] and link.bad_samples == 1
+
+
+# ---------------------------------------------------------------------------- an older bridge
+
+
+class BridgeOf04(Bridge):
+    """start / stop / reset as bridge 0.4 answered them: ok at once, before the engine saw the
+    command, and its refusal only as a ``refused`` event to every client (the rest is today's)."""
+
+    async def _dispatch(self, client, msg):
+        if msg.type in ("start", "stop", "reset") and client is self.operator:
+            if msg.type == "start":
+                self.engine.heartbeat()
+            self.engine.submit(msg.type)
+            return {"v": 1, "type": "ok", "re": msg.id}
+        return await super()._dispatch(client, msg)
+
+
+def test_a_start_an_older_bridge_refuses_is_still_a_refusal(profile, link):
+    backend = IdealBackend()
+    backend.simulated_time = False
+    old = BridgeOf04(backend, profile, TOKEN, get_preset("march_in_place"), port=0,
+                     engine_config=EngineConfig(ramp_cycles=0.5, stand_ramp_cycles=0.5, entry_cycles=0.0),
+                     safety=SafetyConfig(ramp_cycles=0.5, stand_ramp_cycles=0.5))
+    old.start()
+    try:
+        link.connect(old.url, TOKEN)
+        with pytest.raises(RobotLinkError) as info:
+            link.start()
+        assert info.value.kind == "state" and info.value.reasons == ["no parameter set pushed yet: push one first"]
+        link.push(get_preset("forward_walk"), "v1")
+        assert "state" not in link.start()  # its plain ok, once the walking event confirmed it
+        assert old.engine.state == "walking"
+    finally:
+        old.engine.submit("estop")
+        old.stop()
