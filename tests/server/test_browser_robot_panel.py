@@ -137,12 +137,18 @@ def test_a_push_without_a_verdict_is_not_shown_as_refused(profile):
 @pytest.fixture(scope="module")
 def robot_server(tmp_path_factory):
     """The real app (uvicorn on a free port) with the built-in simulated robot attached."""
+    yield from _served_with_robot(tmp_path_factory.mktemp("gaitdeck-robot"), "builtin", None,
+                                  "built-in simulated robot")
+
+
+def _served_with_robot(data_dir, robot: str, token_file: str | None, says: str):
+    """The live server with its robot attached (``attach_robot``'s line must start with ``says``)."""
     from gaitdeck.server.main import attach_robot
 
-    srv = LiveServer(tmp_path_factory.mktemp("gaitdeck-robot"))
-    line = attach_robot(srv.ctx, "builtin", None)
+    srv = LiveServer(data_dir)
+    line = attach_robot(srv.ctx, robot, token_file)
     try:
-        assert line.startswith("built-in simulated robot"), line
+        assert line.startswith(says), line
         with srv:
             yield srv
     finally:
@@ -339,3 +345,128 @@ def test_a_long_gap_in_the_readings_stays_a_gap():
     assert np.all(np.isnan(out[53:148])) and np.isfinite(out[1:47]).all() and np.isfinite(out[153:197]).all()
     assert np.isnan(out[-1]) or np.isfinite(y[-1])  # nothing is drawn past the last reading
     assert np.array_equal(rp.through_readings(t, np.full(t.size, np.nan)), np.full(t.size, np.nan), equal_nan=True)
+
+
+# --- each refusal and each stand-down in the panel, in words ------------------------------------------
+@pytest.fixture(scope="module")
+def bridges_for_the_panel(tmp_path_factory):
+    """Two ``gaitdeck bridge`` processes: MuJoCo physics, and the emulated servo bus with a servo
+    error drill (``--inject error_bit:5@1``: servo 5 reports an overload from 1 s on, until cleared)."""
+    from .bridge_process import BridgeProcess
+
+    servo = BridgeProcess(tmp_path_factory.mktemp("servo-bridge"), "servo-sim", ["--inject", "error_bit:5@1"])
+    try:
+        physics = BridgeProcess(tmp_path_factory.mktemp("physics-bridge"), "physics")
+    except BaseException:
+        servo.terminate()
+        raise
+    yield physics, servo
+    for b in (physics, servo):
+        assert b.terminate() == 0, "\n".join(b.lines)
+
+
+@pytest.fixture(scope="module")
+def panel_server(bridges_for_the_panel, tmp_path_factory):
+    physics, _ = bridges_for_the_panel
+    yield from _served_with_robot(tmp_path_factory.mktemp("gaitdeck-panel"), physics.url, str(physics.token_file),
+                                  "robot bridge at")
+
+
+def _said(page, kind: str, words: str, cause: str | None = None, timeout: float = 30.0):
+    """The panel's "What the robot did" list says ``words`` for an event ``kind``."""
+    attr = f"[data-event={kind}]" + (f"[data-cause={cause}]" if cause else "")
+    return _wait_panel(page, f".gd-robot-events li{attr}:has-text({words!r})", f"the {kind} event saying {words!r}",
+                       timeout)
+
+
+def _message(page, words: str):
+    return _wait_panel(page, f".gd-robot-message:has-text({words!r})", f"the refusal saying {words!r}")
+
+
+def test_each_refusal_and_each_stand_down_shows_in_the_panel_in_words(panel_server, bridges_for_the_panel,
+                                                                      browser):
+    from gaitdeck.hardware.client import BridgeClient
+
+    srv = panel_server
+    physics, servo = bridges_for_the_panel
+    page = br.open_dashboard(browser, srv.base_url + "/", viewport=VIEWPORT)
+    try:
+        _tab(page, "Gait", "Robot").click()
+        _wait_panel(page, ".gd-robot-status[data-connected=true][data-state=standing]", "connected and standing")
+
+        # a start with nothing pushed: refused, in the message and in the list, and a 409 from the API
+        _click(page, "Start")
+        _message(page, "no parameter set pushed yet")
+        _said(page, "refused", "start refused: no parameter set pushed yet")
+        r = httpx.post(f"{srv.base_url}/api/robot/start", timeout=10)
+        assert r.status_code == 409 and "no parameter set pushed yet" in r.json()["errors"][0]["reason"], r.text
+
+        # during an e-stop: a start and a push are refused until reset
+        _click(page, "E-STOP")
+        _wait_panel(page, ".gd-robot-status[data-state=estop]", "estop in the panel")
+        _said(page, "estop", "e-stop: goals move to the stand pose")
+        _click(page, "Start")
+        _message(page, "the robot is in estop")
+        _click(page, "Push this set to the robot")
+        _message(page, "reset first")
+        _click(page, "Reset (after e-stop, fault or fall)")
+        _said(page, "standing", "reset: standing again", cause="reset")
+        _wait_panel(page, ".gd-robot-status[data-state=standing]", "standing after the reset")
+
+        # the lease: taken by another client (the panel says so), then a push is refused for it
+        with BridgeClient(physics.url, physics.token, name="other-operator") as other:
+            other.acquire_lease(force=True)
+            _said(page, "lease_lost", "the operator lease was taken by other-operator#")
+            _click(page, "Push this set to the robot")
+            _message(page, "held by other-operator#")
+        _wait_api(srv, lambda d: d["bridge"]["operator"] is None, "the lease free again")
+
+        # a stop during the start's entry ramp: the set's ramp is interrupted, the robot stands down
+        # after the stop (sent right after the start: once stopping, the robot finishes the cycle)
+        _click(page, "Push this set to the robot")
+        _wait_panel(page, ".gd-robot-verdict[data-verdict=accepted]", "the push accepted")
+        _click(page, "Start")
+        _click(page, "Stop (finish the cycle, stand)")
+        _said(page, "stopping", "stop: finishing the cycle, then standing")
+        _said(page, "interrupted", "interrupted during its entry ramp")
+        _said(page, "standing", "stood down after a stop", cause="stop")
+        _wait_panel(page, ".gd-robot-status:has-text('stood down after a stop')", "the stand-down's cause in the status")
+
+        # the watchdog: the operator's heartbeats stop (a client that holds the lease and sends none)
+        _click(page, "Start")
+        _wait_api(srv, lambda d: any(e.get("event") == "walking" for e in d["events"][-3:]), "walking again")
+        silent = BridgeClient(physics.url, physics.token, name="silent-operator", heartbeat_period_s=3600.0).connect()
+        try:
+            silent.acquire_lease(force=True)
+            _said(page, "watchdog", "watchdog (heartbeat lost): no heartbeat for 0.5 s")
+            _said(page, "standing", "stood down: heartbeat lost (watchdog)", cause="watchdog")
+            _wait_panel(page, ".gd-robot-status:has-text('heartbeat lost (watchdog)')", "the watchdog in the status")
+        finally:
+            silent.close()
+        _wait_api(srv, lambda d: d["bridge"]["operator"] is None, "the silent client gone")
+
+        # a pushed set dropped by an e-stop before it walked: abandoned, and a start says so
+        _click(page, "Push this set to the robot")
+        _wait_panel(page, ".gd-robot-verdict[data-verdict=accepted]", "a push staged")
+        _click(page, "E-STOP")
+        _said(page, "abandoned", "abandoned: dropped by the estop: push it again")
+        _click(page, "Reset (after e-stop, fault or fall)")
+        _wait_panel(page, ".gd-robot-status[data-state=standing]", "standing before the fall")
+
+        # a fall: a large impulse on the simulated torso
+        r = httpx.post(f"{srv.base_url}/api/robot/disturb", json={"impulse_n_s": [0.0, 120.0, 0.0]}, timeout=10)
+        assert r.status_code == 200, r.text
+        _said(page, "fallen", "fell: the robot fell")
+        _wait_panel(page, ".gd-robot-status[data-state=fallen]", "fallen in the status")
+        _click(page, "Reset (after e-stop, fault or fall)")
+        _wait_panel(page, ".gd-robot-status[data-state=standing]", "stood up again")
+
+        # a fault: the servo-sim bridge whose servo 5 reports an overload; a reset meets it again
+        r = httpx.post(f"{srv.base_url}/api/robot/connect", json={"url": servo.url, "token": servo.token}, timeout=30)
+        assert r.status_code == 200, r.text
+        _wait_panel(page, ".gd-robot-status[data-state=fault]", "the servo fault in the status")
+        _click(page, "Reset (after e-stop, fault or fall)")
+        _said(page, "fault", "fault: servo_error")
+        assert "servo_error" in page.locator(".gd-robot-status").inner_text()
+    finally:
+        page.close()

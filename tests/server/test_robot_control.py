@@ -18,6 +18,8 @@ from gaitdeck.hardware.backends import make_backend
 from gaitdeck.hardware.bridge import Bridge
 from gaitdeck.hardware.client import BridgeClient
 
+from .test_robot_e2e import wait_status
+
 TOKEN = "T0ken-for-the-robot-api-tests-0123456789"
 
 
@@ -44,17 +46,6 @@ def api(bridge, tmp_path_factory):
     ctx.session.close()
 
 
-def wait_robot(api, predicate, what: str, timeout_s: float = 20.0) -> dict:
-    deadline = time.monotonic() + timeout_s
-    while True:
-        doc = api.get("/api/robot").json()
-        if predicate(doc):
-            return doc
-        if time.monotonic() > deadline:
-            raise AssertionError(f"timed out after {timeout_s:g} s waiting for {what}; bridge: {doc['bridge']}")
-        time.sleep(0.05)
-
-
 def conflict(r, reason_part: str, kind: str = "state") -> dict:
     assert r.status_code == 409, r.text
     body = r.json()
@@ -73,7 +64,7 @@ def test_a_start_with_nothing_pushed_is_a_409_with_the_reason(api, bridge):
 
 def test_a_start_and_a_push_during_an_estop_are_409s_until_reset(api, bridge):
     assert api.post("/api/robot/estop").status_code == 200
-    wait_robot(api, lambda d: d["bridge"]["state"] == "estop", "the e-stop")
+    wait_status(api, lambda d: d["bridge"]["state"] == "estop", 20, "the e-stop")
     conflict(api.post("/api/robot/start"), "reset first")
     body = conflict(api.post("/api/robot/push", json={"version": "during-estop"}), "reset first")
     assert body["verdict"]["code"] == "robot_state" and body["verdict"]["version"] == "during-estop"
@@ -96,7 +87,7 @@ def test_a_push_and_a_start_while_another_client_holds_the_lease_are_409s(api, b
         conflict(api.post("/api/robot/start"), "other-operator", kind="lease")
         events = [e for e in api.get("/api/robot").json()["events"] if e.get("event") == "lease_lost"]
         assert events and events[-1]["by"].startswith("other-operator#")  # the dashboard held it before
-    wait_robot(api, lambda d: d["bridge"]["operator"] is None, "the lease freed by the other client's close")
+    wait_status(api, lambda d: d["bridge"]["operator"] is None, 20, "the lease freed by the other client's close")
 
 
 def test_the_bridge_phase_follows_the_walk_within_the_cycle(api, bridge):
@@ -104,8 +95,8 @@ def test_the_bridge_phase_follows_the_walk_within_the_cycle(api, bridge):
     r = api.post("/api/robot/push", json={"version": "phase-1"})
     assert r.status_code == 200, r.text
     assert api.post("/api/robot/start").status_code == 200
-    first = wait_robot(api, lambda d: d["bridge"]["state"] == "walking" and (d["bridge"].get("cycles") or 0) > 0.2,
-                       "walking")["bridge"]
+    first = wait_status(api, lambda d: d["bridge"]["state"] == "walking" and (d["bridge"].get("cycles") or 0) > 0.2,
+                        20, "walking")["bridge"]
     time.sleep(0.4)
     second = api.get("/api/robot").json()["bridge"]
     period = get_preset("forward_walk").period_s
@@ -118,5 +109,5 @@ def test_the_bridge_phase_follows_the_walk_within_the_cycle(api, bridge):
     latest = api.get("/api/robot").json()
     assert latest["bridge"]["time_s"] == latest["latest"]["t"]  # as new as the telemetry it shows
     assert api.post("/api/robot/stop").status_code == 200
-    stood = wait_robot(api, lambda d: d["bridge"]["state"] == "standing", "standing after the stop")
+    stood = wait_status(api, lambda d: d["bridge"]["state"] == "standing", 20, "standing after the stop")
     assert stood["bridge"]["reason"] == "stood down after a stop"

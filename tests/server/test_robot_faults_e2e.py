@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from gaitdeck.gait.presets import get_preset
-from gaitdeck.hardware.client import BridgeClient
+from gaitdeck.hardware.client import BridgeClient, BridgeError
 from gaitdeck.kinematics.profile import default_profile
 
 from .bridge_process import BridgeProcess
@@ -55,8 +55,10 @@ def test_an_injected_fault_ends_in_a_safe_reported_stop(fault, tmp_path):
             vmax = default_profile().max_joint_speed_rad_s
             steps = np.abs(np.diff(goals, axis=0))
             assert np.all(steps <= vmax * np.diff(times)[:, None, None] + 1e-9)
-            # start is refused until reset
-            c.start()
+            # start is refused until reset: answered so, and told every client
+            with pytest.raises(BridgeError) as info:
+                c.start()
+            assert info.value.code == "refused" and "fault" in info.value.reply["reasons"][0]
             deadline = time.monotonic() + 3
             while not any(m.get("event") == "refused" for m in seen) and time.monotonic() < deadline:
                 time.sleep(0.02)
