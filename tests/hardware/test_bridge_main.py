@@ -147,3 +147,28 @@ def test_parse_inject_names_the_field():
         with pytest.raises(InputError) as e:
             parse_inject(bad)
         assert e.value.field == "inject"
+
+
+def test_a_start_the_robot_refuses_exits_1_and_says_why(profile, token_file, capsys):
+    """push --start to a robot that stands down (a stand-down of 20 cycles: the watchdog trips when
+    the first push command exits): the set is accepted for the next start, the start is refused,
+    and the command says so (it exited 0 before: the start was answered ok and ignored)."""
+    backend = IdealBackend()
+    backend.simulated_time = False
+    b = Bridge(backend, profile, TOKEN, get_preset("march_in_place"), port=0,
+               engine_config=EngineConfig(ramp_cycles=RAMP, stand_ramp_cycles=20.0, entry_cycles=0.0),
+               safety=SafetyConfig(ramp_cycles=RAMP, stand_ramp_cycles=20.0, entry_cycles=0.0))
+    b.start()
+    try:
+        assert push(b, token_file, version="first", start=True, wait=10.0) == EXIT_OK
+        wait_until(lambda: b.engine.stop_request == "watchdog", 5.0, "the watchdog once the command exited")
+        capsys.readouterr()
+        assert push(b, token_file, version="second", start=True) == EXIT_REFUSED
+        out, err = capsys.readouterr()
+        assert "second accepted (on start)" in out
+        assert "start refused: the robot is stopping" in err and "start again once it stands" in err
+        assert b.engine.state == "walking" and b.engine.staged.gait.version == "second"
+    finally:
+        b.engine.submit("estop")
+        wait_until(lambda: b.engine.state == "estop", 2.0, "the e-stop")
+        b.stop()
