@@ -22,12 +22,15 @@ Commands arrive from other threads through :meth:`Engine.submit` and are taken a
 of the next tick, so "from the next control tick" is literal. A command submitted with
 ``reply=`` is answered from the engine thread with what the engine did (``reply(done,
 reasons, detail)``), so the bridge can answer its client with the engine's decision; one
-submitted with a :class:`Ticket` is carried out only if the engine takes the ticket before its
-sender cancels it (the bridge gave up waiting and told its client so): never both. Events (applied, refused,
-standing, estop, fault, fallen, watchdog, interrupted, abandoned) go to ``on_event`` from the
-engine thread. "interrupted": a stop (or estop, fault, fall) came while a set was being ramped
-in; it was not applied, but it is still the set that walks on the next start. "abandoned": a
-staged set was dropped (estop, fault, fall) and will not walk unless pushed again.
+submitted with a :class:`Ticket` is carried out only if the engine takes the ticket before
+its sender cancels it (the bridge gave up waiting and told its client so): never both.
+
+Events (applied, refused, standing, estop, fault, fallen, watchdog, interrupted, abandoned)
+go to ``on_event`` from the engine thread; "standing" carries its ``cause`` (opened, stop,
+watchdog, reset). "interrupted": a stop (or estop, fault, fall) came while a set was being
+ramped in; it was not applied, but it is still the set that walks on the next start.
+"abandoned": a staged set was dropped (estop, fault, fall) and will not walk unless pushed
+again.
 
 Late ticks. The loop keeps absolute deadlines; after a stall it runs one tick for the whole
 time elapsed (the ticks skipped are counted in ``missed_ticks``). On a real robot that tick
@@ -243,7 +246,9 @@ class Engine:
 
     # ------------------------------------------------------------------ commands (any thread)
     def submit(self, kind: str, **args) -> None:
-        """Queue a command for the next tick: start, stop, estop, reset, stage, disturb."""
+        """Queue a command for the next tick: start, stop, estop, reset, stage, disturb. start,
+        stop, reset and stage take ``reply=`` (answered from the engine thread); any takes
+        ``ticket=`` (a :class:`Ticket`: not carried out once its sender cancelled it)."""
         self._commands.put((kind, args))
 
     def heartbeat(self) -> None:
