@@ -26,14 +26,19 @@ TOKEN = "T0ken-for-the-push-tests-0123456789abcdef0"
 RAMP = 0.5
 
 
-@pytest.fixture
-def bridge(profile):
+def started_bridge(profile, stand_ramp_cycles: float = 0.5) -> Bridge:
     backend = IdealBackend()
     backend.simulated_time = False
     b = Bridge(backend, profile, TOKEN, get_preset("march_in_place"), port=0,
-               engine_config=EngineConfig(ramp_cycles=RAMP, stand_ramp_cycles=0.5, entry_cycles=0.0),
-               safety=SafetyConfig(ramp_cycles=RAMP, stand_ramp_cycles=0.5, entry_cycles=0.0))
+               engine_config=EngineConfig(ramp_cycles=RAMP, stand_ramp_cycles=stand_ramp_cycles, entry_cycles=0.0),
+               safety=SafetyConfig(ramp_cycles=RAMP, stand_ramp_cycles=stand_ramp_cycles, entry_cycles=0.0))
     b.start()
+    return b
+
+
+@pytest.fixture
+def bridge(profile):
+    b = started_bridge(profile)
     yield b
     b.engine.submit("estop")
     deadline = time.monotonic() + 2
@@ -153,12 +158,7 @@ def test_a_start_the_robot_refuses_exits_1_and_says_why(profile, token_file, cap
     """push --start to a robot that stands down (a stand-down of 20 cycles: the watchdog trips when
     the first push command exits): the set is accepted for the next start, the start is refused,
     and the command says so (it exited 0 before: the start was answered ok and ignored)."""
-    backend = IdealBackend()
-    backend.simulated_time = False
-    b = Bridge(backend, profile, TOKEN, get_preset("march_in_place"), port=0,
-               engine_config=EngineConfig(ramp_cycles=RAMP, stand_ramp_cycles=20.0, entry_cycles=0.0),
-               safety=SafetyConfig(ramp_cycles=RAMP, stand_ramp_cycles=20.0, entry_cycles=0.0))
-    b.start()
+    b = started_bridge(profile, stand_ramp_cycles=20.0)
     try:
         assert push(b, token_file, version="first", start=True, wait=10.0) == EXIT_OK
         wait_until(lambda: b.engine.stop_request == "watchdog", 5.0, "the watchdog once the command exited")
