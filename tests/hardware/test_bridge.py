@@ -472,21 +472,24 @@ def test_pushes_are_checked_with_the_engines_ramp(profile):
     assert verdict["type"] == "refused"
 
 
-def test_heartbeats_and_an_estop_do_not_wait_behind_a_push(bridge, clients, slow_validation):
+def test_heartbeats_and_an_estop_do_not_wait_behind_a_push(bridge, clients, held_validation):
     """The operator's heartbeats feed the watchdog while its own push is validated (they queued
-    behind it: after 0.5 s the robot stood), and its e-stop is taken at once."""
+    behind it: after 0.5 s the robot stood), and its status and e-stop are answered while the
+    check still runs (the gate is closed: an answer that waited for the push would never come)."""
     op, seen = walking(bridge, clients, applied=False)
     pushed = []
     pusher = threading.Thread(target=lambda: pushed.append(op.push(doc("turn_left"), "v2")))
+    held_validation.hold()
     pusher.start()
-    time.sleep(0.7)  # the push is still being validated; 7 heartbeats went meanwhile
+    held_validation.wait_started()
+    time.sleep(0.7)  # longer than the watchdog's 0.5 s: only heartbeats keep the robot walking
     assert pusher.is_alive()
     assert bridge.engine.state == "walking" and not events(seen, "watchdog")
-    t0 = time.monotonic()
     assert op.status()["state"] == "walking"
     assert op.estop()["state"] == "estop"
-    assert time.monotonic() - t0 < 0.3 and pusher.is_alive()
+    assert pusher.is_alive()
     wait_until(lambda: bridge.engine.state == "estop", 1.0, "the e-stop")
+    held_validation.open()
     pusher.join(5.0)
     assert pushed and pushed[0]["version"] == "v2"
     # the answer is what the engine did: an e-stop during the check means the set was not staged
@@ -495,14 +498,16 @@ def test_heartbeats_and_an_estop_do_not_wait_behind_a_push(bridge, clients, slow
     assert bridge.engine.staged is None and bridge.walk_params.frequency == get_preset("forward_walk").frequency
 
 
-def test_a_lease_taken_during_the_check_refuses_the_push(bridge, clients, slow_validation):
+def test_a_lease_taken_during_the_check_refuses_the_push(bridge, clients, held_validation):
     op = clients("operator")
     op.acquire_lease()
     pushed = []
     pusher = threading.Thread(target=lambda: pushed.append(op.push(doc("forward_walk"), "v1")))
+    held_validation.hold()
     pusher.start()
-    time.sleep(0.2)
+    held_validation.wait_started()
     clients("other").acquire_lease(force=True)
+    held_validation.open()
     pusher.join(5.0)
     assert pushed[0]["type"] == "refused" and "lease went to other" in pushed[0]["reasons"][0], pushed[0]
     assert pushed[0]["code"] == "lease"
@@ -616,14 +621,17 @@ def test_every_error_code_the_bridge_sends_is_documented():
     assert sent and sent <= set(P.ERROR_CODES), sent - set(P.ERROR_CODES)
 
 
-def test_what_follows_a_push_waits_for_its_verdict(bridge, slow_validation):
+def test_what_follows_a_push_waits_for_its_verdict(bridge, held_validation):
     """Only estop, heartbeat, status and subscribe overtake a push: a start sent right after it
     starts the pushed set, and the answers come in that order."""
     raw = Raw(bridge.url).login()
     raw.call("lease", id_=3, action="acquire")
+    held_validation.hold()
     raw.send(json.dumps({"v": 1, "type": "push", "id": 10, "version": "v1", "params": doc("forward_walk")}))
     raw.send(json.dumps({"v": 1, "type": "start", "id": 11}))
     raw.send(json.dumps({"v": 1, "type": "status", "id": 12}))
+    held_validation.wait_started()
+    held_validation.open()
     answers = []
     deadline = time.monotonic() + 5.0
     while len(answers) < 3:
@@ -789,3 +797,71 @@ def test_unauthenticated_connections_are_not_counted_as_clients(bridge, clients)
         assert op.status()["clients"] == 2
     finally:
         stranger.close()
+
+
+# ---------------------------------------------------------------------------- admission and limits
+
+
+def test_a_large_frame_before_authentication_closes_the_connection_unread(bridge):
+    from gaitdeck.hardware.admission import PREAUTH_MAX_BYTES
+
+    raw = Raw(bridge.url)
+    assert raw.call("hello", protocol=1)["type"] == "hello"
+    raw.send(json.dumps({"v": 1, "type": "auth", "id": 2, "token": "x" * (PREAUTH_MAX_BYTES + 10)}))
+    with pytest.raises(ConnectionClosed) as info:
+        raw.answer(2)
+    assert info.value.rcvd is not None and info.value.rcvd.code == 1009  # message too big
+    ok = Raw(bridge.url).login()  # after auth the full limit holds: a push of a few kB goes through
+    ok.call("lease", id_=3, action="acquire")
+    assert ok.call("push", id_=4, version="v1", params=doc("forward_walk"))["type"] == "accepted"
+    ok.close()
+
+
+def test_connections_over_the_unauthenticated_cap_are_closed_at_once(bridge):
+    from gaitdeck.hardware.admission import CLOSE_TRY_LATER, MAX_UNAUTHENTICATED
+
+    idle = [connect(bridge.url) for _ in range(MAX_UNAUTHENTICATED)]
+    try:
+        wait_until(lambda: len(bridge.clients) == MAX_UNAUTHENTICATED, 5.0, "the idle connections")
+        extra = connect(bridge.url)
+        with pytest.raises(ConnectionClosed) as info:
+            extra.recv(timeout=5.0)
+        assert info.value.rcvd.code == CLOSE_TRY_LATER and "not authenticated" in info.value.rcvd.reason
+        assert bridge.refused_connections == 1
+    finally:
+        for ws in idle:
+            ws.close()
+    wait_until(lambda: len(bridge.clients) == 0, 5.0, "the idle ones gone")
+    Raw(bridge.url).login().close()  # room again
+
+
+def test_wrong_tokens_are_counted_per_address_across_reconnects(bridge):
+    bridge.peer_failures.max_failures = 2
+    answers = []
+    for _ in range(3):  # 3 wrong tokens close a connection; the count goes on in the next one
+        raw = Raw(bridge.url)
+        raw.call("hello", protocol=1)
+        answers.append(raw.call("auth", id_=2, token="wrong-" + "x" * 30))
+        raw.close()
+    assert [a["message"] for a in answers[:2]] == ["wrong token"] * 2
+    assert answers[2]["message"].startswith("too many wrong tokens from 127.0.0.1; try again in")
+    raw = Raw(bridge.url)  # now even the right token waits: guesses are not checked
+    raw.call("hello", protocol=1)
+    assert raw.call("auth", id_=2, token=TOKEN)["code"] == "auth"
+    raw.close()
+    bridge.peer_failures = type(bridge.peer_failures)()
+    Raw(bridge.url).login().close()
+
+
+def test_an_observers_flood_is_rate_limited_while_the_operator_walks(bridge, clients):
+    op, seen = walking(bridge, clients)
+    flood = Raw(bridge.url).login()
+    for i in range(300):
+        flood.send(json.dumps({"v": 1, "type": "status", "id": 100 + i}))
+    answers = [flood.answer(100 + i) for i in range(300)]
+    limited = [a for a in answers if a["type"] == "error"]
+    assert limited and all(a["code"] == "rate_limited" for a in limited)
+    assert len(answers) - len(limited) <= 100 + 5  # the burst, and what the rate refilled meanwhile
+    assert flood.call("estop", id_=999)["state"] == "estop"  # an e-stop is never limited
+    flood.close()
+    assert not events(seen, "watchdog")
