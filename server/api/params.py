@@ -45,7 +45,7 @@ class LiveSetEnvelope(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
     params: GaitParams
-    version: int | None = Field(default=None, ge=1, description="the version this change is based on (from GET); "
+    version: int | None = Field(default=None, ge=1, strict=True, description="the version this change is based on (from GET); "
                                                                  "409 if the live set changed after it")
     name: str | None = Field(default=None, pattern=NAME_PATTERN, description="the set's name (used in export file names)")
     error: dict | None = Field(default=None, description="read-only (ignored)")

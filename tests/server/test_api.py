@@ -679,6 +679,8 @@ def test_put_params_envelope_without_version_or_bare_is_not_checked(client, ctx)
     (lambda b: b["params"].update(frequency=9.0), "params.frequency"),
     (lambda b: b.update(version="seven"), "version"),
     (lambda b: b.update(version=0), "version"),
+    (lambda b: b.update(version=True), "version"),
+    (lambda b: b.update(version=3.0), "version"),
     (lambda b: b.update(colour="blue"), "colour"),
     (lambda b: b.update(name="../up"), "name"),
     (lambda b: b.update(params=[1, 2]), "params"),
