@@ -291,7 +291,9 @@ def _servo_sim_samples(profile, ticks: int = 120) -> list[dict]:
     from gaitdeck.hardware.backends.servo_sim import ServoSimBackend
     from gaitdeck.hardware.engine import Engine, StagedSet
 
-    backend = ServoSimBackend(profile, manual_clock=True)
+    # reads limited by the bus budget (wire time) only, not by the host's speed: the rotation of an
+    # idle host, the same on a loaded one (there the step time limit leaves fewer reads a tick)
+    backend = ServoSimBackend(profile, manual_clock=True, step_time_limit_s=None)
     engine = Engine(backend, profile, StagedSet.of(get_preset("forward_walk"), "v1"))
     try:
         engine.open()
@@ -318,7 +320,8 @@ def test_the_plots_of_a_bus_backend_are_lines_not_dots(profile):
 
     samples = _servo_sim_samples(profile)
     raw = np.array([[np.nan if c is None else c for c in s["current_a"][1]] for s in samples], dtype=float)
-    assert all(_lone_points(raw[:, j]) > 10 for j in range(6))  # what the plot was given before
+    # what the plot was given before: each joint's current read alone, on 1 tick in 4 or 5
+    assert all(_lone_points(raw[:, j]) > 10 for j in range(6)), [_lone_points(raw[:, j]) for j in range(6)]
     (t, goal, meas), current = rp.plot_data(samples, 1, 3)  # right knee
     assert t[-1] == 0.0 and np.all(np.diff(t) > 0)
     for y in (meas, *current[1:]):
