@@ -50,7 +50,8 @@ FINE_DIVISIONS = 6
 RECENTRE_QUIET_S = 0.6
 EDGE_FRACTION = 0.1
 #: A refusal note stays this long unless a later edit of its field replaces it [s]; an
-#: accepted edit within NOTE_HOLD_S of the refusal (the number box clamping) leaves it.
+#: accepted value at a slider end within NOTE_HOLD_S of the refusal (the number box
+#: clamping on blur) leaves it.
 NOTE_S = 15.0
 NOTE_HOLD_S = 1.0
 LEGS_OPTIONS = ("in_phase", "anti_phase")
@@ -376,6 +377,10 @@ class ParamControls:
                 return
             with self._lock:
                 self._accepted[path] = time.monotonic()
+                # a value at a slider end may be the number box clamping a refused one on blur:
+                # its reason stays; any other accepted value replaces it (typing "0.55" sends 0.5 first)
+                if path in self._refusals and handle.value not in (handle.min, handle.max):
+                    del self._refusals[path]
             if self.on_edit is not None:
                 self.on_edit(path, version, t_in)
 

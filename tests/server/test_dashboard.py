@@ -317,9 +317,10 @@ def test_a_refusal_note_outlives_the_number_box_clamp_and_goes_with_the_next_edi
     h = dash.controls.handles["hip_height"]
     note = dash.controls.notes["hip_height"]
     _browser_edit(h, 0.7)  # within the schema, above the straight leg
-    _browser_edit(h, 0.679)  # the box clamps to the slider's end at once (on blur)
+    end = h.max
+    _browser_edit(h, end)  # the box clamps to the slider's end at once (on blur)
     _drawn(dash, s.state().version)
-    assert s.params.hip_height == pytest.approx(0.679)
+    assert s.params.hip_height == pytest.approx(end)
     _wait_until(lambda: "0.7 m is above the robot's 0.679 m" in note.content and note.visible)
     time.sleep(0.5)
     _drawn(dash, s.update("test", lambda d: d))
@@ -327,6 +328,11 @@ def test_a_refusal_note_outlives_the_number_box_clamp_and_goes_with_the_next_edi
     _drawn(dash, s.state().version)
     _wait_until(lambda: "robot range <span" in note.content and "0.532</span>" in note.content)  # back to the range line
     assert "0.7 m" not in note.content
+    # typing "0.55" sends 0.5 (refused) then 0.55: the accepted value replaces the reason
+    _browser_edit(h, 0.5)
+    _browser_edit(h, 0.55)
+    _drawn(dash, s.state().version)
+    assert dash.controls.refusal("hip_height") == "" and s.params.hip_height == pytest.approx(0.55)
 
 
 def test_the_stance_sliders_offer_the_robots_range(dash):
