@@ -47,10 +47,13 @@ the same process its thread competes for the GIL with the SDK, whose receive loo
 without sleeping; that adds about 0.5 ms median (p99 5 ms) to every transaction, which would
 hide the real bus timing. ``isolation="thread"`` is simpler to debug.
 
-On a loaded machine the kernel sometimes hands pty bytes over tens of ms late (seen here:
-0.1 % of transactions delayed 35-160 ms with other jobs using the CPUs, never lost), beyond
-the SDK's fixed ~34 ms timeout: a controller tested against this chain must survive the odd
-COMM_RX_TIMEOUT, as it must on a real bus.
+Scheduling: a real servo answers after its Return Delay Time whatever the host does; this one
+shares the host's CPUs. The emulator process therefore asks for SCHED_FIFO (``scheduling`` says
+what it got), so its replies do not wait behind the host's other jobs. Two delays remain on a
+loaded host: the kernel moves pty bytes through a work queue of normal priority (measured under 4
+CPU hogs on 2 cores, load 25: 1 to 4 of 1500 reads waited past 10 ms), and a controller that is
+itself descheduled reads the reply late. A controller tested against this chain must survive the
+odd COMM_RX_TIMEOUT, as it must on a real bus.
 
 Not emulated (stored, without effect): 1.0 wheel mode (both angle limits 0: the servo stays),
 2.0 operating modes other than position control, Drive Mode (reverse, master/slave dual mode),
@@ -1064,11 +1067,12 @@ class _Controller:
     METHODS = frozenset({
         "device_path", "state", "states", "read_register", "write_register", "set_load", "set_loads",
         "set_temperature", "set_voltage", "set_present_position", "advance", "inject", "clear_faults", "stats",
-        "packet_log", "reset", "ids", "sync",
+        "packet_log", "reset", "ids", "sync", "get_scheduling",
     })
 
     def __init__(self, cfg: ChainConfig):
         self.cfg = cfg
+        self.scheduling = "normal (in the caller's process)"
         self.clock = _ManualClock() if cfg.manual_clock else time.monotonic
         self.bus = BusEmulator(cfg, self.clock)
         self.server = _LineServer(self.bus)
@@ -1085,6 +1089,9 @@ class _Controller:
 
     def device_path(self) -> str:
         return self.server.path
+
+    def get_scheduling(self) -> str:
+        return self.scheduling
 
     def sync(self, timeout_s: float = 2.0) -> None:
         self._check()
@@ -1191,12 +1198,34 @@ class _Controller:
             self.bus.reset()
 
 
+#: real-time priority of the emulator process (SCHED_FIFO, 1..99): above every normal job, low
+#: among real-time ones
+SERVO_RT_PRIORITY = 10
+
+
+def _servo_scheduling() -> str:
+    """Put the calling thread (and the threads it starts) on SCHED_FIFO; say what it got.
+
+    A real servo answers after its Return Delay Time whatever the host does; an emulated one
+    shares the host's CPUs, and at normal priority its reply waits behind every runnable job
+    (measured under 4 CPU hogs on 2 cores: 207 of 1500 reads waited past a 10 ms timeout at
+    normal priority, 4 with SCHED_FIFO). Without the privilege it stays at normal priority.
+    """
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(SERVO_RT_PRIORITY))
+    except (AttributeError, OSError) as e:
+        return f"normal (SCHED_FIFO refused: {getattr(e, 'strerror', None) or e})"
+    return f"SCHED_FIFO {SERVO_RT_PRIORITY}"
+
+
 def _child_main(fd: int) -> None:
     """Entry of the emulator process: serve the chain, answer control calls until told to stop."""
     conn = Connection(fd)
     cfg: ChainConfig = conn.recv()
+    scheduling = _servo_scheduling()  # before the server thread starts: it inherits the policy
     try:
         ctl = _Controller(cfg)
+        ctl.scheduling = scheduling
         ctl.start()
     except BaseException as e:  # report a bad config to the parent instead of dying silently
         conn.send(("err", e))
@@ -1413,6 +1442,12 @@ class ServoChain:
         inspection call could overtake them.
         """
         self._call("sync", timeout_s)
+
+    @property
+    def scheduling(self) -> str:
+        """How the emulator is scheduled: ``'SCHED_FIFO 10'`` in its own process where the OS
+        allows it, else ``'normal (...)'`` with the reason."""
+        return self._call("get_scheduling")
 
     @property
     def ids(self) -> list[int]:

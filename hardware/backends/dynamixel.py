@@ -54,6 +54,7 @@ from __future__ import annotations
 
 import math
 import os
+import select
 import threading
 import time
 from collections.abc import Callable
@@ -97,17 +98,45 @@ def link_errors() -> tuple[type[BaseException], ...]:
 
 
 def _port_class():
-    """``dynamixel_sdk.PortHandler`` with a configurable reply timeout (the SDK fixes 34 ms)."""
+    """``dynamixel_sdk.PortHandler`` with a configurable reply timeout (the SDK fixes 34 ms),
+    a race-free timeout and a wait that sleeps in the kernel instead of spinning.
+
+    The SDK's receive loop reads the port, then asks ``isPacketTimeout``: a thread descheduled
+    between the two (CPU load, the GIL) wakes past the deadline with the reply waiting unread
+    and reports COMM_RX_TIMEOUT. Here the timeout holds only when a read that started after the
+    deadline found nothing. The SDK also polls the port without sleeping: on a pty that spin
+    takes the CPU the emulated servos need to answer, so ``readPort`` waits in ``select`` for
+    the first byte (at most until the deadline). ``getCurrentTime`` is monotonic (the SDK's
+    wall clock jumps with NTP).
+    """
     global _PORT_CLASS
     if _PORT_CLASS is None:
         sdk = _sdk()
 
         class _Port(sdk.PortHandler):
             reply_timeout_ms = 34.0
+            _read_at_ms = 0.0  # when the last readPort looked at the port [ms, getCurrentTime]
 
-            def setPacketTimeout(self, packet_length):  # noqa: N802 - the SDK's name
+            def getCurrentTime(self):  # noqa: N802 - the SDK's name
+                return time.monotonic() * 1e3
+
+            def setPacketTimeout(self, packet_length):  # noqa: N802
                 self.packet_start_time = self.getCurrentTime()
                 self.packet_timeout = self.tx_time_per_byte * packet_length + self.reply_timeout_ms
+
+            def readPort(self, length):  # noqa: N802
+                if not self.ser.in_waiting:
+                    left_ms = self.packet_start_time + self.packet_timeout - self.getCurrentTime()
+                    if left_ms > 0:
+                        select.select([self.ser.fileno()], [], [], left_ms / 1e3)
+                self._read_at_ms = self.getCurrentTime()
+                return self.ser.read(length)
+
+            def isPacketTimeout(self):  # noqa: N802
+                if self._read_at_ms - self.packet_start_time > self.packet_timeout:
+                    self.packet_timeout = 0
+                    return True
+                return False
 
         _PORT_CLASS = _Port
     return _PORT_CLASS
@@ -361,6 +390,7 @@ class DynamixelBackend(Backend):
         if result is None or result[1] != sdk.COMM_SUCCESS or len(result[0]) != f.size:
             why = "corrupt reply" if result is None else self._ph.getTxRxResult(result[1])
             raise BackendError(f"servo {s.id} ({s.cfg.name}): reading {f.name} failed: {why}")
+        s.last_reply_s = self.clock()  # bring-up takes seconds on a loaded host: its replies count
         return int.from_bytes(bytes(result[0]), "little", signed=f.signed)
 
     def _sync_write(self, role: str, values: dict[int, int]) -> int:

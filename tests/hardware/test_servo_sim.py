@@ -813,3 +813,20 @@ def test_bus_timing_12_servos():
     # wire time alone: sync write 4 + 12 x 3 = 40 bytes, 12 x (8 + 8) bytes of reads, 10 us each
     assert timings[True][0] >= (40 + 12 * 16) * 10e-6
     assert timings[False][0] < 0.05  # sanity only: this shared VM's load moves the figures 2x
+
+
+def test_the_emulator_process_runs_at_real_time_priority_where_allowed(bus1):
+    """A real servo answers whatever the host does: the emulator asks for SCHED_FIFO and says what it got."""
+    chain, port, ph = bus1
+    import os
+
+    try:  # can this machine give a process SCHED_FIFO at all? (root without CAP_SYS_NICE cannot)
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(1))
+        allowed = True
+        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+    except OSError:
+        allowed = False
+    assert chain.scheduling == ("SCHED_FIFO 10" if allowed else chain.scheduling)
+    assert allowed or chain.scheduling.startswith("normal (SCHED_FIFO refused")
+    with ServoChain({1: "EX-106+"}, isolation="thread") as local:
+        assert local.scheduling.startswith("normal")  # in the caller's process: left alone

@@ -46,8 +46,9 @@ def test_an_injected_fault_ends_in_a_safe_reported_stop(fault, tmp_path):
             assert st["state"] == "fault" and st["faults"], st
             # the goals went to the stand pose at the speed limit, never a jump, torque on
             k = next(i for i, s in enumerate(samples) if s["state"] == "fault")
-            goals = np.array([s["goal_rad"] for s in samples[k - 1:]], dtype=float)
-            times = np.array([s["t"] for s in samples[k - 1:]])  # engine time: a late tick covers more
+            tail = samples[k - 1:]  # one copy: the listener thread keeps appending to samples
+            goals = np.array([s["goal_rad"] for s in tail], dtype=float)
+            times = np.array([s["t"] for s in tail])  # engine time: a late tick covers more
             stand = goals[-1]
             # the fault is seen in the reply of tick k (its goal was the gait's); from tick k + 1 on
             # every joint moves straight to the stand pose

@@ -177,6 +177,7 @@ def test_close_keeps_torque_unless_released(rig):
     assert all(st.torque_enabled for st in r.chain.states().values())
     r.backend.open(STAND_RAD)
     r.backend.close(release=True)
+    r.chain.sync()  # torque off is a broadcast sync write: no reply tells when the servos have it
     assert not any(st.torque_enabled for st in r.chain.states().values())
 
 
@@ -446,3 +447,84 @@ def test_open_restores_status_replies_and_refuses_wheel_mode(rig):
     r.chain.write_register(8, "ccw_angle_limit", 0)
     with pytest.raises(BackendError, match=r"servo 8 \(right.ankle_pitch\) is in wheel mode"):
         r.backend.open(STAND_RAD)
+
+
+def test_replies_of_a_slow_bring_up_count_as_replies(rig):
+    """The no-reply window starts at a servo's last bring-up reply, not at the start of open."""
+    r = rig(at_stand=False, reply_timeout_ms=10.0)  # open drives to the stand pose: seconds of bus time
+    b = r.backend
+    measure = b._full_measurement
+
+    def unplug_then_measure():  # servo 6 stops answering right after its last bring-up reply
+        r.chain.inject(6, Fault.DISAPPEAR)
+        return measure()
+
+    b._full_measurement = unplug_then_measure
+    b.open(STAND_RAD)
+    last_reply = next(s for s in b.servos if s.id == 6).last_reply_s
+    assert last_reply > 2 * b.no_reply_after_s  # the bring-up took longer than the no-reply window
+    first = None
+    for _ in range(60):
+        if r.step().faults:
+            first = r.t
+            break
+    assert first is not None and first - last_reply >= b.no_reply_after_s
+
+
+# ---------------------------------------------------------------------------------------------
+# the port: waiting for a reply
+
+
+@pytest.fixture
+def raw_pty():
+    """A bare pty pair: the backend's port on the slave, the test writes the 'servo' bytes."""
+    import os
+    import tty
+
+    from gaitdeck.hardware.backends.dynamixel import _port_class
+
+    master, slave = os.openpty()
+    tty.setraw(master)
+    port = _port_class()(os.ttyname(slave))
+    port.reply_timeout_ms = 5.0
+    assert port.openPort()
+    yield port, master
+    port.closePort()
+    os.close(master)
+    os.close(slave)
+
+
+def test_a_reply_that_came_while_the_reader_was_away_is_read_not_timed_out(raw_pty):
+    """The SDK reads, then checks the deadline: descheduled between the two, it gave up on a reply
+    that had come in the meantime (the stock PortHandler's isPacketTimeout is true here). The
+    deadline counts only for a read that started after it."""
+    import os
+    import time
+
+    port, master = raw_pty
+    port.reply_timeout_ms = 200.0
+    status = b"\xff\xff\x01\x02\x00\xfc"
+    port.setPacketTimeout(6)
+    os.write(master, status[:3])
+    assert port.readPort(6) == status[:3]  # before the deadline: half a packet
+    time.sleep(0.25)  # the reader is away past the deadline ...
+    os.write(master, status[3:])  # ... while the rest comes in
+    deadline = time.monotonic() + 5.0
+    while port.getBytesAvailable() < 3 and time.monotonic() < deadline:
+        time.sleep(0.001)
+    assert not port.isPacketTimeout()  # the last read started before the deadline
+    assert port.readPort(3) == status[3:]
+    assert port.readPort(6) == b"" and port.isPacketTimeout()  # a read after the deadline, empty
+
+
+def test_waiting_for_a_reply_sleeps_instead_of_spinning(raw_pty):
+    import time
+
+    port, _ = raw_pty
+    port.reply_timeout_ms = 200.0
+    port.setPacketTimeout(6)
+    cpu, wall = time.process_time(), time.monotonic()
+    while not port.readPort(6) and not port.isPacketTimeout():
+        pass  # the SDK's receive loop
+    assert time.monotonic() - wall >= 0.2
+    assert time.process_time() - cpu < 0.05  # not a 200 ms spin (a spinning SDK takes ~0.2 s of CPU)
