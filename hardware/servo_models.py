@@ -270,7 +270,8 @@ def _p1_fields(*, position_max: int, ccw_initial: int, max_voltage_initial: int,
         _f("present_temperature", 43, 1, "R", "RAM", unit="degC"),
         _f("registered", 44, 1, "R", "RAM", 0),
         _f("moving", 46, 1, "R", "RAM", 0),
-        _f("lock", 47, 1, "RW", "RAM", 0, 0, 1),
+        _f("lock", 47, 1, "RW", "RAM", 0, 0, 1, note="once 1, it stays 1 until power-off; the manual names no "
+           "error for a write of 0, so the emulator answers it without one and keeps 1"),
         _f("punch", 48, 2, "RW", "RAM", punch_initial, 0, 1023),
     ]
     if sensed_current:

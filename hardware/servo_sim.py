@@ -9,9 +9,11 @@ REBOOT, CLEAR. FACTORY_RESET is refused (an instruction error) unless the chain 
 Each servo has the control table of its model (``servo_models``) with the manual's access
 rules: writing a read-only item is refused (1.0: Range Error bit, since Protocol 1.0 has no
 access error; 2.0: Access Error), so is an EEPROM item while torque is on (2.0, the manual's
-ROM lock) or while Lock (47) is set (1.0), a value out of the item's range (Range / Data Range
-Error) and a goal outside the angle limits (1.0: Angle Limit Error bit; 2.0: Data Limit Error).
-A refused write changes nothing.
+ROM lock) or while Lock (47) is set (1.0; once set, Lock stays 1 until power-off, a write of 0
+included), a value out of the item's range (Range / Data Range Error) and a goal outside the
+angle limits, even one past the position range (1.0: Angle Limit Error bit; 2.0: Data Limit
+Error). A refused write changes nothing. A 1.0 broadcast PING gets no status packet (no 1.0
+broadcast instruction does); a 2.0 broadcast ping is answered by every servo.
 
 Motion: with torque on, the position moves toward Goal Position at the speed limit (Moving Speed
 or Profile Velocity; 0 means the motor's no-load speed), capped by the DC-motor line
@@ -505,8 +507,11 @@ class EmulatedServo:
         err, touched = self._check_write(address, data)
         if err or dry_run:
             return err
+        locked = self.protocol is Protocol.V1 and self.get("lock") == 1
         self.mem[address:address + len(data)] = data
         self._decode(touched)
+        if locked:
+            self.put("lock", 1)  # EX-106+ e-manual, Lock (47): once 1, it is 0 again only after power-off
         goal = self.model.field("goal_position")
         if address < goal.end and address + len(data) > goal.address:
             self.goal_seq = seq
@@ -542,12 +547,14 @@ class EmulatedServo:
         new[address:end] = data
         for f in touched:
             value = from_le(new[f.address:f.end], f.signed)
-            if f.lo is not None and not f.lo <= value <= f.hi:
-                return range_err, []
+            # a goal outside CW..CCW Angle Limit (even past the position range, e.g. 4096) is the
+            # Angle Limit error (Protocol 1.0 status Error bit 1, EX-106+ Goal Position (30))
             if f.name == "goal_position" and not self._wheel_mode() and (v1 or self.get("operating_mode") == 3):
                 lo, hi = self._position_limits()
                 if not lo <= value <= hi:
                     return int(P1ErrorBit.ANGLE_LIMIT) if v1 else int(P2Error.DATA_LIMIT), []
+            if f.lo is not None and not f.lo <= value <= f.hi:
+                return range_err, []
             if f.name == "torque_enable" and value == 1 and not v1 and self.hw_error:
                 return int(P2Error.RESULT_FAIL), []  # after a shutdown only REBOOT restores torque
         return 0, touched
@@ -705,7 +712,9 @@ class BusEmulator:
     # -- instructions (each returns [(servo, StatusPacket)] in the order they answer) ------------
 
     def _ping(self, pkt, t):
-        replies = []
+        if pkt.is_broadcast and self.protocol is Protocol.V1:
+            return []  # 1.0: no Status Packet to the broadcast ID, PING included (e-manual, Status Return Level)
+        replies = []  # 2.0 broadcast ping: every servo answers, in ID order
         for s in self._targets(pkt.id):
             s.update(t)
             params = b"" if self.protocol is Protocol.V1 else to_le(s.model.model_number, 2) + bytes(

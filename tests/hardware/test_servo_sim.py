@@ -15,6 +15,7 @@ from gaitdeck.hardware.dxl_protocol import (
     BROADCAST_ID, P2_ALERT, HardwareErrorBit, Instruction, InstructionPacket, P1ErrorBit, P2Error, PacketStream,
     Protocol, StatusPacket, read_params, sync_write_params, to_le, write_params,
 )
+from gaitdeck.hardware.backends.dynamixel import _port_class
 from gaitdeck.hardware.servo_models import EX_106_PLUS, MX_106_2, RX_28, RX_64, UnknownModelError, get_model
 from gaitdeck.hardware.servo_sim import (
     BusEmulator, ChainConfig, ChainConfigError, ChainStateError, Fault, ServoChain, ServoSpec, UnknownServoError,
@@ -38,11 +39,12 @@ def wait_for(predicate, timeout_s=2.0, what="condition"):
 class Patient:
     """dynamixel_sdk's packet handler, retrying a transaction that timed out for no reason of its own.
 
-    On this shared VM the kernel sometimes hands the pty's bytes over tens of ms late, beyond the
-    SDK's fixed ~34 ms timeout (measured: 0.1 % of transactions under load, delayed, never lost).
-    Tests whose subject is not a timeout go through this wrapper; it waits for the emulator to
-    catch up, clears the port and retries (at most twice). Tests that expect a timeout use
-    ``ph.raw``. ``stalls`` counts the retries.
+    The port is the bridge's (``open_port``): the SDK's PortHandler with a race-free deadline and a
+    wait that sleeps. A reply can still come past the SDK's ~34 ms on a loaded host (the kernel
+    moves pty bytes through a work queue; the test process itself may be descheduled). Tests whose
+    subject is not a timeout go through this wrapper; it waits for the emulator to catch up,
+    clears the port and retries (at most twice). Tests that expect a timeout use ``ph.raw``.
+    ``stalls`` counts the retries.
     """
 
     RETRIED = ("ping", "action", "reboot", "factoryReset", "clearMultiTurn")
@@ -86,7 +88,8 @@ def receive_status(port, protocol, timeout_s=1.0):
 
 
 def open_port(chain, baud=1_000_000):
-    port = sdk.PortHandler(chain.device_path)
+    """The SDK's port as the bridge opens it (the SDK's ~34 ms reply timeout, its race fixed)."""
+    port = _port_class()(chain.device_path)
     assert port.openPort()
     assert port.setBaudRate(baud)
     return port
@@ -178,7 +181,7 @@ def test_p1_access_rules(bus1):
     # out of the item's range
     assert ph.write1ByteTxRx(port, 1, 24, 2) == (OK, P1ErrorBit.RANGE)
     assert ph.write2ByteTxRx(port, 1, 32, 3000) == (OK, P1ErrorBit.RANGE)
-    assert ph.write2ByteTxRx(port, 10, 30, 1024) == (OK, P1ErrorBit.RANGE)  # RX: 0..1023
+    assert ph.write2ByteTxRx(port, 10, 30, 1024) == (OK, P1ErrorBit.ANGLE_LIMIT)  # RX: past CCW limit 1023
     # goal outside CW/CCW angle limits: Angle Limit Error, goal unchanged
     assert ph.write2ByteTxRx(port, 1, 6, 1000) == (OK, 0)  # EEPROM, torque off
     assert ph.write2ByteTxRx(port, 1, 30, 500) == (OK, P1ErrorBit.ANGLE_LIMIT)
@@ -190,6 +193,51 @@ def test_p1_access_rules(bus1):
     # the refusal is atomic: goal + a read-only byte in one write changes nothing
     assert ph.writeTxRx(port, 1, 35, 3, [0x03, 0x10, 0x00]) == (OK, P1ErrorBit.RANGE)
     assert chain.read_register(1, "torque_limit") == 1023
+
+
+def test_p1_lock_stays_set_until_power_off(bus1):
+    """EX-106+ e-manual, Lock (47): 'If Lock is set to 1, the power must be turned off and then
+    turned on again to change into 0.'"""
+    chain, port, ph = bus1
+    assert ph.write1ByteTxRx(port, 1, 47, 1) == (OK, 0)
+    assert ph.write1ByteTxRx(port, 1, 47, 0) == (OK, 0)  # the manual names no error for it
+    assert ok(ph.read1ByteTxRx(port, 1, 47)) == 1  # ... and Lock is still 1
+    assert ph.write1ByteTxRx(port, 1, 5, 10) == (OK, P1ErrorBit.RANGE)  # EEPROM still locked
+    assert ph.writeTxRx(port, 1, 47, 3, [0, 0x40, 0]) == (OK, 0)  # Lock + Punch in one write
+    assert ok(ph.read1ByteTxRx(port, 1, 47)) == 1 and ok(ph.read2ByteTxRx(port, 1, 48)) == 0x40
+    chain.reset()  # power off and on
+    assert ok(ph.read1ByteTxRx(port, 1, 47)) == 0
+    assert ph.write1ByteTxRx(port, 1, 5, 10) == (OK, 0)
+
+
+def test_p1_broadcast_ping_gets_no_status_packet(bus1):
+    """Protocol 1.0 e-manual (EX-106+ page, Status Return Level): 'When Instruction Packet is
+    Broadcast ID, Status Packet is not returned regardless of Status Return Level.' PING is
+    answered at every level, but not to the broadcast ID (the SDK's 1.0 broadcastPing is
+    COMM_NOT_AVAILABLE for that reason). 2.0 differs: see test_p2_broadcast_ping."""
+    chain, port, ph = bus1
+    assert ph.raw.broadcastPing(port) == (None, sdk.COMM_NOT_AVAILABLE)
+    queued = chain.stats().replies_queued
+    port.writePort(InstructionPacket(Protocol.V1, BROADCAST_ID, Instruction.PING).encode())
+    chain.sync()  # the emulator has the packet and has sent whatever it answers
+    assert chain.stats().packets.get("PING") == 1
+    assert chain.stats().replies_queued == queued
+    time.sleep(0.05)
+    assert port.getBytesAvailable() == 0
+    assert ok(ph.ping(port, 1)) == 107  # a unicast PING is answered
+
+
+def test_p1_goal_beyond_the_angle_limits_is_the_angle_limit_error(bus1):
+    """Protocol 1.0 e-manual, Status Packet Error bit 1: 'When Goal Position is written out of the
+    range from CW Angle Limit to CCW Angle Limit'; EX-106+ Goal Position (30): 'If Goal Position is
+    out of the range, Angle Limit Error Bit (Bit1) of Status Packet is returned as 1'. That holds
+    past the position range too (4096 > CCW Angle Limit 4095): Angle Limit, not Range (bit 3)."""
+    chain, port, ph = bus1
+    assert ph.write2ByteTxRx(port, 1, 30, 4096) == (OK, P1ErrorBit.ANGLE_LIMIT)
+    assert ph.write2ByteTxRx(port, 1, 30, 0xFFFF) == (OK, P1ErrorBit.ANGLE_LIMIT)
+    assert chain.state(1).goal_position_ticks == 2048  # refused: nothing written
+    assert ph.write2ByteTxRx(port, 1, 30, 4095) == (OK, 0)  # at CCW Angle Limit: fine
+    assert ph.write2ByteTxRx(port, 1, 32, 2048) == (OK, P1ErrorBit.RANGE)  # other items: Range as before
 
 
 def test_p1_id_change_moves_the_servo(bus1):
@@ -501,16 +549,19 @@ def test_garbage_before_an_instruction(bus1):
     assert chain.stats().discarded_bytes >= 5
 
 
-def test_instruction_split_across_writes(bus1):
-    chain, port, ph = bus1
-    wire = InstructionPacket(Protocol.V1, 1, Instruction.READ, read_params(1, 0, 2)).encode()
-    bytes_in = chain.stats().bytes_in
-    port.writePort(wire[:4])
-    chain.sync()
-    assert chain.stats().bytes_in == bytes_in + 4
-    assert chain.stats().replies_queued == 0
-    port.writePort(wire[4:])
-    assert receive_status(port, Protocol.V1) == StatusPacket(Protocol.V1, 1, 0, to_le(107, 2))
+def test_instruction_split_across_writes():
+    # the halves must come within the inter-byte timeout; a loaded host can hold the test longer
+    # than the default 10 ms between them (the subject here is reassembly: see the next test)
+    with ServoChain({1: "EX-106+"}, inter_byte_timeout_s=5.0) as chain:
+        port = open_port(chain)
+        wire = InstructionPacket(Protocol.V1, 1, Instruction.READ, read_params(1, 0, 2)).encode()
+        port.writePort(wire[:4])
+        chain.sync()
+        assert chain.stats().bytes_in == 4
+        assert chain.stats().replies_queued == 0
+        port.writePort(wire[4:])
+        assert receive_status(port, Protocol.V1) == StatusPacket(Protocol.V1, 1, 0, to_le(107, 2))
+        port.closePort()
 
 
 def test_noise_that_looks_like_a_header_delays_but_does_not_lose_the_next_packet(bus1):
