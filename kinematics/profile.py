@@ -19,7 +19,9 @@ import math
 from dataclasses import dataclass, field
 from functools import cached_property
 from importlib import resources
+from collections.abc import Mapping
 from pathlib import Path
+from types import MappingProxyType
 from typing import Annotated, Literal, Union
 
 import numpy as np
@@ -211,14 +213,35 @@ class BusDefaults(_Strict):
     source: Source
 
 
+class RegisterSetting(_Strict):
+    """A control-table value the bus backend writes to every servo at bring-up and reads back."""
+
+    value: int = Field(ge=0)
+    source: Source
+
+
+#: without a ``registers`` section: no return delay (the factory 500 us would wait out every reply)
+DEFAULT_REGISTERS = {"return_delay_time": 0}
+
+
 class ServoMapFile(_Strict):
-    """Joint -> servos (Dynamixel ID, direction, offset), bus defaults and the servo speed limits."""
+    """Joint -> servos (Dynamixel ID, direction, offset), bus defaults, the servo speed limits and
+    the control-table values set at every bring-up (``registers``: item name -> raw value)."""
 
     source: Source
     bus: BusDefaults
     stand_speed_rpm: float = Field(default=10.0, gt=0, allow_inf_nan=False)  # at the servo shaft
     walk_speed_rpm: float | None = Field(default=None, gt=0, allow_inf_nan=False)  # None: the servo's maximum
+    registers: dict[str, RegisterSetting] | None = None  # None: DEFAULT_REGISTERS
     legs: LegsServos
+
+    @field_validator("registers")
+    @classmethod
+    def _register_names(cls, v):
+        for name in v or {}:
+            if not name.replace("_", "").isalnum() or name != name.lower():
+                raise ValueError(f"{name!r} is not a control-table item name (snake_case, e.g. cw_compliance_slope)")
+        return v
 
 
 class ProfileFile(_Strict):
@@ -375,6 +398,8 @@ class ServoMap:
     walk_speed_rad_s: float | None  # speed limit for walking [rad/s at the servo]; None: the servo's maximum
     servos: tuple[MappedServo, ...]
     source: str
+    #: control-table item -> raw value, written to every servo at bring-up and read back (in file order)
+    registers: Mapping[str, int] = field(default_factory=lambda: MappingProxyType(dict(DEFAULT_REGISTERS)))
 
     @property
     def ids(self) -> tuple[int, ...]:
@@ -397,6 +422,7 @@ class ServoMap:
             "walk_speed_rad_s": self.walk_speed_rad_s,
             "servos": [{"id": s.id, "joint": s.name, "direction": s.direction, "offset_rad": s.offset_rad,
                         "model": s.model, "gear_ratio": s.gear_ratio} for s in self.servos],
+            "registers": dict(self.registers),
             "source": self.source,
         }
 
@@ -413,9 +439,10 @@ def _servo_map(pf: ProfileFile) -> ServoMap | None:
             for ref in getattr(getattr(sm.legs, leg), joint):
                 servos.append(MappedServo(ref.id, leg, joint, ref.direction, math.radians(ref.offset_deg),
                                           ref.model or drive.model, float(drive.gear_ratio)))
+    registers = DEFAULT_REGISTERS if sm.registers is None else {k: r.value for k, r in sm.registers.items()}
     return ServoMap(protocol=sm.bus.protocol, baud_rate=sm.bus.baud, stand_speed_rad_s=sm.stand_speed_rpm * rpm,
                     walk_speed_rad_s=None if sm.walk_speed_rpm is None else sm.walk_speed_rpm * rpm,
-                    servos=tuple(servos), source=sm.source)
+                    servos=tuple(servos), source=sm.source, registers=MappingProxyType(dict(registers)))
 
 
 @dataclass(frozen=True)

@@ -48,6 +48,10 @@ def p2_profile(base: RobotProfile | None = None) -> RobotProfile:
     for drive in doc["actuators"]["joints"].values():
         drive["model"] = "MX-106(2.0)"
     doc["servo_map"]["bus"] = {"protocol": 2, "baud": 1_000_000, "source": "what-if: MX-106(2.0) on Protocol 2.0"}
+    doc["servo_map"]["registers"] = {  # 2.0 has PID gains where 1.0 has compliance
+        "return_delay_time": {"value": 0, "source": "MX-106(2.0) e-manual: factory 250 (500 us); 0"},
+        "position_p_gain": {"value": 850, "source": "MX-106(2.0) e-manual: factory Position P Gain (84)"},
+    }
     return profile_from_dict(doc)
 
 

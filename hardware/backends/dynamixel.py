@@ -43,8 +43,10 @@ is computed the SDK's way from the adapter's real latency timer when sysfs has i
 adapters: set it to 1 ms), else the SDK's 34 ms.
 
 ``open`` pings every mapped servo (missing ones: :class:`BackendError` naming the IDs and
-joints), sets Return Delay Time 0 (an EEPROM write, only when needed; a 2.0 servo whose torque
-is already on keeps its value, with a warning), reads the angle limits, sets goals to the
+joints), writes the servo map's ``registers`` (compliance, Return Delay Time 0, Torque Limit...;
+an EEPROM item only when it differs, and a 2.0 servo whose torque is already on keeps its EEPROM
+values, with a warning) and reads each back (a value that does not stick: :class:`BackendError`
+naming the servo and the item), reads the angle limits, sets goals to the
 present positions, a slow speed limit (``stand_speed``), torque on, goals to the stand pose,
 waits until the servos are there, then sets the walking speed limit. ``close`` keeps torque on
 unless ``release=True``.
@@ -64,7 +66,7 @@ import numpy as np
 
 from ...kinematics.profile import JOINTS, LEGS, MappedServo, RobotProfile, ServoMap, default_profile
 from ..dxl_protocol import P2_ALERT, HardwareErrorBit, Protocol, describe_error
-from ..servo_models import Field, ServoModel, UnknownModelError, get_model
+from ..servo_models import Area, Field, ServoModel, UnknownModelError, get_model
 from .base import Backend, BackendError, BackendFault, JointCommand, Measurement
 
 __all__ = ["DynamixelBackend", "link_errors"]
@@ -287,6 +289,7 @@ class DynamixelBackend(Backend):
         self._jobs = [(li, ji, [s for s in self.servos if s.cfg.leg_index == li and s.cfg.joint_index == ji])
                       for li in range(len(LEGS)) for ji in range(len(JOINTS))]
         self._jobs = [j for j in self._jobs if j[2]]
+        self._check_registers()
         self.warnings = self._range_warnings()
 
         self._port = None
@@ -393,6 +396,16 @@ class DynamixelBackend(Backend):
         s.last_reply_s = self.clock()  # bring-up takes seconds on a loaded host: its replies count
         return int.from_bytes(bytes(result[0]), "little", signed=f.signed)
 
+    def _drain_line(self, quiet_s: float) -> None:
+        """Read and drop bytes until none has come for ``quiet_s`` [s, wall clock: the bytes do]."""
+        self._port.clearPort()
+        last = time.monotonic()
+        while time.monotonic() - last < quiet_s:
+            if self._port.ser.in_waiting:
+                self._port.clearPort()
+                last = time.monotonic()
+            time.sleep(0.002)
+
     def _sync_write(self, role: str, values: dict[int, int]) -> int:
         sdk = _sdk()
         f = self.servos[0].model.field(role)
@@ -468,23 +481,18 @@ class DynamixelBackend(Backend):
                 f = s.model.field("status_return_level")
                 for _ in range(3):  # a write with no reply: check it took, retry (a loaded host drops bytes late)
                     self._txrx(self._ph.write1ByteTxOnly, s.id, f.address, 2)
-                    # the servo may answer this write under its new level: drop that reply, or it
-                    # would be taken as the answer to the next read (and every read after it)
-                    self.sleep(0.005)
-                    self._port.clearPort()
+                    # the servo may answer this write under its new level: drop that reply, or the
+                    # SDK takes it for the next read's (its checksum byte read as the value). It
+                    # comes within a reply timeout, which a fixed pause does not bound (a 16 ms
+                    # USB latency timer, a loaded host): wait for a quiet line instead
+                    self._drain_line(self.OPEN_REPLY_TIMEOUT_MS / 1e3)
                     if self._read_value(s, "status_return_level") == 2:
                         break
                 else:
                     raise BackendError(f"servo {s.id} ({s.cfg.name}): cannot set Status Return Level to 2")
             if self.protocol is Protocol.V2 and self._read_value(s, "operating_mode") != 3:
                 raise BackendError(f"servo {s.id} ({s.cfg.name}) is not in position control (Operating Mode 3)")
-            torque_on = self._read_value(s, "torque_enable") == 1
-            if self._read_value(s, "return_delay_time") != 0:
-                if self.protocol is Protocol.V2 and torque_on:
-                    self.warnings.append(f"servo {s.id} ({s.cfg.name}): Return Delay Time left as is (EEPROM is "
-                                         "locked while torque is on, and torque is not cut); every reply waits")
-                else:
-                    self._write(s, "return_delay_time", 0, "return delay 0")
+            self._set_registers(s)
             lo, hi = self._read_value(s, "min_position"), self._read_value(s, "max_position")
             if self.protocol is Protocol.V1 and (lo, hi) == (0, 0):
                 raise BackendError(f"servo {s.id} ({s.cfg.name}) is in wheel mode (both angle limits 0)")
@@ -507,6 +515,40 @@ class DynamixelBackend(Backend):
         self._group = sdk.GroupSyncWrite(self._port, self._ph, self._goal_address, self._goal_size)
         for s in self.servos:
             self._group.addParam(s.id, self._goal_bytes(s.goal_tick))
+
+    def _check_registers(self) -> None:
+        """Every servo model has each register of the servo map, writable, the value in its range."""
+        for s in self.servos:
+            for name, value in self.servo_map.registers.items():
+                where = f"servo {s.id} ({s.cfg.name}): servo_map.registers.{name}"
+                if not s.model.has(name):
+                    raise BackendError(f"{where}: the {s.model.name} has no such control-table item")
+                f = s.model.field(name)
+                lo, hi = (f.lo, f.hi) if f.lo is not None else (0, (1 << 8 * f.size) - 1)
+                if not f.writable or not lo <= value <= hi:
+                    raise BackendError(f"{where}: {value} cannot be written to {f.name} ({f.address}): "
+                                       + ("read-only" if not f.writable else f"allowed {lo}..{hi}"))
+
+    def _set_registers(self, s: _Servo) -> None:
+        """Write the servo map's registers (an EEPROM item only when it differs), then read each back."""
+        torque_on = None
+        for name, value in self.servo_map.registers.items():
+            f = s.model.field(name)
+            if f.area is Area.EEPROM and self._read_value(s, name) == value:
+                continue  # EEPROM wears: no write needed
+            if f.area is Area.EEPROM and self.protocol is Protocol.V2:
+                torque_on = self._read_value(s, "torque_enable") == 1 if torque_on is None else torque_on
+                if torque_on:
+                    self.warnings.append(f"servo {s.id} ({s.cfg.name}): {f.name} ({f.address}) left as is (EEPROM "
+                                         "is locked while torque is on, and torque is not cut)")
+                    continue
+            self._write(s, name, value, f"servo_map.registers.{name}")
+            got = self._read_value(s, name)
+            if got != value:
+                raise BackendError(f"servo {s.id} ({s.cfg.name}): {f.name} ({f.address}) reads {got} after writing "
+                                   f"{value} (servo_map.registers.{name}): the servo did not take it; refusing to "
+                                   "start" + (" (is Lock (47) set? it clears only at power-off)"
+                                              if f.area is Area.EEPROM and s.model.has("lock") else ""))
 
     @staticmethod
     def _speed_raw(s: _Servo, speed_rad_s: float) -> int:

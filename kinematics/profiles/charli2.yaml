@@ -135,6 +135,16 @@ servo_map:
   bus: {protocol: 1, baud: 1000000, source: "ROBOTIS EX-106+ e-manual: Protocol 1.0; 1 Mbps assumed (its fastest baud rate)"}
   stand_speed_rpm: 10      # servo speed limit while moving to the stand pose at power-up [rpm at the servo]
   walk_speed_rpm: null     # speed limit while walking: null = the servo's maximum (Moving Speed 0)
+  # Control-table values written to every servo at each bring-up and read back (the bridge refuses
+  # to start, naming the servo and the item, if one does not stick). Items by their e-manual name in
+  # snake_case, raw register units. Compliance and Torque Limit are RAM: reset at every power-up.
+  registers:
+    return_delay_time:     {value: 0,    source: "EX-106+ e-manual, Return Delay Time (5): factory 250 (500 us) waits out every reply; 0 (EEPROM, written only when it differs)"}
+    cw_compliance_margin:  {value: 1,    source: "EX-106+ e-manual, Compliance Margin (26): factory 1 tick"}
+    ccw_compliance_margin: {value: 1,    source: "EX-106+ e-manual, Compliance Margin (27): factory 1 tick"}
+    cw_compliance_slope:   {value: 16,   source: "docs/physics.md: at the factory 32 the single-servo ankle rolls let the body ring after every step in the MuJoCo model; 16 (an e-manual step value) is what it walks with"}
+    ccw_compliance_slope:  {value: 16,   source: "docs/physics.md, as cw_compliance_slope"}
+    torque_limit:          {value: 1023, source: "EX-106+ e-manual, Torque Limit (34): full torque; also undoes an alarm shutdown's 0 left from before this power-up"}
   legs:
     right:
       hip_yaw:     [{id: 1, direction: 1, offset_deg: 0}]

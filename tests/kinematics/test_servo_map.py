@@ -137,3 +137,19 @@ def test_malformed_servo_map_names_field_and_reason(profile_dict, edit, field, r
         profile_from_dict(profile_dict)
     assert info.value.field == field, info.value
     assert reason.lower() in info.value.reason.lower(), info.value.reason
+
+
+def test_servo_registers_come_from_the_profile_with_return_delay_0_by_default(profile_dict):
+    from gaitdeck.kinematics.profile import DEFAULT_REGISTERS
+
+    regs = profile_from_dict(profile_dict).servo_map.registers
+    assert regs["cw_compliance_slope"] == regs["ccw_compliance_slope"] == 16 and regs["return_delay_time"] == 0
+    assert list(regs)[0] == "return_delay_time"  # file order: the order they are written in
+    del profile_dict["servo_map"]["registers"]
+    assert dict(profile_from_dict(profile_dict).servo_map.registers) == DEFAULT_REGISTERS == {"return_delay_time": 0}
+    profile_dict["servo_map"]["registers"] = {"Compliance Slope": {"value": 16, "source": "x"}}
+    with pytest.raises(ProfileError, match="servo_map.registers.*not a control-table item name"):
+        profile_from_dict(profile_dict)
+    profile_dict["servo_map"]["registers"] = {"cw_compliance_slope": {"value": -1, "source": "x"}}
+    with pytest.raises(ProfileError, match="servo_map.registers.cw_compliance_slope.value"):
+        profile_from_dict(profile_dict)

@@ -181,6 +181,47 @@ def test_close_keeps_torque_unless_released(rig):
     assert not any(st.torque_enabled for st in r.chain.states().values())
 
 
+def test_open_writes_the_profile_registers_and_reads_them_back(rig):
+    r = rig()
+    r.chain.write_register(4, "cw_compliance_slope", 64)  # left from an earlier session (RAM, no power cycle)
+    r.backend.open(STAND_RAD)
+    wanted = P1.servo_map.registers
+    assert wanted["cw_compliance_slope"] == wanted["ccw_compliance_slope"] == 16  # docs/physics.md
+    for dxl_id in P1.servo_map.ids:
+        for name, value in wanted.items():
+            assert r.chain.read_register(dxl_id, name) == value, (dxl_id, name)
+    # the EEPROM item was already right: not written again (a write wears the EEPROM)
+    eeprom_writes = [p.packet for p in r.chain.packet_log()
+                     if p.packet and p.packet.instruction == Instruction.WRITE and p.packet.params[0] == 5]
+    assert eeprom_writes == []
+
+
+def test_a_register_that_does_not_stick_refuses_the_start_naming_servo_and_item(rig, profile_dict):
+    # Lock (47) stays 1 until power-off, a write of 0 included: the write succeeds, the value does not stick
+    profile_dict["servo_map"]["registers"]["lock"] = {"value": 0, "source": "test"}
+    r = rig(profile_from_dict(profile_dict))
+    r.chain.write_register(12, "lock", 1)
+    with pytest.raises(BackendError, match=r"servo 12 \(left.hip_roll\): lock \(47\) reads 1 after writing 0 "
+                                           r"\(servo_map.registers.lock\).*refusing to start"):
+        r.backend.open(STAND_RAD)
+    # a write the servo refuses: Lock set, an EEPROM value that differs
+    r2 = rig()
+    r2.chain.write_register(9, "return_delay_time", 250)
+    r2.chain.write_register(9, "lock", 1)
+    with pytest.raises(BackendError, match=r"servo 9 \(right.ankle_roll\): writing servo_map.registers."
+                                           r"return_delay_time \(return_delay_time = 0\) failed: RANGE"):
+        r2.backend.open(STAND_RAD)
+
+
+@pytest.mark.parametrize("name, value, why", [("cw_compliance_slop", 16, "has no such control-table item"),
+                                              ("cw_compliance_slope", 255, "allowed 0..254"),
+                                              ("present_position", 0, "read-only")])
+def test_registers_the_servos_cannot_take_are_refused_before_any_bus_traffic(profile_dict, name, value, why):
+    profile_dict["servo_map"]["registers"][name] = {"value": value, "source": "test"}
+    with pytest.raises(BackendError, match=rf"servo 1 \(right.hip_yaw\): servo_map.registers.{name}: .*{why}"):
+        DynamixelBackend(profile_from_dict(profile_dict), "/dev/null")
+
+
 def test_profile_without_a_servo_map_is_refused(profile_dict):
     del profile_dict["servo_map"]
     with pytest.raises(BackendError, match="no servo_map"):
