@@ -7,6 +7,7 @@
     gaitdeck analyze PARAMS.json|yaml|PRESET [--profile FILE] [--rate HZ] [--json]
     gaitdeck presets [NAME] [--format json|yaml]
     gaitdeck urdf [--profile FILE] [-o FILE]
+    gaitdeck calibrate --joint LEG.JOINT [--device DEV] [--degrees D] [--torque-limit F] [--at-zero] [--answer y|n]
     gaitdeck bench [--repeat N] [--json] [--quick]
 
 ``analyze`` exits 0 when the gait is stable and feasible, 1 when it is not (reasons
@@ -170,6 +171,29 @@ def cmd_push(args) -> int:
                     args.hold)
 
 
+def cmd_calibrate(args) -> int:
+    from ..hardware.backends.base import BackendError
+    from ..hardware.calibrate import calibrate_joint
+    from ..kinematics.errors import InputError
+
+    def confirm(question: str) -> bool:
+        if args.answer:
+            print(f"{question} [y/n] {args.answer} (--answer)")
+            return args.answer == "y"
+        return input(f"{question} [y/n] ").strip().lower().startswith("y")
+
+    try:
+        calibrate_joint(_load_profile(args.profile), args.device, args.joint, args.degrees,
+                        torque_limit=args.torque_limit, at_zero=args.at_zero, confirm=confirm, baud=args.baud,
+                        protocol=args.protocol)
+    except InputError as e:
+        return bad_input(e)
+    except BackendError as e:
+        print(f"gaitdeck calibrate: {e}", file=sys.stderr)
+        return EXIT_NOT_OK
+    return EXIT_OK
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="gaitdeck", description="Tune sinusoidal humanoid gaits (J. Han's method, CHARLI-2).")
     sub = p.add_subparsers(dest="command", required=True)
@@ -227,6 +251,19 @@ def build_parser() -> argparse.ArgumentParser:
                          "stop it (finish the cycle, stand); Ctrl-C stops it early. Without it the bridge's watchdog "
                          "stands a walking robot 0.5 s after this command exits")
     pu.set_defaults(func=cmd_push)
+
+    c = sub.add_parser("calibrate", help="move one joint a few degrees at low torque, ask whether it went the positive "
+                                         "way, print its servo-map line (docs/bringup.md); exit 1 on a bus error")
+    c.add_argument("--device", default="/dev/ttyUSB0", help="serial device of the Dynamixel bus (default /dev/ttyUSB0)")
+    c.add_argument("--joint", required=True, help="LEG.JOINT, e.g. right.knee")
+    c.add_argument("--degrees", type=float, default=5.0, help="how far to move the joint [deg] (default 5, at most 15)")
+    c.add_argument("--torque-limit", type=float, default=0.3, help="Torque Limit meanwhile, fraction of stall (default 0.3)")
+    c.add_argument("--at-zero", action="store_true", help="the joint is held at its zero pose now: print measured offsets")
+    c.add_argument("--answer", choices=("y", "n"), help="answer the direction question without asking (scripts)")
+    c.add_argument("--profile", help="robot profile file (default: CHARLI-2)")
+    c.add_argument("--baud", type=int, help="bus baud rate (default: the profile's)")
+    c.add_argument("--protocol", type=int, choices=(1, 2), help="Dynamixel protocol (default: the profile's)")
+    c.set_defaults(func=cmd_calibrate)
 
     u = sub.add_parser("urdf", help="print the URDF of the robot profile")
     u.add_argument("--profile", help="robot profile file (default: CHARLI-2)")

@@ -416,11 +416,9 @@ class DynamixelBackend(Backend):
 
     # -- open / close ------------------------------------------------------------------------
 
-    def open(self, stand_rad: np.ndarray) -> Measurement:
-        stand = np.asarray(stand_rad, dtype=float)
-        if stand.shape != (2, 6) or not np.all(np.isfinite(stand)):
-            raise BackendError(f"stand_rad: need a finite (2, 6) array, got shape {stand.shape}")
-        sdk = _sdk()
+    def open_port(self):
+        """Open the serial port (and close one already open); no bus traffic yet. ``open`` and the
+        calibration use it."""
         if self._port is not None:  # opened again (e.g. after a fall in a simulation)
             self._close_port()
         port = _port_class()(self.device)
@@ -430,7 +428,14 @@ class DynamixelBackend(Backend):
                 raise BackendError(f"cannot open {self.device} at {self.baud} bit/s (not a standard rate?)")
         except link_errors() as e:
             raise BackendError(f"cannot open {self.device}: {e}") from e
-        self._port, self._ph = port, sdk.PacketHandler(float(self.protocol.value))
+        self._port, self._ph = port, _sdk().PacketHandler(float(self.protocol.value))
+        return port
+
+    def open(self, stand_rad: np.ndarray) -> Measurement:
+        stand = np.asarray(stand_rad, dtype=float)
+        if stand.shape != (2, 6) or not np.all(np.isfinite(stand)):
+            raise BackendError(f"stand_rad: need a finite (2, 6) array, got shape {stand.shape}")
+        port = self.open_port()
         self._reset_state()
         # bring-up is not real time: wait longer for each reply (and retry), so that one late reply
         # (a loaded host delays a pty by up to ~160 ms) does not fail it
