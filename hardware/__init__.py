@@ -1,1 +1,1 @@
-"""The robot side: the bridge process, its servo / simulation backends and the client (issue 4)."""
+"""The robot side: the bridge process, its servo / simulation backends and the client."""

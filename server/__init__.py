@@ -1,1 +1,1 @@
-"""The dashboard side: command line, benchmark; the FastAPI + viser dashboard comes with issue 3."""
+"""The dashboard side: the command line, the benchmark, the FastAPI + viser dashboard."""

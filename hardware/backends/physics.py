@@ -1,4 +1,4 @@
-"""The MuJoCo physics robot behind the :class:`Backend` interface (issue 4, backend c).
+"""The MuJoCo physics robot behind the :class:`Backend` interface.
 
 The model (``mujoco_model.py``) is built from the robot profile: same tree and joint axes as
 the URDF, the profile's masses, position servos with the EX-106+'s stiffness, stall torque
@@ -11,7 +11,7 @@ Within a tick the goal moves linearly from the previous tick's goal to the new o
 substeps. A step would hit the stiff geared servos with kp x (goal change) of torque every
 tick (tens of N m on the dual-servo joints at walking speed), which the real servos' motor
 inductance, internal gear backlash and compliance smooth out; with steps the simulated robot
-shakes at the tick rate and forward_walk falls in 6 of 8 runs (docs/physics.md).
+shakes at the tick rate.
 ``goal_ramp=False`` keeps the steps.
 
 What a measurement holds, and how it is obtained:

@@ -863,7 +863,7 @@ def test_bus_timing_12_servos():
           f"{timings[True][1] * 1e3:.2f}")
     # wire time alone: sync write 4 + 12 x 3 = 40 bytes, 12 x (8 + 8) bytes of reads, 10 us each
     assert timings[True][0] >= (40 + 12 * 16) * 10e-6
-    assert timings[False][0] < 0.05  # sanity only: this shared VM's load moves the figures 2x
+    assert timings[False][0] < 0.05  # sanity only: a loaded host moves the figures 2x
 
 
 def test_the_emulator_process_runs_at_real_time_priority_where_allowed(bus1):

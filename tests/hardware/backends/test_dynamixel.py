@@ -3,7 +3,7 @@
 Each test builds its own chain from the profile's servo map (a chain starts in ~0.2 s) on the
 chain's manual clock, which the backend's clock and sleep follow: motion is exact and a test
 never waits for the wall clock. The fault tests shorten the reply timeout so that missing replies
-cost little. On this shared VM a reply is now and then delivered late (a pty stall): assertions
+cost little. On a loaded host a reply now and then comes past its timeout: assertions
 allow for a lost read where it is not their subject.
 (That the SDK pings, reads, writes and sync-writes the chain correctly in Protocol 1.0 and 2.0
 is tested in ``tests/hardware/test_servo_sim.py``.)
@@ -142,7 +142,7 @@ def test_open_moves_to_stand_slowly_then_sets_the_walking_speed(rig):
     speed_writes = [p.packet for p in r.chain.packet_log()
                     if p.packet and p.packet.instruction == Instruction.WRITE and p.packet.params[0] == 32]
     values = {}
-    for p in speed_writes:  # a write whose reply came late on this shared VM is sent again: same value
+    for p in speed_writes:  # a write whose reply came late on a loaded host is sent again: same value
         values.setdefault(p.id, []).append(int.from_bytes(p.params[1:3], "little"))
     assert sorted(values) == sorted(P1.servo_map.ids)
     assert all(set(v[:-1]) == {stand_raw} and v[-1] == 0 for v in values.values())
