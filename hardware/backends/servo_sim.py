@@ -63,8 +63,10 @@ class ServoSimBackend(Backend):
         self.load_every = int(load_every)
         self.load_tolerance_nm = float(load_tolerance_nm)
         self.seed = seed
-        # a pty has no USB latency timer: 10 ms covers its usual delays, and one longer stall is a
-        # lost read (tolerated) instead of 34 ms of a tick (measured: p99 step 97 -> 14 ms under load)
+        # the protocol's wait for a status packet: due after Return Delay Time (0 here) and its wire
+        # time (0.28 ms for the 28-byte position + current reply at 1 Mbps); a pty has no USB latency
+        # timer to add. 10 ms is one 100 Hz tick: a later reply could not serve its tick anyway and
+        # counts as a lost read (tolerated), instead of 34 ms of the tick (p99 step 97 -> 14 ms)
         bus_options.setdefault("reply_timeout_ms", 10.0)
         self.bus_options = dict(bus_options)
         self.time_s = 0.0  # simulated time (manual clock)
