@@ -9,9 +9,11 @@ REBOOT, CLEAR. FACTORY_RESET is refused (an instruction error) unless the chain 
 Each servo has the control table of its model (``servo_models``) with the manual's access
 rules: writing a read-only item is refused (1.0: Range Error bit, since Protocol 1.0 has no
 access error; 2.0: Access Error), so is an EEPROM item while torque is on (2.0, the manual's
-ROM lock) or while Lock (47) is set (1.0), a value out of the item's range (Range / Data Range
-Error) and a goal outside the angle limits (1.0: Angle Limit Error bit; 2.0: Data Limit Error).
-A refused write changes nothing.
+ROM lock) or while Lock (47) is set (1.0; once set, Lock stays 1 until power-off, a write of 0
+included), a value out of the item's range (Range / Data Range Error) and a goal outside the
+angle limits, even one past the position range (1.0: Angle Limit Error bit; 2.0: Data Limit
+Error). A refused write changes nothing. A 1.0 broadcast PING gets no status packet (no 1.0
+broadcast instruction does); a 2.0 broadcast ping is answered by every servo.
 
 Motion: with torque on, the position moves toward Goal Position at the speed limit (Moving Speed
 or Profile Velocity; 0 means the motor's no-load speed), capped by the DC-motor line
@@ -47,10 +49,13 @@ the same process its thread competes for the GIL with the SDK, whose receive loo
 without sleeping; that adds about 0.5 ms median (p99 5 ms) to every transaction, which would
 hide the real bus timing. ``isolation="thread"`` is simpler to debug.
 
-On a loaded machine the kernel sometimes hands pty bytes over tens of ms late (seen here:
-0.1 % of transactions delayed 35-160 ms with other jobs using the CPUs, never lost), beyond
-the SDK's fixed ~34 ms timeout: a controller tested against this chain must survive the odd
-COMM_RX_TIMEOUT, as it must on a real bus.
+Scheduling: a real servo answers after its Return Delay Time whatever the host does; this one
+shares the host's CPUs. The emulator process therefore asks for SCHED_FIFO (``scheduling`` says
+what it got), so its replies do not wait behind the host's other jobs. Two delays remain on a
+loaded host: the kernel moves pty bytes through a work queue of normal priority (measured under 4
+CPU hogs on 2 cores, load 25: 1 to 4 of 1500 reads waited past 10 ms), and a controller that is
+itself descheduled reads the reply late. A controller tested against this chain must survive the
+odd COMM_RX_TIMEOUT, as it must on a real bus.
 
 Not emulated (stored, without effect): 1.0 wheel mode (both angle limits 0: the servo stays),
 2.0 operating modes other than position control, Drive Mode (reverse, master/slave dual mode),
@@ -502,8 +507,11 @@ class EmulatedServo:
         err, touched = self._check_write(address, data)
         if err or dry_run:
             return err
+        locked = self.protocol is Protocol.V1 and self.get("lock") == 1
         self.mem[address:address + len(data)] = data
         self._decode(touched)
+        if locked:
+            self.put("lock", 1)  # EX-106+ e-manual, Lock (47): once 1, it is 0 again only after power-off
         goal = self.model.field("goal_position")
         if address < goal.end and address + len(data) > goal.address:
             self.goal_seq = seq
@@ -539,12 +547,14 @@ class EmulatedServo:
         new[address:end] = data
         for f in touched:
             value = from_le(new[f.address:f.end], f.signed)
-            if f.lo is not None and not f.lo <= value <= f.hi:
-                return range_err, []
+            # a goal outside CW..CCW Angle Limit (even past the position range, e.g. 4096) is the
+            # Angle Limit error (Protocol 1.0 status Error bit 1, EX-106+ Goal Position (30))
             if f.name == "goal_position" and not self._wheel_mode() and (v1 or self.get("operating_mode") == 3):
                 lo, hi = self._position_limits()
                 if not lo <= value <= hi:
                     return int(P1ErrorBit.ANGLE_LIMIT) if v1 else int(P2Error.DATA_LIMIT), []
+            if f.lo is not None and not f.lo <= value <= f.hi:
+                return range_err, []
             if f.name == "torque_enable" and value == 1 and not v1 and self.hw_error:
                 return int(P2Error.RESULT_FAIL), []  # after a shutdown only REBOOT restores torque
         return 0, touched
@@ -702,7 +712,9 @@ class BusEmulator:
     # -- instructions (each returns [(servo, StatusPacket)] in the order they answer) ------------
 
     def _ping(self, pkt, t):
-        replies = []
+        if pkt.is_broadcast and self.protocol is Protocol.V1:
+            return []  # 1.0: no Status Packet to the broadcast ID, PING included (e-manual, Status Return Level)
+        replies = []  # 2.0 broadcast ping: every servo answers, in ID order
         for s in self._targets(pkt.id):
             s.update(t)
             params = b"" if self.protocol is Protocol.V1 else to_le(s.model.model_number, 2) + bytes(
@@ -1064,11 +1076,12 @@ class _Controller:
     METHODS = frozenset({
         "device_path", "state", "states", "read_register", "write_register", "set_load", "set_loads",
         "set_temperature", "set_voltage", "set_present_position", "advance", "inject", "clear_faults", "stats",
-        "packet_log", "reset", "ids", "sync",
+        "packet_log", "reset", "ids", "sync", "get_scheduling",
     })
 
     def __init__(self, cfg: ChainConfig):
         self.cfg = cfg
+        self.scheduling = "normal (in the caller's process)"
         self.clock = _ManualClock() if cfg.manual_clock else time.monotonic
         self.bus = BusEmulator(cfg, self.clock)
         self.server = _LineServer(self.bus)
@@ -1085,6 +1098,9 @@ class _Controller:
 
     def device_path(self) -> str:
         return self.server.path
+
+    def get_scheduling(self) -> str:
+        return self.scheduling
 
     def sync(self, timeout_s: float = 2.0) -> None:
         self._check()
@@ -1191,12 +1207,34 @@ class _Controller:
             self.bus.reset()
 
 
+#: real-time priority of the emulator process (SCHED_FIFO, 1..99): above every normal job, low
+#: among real-time ones
+SERVO_RT_PRIORITY = 10
+
+
+def _servo_scheduling() -> str:
+    """Put the calling thread (and the threads it starts) on SCHED_FIFO; say what it got.
+
+    A real servo answers after its Return Delay Time whatever the host does; an emulated one
+    shares the host's CPUs, and at normal priority its reply waits behind every runnable job
+    (measured under 4 CPU hogs on 2 cores: 207 of 1500 reads waited past a 10 ms timeout at
+    normal priority, 4 with SCHED_FIFO). Without the privilege it stays at normal priority.
+    """
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(SERVO_RT_PRIORITY))
+    except (AttributeError, OSError) as e:
+        return f"normal (SCHED_FIFO refused: {getattr(e, 'strerror', None) or e})"
+    return f"SCHED_FIFO {SERVO_RT_PRIORITY}"
+
+
 def _child_main(fd: int) -> None:
     """Entry of the emulator process: serve the chain, answer control calls until told to stop."""
     conn = Connection(fd)
     cfg: ChainConfig = conn.recv()
+    scheduling = _servo_scheduling()  # before the server thread starts: it inherits the policy
     try:
         ctl = _Controller(cfg)
+        ctl.scheduling = scheduling
         ctl.start()
     except BaseException as e:  # report a bad config to the parent instead of dying silently
         conn.send(("err", e))
@@ -1413,6 +1451,12 @@ class ServoChain:
         inspection call could overtake them.
         """
         self._call("sync", timeout_s)
+
+    @property
+    def scheduling(self) -> str:
+        """How the emulator is scheduled: ``'SCHED_FIFO 10'`` in its own process where the OS
+        allows it, else ``'normal (...)'`` with the reason."""
+        return self._call("get_scheduling")
 
     @property
     def ids(self) -> list[int]:

@@ -3,7 +3,7 @@
 Each test builds its own chain from the profile's servo map (a chain starts in ~0.2 s) on the
 chain's manual clock, which the backend's clock and sleep follow: motion is exact and a test
 never waits for the wall clock. The fault tests shorten the reply timeout so that missing replies
-cost little. On this shared VM a reply is now and then delivered late (a pty stall): assertions
+cost little. On a loaded host a reply now and then comes past its timeout: assertions
 allow for a lost read where it is not their subject.
 (That the SDK pings, reads, writes and sync-writes the chain correctly in Protocol 1.0 and 2.0
 is tested in ``tests/hardware/test_servo_sim.py``.)
@@ -142,7 +142,7 @@ def test_open_moves_to_stand_slowly_then_sets_the_walking_speed(rig):
     speed_writes = [p.packet for p in r.chain.packet_log()
                     if p.packet and p.packet.instruction == Instruction.WRITE and p.packet.params[0] == 32]
     values = {}
-    for p in speed_writes:  # a write whose reply came late on this shared VM is sent again: same value
+    for p in speed_writes:  # a write whose reply came late on a loaded host is sent again: same value
         values.setdefault(p.id, []).append(int.from_bytes(p.params[1:3], "little"))
     assert sorted(values) == sorted(P1.servo_map.ids)
     assert all(set(v[:-1]) == {stand_raw} and v[-1] == 0 for v in values.values())
@@ -177,7 +177,49 @@ def test_close_keeps_torque_unless_released(rig):
     assert all(st.torque_enabled for st in r.chain.states().values())
     r.backend.open(STAND_RAD)
     r.backend.close(release=True)
+    r.chain.sync()  # torque off is a broadcast sync write: no reply tells when the servos have it
     assert not any(st.torque_enabled for st in r.chain.states().values())
+
+
+def test_open_writes_the_profile_registers_and_reads_them_back(rig):
+    r = rig()
+    r.chain.write_register(4, "cw_compliance_slope", 64)  # left from an earlier session (RAM, no power cycle)
+    r.backend.open(STAND_RAD)
+    wanted = P1.servo_map.registers
+    assert wanted["cw_compliance_slope"] == wanted["ccw_compliance_slope"] == 16  # docs/physics.md
+    for dxl_id in P1.servo_map.ids:
+        for name, value in wanted.items():
+            assert r.chain.read_register(dxl_id, name) == value, (dxl_id, name)
+    # the EEPROM item was already right: not written again (a write wears the EEPROM)
+    eeprom_writes = [p.packet for p in r.chain.packet_log()
+                     if p.packet and p.packet.instruction == Instruction.WRITE and p.packet.params[0] == 5]
+    assert eeprom_writes == []
+
+
+def test_a_register_that_does_not_stick_refuses_the_start_naming_servo_and_item(rig, profile_dict):
+    # Lock (47) stays 1 until power-off, a write of 0 included: the write succeeds, the value does not stick
+    profile_dict["servo_map"]["registers"]["lock"] = {"value": 0, "source": "test"}
+    r = rig(profile_from_dict(profile_dict))
+    r.chain.write_register(12, "lock", 1)
+    with pytest.raises(BackendError, match=r"servo 12 \(left.hip_roll\): lock \(47\) reads 1 after writing 0 "
+                                           r"\(servo_map.registers.lock\).*refusing to start"):
+        r.backend.open(STAND_RAD)
+    # a write the servo refuses: Lock set, an EEPROM value that differs
+    r2 = rig()
+    r2.chain.write_register(9, "return_delay_time", 250)
+    r2.chain.write_register(9, "lock", 1)
+    with pytest.raises(BackendError, match=r"servo 9 \(right.ankle_roll\): writing servo_map.registers."
+                                           r"return_delay_time \(return_delay_time = 0\) failed: RANGE"):
+        r2.backend.open(STAND_RAD)
+
+
+@pytest.mark.parametrize("name, value, why", [("cw_compliance_slop", 16, "has no such control-table item"),
+                                              ("cw_compliance_slope", 255, "allowed 0..254"),
+                                              ("present_position", 0, "read-only")])
+def test_registers_the_servos_cannot_take_are_refused_before_any_bus_traffic(profile_dict, name, value, why):
+    profile_dict["servo_map"]["registers"][name] = {"value": value, "source": "test"}
+    with pytest.raises(BackendError, match=rf"servo 1 \(right.hip_yaw\): servo_map.registers.{name}: .*{why}"):
+        DynamixelBackend(profile_from_dict(profile_dict), "/dev/null")
 
 
 def test_profile_without_a_servo_map_is_refused(profile_dict):
@@ -446,3 +488,84 @@ def test_open_restores_status_replies_and_refuses_wheel_mode(rig):
     r.chain.write_register(8, "ccw_angle_limit", 0)
     with pytest.raises(BackendError, match=r"servo 8 \(right.ankle_pitch\) is in wheel mode"):
         r.backend.open(STAND_RAD)
+
+
+def test_replies_of_a_slow_bring_up_count_as_replies(rig):
+    """The no-reply window starts at a servo's last bring-up reply, not at the start of open."""
+    r = rig(at_stand=False, reply_timeout_ms=10.0)  # open drives to the stand pose: seconds of bus time
+    b = r.backend
+    measure = b._full_measurement
+
+    def unplug_then_measure():  # servo 6 stops answering right after its last bring-up reply
+        r.chain.inject(6, Fault.DISAPPEAR)
+        return measure()
+
+    b._full_measurement = unplug_then_measure
+    b.open(STAND_RAD)
+    last_reply = next(s for s in b.servos if s.id == 6).last_reply_s
+    assert last_reply > 2 * b.no_reply_after_s  # the bring-up took longer than the no-reply window
+    first = None
+    for _ in range(60):
+        if r.step().faults:
+            first = r.t
+            break
+    assert first is not None and first - last_reply >= b.no_reply_after_s
+
+
+# ---------------------------------------------------------------------------------------------
+# the port: waiting for a reply
+
+
+@pytest.fixture
+def raw_pty():
+    """A bare pty pair: the backend's port on the slave, the test writes the 'servo' bytes."""
+    import os
+    import tty
+
+    from gaitdeck.hardware.backends.dynamixel import _port_class
+
+    master, slave = os.openpty()
+    tty.setraw(master)
+    port = _port_class()(os.ttyname(slave))
+    port.reply_timeout_ms = 5.0
+    assert port.openPort()
+    yield port, master
+    port.closePort()
+    os.close(master)
+    os.close(slave)
+
+
+def test_a_reply_that_came_while_the_reader_was_away_is_read_not_timed_out(raw_pty):
+    """The SDK reads, then checks the deadline: descheduled between the two, it gave up on a reply
+    that had come in the meantime (the stock PortHandler's isPacketTimeout is true here). The
+    deadline counts only for a read that started after it."""
+    import os
+    import time
+
+    port, master = raw_pty
+    port.reply_timeout_ms = 200.0
+    status = b"\xff\xff\x01\x02\x00\xfc"
+    port.setPacketTimeout(6)
+    os.write(master, status[:3])
+    assert port.readPort(6) == status[:3]  # before the deadline: half a packet
+    time.sleep(0.25)  # the reader is away past the deadline ...
+    os.write(master, status[3:])  # ... while the rest comes in
+    deadline = time.monotonic() + 5.0
+    while port.getBytesAvailable() < 3 and time.monotonic() < deadline:
+        time.sleep(0.001)
+    assert not port.isPacketTimeout()  # the last read started before the deadline
+    assert port.readPort(3) == status[3:]
+    assert port.readPort(6) == b"" and port.isPacketTimeout()  # a read after the deadline, empty
+
+
+def test_waiting_for_a_reply_sleeps_instead_of_spinning(raw_pty):
+    import time
+
+    port, _ = raw_pty
+    port.reply_timeout_ms = 200.0
+    port.setPacketTimeout(6)
+    cpu, wall = time.process_time(), time.monotonic()
+    while not port.readPort(6) and not port.isPacketTimeout():
+        pass  # the SDK's receive loop
+    assert time.monotonic() - wall >= 0.2
+    assert time.process_time() - cpu < 0.05  # not a 200 ms spin (a spinning SDK takes ~0.2 s of CPU)
