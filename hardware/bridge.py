@@ -47,11 +47,7 @@ AUTH_TIMEOUT_S = 10.0
 STAGE_TIMEOUT_S = 2.0  # the engine takes a command on its next tick (10 ms at 100 Hz)
 #: a client whose socket holds more than this unsent is skipped for telemetry (it cannot keep up)
 SLOW_CLIENT_BYTES = 1 << 20
-#: answered at once even while the same client's push is validated (15-100 ms here, a second or
-#: more on a small robot computer): the operator's heartbeats must reach the watchdog and an
-#: e-stop must not wait for an analysis. They overtake only that push: any other message waits
-#: for it, and what comes after that message waits behind it (an estop never overtakes a reset).
-OVERTAKE = frozenset({"estop", "heartbeat", "status", "subscribe"})
+OVERTAKE = P.OVERTAKE  # what does not wait for a push under validation (see protocol)
 #: the lateness values the loop statistics of a telemetry batch are taken over
 STATS_TICKS = 1000
 

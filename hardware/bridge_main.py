@@ -2,12 +2,50 @@
 
 from __future__ import annotations
 
+import json
+import os
+import re
 import signal
 import sys
 import threading
 from pathlib import Path
 
 EXIT_OK, EXIT_REFUSED, EXIT_BAD_INPUT, EXIT_LINK, EXIT_ROBOT = 0, 1, 2, 3, 4
+#: the line a started bridge prints; a parent (the dashboard) reads the URL from it
+READY = re.compile(r" robot at (ws://\S+)")
+#: the last line of a bridge that closed, followed by the robot's last state (standing, estop, ...)
+CLOSED_PREFIX = "gaitdeck bridge: closed; the robot's last state: "
+
+
+def read_handover(stream) -> dict:
+    """A child bridge's first line of stdin: ``{"token": str, "profile": profile file doc or
+    null}`` (the token never appears on a command line or in a file)."""
+    from ..kinematics.errors import InputError
+
+    line = stream.readline()
+    try:
+        doc = json.loads(line)
+    except ValueError:
+        doc = None
+    if not isinstance(doc, dict) or not isinstance(doc.get("token"), str) or len(doc["token"]) < 16:
+        raise InputError("child", "stdin's first line is not {\"token\": TOKEN (16+ characters), \"profile\": ...}")
+    return doc
+
+
+def _watch_parent(stream, parent_pid: int, gone: threading.Event) -> None:
+    """Set ``gone`` when the parent closes our stdin (its end of the pipe) or dies."""
+    def eof():
+        while stream.readline():
+            pass
+        gone.set()
+
+    def pid():
+        while not gone.wait(0.2):
+            if os.getppid() != parent_pid:  # re-parented: the parent died (a copy of the pipe may live on)
+                gone.set()
+
+    threading.Thread(target=eof, name="gaitdeck-parent-eof", daemon=True).start()
+    threading.Thread(target=pid, name="gaitdeck-parent-pid", daemon=True).start()
 
 
 def parse_inject(spec: str) -> tuple[str, int, float]:
@@ -38,8 +76,13 @@ def _schedule_faults(bk, drills: list[tuple[str, int, float]]) -> None:
 
 def run_bridge(backend: str, device: str | None, baud: int | None, protocol: int | None, host: str, port: int,
                token_file: str | None, rate_hz: float, profile_path: str | None, params: str | None,
-               min_margin_m: float | None, inject: list[str] | None = None) -> int:
-    """Run the bridge until SIGINT / SIGTERM, then stand the robot and exit."""
+               min_margin_m: float | None, inject: list[str] | None = None, child: bool = False) -> int:
+    """Run the bridge until SIGINT / SIGTERM, then stand the robot and exit.
+
+    ``child``: the bridge of a dashboard (``gaitdeck serve``'s built-in robot). The token (and
+    the dashboard's robot profile) come on the first line of stdin; when stdin closes or the
+    parent dies (even killed with -9) the robot stands and the bridge exits: no orphan walks on.
+    """
     from ..gait.params_io import load_params_or_preset
     from ..kinematics.errors import InputError
     from ..kinematics.profile import default_profile, load_profile
@@ -51,15 +94,24 @@ def run_bridge(backend: str, device: str | None, baud: int | None, protocol: int
     from .safety import SafetyConfig
 
     try:
-        profile = default_profile() if profile_path is None else load_profile(profile_path)
+        handover = read_handover(sys.stdin) if child else None
+        if handover is not None and handover.get("profile") is not None:
+            from ..kinematics.profile import profile_from_dict
+
+            profile = profile_from_dict(handover["profile"])
+        else:
+            profile = default_profile() if profile_path is None else load_profile(profile_path)
         initial = load_params_or_preset(params or "march_in_place")
         if not 10.0 <= rate_hz <= 1000.0:
             raise InputError("rate", f"{rate_hz:g} Hz is outside 10-1000 Hz")
         drills = [parse_inject(x) for x in inject or []]
         if drills and backend != "servo-sim":
             raise InputError("inject", "fault drills are for the servo-sim backend only")
-        path = Path(token_file) if token_file else default_token_file()
-        token, created = load_or_create_token(path)
+        if handover is not None:
+            path, token, created = None, handover["token"], False
+        else:
+            path = Path(token_file) if token_file else default_token_file()
+            token, created = load_or_create_token(path)
         opts = {}
         if backend == "dynamixel":
             opts = {"device": device or "/dev/ttyUSB0", "baud": baud, "protocol": protocol}
@@ -92,14 +144,24 @@ def run_bridge(backend: str, device: str | None, baud: int | None, protocol: int
         return EXIT_LINK
     if drills:
         _schedule_faults(bk, drills)
-    print(f"gaitdeck bridge: {backend} robot at {bridge.url} ({rate_hz:g} Hz; token in {path}; Ctrl-C stands "
-          "the robot and exits)", flush=True)
-    done = threading.Event()
+    done, parent_gone = threading.Event(), threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: done.set())
+    if child:
+        _watch_parent(sys.stdin, os.getppid(), parent_gone)
+        threading.Thread(target=lambda: (parent_gone.wait(), done.set()), daemon=True).start()
+    where = "token from the dashboard" if child else f"token in {path}"
+    print(f"gaitdeck bridge: {backend} robot at {bridge.url} ({rate_hz:g} Hz; {where}; Ctrl-C stands "
+          "the robot and exits)", flush=True)
     done.wait()
+    if parent_gone.is_set():  # nobody reads our output any more: a write would fail (EPIPE)
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, 1)
+        os.dup2(devnull, 2)
     print("gaitdeck bridge: standing the robot and closing", flush=True)
     bridge.stop()
+    last = bridge.engine.telemetry[-1]["state"] if bridge.engine.telemetry else "never started"
+    print(f"{CLOSED_PREFIX}{last}", flush=True)
     return EXIT_OK
 
 

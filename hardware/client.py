@@ -5,6 +5,11 @@ receiver thread dispatches answers to the waiting call (matched by id), and even
 and telemetry to listeners; a heartbeat thread sends one every 100 ms so the bridge's
 watchdog (0.5 s) stays quiet only while this process is alive and connected.
 
+With ``link=True`` (the dashboard) the WebSocket lives in a link process of its own
+(:mod:`.link`) that sends the operator's heartbeats on its own clock, so they never wait for
+this interpreter's GIL; this process's heartbeats then only tell the link it is alive, and
+``rtt_s`` / ``link_stats`` are the link's round trip to the bridge.
+
 The client keeps the last ``HISTORY`` unsolicited messages other than telemetry (events,
 status, the link-lost notice), numbered in order of arrival, so an event that comes before
 the caller starts waiting is not missed::
@@ -51,9 +56,11 @@ class BridgeError(Exception):
 
 class BridgeClient:
     def __init__(self, url: str, token: str, name: str = "gaitdeck", timeout_s: float = 5.0,
-                 heartbeat_period_s: float = P.HEARTBEAT_PERIOD_S):
+                 heartbeat_period_s: float = P.HEARTBEAT_PERIOD_S, link: bool = False):
         self.url, self.token, self.name, self.timeout_s = url, token, name, timeout_s
         self.heartbeat_period_s = heartbeat_period_s
+        self.link = link
+        self.link_stats: dict = {}  # with link=True: the link process's heartbeat statistics
         self._ws = None
         self._ids = itertools.count(1)
         self._pending: dict[Any, tuple[threading.Event, list]] = {}
@@ -74,7 +81,13 @@ class BridgeClient:
     # ------------------------------------------------------------------ life cycle
     def connect(self) -> "BridgeClient":
         try:
-            self._ws = connect(self.url, open_timeout=self.timeout_s, max_size=None, close_timeout=1.0)
+            if self.link:
+                from .link import LinkTransport
+
+                self._ws = LinkTransport.open(self.url, self.timeout_s, self.heartbeat_period_s, P.PROTOCOL_VERSION,
+                                              P.OVERTAKE)
+            else:
+                self._ws = connect(self.url, open_timeout=self.timeout_s, max_size=None, close_timeout=1.0)
         except (OSError, InvalidURI, WebSocketException, TimeoutError) as e:
             raise BridgeError("link", f"cannot connect to {self.url}: {e}") from None
         self.connected = True
@@ -300,8 +313,14 @@ class BridgeClient:
                 return
             t0 = time.perf_counter()
             try:
-                self.call("heartbeat", timeout_s=2.0)
-                self.rtt_s = time.perf_counter() - t0
+                reply = self.call("heartbeat", timeout_s=2.0)
+                stats = reply.get("link")
+                if isinstance(stats, dict):  # answered by the link process: its round trip to the bridge
+                    self.link_stats = stats
+                    rtt_ms = stats.get("rtt_ms")
+                    self.rtt_s = rtt_ms / 1e3 if isinstance(rtt_ms, (int, float)) else None
+                else:
+                    self.rtt_s = time.perf_counter() - t0
             except BridgeError:
                 if not self.connected:
                     return

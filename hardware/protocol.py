@@ -45,6 +45,12 @@ MAX_MESSAGE_BYTES = 256 * 1024
 HARD_LIMIT_BYTES = 4 * MAX_MESSAGE_BYTES
 TELEMETRY_HZ = 25.0
 HEARTBEAT_PERIOD_S = 0.1  # clients send one every 100 ms; the watchdog trips after 0.5 s
+#: answered at once even while the same client's push is validated (15-100 ms, a second or more
+#: on a small robot computer or a loaded machine): the operator's heartbeats must reach the
+#: watchdog and an e-stop must not wait for an analysis. They overtake only that push: any other
+#: message waits for it, and what comes after that message waits behind it (an estop never
+#: overtakes a reset).
+OVERTAKE = frozenset({"estop", "heartbeat", "status", "subscribe"})
 
 MessageId = Union[Annotated[str, Field(max_length=64)], int, None]
 

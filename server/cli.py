@@ -153,7 +153,7 @@ def cmd_bridge(args) -> int:
     from ..hardware.bridge_main import run_bridge
 
     return run_bridge(args.backend, args.device, args.baud, args.protocol, args.host, args.port, args.token_file,
-                      args.rate, args.profile, args.params, args.min_margin, args.inject)
+                      args.rate, args.profile, args.params, args.min_margin, args.inject, args.child)
 
 
 def cmd_push(args) -> int:
@@ -204,6 +204,9 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--inject", action="append", metavar="FAULT:ID@SECONDS",
                    help="servo-sim fault drill: e.g. drop_reply:5@3 makes servo 5 stop answering 3 s after start "
                         "(drop_reply, corrupt_checksum, error_bit, disappear, ...); repeatable")
+    b.add_argument("--child", action="store_true",
+                   help="run as a dashboard's built-in robot: the token (and profile) come as JSON on the first line "
+                        "of stdin; when stdin closes or the parent dies, the robot stands and the bridge exits")
     b.set_defaults(func=cmd_bridge)
 
     pu = sub.add_parser("push", help="push a parameter set to a bridge (exit 0 accepted, 1 refused, 2 bad input, 3 link, "

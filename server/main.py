@@ -1,4 +1,10 @@
-"""``gaitdeck serve``: FastAPI (uvicorn) and the viser dashboard in one process, one URL."""
+"""``gaitdeck serve``: FastAPI (uvicorn) and the viser dashboard in one process, one URL.
+
+Processes: this one (API, viser, analysis); the link process of the robot connection
+(:mod:`gaitdeck.hardware.link`: the operator's heartbeats); the built-in robot's bridge
+(:mod:`.builtin_bridge`). Ctrl-C (SIGINT) or SIGTERM stops the server, stands the built-in
+robot and exits 0 without a traceback.
+"""
 
 from __future__ import annotations
 
@@ -63,7 +69,7 @@ def attach_robot(ctx, robot: str | None, token_file: str | None) -> str:
     try:
         if robot == "builtin":
             ctx.robot.start_builtin("physics")
-            return f"built-in simulated robot (MuJoCo) at {ctx.robot.url}"
+            return f"built-in simulated robot (MuJoCo, process {ctx.robot.builtin.pid}) at {ctx.robot.url}"
         from ..hardware.auth import default_token_file, read_token
 
         ctx.robot.connect(robot, read_token(token_file or default_token_file()))
@@ -74,8 +80,30 @@ def attach_robot(ctx, robot: str | None, token_file: str | None) -> str:
         return f"robot not connected: the built-in robot failed to start: {e!r}"
 
 
+class _Terminated(Exception):
+    """SIGTERM, re-raised by uvicorn after its shutdown (or during start-up)."""
+
+
 def run_server(host: str, port: int, profile_path: str | None, data_dir: str | None, robot: str | None = "builtin",
                robot_token_file: str | None = None) -> int:
+    """Serve until Ctrl-C / SIGTERM; 0 after a clean stop (also when it comes during start-up)."""
+    import signal
+
+    held: dict = {}
+
+    def terminated(*_):
+        raise _Terminated()
+
+    signal.signal(signal.SIGTERM, terminated)  # uvicorn restores this handler and calls it once it has shut down
+    try:
+        return _serve(host, port, profile_path, data_dir, robot, robot_token_file, held)
+    except (KeyboardInterrupt, _Terminated):
+        return 0
+    finally:
+        _shutdown(held.get("ctx"))
+
+
+def _serve(host, port, profile_path, data_dir, robot, robot_token_file, held: dict) -> int:
     import uvicorn
 
     free, why = port_is_free(host, port)
@@ -87,6 +115,7 @@ def run_server(host: str, port: int, profile_path: str | None, data_dir: str | N
     except InputError as e:
         print(f"gaitdeck: bad input: {e}", file=sys.stderr)
         return 2
+    held["ctx"] = ctx
     robot_line = attach_robot(ctx, robot, robot_token_file)
     config = uvicorn.Config(app, host=host, port=port, log_level="warning")
     server = uvicorn.Server(config)
@@ -94,9 +123,26 @@ def run_server(host: str, port: int, profile_path: str | None, data_dir: str | N
     print(f"gaitdeck: dashboard at http://{shown}:{port}/  (API at /api, OpenAPI at /openapi.json; Ctrl-C stops)",
           flush=True)
     print(f"gaitdeck: {robot_line}", flush=True)
-    try:
-        server.run()
-    finally:
-        ctx.robot.close()
-        ctx.session.close()
+    server.run()  # returns after SIGINT / SIGTERM, re-raising the signal it caught (see run_server)
     return 0
+
+
+def _shutdown(ctx) -> None:
+    """Stand the built-in robot, close the link and the session. A Ctrl-C meanwhile does not cut
+    it short (it is bounded: the child's stand and close, ``builtin_bridge.STOP_TIMEOUT_S``)."""
+    import signal
+
+    if ctx is None:
+        return
+    signal.signal(signal.SIGINT, lambda *_: print("gaitdeck: standing the robot first (a few seconds)", flush=True))
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    robot = getattr(ctx, "robot", None)
+    if robot is not None:
+        builtin = robot.builtin is not None
+        if builtin:
+            print("gaitdeck: stopping; standing the built-in robot", flush=True)
+        last = robot.close()
+        if builtin:
+            print(f"gaitdeck: built-in robot closed ({last or 'no word from it'})", flush=True)
+    ctx.session.close()
+    print("gaitdeck: stopped", flush=True)

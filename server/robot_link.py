@@ -1,9 +1,11 @@
 """The dashboard's side of the robot: one link to a bridge, its telemetry and recordings.
 
-``gaitdeck serve`` starts a simulated bridge in-process by default (the MuJoCo physics
-backend, on 127.0.0.1 with a fresh token) and talks to it through the same WebSocket client
-as to a remote bridge (``--robot ws://HOST:PORT``), so the built-in robot exercises the very
-protocol, validation, lease and watchdog a real robot does.
+``gaitdeck serve`` starts a simulated bridge by default, in a child process of its own
+(:mod:`.builtin_bridge`: the MuJoCo physics backend, on 127.0.0.1 with a fresh token) and talks
+to it through the same client as to a remote bridge (``--robot ws://HOST:PORT``), so the
+built-in robot exercises the very protocol, validation, lease and watchdog a real robot does.
+The client's WebSocket lives in a link process (``BridgeClient(link=True)``, see
+:mod:`gaitdeck.hardware.link`): the operator's heartbeats never wait for this interpreter.
 
 The link keeps the last ``TELEMETRY_WINDOW_S`` of telemetry for the robot panel (commanded vs
 measured joints, current, the measured energy table), records it to MCAP on request, and
@@ -99,7 +101,7 @@ class RobotLink:
         self.on_change = on_change or (lambda: None)
         self._lock = threading.RLock()
         self.client: BridgeClient | None = None
-        self.builtin = None  # the in-process hardware.bridge.Bridge, if any
+        self.builtin = None  # the built-in robot's child process (builtin_bridge.BuiltinBridge), if any
         self.url: str | None = None
         self.error: str | None = None
         self.samples: deque = deque(maxlen=int(TELEMETRY_WINDOW_S * 100 * 1.2))
@@ -122,22 +124,25 @@ class RobotLink:
 
     # ------------------------------------------------------------------ connect
     def start_builtin(self, backend: str = "physics") -> None:
-        """An in-process simulated bridge on a free local port, and connect to it."""
-        import secrets
-
-        from ..gait.presets import get_preset
-        from ..hardware.backends import make_backend
-        from ..hardware.bridge import Bridge
+        """A simulated bridge in a child process on a free local port, and connect to it. A
+        child that does not start raises RobotLinkError("link") with the end of its output."""
+        from .builtin_bridge import BuiltinBridge, BuiltinBridgeError
 
         with self._lock:
             self.disconnect()
-            token = secrets.token_urlsafe(32)
-            bridge = Bridge(make_backend(backend, self.profile), self.profile, token, get_preset("forward_walk"),
-                            host="127.0.0.1", port=0)
-            bridge.start()
+            bridge = BuiltinBridge(self.profile, backend)
+            try:
+                url = bridge.start()
+            except BuiltinBridgeError as e:
+                bridge.kill()
+                self.error = str(e)
+                raise RobotLinkError("link", str(e), field="backend") from None
+            except BaseException:
+                bridge.kill()
+                raise
             self.builtin = bridge
             try:
-                self._attach(bridge.url, token)
+                self._attach(url, bridge.token)
             except BaseException:
                 bridge.stop()
                 self.builtin = None
@@ -151,8 +156,12 @@ class RobotLink:
             self.disconnect()
             self._attach(url, token)
 
+    @staticmethod
+    def _client(url: str, token: str) -> BridgeClient:
+        return BridgeClient(url, token, name="gaitdeck-dashboard", link=True)
+
     def _attach(self, url: str, token: str) -> None:
-        client = BridgeClient(url, token, name="gaitdeck-dashboard")
+        client = self._client(url, token)
         try:
             client.connect()
         except BridgeError as e:
@@ -185,17 +194,21 @@ class RobotLink:
         self._boot_id = boot
         self.client, self.url, self._token, self.error = client, url, token, None
 
-    def disconnect(self) -> None:
+    def disconnect(self) -> str:
+        """Close the link; a built-in robot stands (a walking one finishes its cycle) and its
+        child exits. Returns the child's last line (the robot's last state), or ""."""
         with self._lock:
             self._stop_reconnecting()
             client, self.client, self._token = self.client, None, None
+            builtin, self.builtin = self.builtin, None
+            last = ""
+            if builtin is not None:  # first, while the link still holds the lease: a stand, not a watchdog trip
+                last = builtin.stop()
             if client is not None:  # no longer current first: its link-lost notice is ignored
                 client.close()
-            if self.builtin is not None:
-                self.builtin.stop()
-                self.builtin = None
             self.url = None
             self.stop_recording()
+            return last
 
     close = disconnect
 
@@ -227,7 +240,7 @@ class RobotLink:
         for attempt in itertools.count(1):
             if stop.wait(RECONNECT_DELAYS_S[min(attempt, len(RECONNECT_DELAYS_S)) - 1]):
                 return
-            fresh, failure = BridgeClient(url, token, name="gaitdeck-dashboard"), None
+            fresh, failure = self._client(url, token), None
             try:
                 fresh.connect()  # outside the lock: up to its open timeout
             except BridgeError as e:
@@ -353,6 +366,8 @@ class RobotLink:
             "last_recording": None if self.last_recording is None else str(self.last_recording),
             "events": list(self.events)[-20:], "reconnecting": self.reconnecting, "reconnects": self.reconnects,
             "bad_samples": self.bad_samples, "bad_sample_reason": self.bad_sample_reason,
+            "link": client.link_stats if client is not None else {},
+            "builtin_pid": self.builtin.pid if self.builtin is not None else None,
         }
 
     def add_listener(self, fn: Callable[[dict], None]) -> None:

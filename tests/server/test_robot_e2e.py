@@ -53,7 +53,8 @@ def wait_status(api, predicate, timeout_s: float, what: str) -> dict:
         if predicate(doc):
             return doc
         if time.monotonic() > deadline:
-            raise AssertionError(f"timed out waiting for {what}; last status: {doc['bridge']}")
+            seen = [{k: e.get(k) for k in ("event", "version", "reason") if k in e} for e in list(api.ctx.robot.events)[-8:]]
+            raise AssertionError(f"timed out waiting for {what}; last events: {seen}; last status: {doc['bridge']}")
         time.sleep(0.05)
 
 
