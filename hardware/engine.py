@@ -32,10 +32,13 @@ anyway), but the gait phase by at most one nominal tick (f / rate) and each goal
 ``max speed / rate``: through a stall the gait slows down rather than skips ahead, so no goal
 jumps and the phase sequence is the one the transition check (safety.ramp_goals) generates.
 A simulated robot (``backend.simulated_time``, the physics backend) runs in lockstep instead:
-every tick is exactly one nominal dt of simulated time, and when the wall clock falls behind
-the deadlines are moved on (``sim_lag_s`` adds up by how much), so the simulation runs
-slower than real time for a moment rather than take one long step with the gait held: the
-same push gives the same walk on a loaded machine as on an idle one.
+every tick is exactly one nominal dt of simulated time, never one long step with the gait held,
+so the same push gives the same walk on a loaded machine as on an idle one. After a late
+wake-up the ticks it owes run back to back until the simulation is back on real time; only
+what lies more than ``lockstep_catchup_s`` behind is given up (the deadlines are moved on, the
+ticks counted in ``missed_ticks``). ``sim_lag_s`` is how far the simulation is behind real
+time: what was given up plus the lateness of the latest tick. Without the catch-up every
+scheduler delay of a loaded machine (10-50 ms, many a second) added up for good.
 
 What a pushed set must be checked against is :meth:`Engine.transition_origin`: the blend at
 the cycle boundary where its ramp would start (after any ramp under way), and the stand pose
@@ -75,6 +78,8 @@ class EngineConfig:
     stand_ramp_cycles: float = 0.5  # stand-down after stop / watchdog: one step
     entry_cycles: float = 2.0  # starting from stand: the sway alone is blended in first, feet flat
     heartbeat_timeout_s: float = 0.5
+    #: a simulated robot catches up this far behind real time; a stall beyond it is given up [s]
+    lockstep_catchup_s: float = 0.5
     #: the final clamp allows this fraction of the servo's no-load speed per tick
     speed_limit_fraction: float = 1.0
     telemetry_buffer: int = 4096
@@ -207,7 +212,8 @@ class Engine:
         self._telemetry_cv = threading.Condition()
         self.lateness_s: deque = deque(maxlen=200_000)
         self.missed_ticks = 0
-        self.sim_lag_s = 0.0  # simulated robot: how far the lockstep loop fell behind real time [s]
+        self.sim_lag_s = 0.0  # simulated robot: how far the simulation is behind real time [s]
+        self.sim_given_up_s = 0.0  # simulated robot: the part of the lag given up for good [s]
         self._running = threading.Event()
         self._thread: threading.Thread | None = None
         self._lock = threading.Lock()  # guards the state snapshot read by other threads
@@ -581,18 +587,25 @@ class Engine:
                 time.sleep(deadline - now)
                 now = time.perf_counter()
             late = now - deadline
-            skip = int(late // dt)  # whole ticks missed: counted
-            if skip:
-                self.missed_ticks += skip
-                if lockstep:  # move the deadlines on: the simulation falls behind real time instead
-                    t0 += skip * dt
-                    self.sim_lag_s += skip * dt
-                else:  # keep real time
+            if lockstep:  # every tick runs, back to back while behind; beyond the catch-up, give up
+                drop = math.ceil((late - self.config.lockstep_catchup_s) / dt - 1e-9)
+                if drop > 0:
+                    t0 += drop * dt
+                    self.missed_ticks += drop
+                    self.sim_given_up_s += drop * dt
+                    late -= drop * dt
+                self.sim_lag_s = self.sim_given_up_s + late
+                elapsed = dt
+            else:  # keep real time: whole ticks missed are skipped and counted
+                skip = int(late // dt)
+                if skip:
+                    self.missed_ticks += skip
                     k += skip
-                late -= skip * dt
+                    late -= skip * dt
+                elapsed = (skip + 1) * dt
             self.lateness_s.append(late)
             try:
-                self.tick(dt if lockstep else (skip + 1) * dt, late)
+                self.tick(elapsed, late)
             except Exception as e:  # noqa: BLE001 - the loop must never die silently
                 self.faults = [{"code": "engine", "message": repr(e), "servo_id": None, "joint": None}]
                 if self.state not in ("fault", "closed"):

@@ -1009,16 +1009,48 @@ def test_the_entry_sway_does_not_slide_the_feet(profile):
     assert_no_jump(rig)
 
 
-def test_a_simulated_robot_runs_in_lockstep_through_a_stall(profile):
+def test_a_simulated_robot_runs_in_lockstep_through_a_stall_and_catches_up(profile):
     """Physics backend: every tick is one nominal dt of simulated time whatever the wall clock
-    did; a stall makes the simulation fall behind real time (sim_lag_s), never take a long
-    step with the gait held (which made the simulated robot fall on a loaded machine)."""
+    did, never a long step with the gait held (which made the simulated robot fall on a loaded
+    machine); the ticks a stall held up run back to back until the simulation is on real time
+    again, so the lag does not add up stall after stall."""
     params = get_preset("forward_walk")
     backend = StallingBackend(stall_at=30, stall_s=0.08)
     backend.simulated_time = True
     engine = _walk_through_a_stall(profile, backend, params)
-    assert engine.missed_ticks >= 7 and engine.sim_lag_s >= 0.07
+    assert engine.missed_ticks == 0 and max(engine.lateness_s) >= 0.07  # late, then made up
+    assert engine.sim_given_up_s == 0.0 and engine.sim_lag_s == pytest.approx(engine.lateness_s[-1])
     assert np.allclose(backend.dts, 0.01)  # never a long step
+    assert engine.time_s == pytest.approx(0.01 * engine.tick_index)
+    walking = [s for s in engine.telemetry if s["state"] == "walking"]
+    phases = np.array([s["phase"] for s in walking])
+    assert np.allclose(np.diff(phases), params.frequency * 0.01, rtol=1e-6)  # no slowed tick either
+
+
+def test_a_simulated_robot_gives_up_what_a_stall_holds_beyond_the_catch_up(profile):
+    """Beyond ``lockstep_catchup_s`` behind, the simulation gives the time up (counted in
+    missed_ticks and sim_lag_s) rather than run an ever longer burst."""
+    params = get_preset("forward_walk")
+    backend = StallingBackend(stall_at=30, stall_s=0.08)
+    backend.simulated_time = True
+    engine = Engine(backend, profile, StagedSet.of(get_preset("march_in_place"), "init"),
+                    EngineConfig(entry_cycles=0.0, lockstep_catchup_s=0.03))
+    engine.open()
+    engine.submit("stage", staged=StagedSet.of(params, "v1"))
+    engine.submit("start")
+    engine.start_loop()
+    try:
+        deadline = time.monotonic() + 5.0
+        while backend.calls < 60 and time.monotonic() < deadline:
+            engine.heartbeat()
+            time.sleep(0.01)
+    finally:
+        engine.stop_loop()
+    # 0.08 s held, 0.03 s made up: about 5 ticks given up (more if this machine stalled too)
+    assert engine.missed_ticks >= 4 and engine.sim_given_up_s == pytest.approx(engine.missed_ticks * 0.01)
+    assert engine.sim_lag_s >= engine.sim_given_up_s
+    assert max(engine.lateness_s) <= 0.03 + 1e-9  # never further behind than the catch-up
+    assert np.allclose(backend.dts, 0.01)
     assert engine.time_s == pytest.approx(0.01 * engine.tick_index)
     walking = [s for s in engine.telemetry if s["state"] == "walking"]
     phases = np.array([s["phase"] for s in walking])
