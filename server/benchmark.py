@@ -411,7 +411,22 @@ def main(argv: list[str] | None = None) -> int:
                         help="only the robot bridge: the 100 Hz loop on the emulated servo bus (60 s, 10 s with "
                              "--quick) against a sleep(dt) baseline, and push-to-applied latency")
     parser.add_argument("--bridge-seconds", type=float, default=None, help="length of the bridge run [s]")
+    parser.add_argument("--load", action="store_true",
+                        help="only walking under load: CPU hogs, gaitdeck serve with its built-in robot, Chromium on "
+                             "the page; a walk started from the page for 60 s (15 with --quick): watchdog trips, "
+                             "missed ticks, sim lag, heartbeat round trip (needs Debian chromium)")
+    parser.add_argument("--hogs", type=int, default=4, help="CPU hogs of --load (default 4)")
+    parser.add_argument("--load-seconds", type=float, default=None, help="length of the --load walk [s]")
     args = parser.parse_args(argv)
+    if args.load:
+        from .load_bench import format_load_benchmark, run_load_benchmark
+
+        if args.hogs < 0:
+            parser.error("--hogs must be 0 or more")
+        progress = None if args.json else (lambda msg: print(f"... {msg}", file=sys.stderr, flush=True))
+        r = run_load_benchmark(args.load_seconds or (15.0 if args.quick else 60.0), args.hogs, progress=progress)
+        print(json.dumps(r, indent=2) if args.json else format_load_benchmark(r))
+        return 0
     if args.bridge:
         from ..hardware.bench import format_bridge_benchmark, run_bridge_benchmark
 

@@ -1,6 +1,6 @@
 """The robot panel in a real headless Chromium, against the real server with the built-in
-simulated robot (the MuJoCo bridge in-process, as ``gaitdeck serve --robot builtin`` starts
-it), and the panel's HTML builders: what the bridge says (reasons, versions, fault
+simulated robot (the MuJoCo bridge in its child process, as ``gaitdeck serve --robot builtin``
+starts it), and the panel's HTML builders: what the bridge says (reasons, versions, fault
 messages) is shown as text, never as markup.
 
 The browser test walks the panel as an operator does: the left "Robot" tab, the status
@@ -205,7 +205,7 @@ def test_push_start_estop_reset_from_the_robot_panel(robot_server, browser):
         zmp = _wait_panel(page, ".gd-preflight .gd-zmp-margin", "the pre-flight's ZMP margin")
         assert zmp.inner_text() == f"{margin:.1f} mm"
         # the minimum is the bridge's own (its status' safety), not a number written in the panel
-        minimum = srv.ctx.robot.builtin.safety.min_zmp_margin_m * 1000
+        minimum = _robot(srv)["bridge"]["safety"]["min_zmp_margin_m"] * 1000  # the child bridge's own setting
         assert f"the bridge needs ≥ {minimum:.3g} mm" in page.locator(".gd-preflight").inner_text()
 
         # push: accepted in the panel, staged on the bridge under the version the panel names
