@@ -47,6 +47,7 @@ AUTH_TIMEOUT_S = 10.0
 STAGE_TIMEOUT_S = 2.0  # the engine takes a command on its next tick (10 ms at 100 Hz)
 #: a client whose socket holds more than this unsent is skipped for telemetry (it cannot keep up)
 SLOW_CLIENT_BYTES = 1 << 20
+READER_CLOCK_S = 0.02  # how often the server loop tells the engine it runs (the watchdog's reader check)
 OVERTAKE = P.OVERTAKE  # what does not wait for a push under validation (see protocol)
 #: the lateness values the loop statistics of a telemetry batch are taken over
 STATS_TICKS = 1000
@@ -165,8 +166,10 @@ class Bridge:
             self.port = server.sockets[0].getsockname()[1] if self.port == 0 else self.port
             self._ready.set()
             telemetry = asyncio.create_task(self._telemetry_pump())
+            reader = asyncio.create_task(self._reader_clock())
             await self._stop_async.wait()
             telemetry.cancel()
+            reader.cancel()
 
     @property
     def url(self) -> str:
@@ -409,6 +412,12 @@ class Bridge:
             await client.ws.send(text)
         except ConnectionClosed:
             pass
+
+    async def _reader_clock(self) -> None:
+        """Tell the engine this loop runs (it reads the heartbeats): see Engine.reader_ran."""
+        while True:
+            self.engine.reader_ran()
+            await asyncio.sleep(READER_CLOCK_S)
 
     async def _telemetry_pump(self) -> None:
         # absolute deadlines on the loop's clock: sleep(period) after the work ran at 23-24 Hz

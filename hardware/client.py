@@ -39,6 +39,7 @@ log = logging.getLogger("gaitdeck.bridge.client")
 #: unsolicited messages (telemetry excepted) kept for ``wait_for(..., since=mark)``: each event
 #: comes with a status, so this is the last 128 events; a mark that old is an error, not a miss
 HISTORY = 256
+ALIVE_ID = "alive-"  # ids of the heartbeats to a link process (this client's calls use integers)
 _JSON_KINDS = {list: "array", str: "string", int: "number", float: "number", bool: "boolean", type(None): "null"}
 
 
@@ -245,6 +246,9 @@ class BridgeClient:
             for raw in self._ws:
                 msg = self._decode(raw)
                 re = msg.get("re")
+                if isinstance(re, str) and re.startswith(ALIVE_ID) and self.link:
+                    self._link_answer(msg)
+                    continue
                 if isinstance(re, (str, int)) and not isinstance(re, bool):  # ids are ours: str or int
                     with self._lock:
                         waiter = self._pending.pop(re, None)
@@ -308,19 +312,34 @@ class BridgeClient:
                 pass
 
     def _heartbeat(self) -> None:
+        if self.link:
+            return self._alive()
         while not self._closed.wait(self.heartbeat_period_s):
             if not self.connected:
                 return
             t0 = time.perf_counter()
             try:
-                reply = self.call("heartbeat", timeout_s=2.0)
-                stats = reply.get("link")
-                if isinstance(stats, dict):  # answered by the link process: its round trip to the bridge
-                    self.link_stats = stats
-                    rtt_ms = stats.get("rtt_ms")
-                    self.rtt_s = rtt_ms / 1e3 if isinstance(rtt_ms, (int, float)) else None
-                else:
-                    self.rtt_s = time.perf_counter() - t0
+                self.call("heartbeat", timeout_s=2.0)
+                self.rtt_s = time.perf_counter() - t0
             except BridgeError:
                 if not self.connected:
                     return
+
+    def _alive(self) -> None:
+        """With a link process: tell it this process is alive, every period, without waiting for
+        its answer (the receiver takes it: ``_link_answer``), so the signal needs this
+        interpreter only for a moment each time."""
+        for n in itertools.count(1):
+            if self._closed.wait(self.heartbeat_period_s) or not self.connected:
+                return
+            try:
+                self._ws.send(json.dumps({"v": P.PROTOCOL_VERSION, "type": "heartbeat", "id": f"{ALIVE_ID}{n}"}))
+            except (ConnectionClosed, OSError):
+                return
+
+    def _link_answer(self, msg: dict) -> None:
+        stats = msg.get("link")
+        if isinstance(stats, dict):  # the link process's round trip to the bridge, and its other numbers
+            self.link_stats = stats
+            rtt_ms = stats.get("rtt_ms")
+            self.rtt_s = rtt_ms / 1e3 if isinstance(rtt_ms, (int, float)) else None

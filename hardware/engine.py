@@ -204,6 +204,7 @@ class Engine:
         self.stop_request: str | None = None  # "stop" (cycle boundary) or "watchdog" (half cycle)
         self.faults: list[dict] = []
         self.last_heartbeat = clock()
+        self._reader_runs: tuple[float, float] | None = None  # the last two reader_ran() times, once called
         self.goal = self._stand_goal(stand)
         self.measurement: Measurement | None = None
         self.rate_limited_ticks = 0
@@ -226,6 +227,21 @@ class Engine:
     def heartbeat(self) -> None:
         self.last_heartbeat = self.clock()
 
+    def reader_ran(self) -> None:
+        """Called by the thread that reads the heartbeats (the bridge's server loop) every few
+        ms. Once it has, the watchdog trips only when that reader has run twice after the
+        heartbeat was due and still saw none: a bridge process that was stalled as a whole
+        (a loaded machine) wakes with heartbeats queued unread, and the engine thread, waking
+        first, took that for a lost link."""
+        now = self.clock()
+        self._reader_runs = (now if self._reader_runs is None else self._reader_runs[1], now)
+
+    def _heartbeat_lost(self) -> bool:
+        due = self.last_heartbeat + self.config.heartbeat_timeout_s
+        if self.clock() <= due:
+            return False
+        return self._reader_runs is None or self._reader_runs[0] > due
+
     # ------------------------------------------------------------------ the tick
     def open(self) -> Measurement:
         self.measurement = self.backend.open(self.goal.copy())
@@ -243,8 +259,7 @@ class Engine:
         self.tick_index += 1
         self.time_s += elapsed
         self._take_commands()
-        if self.state == "walking" and self.stop_request is None \
-                and self.clock() - self.last_heartbeat > self.config.heartbeat_timeout_s:
+        if self.state == "walking" and self.stop_request is None and self._heartbeat_lost():
             self.stop_request = "watchdog"
             self._event("watchdog", reason=f"no heartbeat for {self.config.heartbeat_timeout_s:g} s: "
                                            "finishing the step, then standing")
