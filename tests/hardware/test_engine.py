@@ -449,6 +449,33 @@ def test_heartbeats_keep_it_walking(profile):
     assert rig.engine.state == "walking" and not rig.events_of("watchdog")
 
 
+def test_the_watchdog_waits_for_a_stalled_reader_to_read_what_came_meanwhile(profile):
+    """With a heartbeat reader attached (the bridge's server loop), silence counts only once the
+    reader has run twice after the heartbeat was due: a bridge process stalled as a whole wakes
+    with heartbeats queued unread. A reader that runs and sees none trips it at once."""
+    rig = Rig(profile)
+    rig.walk()
+    e = rig.engine
+    e.reader_ran()
+    rig.run(80, heartbeat=False)  # 0.8 s: the whole process stalled, the reader did not run
+    assert not rig.events_of("watchdog") and e.stop_request is None
+    e.reader_ran()  # it runs once (its read of the queue is still to come) ...
+    rig.tick(heartbeat=False)
+    assert not rig.events_of("watchdog")
+    e.heartbeat()  # ... and the queued heartbeat is read: walking on
+    last_heartbeat = rig.t[0]
+    e.reader_ran()
+    rig.run(10, heartbeat=False)
+    assert not rig.events_of("watchdog") and e.state == "walking"
+    # the reader keeps running and nothing comes: the trip is as late as without a reader
+    for _ in range(80):
+        e.reader_ran()
+        rig.tick(heartbeat=False)
+        if rig.events_of("watchdog"):
+            break
+    assert rig.events_of("watchdog") and 0.5 < rig.t[0] - last_heartbeat <= 0.5 + 2 * DT + 1e-9
+
+
 # ---------------------------------------------------------------------------- e-stop, faults, falls
 
 
