@@ -23,7 +23,7 @@ ROOT = Path(__file__).resolve().parents[1]
 PACKAGE_DIRS = ("gait", "kinematics", "hardware", "server", "web_assets")
 #: package modules that only ``gaitdeck bench`` runs: they may import the ``bench`` extra
 BENCH_MODULES = ("server/benchmark.py", "server/dashboard/bench.py", "server/dashboard/browser.py",
-                 "hardware/bench.py", "hardware/backends/bus_bench.py")
+                 "hardware/bench.py", "hardware/backends/bus_bench.py", "server/load_bench.py")
 #: modules whose distribution's metadata does not list them (cmeel wheels install under a prefix)
 KNOWN_PROVIDERS = {"pinocchio": {"pin"}}
 #: modules a test writes into its own temp folder and imports from there

@@ -1,0 +1,35 @@
+"""Walking from the page survives a busy machine: the shorter version of ``gaitdeck bench
+--load`` (4 CPU hogs, each its own session, the real ``gaitdeck serve`` with its built-in robot,
+real Chromium rendering the dashboard; a walk started from the page, a second page opened
+halfway; Ctrl-C at the end).
+
+What must hold whatever else the machine runs: the robot walks in every poll, no watchdog trip,
+Ctrl-C exits 0 without a traceback with the robot standing. The simulation may give up time
+only when the machine cannot give the robot's process the ~17 % of a core it needs; the bound
+here (a quarter of the walk) catches the old in-process robot (half the ticks missed), not a
+busy neighbour.
+"""
+
+from __future__ import annotations
+
+import pytest
+
+from gaitdeck.server.dashboard.browser import chromium_executable
+
+
+def test_a_walk_started_from_the_page_goes_on_under_four_cpu_hogs():
+    import os
+
+    if chromium_executable() is None:
+        if os.environ.get("CI", "").lower() == "true":
+            pytest.fail("chromium is not installed, and CI=true forbids skipping the browser tests")
+        pytest.skip("chromium is not installed (apt install chromium)")
+    from gaitdeck.server.load_bench import format_load_benchmark, run_load_benchmark
+
+    r = run_load_benchmark(seconds=20.0, hogs=4)
+    print(format_load_benchmark(r))
+    assert r["watchdog_trips"] == 0, format_load_benchmark(r)
+    assert r["polls"] >= 3 and r["walking_polls"] == r["polls"], format_load_benchmark(r)
+    assert r["sigint"]["exit_code"] == 0 and not r["sigint"]["traceback"], format_load_benchmark(r)
+    assert "standing" in (r["sigint"]["robot_closed"] or ""), format_load_benchmark(r)
+    assert r["sim_lag_s"]["given_up_during_walk"] <= 0.25 * r["seconds"], format_load_benchmark(r)
