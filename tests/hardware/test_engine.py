@@ -878,10 +878,10 @@ class StallingBackend(IdealBackend):
         return super().step(cmd, dt_s)
 
 
-def _walk_through_a_stall(profile, backend, params):
+def _walk_through_a_stall(profile, backend, params, config=None):
     """The real-time loop walking ``params`` over ``backend`` for 60 ticks (one of them stalls)."""
     engine = Engine(backend, profile, StagedSet.of(get_preset("march_in_place"), "init"),
-                    EngineConfig(entry_cycles=0.0))
+                    config or EngineConfig(entry_cycles=0.0))
     engine.open()
     engine.submit("stage", staged=StagedSet.of(params, "v1"))
     engine.submit("start")
@@ -1060,19 +1060,7 @@ def test_a_simulated_robot_gives_up_what_a_stall_holds_beyond_the_catch_up(profi
     params = get_preset("forward_walk")
     backend = StallingBackend(stall_at=30, stall_s=0.08)
     backend.simulated_time = True
-    engine = Engine(backend, profile, StagedSet.of(get_preset("march_in_place"), "init"),
-                    EngineConfig(entry_cycles=0.0, lockstep_catchup_s=0.03))
-    engine.open()
-    engine.submit("stage", staged=StagedSet.of(params, "v1"))
-    engine.submit("start")
-    engine.start_loop()
-    try:
-        deadline = time.monotonic() + 5.0
-        while backend.calls < 60 and time.monotonic() < deadline:
-            engine.heartbeat()
-            time.sleep(0.01)
-    finally:
-        engine.stop_loop()
+    engine = _walk_through_a_stall(profile, backend, params, EngineConfig(entry_cycles=0.0, lockstep_catchup_s=0.03))
     # 0.08 s held, 0.03 s made up: about 5 ticks given up (more if this machine stalled too)
     assert engine.missed_ticks >= 4 and engine.sim_given_up_s == pytest.approx(engine.missed_ticks * 0.01)
     assert engine.sim_lag_s >= engine.sim_given_up_s
