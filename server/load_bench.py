@@ -118,7 +118,10 @@ def start_walk_from_page(page, timeout_s: float = 60.0) -> None:
     page.get_by_role("button", name="Start", exact=True).click()
 
 
-def run_load_benchmark(seconds: float = 60.0, hogs: int = 4, progress=None) -> dict:
+def run_load_benchmark(seconds: float = 60.0, hogs: int = 4, progress=None, browser=None) -> dict:
+    """The run; ``browser``: a playwright Chromium already launched (the tests'), else its own."""
+    import contextlib
+
     from playwright.sync_api import sync_playwright
 
     from .dashboard import browser as br
@@ -138,39 +141,38 @@ def run_load_benchmark(seconds: float = 60.0, hogs: int = 4, progress=None) -> d
         serve.wait_up(180)
         say(f"starting {hogs} CPU hogs, then Chromium on the dashboard")
         hog_procs = start_hogs(hogs, seconds + 240)
-        with sync_playwright() as p:
-            browser = br.launch(p)
-            try:
-                page = br.open_dashboard(browser, serve.base + "/", timeout_s=120)
-                t_click = time.monotonic()
-                start_walk_from_page(page, timeout_s=120)
-                while serve.robot()["bridge"].get("state") != "walking":
-                    if time.monotonic() - t_click > 120:
-                        raise RuntimeError("the robot did not start walking within 120 s of the click")
-                    time.sleep(0.2)
-                first = serve.robot()
-                say(f"walking; measuring for {seconds:g} s (a second page opens halfway)")
-                t0 = time.monotonic()
-                second, t_open = None, None
-                while (t := time.monotonic() - t0) < seconds:
-                    if second is None and t >= seconds / 2:  # opened without waiting: the polls go on meanwhile
-                        t_open = time.monotonic()
-                        second = browser.new_page(viewport={"width": 1280, "height": 720})
-                        second.goto(serve.base + "/", wait_until="commit")
-                    if t_open is not None and "second_page_ready_s" not in report and second.evaluate(br.JS_READY):
-                        report["second_page_ready_s"] = time.monotonic() - t_open
-                    doc = serve.robot()
-                    for e in doc.get("events", []):
-                        events.setdefault(json.dumps(e, sort_keys=True), e)
-                    polls.append({"t": t, "state": (doc.get("bridge") or {}).get("state"), "loop": doc.get("loop") or {},
-                                  "link": doc.get("link") or {}, "connected": doc.get("connected")})
-                    time.sleep(1.0)
-                last = serve.robot()
-                if second is not None:
-                    second.close()
-                page.close()
-            finally:
-                browser.close()
+        with contextlib.ExitStack() as own:
+            if browser is None:
+                browser = br.launch(own.enter_context(sync_playwright()))
+                own.callback(browser.close)
+            page = br.open_dashboard(browser, serve.base + "/", timeout_s=120)
+            t_click = time.monotonic()
+            start_walk_from_page(page, timeout_s=120)
+            while serve.robot()["bridge"].get("state") != "walking":
+                if time.monotonic() - t_click > 120:
+                    raise RuntimeError("the robot did not start walking within 120 s of the click")
+                time.sleep(0.2)
+            first = serve.robot()
+            say(f"walking; measuring for {seconds:g} s (a second page opens halfway)")
+            t0 = time.monotonic()
+            second, t_open = None, None
+            while (t := time.monotonic() - t0) < seconds:
+                if second is None and t >= seconds / 2:  # opened without waiting: the polls go on meanwhile
+                    t_open = time.monotonic()
+                    second = browser.new_page(viewport={"width": 1280, "height": 720})
+                    second.goto(serve.base + "/", wait_until="commit")
+                if t_open is not None and "second_page_ready_s" not in report and second.evaluate(br.JS_READY):
+                    report["second_page_ready_s"] = time.monotonic() - t_open
+                doc = serve.robot()
+                for e in doc.get("events", []):
+                    events.setdefault(json.dumps(e, sort_keys=True), e)
+                polls.append({"t": t, "state": (doc.get("bridge") or {}).get("state"), "loop": doc.get("loop") or {},
+                              "link": doc.get("link") or {}, "connected": doc.get("connected")})
+                time.sleep(1.0)
+            last = serve.robot()
+            if second is not None:
+                second.close()
+            page.close()
         report["load_during"] = os.getloadavg()
     finally:
         stop_hogs(hog_procs)

@@ -13,21 +13,11 @@ reports it.
 
 from __future__ import annotations
 
-import pytest
 
-from gaitdeck.server.dashboard.browser import chromium_executable
-
-
-def test_a_walk_started_from_the_page_goes_on_under_four_cpu_hogs():
-    import os
-
-    if chromium_executable() is None:
-        if os.environ.get("CI", "").lower() == "true":
-            pytest.fail("chromium is not installed, and CI=true forbids skipping the browser tests")
-        pytest.skip("chromium is not installed (apt install chromium)")
+def test_a_walk_started_from_the_page_goes_on_under_four_cpu_hogs(browser):
     from gaitdeck.server.load_bench import format_load_benchmark, run_load_benchmark
 
-    r = run_load_benchmark(seconds=20.0, hogs=4)
+    r = run_load_benchmark(seconds=20.0, hogs=4, browser=browser)
     print(format_load_benchmark(r))
     assert r["watchdog_trips"] == 0, format_load_benchmark(r)
     assert r["polls"] >= 3 and r["walking_polls"] == r["polls"], format_load_benchmark(r)
