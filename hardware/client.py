@@ -5,6 +5,11 @@ receiver thread dispatches answers to the waiting call (matched by id), and even
 and telemetry to listeners; a heartbeat thread sends one every 100 ms so the bridge's
 watchdog (0.5 s) stays quiet only while this process is alive and connected.
 
+With ``link=True`` (the dashboard) the WebSocket lives in a link process of its own
+(:mod:`.link`) that sends the operator's heartbeats on its own clock, so they never wait for
+this interpreter's GIL; this process's heartbeats then only tell the link it is alive, and
+``rtt_s`` / ``link_stats`` are the link's round trip to the bridge.
+
 The client keeps the last ``HISTORY`` unsolicited messages other than telemetry (events,
 status, the link-lost notice), numbered in order of arrival, so an event that comes before
 the caller starts waiting is not missed::
@@ -34,6 +39,7 @@ log = logging.getLogger("gaitdeck.bridge.client")
 #: unsolicited messages (telemetry excepted) kept for ``wait_for(..., since=mark)``: each event
 #: comes with a status, so this is the last 128 events; a mark that old is an error, not a miss
 HISTORY = 256
+ALIVE_ID = "alive-"  # ids of the heartbeats to a link process (this client's calls use integers)
 _JSON_KINDS = {list: "array", str: "string", int: "number", float: "number", bool: "boolean", type(None): "null"}
 
 
@@ -51,9 +57,11 @@ class BridgeError(Exception):
 
 class BridgeClient:
     def __init__(self, url: str, token: str, name: str = "gaitdeck", timeout_s: float = 5.0,
-                 heartbeat_period_s: float = P.HEARTBEAT_PERIOD_S):
+                 heartbeat_period_s: float = P.HEARTBEAT_PERIOD_S, link: bool = False):
         self.url, self.token, self.name, self.timeout_s = url, token, name, timeout_s
         self.heartbeat_period_s = heartbeat_period_s
+        self.link = link
+        self.link_stats: dict = {}  # with link=True: the link process's heartbeat statistics
         self._ws = None
         self._ids = itertools.count(1)
         self._pending: dict[Any, tuple[threading.Event, list]] = {}
@@ -74,7 +82,13 @@ class BridgeClient:
     # ------------------------------------------------------------------ life cycle
     def connect(self) -> "BridgeClient":
         try:
-            self._ws = connect(self.url, open_timeout=self.timeout_s, max_size=None, close_timeout=1.0)
+            if self.link:
+                from .link import LinkTransport
+
+                self._ws = LinkTransport.open(self.url, self.timeout_s, self.heartbeat_period_s, P.PROTOCOL_VERSION,
+                                              P.OVERTAKE)
+            else:
+                self._ws = connect(self.url, open_timeout=self.timeout_s, max_size=None, close_timeout=1.0)
         except (OSError, InvalidURI, WebSocketException, TimeoutError) as e:
             raise BridgeError("link", f"cannot connect to {self.url}: {e}") from None
         self.connected = True
@@ -232,6 +246,9 @@ class BridgeClient:
             for raw in self._ws:
                 msg = self._decode(raw)
                 re = msg.get("re")
+                if isinstance(re, str) and re.startswith(ALIVE_ID) and self.link:
+                    self._link_answer(msg)
+                    continue
                 if isinstance(re, (str, int)) and not isinstance(re, bool):  # ids are ours: str or int
                     with self._lock:
                         waiter = self._pending.pop(re, None)
@@ -295,6 +312,8 @@ class BridgeClient:
                 pass
 
     def _heartbeat(self) -> None:
+        if self.link:
+            return self._alive()
         while not self._closed.wait(self.heartbeat_period_s):
             if not self.connected:
                 return
@@ -305,3 +324,22 @@ class BridgeClient:
             except BridgeError:
                 if not self.connected:
                     return
+
+    def _alive(self) -> None:
+        """With a link process: tell it this process is alive, every period, without waiting for
+        its answer (the receiver takes it: ``_link_answer``), so the signal needs this
+        interpreter only for a moment each time."""
+        for n in itertools.count(1):
+            if self._closed.wait(self.heartbeat_period_s) or not self.connected:
+                return
+            try:
+                self._ws.send(json.dumps({"v": P.PROTOCOL_VERSION, "type": "heartbeat", "id": f"{ALIVE_ID}{n}"}))
+            except (ConnectionClosed, OSError):
+                return
+
+    def _link_answer(self, msg: dict) -> None:
+        stats = msg.get("link")
+        if isinstance(stats, dict):  # the link process's round trip to the bridge, and its other numbers
+            self.link_stats = stats
+            rtt_ms = stats.get("rtt_ms")
+            self.rtt_s = rtt_ms / 1e3 if isinstance(rtt_ms, (int, float)) else None

@@ -449,6 +449,33 @@ def test_heartbeats_keep_it_walking(profile):
     assert rig.engine.state == "walking" and not rig.events_of("watchdog")
 
 
+def test_the_watchdog_waits_for_a_stalled_reader_to_read_what_came_meanwhile(profile):
+    """With a heartbeat reader attached (the bridge's server loop), silence counts only once the
+    reader has run twice after the heartbeat was due: a bridge process stalled as a whole wakes
+    with heartbeats queued unread. A reader that runs and sees none trips it at once."""
+    rig = Rig(profile)
+    rig.walk()
+    e = rig.engine
+    e.reader_ran()
+    rig.run(80, heartbeat=False)  # 0.8 s: the whole process stalled, the reader did not run
+    assert not rig.events_of("watchdog") and e.stop_request is None
+    e.reader_ran()  # it runs once (its read of the queue is still to come) ...
+    rig.tick(heartbeat=False)
+    assert not rig.events_of("watchdog")
+    e.heartbeat()  # ... and the queued heartbeat is read: walking on
+    last_heartbeat = rig.t[0]
+    e.reader_ran()
+    rig.run(10, heartbeat=False)
+    assert not rig.events_of("watchdog") and e.state == "walking"
+    # the reader keeps running and nothing comes: the trip is as late as without a reader
+    for _ in range(80):
+        e.reader_ran()
+        rig.tick(heartbeat=False)
+        if rig.events_of("watchdog"):
+            break
+    assert rig.events_of("watchdog") and 0.5 < rig.t[0] - last_heartbeat <= 0.5 + 2 * DT + 1e-9
+
+
 # ---------------------------------------------------------------------------- e-stop, faults, falls
 
 
@@ -851,10 +878,10 @@ class StallingBackend(IdealBackend):
         return super().step(cmd, dt_s)
 
 
-def _walk_through_a_stall(profile, backend, params):
+def _walk_through_a_stall(profile, backend, params, config=None):
     """The real-time loop walking ``params`` over ``backend`` for 60 ticks (one of them stalls)."""
     engine = Engine(backend, profile, StagedSet.of(get_preset("march_in_place"), "init"),
-                    EngineConfig(entry_cycles=0.0))
+                    config or EngineConfig(entry_cycles=0.0))
     engine.open()
     engine.submit("stage", staged=StagedSet.of(params, "v1"))
     engine.submit("start")
@@ -1009,15 +1036,17 @@ def test_the_entry_sway_does_not_slide_the_feet(profile):
     assert_no_jump(rig)
 
 
-def test_a_simulated_robot_runs_in_lockstep_through_a_stall(profile):
+def test_a_simulated_robot_runs_in_lockstep_through_a_stall_and_catches_up(profile):
     """Physics backend: every tick is one nominal dt of simulated time whatever the wall clock
-    did; a stall makes the simulation fall behind real time (sim_lag_s), never take a long
-    step with the gait held (which made the simulated robot fall on a loaded machine)."""
+    did, never a long step with the gait held (which made the simulated robot fall on a loaded
+    machine); the ticks a stall held up run back to back until the simulation is on real time
+    again, so the lag does not add up stall after stall."""
     params = get_preset("forward_walk")
     backend = StallingBackend(stall_at=30, stall_s=0.08)
     backend.simulated_time = True
     engine = _walk_through_a_stall(profile, backend, params)
-    assert engine.missed_ticks >= 7 and engine.sim_lag_s >= 0.07
+    assert engine.missed_ticks == 0 and max(engine.lateness_s) >= 0.07  # late, then made up
+    assert engine.sim_given_up_s == 0.0 and engine.sim_lag_s == pytest.approx(engine.lateness_s[-1])
     assert np.allclose(backend.dts, 0.01)  # never a long step
     assert engine.time_s == pytest.approx(0.01 * engine.tick_index)
     walking = [s for s in engine.telemetry if s["state"] == "walking"]
@@ -1149,3 +1178,21 @@ def test_the_status_phase_is_within_the_cycle_and_cycles_count_them(profile):
     s = e.status()
     assert s["cycles"] == e.phase and 0.0 <= s["phase"] < 1.0
     assert s["phase"] == pytest.approx(e.phase - math.floor(e.phase), abs=1e-12)
+
+
+def test_a_simulated_robot_gives_up_what_a_stall_holds_beyond_the_catch_up(profile):
+    """Beyond ``lockstep_catchup_s`` behind, the simulation gives the time up (counted in
+    missed_ticks and sim_lag_s) rather than run an ever longer burst."""
+    params = get_preset("forward_walk")
+    backend = StallingBackend(stall_at=30, stall_s=0.08)
+    backend.simulated_time = True
+    engine = _walk_through_a_stall(profile, backend, params, EngineConfig(entry_cycles=0.0, lockstep_catchup_s=0.03))
+    # 0.08 s held, 0.03 s made up: about 5 ticks given up (more if this machine stalled too)
+    assert engine.missed_ticks >= 4 and engine.sim_given_up_s == pytest.approx(engine.missed_ticks * 0.01)
+    assert engine.sim_lag_s >= engine.sim_given_up_s
+    assert max(engine.lateness_s) <= 0.03 + 1e-9  # never further behind than the catch-up
+    assert np.allclose(backend.dts, 0.01)
+    assert engine.time_s == pytest.approx(0.01 * engine.tick_index)
+    walking = [s for s in engine.telemetry if s["state"] == "walking"]
+    phases = np.array([s["phase"] for s in walking])
+    assert np.allclose(np.diff(phases), params.frequency * 0.01, rtol=1e-6)  # no slowed tick either
