@@ -26,6 +26,7 @@ from __future__ import annotations
 import argparse
 import io
 import os
+import secrets
 import signal
 import socket
 import subprocess
@@ -68,10 +69,14 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
+TOKEN = secrets.token_urlsafe(32)  # the dashboard's token (gaitdeck serve --token)
+AUTH = {"Authorization": f"Bearer {TOKEN}"}
+
+
 def start_server(data_dir: str, log_path: Path, log) -> tuple[subprocess.Popen, str]:
     port = free_port()
     proc = subprocess.Popen([sys.executable, "-m", "gaitdeck.server.cli", "serve", "--port", str(port),
-                             "--data-dir", data_dir, "--robot", "none"],
+                             "--data-dir", data_dir, "--robot", "none", "--token", TOKEN],
                             stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
     base = f"http://127.0.0.1:{port}"
 
@@ -79,7 +84,7 @@ def start_server(data_dir: str, log_path: Path, log) -> tuple[subprocess.Popen, 
         if proc.poll() is not None:
             raise Timeout(f"gaitdeck serve exited with {proc.returncode}:\n{log_path.read_text()}")
         try:
-            return httpx.get(f"{base}/api/health", timeout=1.0).status_code == 200
+            return httpx.get(f"{base}/api/health", headers=AUTH, timeout=1.0).status_code == 200
         except httpx.HTTPError:
             return False
 
@@ -103,7 +108,7 @@ def stop_server(proc: subprocess.Popen) -> None:
 
 
 def robot(base: str) -> dict:
-    return httpx.get(f"{base}/api/robot", timeout=10).json()
+    return httpx.get(f"{base}/api/robot", headers=AUTH, timeout=10).json()
 
 
 def view_pixels(png: bytes) -> np.ndarray:
@@ -245,7 +250,7 @@ def robot_picture(page, base: str, out: Path) -> None:
     """Connect the built-in robot, push, start; shoot once it walks the pushed set. The
     simulated robot can fall when the machine stalls its loop (software WebGL and the
     physics share the cores): then reset and try again, a few times."""
-    r = httpx.post(f"{base}/api/robot/connect", timeout=60)  # no body: the built-in simulated robot
+    r = httpx.post(f"{base}/api/robot/connect", headers=AUTH, timeout=60)  # no body: the built-in simulated robot
     if r.status_code != 200:
         raise Timeout(f"POST /api/robot/connect: {r.status_code} {r.text}")
     tab(page, "Gait", "Robot").click()
@@ -271,7 +276,7 @@ def shoot(base: str, out: Path) -> None:
     with sync_playwright() as p:
         browser = br.launch(p)
         try:
-            page = br.open_dashboard(browser, base + "/", viewport=VIEWPORT)
+            page = br.open_dashboard(browser, f"{base}/?token={TOKEN}", viewport=VIEWPORT)
             time.sleep(1.0)
             br.dismiss_notifications(page)  # "Software WebGL rendering detected" on a GPU-less VM
             dashboard_picture(page, out / "screenshot.png")

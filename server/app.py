@@ -10,6 +10,7 @@ from fastapi import FastAPI
 
 from .context import AppContext
 from .limits import BodyLimits
+from .security import install as install_security
 
 
 def create_app(ctx: AppContext) -> FastAPI:
@@ -30,6 +31,7 @@ def create_app(ctx: AppContext) -> FastAPI:
     app.state.ctx = ctx
     app.add_middleware(BodyLimits)
     install_routers(app, ctx)
+    install_security(app, ctx.security)  # outermost: Host, token, Origin and type before the body
     if ctx.dashboard is not None:
         ctx.dashboard.mount(app)
     return app

@@ -1,6 +1,7 @@
 """The ``gaitdeck`` command line.
 
     gaitdeck serve [--host H] [--port P] [--profile FILE] [--data-dir DIR] [--robot builtin|none|ws://HOST:PORT]
+                   [--token T | --token-file F | --no-token] [--allow-origin O] [--allow-host H]
     gaitdeck bridge --backend dynamixel|servo-sim|physics [--device DEV --baud B --protocol 1|2]
                     [--host H --port P] [--token-file FILE] [--rate HZ]
     gaitdeck push PARAMS --bridge ws://HOST:PORT [--token-file FILE] [--start] [--wait S] [--hold S]
@@ -153,7 +154,9 @@ def cmd_urdf(args) -> int:
 def cmd_serve(args) -> int:
     from .main import run_server
 
-    return run_server(args.host, args.port, args.profile, args.data_dir, args.robot, args.robot_token_file)
+    return run_server(args.host, args.port, args.profile, args.data_dir, args.robot, args.robot_token_file,
+                      security=dict(token=args.token, token_file=args.token_file, no_token=args.no_token,
+                                    allow_origins=args.allow_origin or (), allow_hosts=args.allow_host or ()))
 
 
 def cmd_bridge(args) -> int:
@@ -194,6 +197,13 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--robot", default="builtin",
                    help="builtin (an in-process simulated robot, MuJoCo; the default), none, or ws://HOST:PORT of a bridge")
     s.add_argument("--robot-token-file", help="token file of the remote bridge (default ~/.config/gaitdeck/bridge-token)")
+    s.add_argument("--token", help="the secret of the dashboard's URL (default: a new random one, printed in the URL)")
+    s.add_argument("--token-file", help="read the token from this file (created 0600 with a random one if missing)")
+    s.add_argument("--no-token", action="store_true", help="no token (loopback only; Host and Origin are still checked)")
+    s.add_argument("--allow-origin", action="append", metavar="ORIGIN",
+                   help="another origin (scheme://host[:port]) whose pages may change state, e.g. a reverse proxy's")
+    s.add_argument("--allow-host", action="append", metavar="NAME", help="another name the server answers to "
+                   "(the Host header), e.g. a DNS name of a wide bind; * for any")
     s.set_defaults(func=cmd_serve)
 
     b = sub.add_parser("bridge", help="run the robot bridge (real Dynamixel bus, emulated bus or MuJoCo robot)")

@@ -19,4 +19,5 @@ class AppContext:
     store: object = None  # server.store.PresetStore, set by main
     dashboard: object = None  # server.dashboard.Dashboard, or None (API only, e.g. in tests)
     robot: object = None  # server.robot_link.RobotLink (made on first use if main did not)
+    security: object = None  # server.security.Policy: who may talk to the app (set by main)
     extras: dict = field(default_factory=dict)

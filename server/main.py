@@ -29,8 +29,9 @@ def port_is_free(host: str, port: int) -> tuple[bool, str]:
     return True, ""
 
 
-def build(host: str, profile_path: str | None, data_dir: str | None, dashboard: bool = True):
-    """The app and its context (also used by the tests)."""
+def build(host: str, profile_path: str | None, data_dir: str | None, dashboard: bool = True, policy=None):
+    """The app and its context (also used by the tests). ``policy``: who may talk to it
+    (``server.security.Policy``); default: port 8080 with a fresh token."""
     from ..kinematics.profile import default_profile, load_profile
     from .app import create_app
     from .context import AppContext
@@ -38,7 +39,10 @@ def build(host: str, profile_path: str | None, data_dir: str | None, dashboard: 
 
     profile = default_profile() if profile_path is None else load_profile(profile_path)
     ddir = Path(data_dir) if data_dir else default_data_dir()
-    ctx = AppContext(profile=profile, session=TuningSession(profile), data_dir=ddir)
+    from .security import serve_policy
+
+    ctx = AppContext(profile=profile, session=TuningSession(profile), data_dir=ddir,
+                     security=policy if policy is not None else serve_policy(host, 8080))
     try:
         from .store import PresetStore
 
@@ -75,7 +79,7 @@ def attach_robot(ctx, robot: str | None, token_file: str | None) -> str:
 
 
 def run_server(host: str, port: int, profile_path: str | None, data_dir: str | None, robot: str | None = "builtin",
-               robot_token_file: str | None = None) -> int:
+               robot_token_file: str | None = None, security: dict | None = None) -> int:
     import uvicorn
 
     free, why = port_is_free(host, port)
@@ -83,16 +87,17 @@ def run_server(host: str, port: int, profile_path: str | None, data_dir: str | N
         print(f"gaitdeck: cannot serve on {host}:{port}: {why}; choose another with --port", file=sys.stderr)
         return 1
     try:
-        app, ctx = build(host, profile_path, data_dir)
+        from .security import serve_policy
+
+        policy = serve_policy(host, port, **(security or {}))  # flags of server.security: token, origins, hosts
+        app, ctx = build(host, profile_path, data_dir, policy=policy)
     except InputError as e:
         print(f"gaitdeck: bad input: {e.describe()}", file=sys.stderr)
         return 2
     robot_line = attach_robot(ctx, robot, robot_token_file)
     config = uvicorn.Config(app, host=host, port=port, log_level="warning")
     server = uvicorn.Server(config)
-    shown = f"[{host}]" if ":" in host else host
-    print(f"gaitdeck: dashboard at http://{shown}:{port}/  (API at /api, OpenAPI at /openapi.json; Ctrl-C stops)",
-          flush=True)
+    print(f"gaitdeck: dashboard at {policy.url}  (API at /api, OpenAPI at /openapi.json; Ctrl-C stops)", flush=True)
     print(f"gaitdeck: {robot_line}", flush=True)
     try:
         server.run()

@@ -45,8 +45,9 @@ ANALYZE_BODY = {
     "requestBody": {
         "required": False,
         "description": "a parameter set (bare, or the parameter file envelope), or {params, sample_rate_hz}, "
-                       "or nothing for the session's current set",
-        "content": {"application/json": {"schema": {"anyOf": [
+                       "or nothing for the session's current set; a YAML parameter file as application/yaml "
+                       "(text/plain is refused, 415)",
+        "content": {"application/yaml": {"schema": {"type": "string"}}, "application/json": {"schema": {"anyOf": [
             {"$ref": "#/components/schemas/GaitParams"},
             {"type": "object", "additionalProperties": False, "properties": {
                 "params": {"$ref": "#/components/schemas/GaitParams"},
@@ -61,7 +62,7 @@ def _body_to_request(body: Any) -> tuple[GaitParams | None, float | None]:
     """Dispatch the analyze body: nothing / {} / bare set / file envelope / AnalyzeRequest."""
     if body is None or body == {} or body == b"":
         return None, None
-    if isinstance(body, (bytes, bytearray)):  # not declared JSON: a parameter file's text
+    if isinstance(body, (bytes, bytearray)):  # application/yaml: a parameter file's text
         try:
             return parse_params_text(bytes(body).decode("utf-8")), None
         except UnicodeDecodeError as e:

@@ -70,12 +70,13 @@ class ImportResult(BaseModel):
 IMPORT_BODY = {
     "requestBody": {
         "required": True,
-        "description": "a JSON or YAML parameter file (bare set or envelope): as the raw body, or uploaded "
-                       f"as the multipart field 'file'; at most {MAX_IMPORT_BYTES} bytes",
+        "description": "a JSON or YAML parameter file (bare set or envelope): as the raw body "
+                       "(application/json, application/yaml), or uploaded as the multipart field 'file' with the "
+                       f"X-Gaitdeck-CSRF header (GET /api/csrf); at most {MAX_IMPORT_BYTES} bytes. text/plain and "
+                       "forms are refused (415): a browser sends them cross-site without asking",
         "content": {
             "application/json": {"schema": {"type": "object"}},
             "application/yaml": {"schema": {"type": "string"}},
-            "text/plain": {"schema": {"type": "string"}},
             "multipart/form-data": {"schema": {"type": "object", "required": ["file"],
                                                "properties": {"file": {"type": "string", "format": "binary"}}}},
         },

@@ -79,13 +79,17 @@ class _App:
 
         from ..main import build
 
+        from ..security import serve_policy
+
         self._tmp = tempfile.TemporaryDirectory(prefix="gaitdeck-bench-")
-        self.app, self.ctx = build("127.0.0.1", None, self._tmp.name, dashboard=True)
-        self.ctx.dashboard.autoplay = False  # the redraw alone, not the walking animation
         with socket.socket() as s:
             s.bind(("127.0.0.1", 0))
             self.port = s.getsockname()[1]
-        self.url = f"http://127.0.0.1:{self.port}/"
+        policy = serve_policy("127.0.0.1", self.port)
+        self.app, self.ctx = build("127.0.0.1", None, self._tmp.name, dashboard=True, policy=policy)
+        self.ctx.dashboard.autoplay = False  # the redraw alone, not the walking animation
+        self.url = policy.url  # the printed URL: each page's token becomes its cookie
+        self.auth = {"Authorization": f"Bearer {policy.token}"}
         self.server = uvicorn.Server(uvicorn.Config(self.app, host="127.0.0.1", port=self.port, log_level="warning"))
         self.thread = threading.Thread(target=self.server.run, name="bench-uvicorn", daemon=True)
 
@@ -96,7 +100,7 @@ class _App:
         deadline = time.monotonic() + 30
         while True:
             try:
-                if httpx.get(f"{self.url}api/health", timeout=1).status_code == 200:
+                if httpx.get(f"{self.ctx.security.origin}/api/health", headers=self.auth, timeout=1).status_code == 200:
                     return self
             except httpx.HTTPError:
                 pass

@@ -24,6 +24,8 @@ import time
 import viser
 
 from ...gait.analysis import GaitResult
+from .. import security
+from ..security import guard_viser
 from . import page
 from .controls import EDIT_GRACE_S, ParamControls, PlaybackControls, SessionControls, ViewControls
 from .panels import PlotsPanel, ReadoutPanels
@@ -45,18 +47,17 @@ def _quiet():
 class Dashboard:
     """The viser dashboard of one ``gaitdeck serve`` process.
 
-    ``host`` is where the browser reaches the app (viser binds there only with
-    ``proxy=False``; proxied, it listens on 127.0.0.1 and the page talks to ``/viser`` on
-    the app's own port). ``viser_port=0`` picks a free port (read it from
-    :attr:`viser_port`). ``autoplay`` starts the walking animation.
+    ``host`` is where the browser reaches the app. viser listens on 127.0.0.1 and answers
+    only the app's ``/viser`` proxy (the page talks to ``/viser`` on the app's own port).
+    ``viser_port=0`` picks a free port (read it from :attr:`viser_port`). ``autoplay``
+    starts the walking animation.
     """
 
-    def __init__(self, ctx, host: str = "127.0.0.1", viser_port: int = 0, *, proxy: bool = True,
+    def __init__(self, ctx, host: str = "127.0.0.1", viser_port: int = 0, *,
                  autoplay: bool = True, frame_rate_hz: float = 30.0, max_redraw_hz: float = 60.0):
         self.ctx = ctx
         self.session = ctx.session
         self.host = host
-        self.proxy = proxy
         self.autoplay = autoplay
         self.frame_interval_s = 1.0 / frame_rate_hz
         self.redraw_interval_s = 1.0 / max_redraw_hz
@@ -86,12 +87,9 @@ class Dashboard:
 
     @property
     def url(self) -> str | None:
-        """viser's own address (the dashboard page is the FastAPI app's ``/``)."""
+        """viser's own address, for the proxy only (the dashboard page is the FastAPI app's ``/``)."""
         port = self.viser_port
-        if port is None:
-            return None
-        host = "127.0.0.1" if self.proxy else self.host
-        return f"http://[{host}]:{port}/" if ":" in host else f"http://{host}:{port}/"
+        return None if port is None else f"http://127.0.0.1:{port}/"
 
     def mount(self, app) -> None:
         """Serve the dashboard page, the websocket proxy and the static files from ``app``."""
@@ -100,9 +98,14 @@ class Dashboard:
     def start(self) -> None:
         if self.server is not None:
             return
-        bind = "127.0.0.1" if self.proxy else self.host
+        guard_viser()
+        guarded_before = security.guarded_servers
         with _quiet():
-            server = viser.ViserServer(host=bind, port=self._requested_port, label="gaitdeck", verbose=False)
+            server = viser.ViserServer(host="127.0.0.1", port=self._requested_port, label="gaitdeck", verbose=False)
+        if security.guarded_servers == guarded_before:  # fail closed: an unguarded port would be open to pages
+            server.stop()
+            raise RuntimeError("viser's websocket server started without gaitdeck's proxy check (a viser version "
+                               "whose server start this gaitdeck does not know); refusing to serve it")
         self.server = server
         server.gui.configure_theme(show_share_button=False, show_logo=False, control_width="large",
                                    brand_color=(29, 110, 200))

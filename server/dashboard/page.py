@@ -1,15 +1,16 @@
 """Serving the dashboard from the FastAPI app: one URL, offline.
 
-viser is not ASGI, so it runs its own websocket server on another port (bound to
-127.0.0.1 when proxied). FastAPI serves:
+viser is not ASGI, so it runs its own websocket server on another port, bound to
+127.0.0.1 and refusing every request without the proxy's secret header
+(:func:`gaitdeck.server.security.guard_viser`: a page cannot reach it directly). FastAPI serves:
 
 * ``/``: viser's own built client (one self-contained page shipped in the viser wheel: no
   CDN), with gaitdeck's title, favicon and styles, and a boot script that points the
   client at the websocket (``?websocket=...``) before the client starts;
 * ``/viser``: a websocket proxy to viser's server that forwards the ``viser-vX.Y.Z``
   subprotocol and every frame unchanged, so the page needs only the one port the user
-  was given (SSH tunnels, containers and firewalls see a single port). With
-  ``proxy=False`` the page connects to viser's port directly instead;
+  was given (SSH tunnels, containers and firewalls see a single port); the security
+  middleware has checked its Host, Origin and token before it gets here;
 * ``/static/<file>`` and ``/favicon.ico``: the files of ``gaitdeck.web_assets``.
 """
 
@@ -27,6 +28,8 @@ from pathlib import Path
 import viser
 from fastapi import FastAPI, Request, WebSocket
 from fastapi.responses import HTMLResponse, Response
+
+from ..security import PROXY_HEADER, PROXY_SECRET
 
 ASSETS = "gaitdeck.web_assets"
 MIME = {".svg": "image/svg+xml", ".css": "text/css; charset=utf-8", ".js": "application/javascript",
@@ -88,7 +91,7 @@ def mount(app: FastAPI, dashboard) -> None:
         if port is None:
             return HTMLResponse("<!doctype html><title>gaitdeck</title><p>The dashboard is not running "
                                 "(the server is starting or stopping).</p>", status_code=503)
-        plain, gz = cache.get("proxy" if dashboard.proxy else "direct", port)
+        plain, gz = cache.get("proxy", port)
         headers = {"Cache-Control": "no-cache"}
         if "gzip" in request.headers.get("accept-encoding", ""):
             return Response(gz, media_type="text/html; charset=utf-8", headers={**headers, "Content-Encoding": "gzip"})
@@ -122,6 +125,7 @@ async def proxy_websocket(ws: WebSocket, viser_port: int | None) -> None:
     offered = [p for p in ws.scope.get("subprotocols", []) if p.startswith("viser-v")]
     try:
         upstream = await websockets.connect(f"ws://127.0.0.1:{viser_port}", subprotocols=offered or None,
+                                            additional_headers={PROXY_HEADER: PROXY_SECRET},
                                             max_size=None, compression=None, open_timeout=5, ping_interval=None)
     except (OSError, asyncio.TimeoutError, websockets.WebSocketException):
         await ws.close(code=1011)

@@ -27,8 +27,32 @@ def free_port(host: str = "127.0.0.1") -> int:
         return s.getsockname()[1]
 
 
+def policy_for(port: int, host: str = "127.0.0.1", **options):
+    """The security policy ``gaitdeck serve --port PORT`` makes (a fresh token by default)."""
+    from gaitdeck.server.security import serve_policy
+
+    return serve_policy(host, port, **options)
+
+
+def login(client, url: str) -> None:
+    """Open the URL the server prints, as a user does: its ``?token=`` becomes the session cookie."""
+    r = client.get(url, follow_redirects=False)
+    assert r.status_code == 303 and "token" not in r.headers["location"], (r.status_code, r.text[:200])
+
+
+def served_client(app, ctx):
+    """A TestClient of the app at its served origin, logged in through the printed URL (use it as a
+    context manager, as TestClient)."""
+    from fastapi.testclient import TestClient
+
+    client = TestClient(app, base_url=ctx.security.origin)
+    login(client, ctx.security.url)
+    return client
+
+
 class LiveServer:
-    """``server.main.build`` served by uvicorn on a free port, in a thread."""
+    """``server.main.build`` served by uvicorn on a free port, in a thread; ``url`` is the URL it
+    prints (with the token), ``auth`` the header scripts send."""
 
     def __init__(self, data_dir, autoplay: bool = False):
         import uvicorn
@@ -36,11 +60,13 @@ class LiveServer:
         from gaitdeck.server.main import build
 
         self.host = "127.0.0.1"
-        self.app, self.ctx = build(self.host, None, str(data_dir), dashboard=True)
+        self.port = free_port(self.host)
+        self.app, self.ctx = build(self.host, None, str(data_dir), dashboard=True, policy=policy_for(self.port))
         # a still robot keeps software WebGL idle between the test's inputs
         self.ctx.dashboard.autoplay = autoplay
-        self.port = free_port(self.host)
         self.base_url = f"http://{self.host}:{self.port}"
+        self.url = self.ctx.security.url
+        self.auth = {"Authorization": f"Bearer {self.ctx.security.token}"}
         self.server = uvicorn.Server(uvicorn.Config(self.app, host=self.host, port=self.port, log_level="warning"))
         self.thread = threading.Thread(target=self.server.run, name="uvicorn-test", daemon=True)
 
@@ -49,7 +75,7 @@ class LiveServer:
         deadline = time.monotonic() + 30
         while True:
             try:
-                if httpx.get(f"{self.base_url}/api/health", timeout=1.0).status_code == 200:
+                if httpx.get(f"{self.base_url}/api/health", headers=self.auth, timeout=1.0).status_code == 200:
                     break
             except httpx.HTTPError:
                 pass

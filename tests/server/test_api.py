@@ -10,7 +10,6 @@ import xml.etree.ElementTree as ET
 import numpy as np
 import pytest
 import yaml
-from fastapi.testclient import TestClient
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -22,6 +21,8 @@ from gaitdeck.kinematics.leg_fk import foot_pose_in_hip
 from gaitdeck.kinematics.profile import JOINTS, LEGS
 from gaitdeck.server.main import build
 
+from .conftest import served_client
+
 
 @pytest.fixture
 def app_ctx(tmp_path):
@@ -32,7 +33,7 @@ def app_ctx(tmp_path):
 
 @pytest.fixture
 def client(app_ctx):
-    with TestClient(app_ctx[0]) as c:
+    with served_client(*app_ctx) as c:
         yield c
 
 
@@ -320,7 +321,7 @@ def _perturbed_params():
 @given(d=_perturbed_params())
 @settings(max_examples=40, deadline=None, suppress_health_check=list(HealthCheck), derandomize=True)
 def test_valid_sets_never_make_a_server_error(app_ctx, d):
-    with TestClient(app_ctx[0]) as client:
+    with served_client(*app_ctx) as client:
         r = client.post("/api/analyze?sample_rate_hz=50", json=d)
         assert r.status_code in (200, 422), r.text
         if r.status_code == 422:
@@ -534,22 +535,43 @@ def test_export_mcap_of_an_unreachable_set_is_422(client):
     assert r.status_code == 422 and r.json()["unreachable"]["leg"] == "right"
 
 
-@pytest.mark.parametrize("media", ["application/json", "application/yaml", "text/plain", None])
+def csrf(client) -> dict:
+    """The header a multipart upload carries (read from the page's origin, as the page would)."""
+    r = client.get("/api/csrf")
+    return {r.json()["header"]: r.json()["csrf_token"]}
+
+
+@pytest.mark.parametrize("media", ["application/json", "application/yaml", "text/yaml"])
 def test_import_raw_body(client, ctx, media):
     version = ctx.session.state().version
-    fmt = "yaml" if media in ("application/yaml", "text/plain") else "json"
+    fmt = "json" if media == "application/json" else "yaml"
     text = dump_params(get_preset("turn_left"), fmt)
-    headers = {"content-type": media} if media else {}
-    r = client.post("/api/import", content=text.encode(), headers=headers)
+    r = client.post("/api/import", content=text.encode(), headers={"content-type": media})
     assert r.status_code == 200, r.text
     assert GaitParams.model_validate(r.json()["params"]) == get_preset("turn_left")
     assert r.json()["applied"] is None and r.json()["saved"] is None
     assert ctx.session.state().version == version  # import alone changes nothing
 
 
+@pytest.mark.parametrize("media, reason", [
+    ("text/plain", "text/plain is refused"), ("application/x-www-form-urlencoded", "x-www-form-urlencoded is refused"),
+    ("multipart/form-data; boundary=x", "multipart upload needs the x-gaitdeck-csrf header"),
+    (None, "without a Content-Type")])
+def test_bodies_a_browser_sends_cross_site_unasked_are_refused_with_415(client, ctx, media, reason):
+    """text/plain, forms and multipart without the CSRF header are what a foreign page can send
+    without a preflight; a body without a type is what a Blob body sends."""
+    before = ctx.session.state().version
+    text = dump_params(get_preset("turn_left"), "yaml").encode()
+    for path in ("/api/import?apply=true&save_as=planted", "/api/analyze"):
+        r = client.post(path, content=text, headers={"content-type": media} if media else {})
+        assert r.status_code == 415 and r.json()["errors"][0]["field"] == "content-type", r.text
+        assert reason in r.json()["detail"]
+    assert ctx.session.state().version == before and client.get("/api/presets/planted").status_code == 404
+
+
 def test_import_upload_apply_and_save(client, ctx):
     text = dump_params(get_preset("march_in_place"), "yaml")
-    r = client.post("/api/import?apply=true&save_as=uploaded&description=from%20a%20file",
+    r = client.post("/api/import?apply=true&save_as=uploaded&description=from%20a%20file", headers=csrf(client),
                     files={"file": ("march.yaml", text.encode(), "application/octet-stream")})
     assert r.status_code == 200, r.text
     body = r.json()
@@ -559,7 +581,7 @@ def test_import_upload_apply_and_save(client, ctx):
     p = client.get("/api/presets/uploaded").json()
     assert p["description"] == "from a file" and GaitParams.model_validate(p["params"]) == get_preset("march_in_place")
     # a bare set (no envelope) as JSON upload
-    r = client.post("/api/import", files={"file": ("bare.json", json.dumps(doc("turn_left")).encode())})
+    r = client.post("/api/import", headers=csrf(client), files={"file": ("bare.json", json.dumps(doc("turn_left")).encode())})
     assert r.status_code == 200 and r.json()["format"] == "json"
 
 
@@ -567,7 +589,7 @@ def test_import_upload_apply_and_save(client, ctx):
     (b'{"frequency": 0.5,', "application/json", ""),
     (b"frequency: [1, 2\n", "application/yaml", ""),
     (b"", "application/json", ""),
-    (b"just some words", "text/plain", ""),
+    (b"just some words", "application/yaml", ""),
     (b"\xff\xfe\x00garbage", "application/octet-stream", ""),
     (b"[" * 5000 + b"]" * 5000, "application/json", ""),
     (json.dumps({**doc("forward_walk"), "frequency": 7.0}).encode(), "application/json", "frequency"),
@@ -585,18 +607,19 @@ def test_import_malformed_files_name_the_field(client, content, media, field):
 
 
 def test_import_multipart_problems(client):
-    r = client.post("/api/import", files={"other": (None, b"hello")})  # a form without the file
+    token = csrf(client)
+    r = client.post("/api/import", headers=token, files={"other": (None, b"hello")})  # a form without the file
     assert r.status_code == 422 and fields(r) == ["file"]
-    r = client.post("/api/import", files={"other": ("x.txt", b"hello")})  # a file under another name is read
+    r = client.post("/api/import", headers=token, files={"other": ("x.txt", b"hello")})  # another name is read
     assert r.status_code == 422 and "mapping" in r.json()["detail"]
-    r = client.post("/api/import", content=b"--nope\r\n\r\n", headers={"content-type": "multipart/form-data"})
+    r = client.post("/api/import", content=b"--nope\r\n\r\n", headers={"content-type": "multipart/form-data", **token})
     assert r.status_code == 422 and fields(r) == ["file"]
-    r = client.post("/api/import", files={"file": ("x.json", b'{"frequency": "fast"}')})
+    r = client.post("/api/import", headers=token, files={"file": ("x.json", b'{"frequency": "fast"}')})
     assert r.status_code == 422 and "frequency" in fields(r)
 
 
 def test_import_too_large_is_413(client):
-    r = client.post("/api/import", content=b" " * (2 << 20), headers={"content-type": "text/plain"})
+    r = client.post("/api/import", content=b" " * (2 << 20), headers={"content-type": "application/yaml"})
     assert r.status_code == 413
 
 

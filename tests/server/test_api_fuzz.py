@@ -26,17 +26,28 @@ MODES = (schemathesis.GenerationMode.POSITIVE, schemathesis.GenerationMode.NEGAT
 
 
 @pytest.fixture(scope="module")
-def api(tmp_path_factory):
+def served(tmp_path_factory):
     app, ctx = build("127.0.0.1", None, str(tmp_path_factory.mktemp("fuzz-data")), dashboard=False)
-    schema = schemathesis.openapi.from_asgi("/openapi.json", app)
-    yield schema
+    yield app, ctx
     ctx.session.close()
+
+
+@pytest.fixture(scope="module")
+def api(served):
+    return schemathesis.openapi.from_asgi("/openapi.json", served[0])
+
+
+@pytest.fixture(scope="module")
+def script_auth(served):
+    """What a script sends: the served origin's Host and the token as a bearer header."""
+    policy = served[1].security
+    return {"Authorization": f"Bearer {policy.token}", "Host": policy.origin.split("//", 1)[1]}
 
 
 def _operations():
     # The labels are fixed by the app; listing them here keeps the test ids readable and
     # makes a forgotten endpoint fail test_every_operation_is_fuzzed.
-    return ["GET /api/health", "GET /api/profile", "GET /api/urdf", "GET /api/params", "PUT /api/params",
+    return ["GET /api/health", "GET /api/csrf", "GET /api/profile", "GET /api/urdf", "GET /api/params", "PUT /api/params",
             "POST /api/params/undo", "POST /api/params/redo", "POST /api/params/reset", "POST /api/analyze",
             "POST /api/ik", "GET /api/presets", "GET /api/presets/{name}", "PUT /api/presets/{name}",
             "DELETE /api/presets/{name}", "GET /api/export", "POST /api/import",
@@ -57,7 +68,7 @@ def test_every_operation_is_fuzzed(api):
 
 @pytest.mark.parametrize("mode", MODES, ids=lambda m: m.value)
 @pytest.mark.parametrize("label", _operations())
-def test_no_input_makes_a_server_error(api, label, mode):
+def test_no_input_makes_a_server_error(api, script_auth, label, mode):
     operation = next(op.ok() for op in api.get_all_operations() if op.ok().label == label)
     seen = []
 
@@ -66,7 +77,7 @@ def test_no_input_makes_a_server_error(api, label, mode):
               suppress_health_check=list(HealthCheck))
     def run(case):
         t0 = time.perf_counter()
-        response = case.call()
+        response = case.call(headers=script_auth)
         seen.append((response.status_code, time.perf_counter() - t0))
         assert response.status_code < 500, (
             f"{case.method} {case.formatted_path} -> {response.status_code}: {response.text[:400]}\n"

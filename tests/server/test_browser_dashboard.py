@@ -40,7 +40,7 @@ def open_page(browser, live_server):
     opened = []
 
     def open_():
-        page = br.open_dashboard(browser, live_server.base_url + "/", viewport=VIEWPORT)
+        page = br.open_dashboard(browser, live_server.url, viewport=VIEWPORT)
         opened.append(page)
         return page
 
@@ -50,7 +50,7 @@ def open_page(browser, live_server):
 
 
 def _api(srv):
-    return httpx.get(f"{srv.base_url}/api/params", timeout=10).json()
+    return httpx.get(f"{srv.base_url}/api/params", headers=srv.auth, timeout=10).json()
 
 
 def _wait(cond, timeout=10.0, what="condition"):
@@ -140,14 +140,14 @@ def test_put_params_moves_the_slider_in_an_open_page(fresh, open_page):
     doc = get_preset("forward_walk").model_dump(mode="json")
     doc["hip_height"] = 0.605
     doc["x"]["terms"][0]["amplitude"] = 0.05
-    r = httpx.put(f"{fresh.base_url}/api/params", json=doc, timeout=10)
+    r = httpx.put(f"{fresh.base_url}/api/params", json=doc, headers=fresh.auth, timeout=10)
     assert r.status_code == 200 and r.json()["error"] is None
     hip.wait_value(0.605, tol=1e-6)
     amp.wait_value(0.05, tol=1e-6)
     assert hip.number_text() == "0.605" and amp.number_text() == "0.05"
     # adding a term over the API adds its sliders to the page
     doc["yaw"]["terms"] = [{"amplitude": 0.02, "multiple": 1, "phase": 0.0}]
-    assert httpx.put(f"{fresh.base_url}/api/params", json=doc, timeout=10).status_code == 200
+    assert httpx.put(f"{fresh.base_url}/api/params", json=doc, headers=fresh.auth, timeout=10).status_code == 200
     br.Slider(page, "yaw1 amplitude [rad]").wait_value(0.02, tol=1e-6)
 
 

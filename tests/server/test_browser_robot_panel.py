@@ -151,7 +151,7 @@ def robot_server(tmp_path_factory):
 
 
 def _robot(srv) -> dict:
-    r = httpx.get(f"{srv.base_url}/api/robot", timeout=10)
+    r = httpx.get(f"{srv.base_url}/api/robot", headers=srv.auth, timeout=10)
     assert r.status_code == 200, r.text
     return r.json()
 
@@ -195,7 +195,7 @@ def _click(page, name: str) -> None:
 
 def test_push_start_estop_reset_from_the_robot_panel(robot_server, browser):
     srv = robot_server
-    page = br.open_dashboard(browser, srv.base_url + "/", viewport=VIEWPORT)
+    page = br.open_dashboard(browser, srv.url, viewport=VIEWPORT)
     try:
         page.evaluate("() => { window.__gdInjected = 0; }")
         _tab(page, "Gait", "Robot").click()
@@ -258,7 +258,7 @@ def test_a_refusal_with_markup_in_its_reason_is_shown_as_text(robot_server, brow
         raise RobotLinkError("refused", f"the bridge refused {INJECTION}", [INJECTION, "ZMP margin 1.0 mm < 5 mm"])
 
     monkeypatch.setattr(srv.ctx.robot, "push", refuse)
-    page = br.open_dashboard(browser, srv.base_url + "/", viewport=VIEWPORT)
+    page = br.open_dashboard(browser, srv.url, viewport=VIEWPORT)
     try:
         page.evaluate("() => { window.__gdInjected = 0; }")
         _tab(page, "Gait", "Robot").click()

@@ -380,7 +380,8 @@ def test_page_routes_and_websocket_proxy(tmp_path):
 
     with LiveServer(tmp_path) as srv:
         base, port = srv.base_url, srv.port
-        page = httpx.get(f"{base}/")
+        web = httpx.Client()
+        page = web.get(srv.url, follow_redirects=True)  # the printed URL: its token becomes the cookie
         assert page.status_code == 200 and page.headers["content-type"].startswith("text/html")
         html = page.text
         assert "<title>gaitdeck</title>" in html and "static/favicon.svg" in html and "static/gaitdeck.css" in html
@@ -388,15 +389,15 @@ def test_page_routes_and_websocket_proxy(tmp_path):
         assert "Viser</title>" not in html
         for path, kind in (("/static/favicon.svg", "image/svg+xml"), ("/static/gaitdeck.css", "text/css"),
                            ("/favicon.ico", "image/svg+xml")):
-            r = httpx.get(base + path)
+            r = web.get(base + path)
             assert r.status_code == 200 and r.headers["content-type"].startswith(kind)
-        assert httpx.get(f"{base}/static/__init__.py").status_code == 404
-        assert httpx.get(f"{base}/static/..%2Fmain.py").status_code == 404
+        assert web.get(f"{base}/static/__init__.py").status_code == 404
+        assert web.get(f"{base}/static/..%2Fmain.py").status_code == 404
 
         import viser
 
         async def handshake():
-            async with websockets.connect(f"ws://127.0.0.1:{port}/viser",
+            async with websockets.connect(f"ws://127.0.0.1:{port}/viser", additional_headers=srv.auth,
                                           subprotocols=[f"viser-v{viser.__version__}"], max_size=None) as ws:
                 first = await asyncio.wait_for(ws.recv(), 10)
                 return ws.subprotocol, first

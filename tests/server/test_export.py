@@ -11,7 +11,6 @@ from collections import defaultdict
 import jsonschema
 import numpy as np
 import pytest
-from fastapi.testclient import TestClient
 from mcap.reader import make_reader
 
 from gaitdeck.gait.analysis import analyze
@@ -21,6 +20,8 @@ from gaitdeck.kinematics.profile import JOINTS, LEGS
 from gaitdeck.server.export import TOPICS, export_params, leg_frame_names, mcap_bytes
 from gaitdeck.server.main import build
 
+from .conftest import served_client
+
 FOXGLOVE = {"/tf": "foxglove.FrameTransform", "/scene/footprints": "foxglove.SceneUpdate",
             "/scene/paths": "foxglove.SceneUpdate", "/scene/support": "foxglove.SceneUpdate"}
 
@@ -28,7 +29,7 @@ FOXGLOVE = {"/tf": "foxglove.FrameTransform", "/scene/footprints": "foxglove.Sce
 @pytest.fixture
 def client(tmp_path):
     app, ctx = build("127.0.0.1", None, str(tmp_path / "data"), dashboard=False)
-    with TestClient(app) as c:
+    with served_client(app, ctx) as c:
         yield c
     ctx.session.close()
 

@@ -6,11 +6,12 @@ from __future__ import annotations
 import re
 
 import pytest
-from fastapi.testclient import TestClient
 
 from gaitdeck.gait.presets import get_preset
 from gaitdeck.server.limits import MAX_BODY_BYTES
 from gaitdeck.server.main import build
+
+from .conftest import served_client
 
 LAUGHS = "".join(f"{c}: &{c} [{', '.join(['*' + p] * 9) if p else ', '.join(['lol'] * 9)}]\n"
                  for p, c in zip([""] + list("abcdefgh"), "abcdefghi"))
@@ -25,7 +26,7 @@ def app_ctx(tmp_path):
 
 @pytest.fixture
 def client(app_ctx):
-    with TestClient(app_ctx[0]) as c:
+    with served_client(*app_ctx) as c:
         yield c
 
 
@@ -37,7 +38,7 @@ def live(client) -> dict:
 def test_a_yaml_alias_bomb_is_refused_with_a_short_answer(client, path):
     before = live(client)
     text = LAUGHS + "gaitdeck: gait-params\nschema_version: *i\nparams: {}\n"
-    r = client.post(path, content=text.encode(), headers={"content-type": "text/plain"})
+    r = client.post(path, content=text.encode(), headers={"content-type": "application/yaml"})
     assert r.status_code == 422 and len(r.content) < 500
     assert re.search(r"more than 50 aliases|expands to more than", r.json()["detail"])
     assert live(client) == before
@@ -46,7 +47,7 @@ def test_a_yaml_alias_bomb_is_refused_with_a_short_answer(client, path):
 
 def test_a_huge_integer_is_a_422_naming_the_field(client):
     body = b'{"frequency": ' + b"9" * 4301 + b"}"
-    for media in ("text/plain", "application/json"):
+    for media in ("application/yaml", "application/json"):
         r = client.post("/api/analyze", content=body, headers={"content-type": media})
         assert r.status_code == 422, media
         assert r.json()["errors"] == [{"field": "frequency", "reason": "an integer of 4301 digits (at most 30)"}]

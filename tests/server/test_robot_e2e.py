@@ -12,14 +12,13 @@ import time
 
 import numpy as np
 import pytest
-from fastapi.testclient import TestClient
 
 from gaitdeck.gait.presets import get_preset
 from gaitdeck.hardware.client import BridgeClient, BridgeError
 from gaitdeck.kinematics.profile import default_profile
 
 from .bridge_process import BridgeProcess, GaitdeckProcess
-from .conftest import free_port
+from .conftest import free_port, served_client
 
 PERIOD_S = get_preset("forward_walk").period_s
 WATCHDOG_S = 0.5
@@ -39,7 +38,7 @@ def api(bridge, tmp_path_factory):
     app, ctx = build("127.0.0.1", None, str(tmp_path_factory.mktemp("data")), dashboard=False)
     line = attach_robot(ctx, bridge.url, str(bridge.token_file))
     assert "robot bridge at" in line, line
-    with TestClient(app) as client:
+    with served_client(app, ctx) as client:
         client.ctx = ctx
         yield client
     ctx.robot.close()
@@ -202,22 +201,23 @@ def test_killing_the_dashboard_trips_the_watchdog_and_stands_within_one_cycle_of
     dash = GaitdeckProcess(["serve", "--port", str(port), "--data-dir", str(tmp_path), "--robot", bridge.url,
                             "--robot-token-file", str(bridge.token_file)])
     try:
+        url = dash.wait_for_line(r"dashboard at (\S+)", 60).group(1)
         dash.wait_for_line(r"robot bridge at ws://", 60)
         import httpx
 
-        base = f"http://127.0.0.1:{port}"
+        web = httpx.Client(base_url=f"http://127.0.0.1:{port}", timeout=30)
         deadline = time.monotonic() + 30
-        while True:  # the URL line comes just before uvicorn listens
+        while True:  # the URL line comes just before uvicorn listens; opening it gives the session cookie
             try:
-                if httpx.get(f"{base}/api/health", timeout=1).status_code == 200:
+                if web.get(url, follow_redirects=False).status_code == 303:
                     break
             except httpx.HTTPError:
                 if time.monotonic() > deadline:
                     raise
                 time.sleep(0.1)
-        r = httpx.post(f"{base}/api/robot/push", json={"params": doc("forward_walk"), "version": "kill-1"}, timeout=30)
+        r = web.post("/api/robot/push", json={"params": doc("forward_walk"), "version": "kill-1"})
         assert r.status_code == 200, r.text
-        assert httpx.post(f"{base}/api/robot/start", timeout=10).status_code == 200
+        assert web.post("/api/robot/start").status_code == 200
         with BridgeClient(bridge.url, bridge.token, name="observer") as observer:
             observer.wait_for(lambda m: m.get("event") == "applied" and m.get("version") == "kill-1", 6 * PERIOD_S + 5,
                               since=0)
