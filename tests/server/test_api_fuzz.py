@@ -33,15 +33,15 @@ def served(tmp_path_factory):
 
 
 @pytest.fixture(scope="module")
-def api(served):
-    return schemathesis.openapi.from_asgi("/openapi.json", served[0])
-
-
-@pytest.fixture(scope="module")
 def script_auth(served):
     """What a script sends: the served origin's Host and the token as a bearer header."""
     policy = served[1].security
     return {"Authorization": f"Bearer {policy.token}", "Host": policy.origin.split("//", 1)[1]}
+
+
+@pytest.fixture(scope="module")
+def api(served, script_auth):
+    return schemathesis.openapi.from_asgi("/openapi.json", served[0], headers=script_auth)
 
 
 def _operations():
@@ -91,3 +91,4 @@ def test_no_input_makes_a_server_error(api, script_auth, label, mode):
             pytest.skip(f"{label} takes no input that could be made invalid")
         raise
     assert seen, "no case was generated"
+    assert not all(code in (401, 403) for code, _ in seen), "every case was refused at the door (token / Host)"
