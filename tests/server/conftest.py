@@ -104,6 +104,22 @@ def live_server(tmp_path_factory):
         yield srv
 
 
+@pytest.fixture(scope="module")
+def robot_server(tmp_path_factory):
+    """The real app (uvicorn on a free port) with the built-in simulated robot attached."""
+    from gaitdeck.server.main import attach_robot
+
+    srv = LiveServer(tmp_path_factory.mktemp("gaitdeck-robot"))
+    line = attach_robot(srv.ctx, "builtin", None)
+    try:
+        assert line.startswith("built-in simulated robot"), line
+        with srv:
+            yield srv
+    finally:
+        srv.ctx.robot.close()
+        srv.ctx.session.close()
+
+
 def chromium_path() -> str | None:
     return shutil.which("chromium") or shutil.which("chromium-browser")
 

@@ -21,7 +21,6 @@ from gaitdeck.gait.presets import get_preset
 from gaitdeck.server.dashboard import browser as br
 from gaitdeck.server.dashboard import robot_panel as rp
 
-from .conftest import LiveServer
 
 VIEWPORT = (1400, 860)
 INJECTION = '<img src=x onerror="window.__gdInjected=1">'
@@ -134,22 +133,6 @@ def test_a_push_without_a_verdict_is_not_shown_as_refused(profile):
 
 
 # --- the panel in the browser -----------------------------------------------------------------------
-@pytest.fixture(scope="module")
-def robot_server(tmp_path_factory):
-    """The real app (uvicorn on a free port) with the built-in simulated robot attached."""
-    from gaitdeck.server.main import attach_robot
-
-    srv = LiveServer(tmp_path_factory.mktemp("gaitdeck-robot"))
-    line = attach_robot(srv.ctx, "builtin", None)
-    try:
-        assert line.startswith("built-in simulated robot"), line
-        with srv:
-            yield srv
-    finally:
-        srv.ctx.robot.close()
-        srv.ctx.session.close()
-
-
 def _robot(srv) -> dict:
     r = httpx.get(f"{srv.base_url}/api/robot", headers=srv.auth, timeout=10)
     assert r.status_code == 200, r.text

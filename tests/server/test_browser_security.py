@@ -19,7 +19,7 @@ from gaitdeck.gait.params_io import dump_params
 from gaitdeck.gait.presets import get_preset
 from gaitdeck.server.dashboard import browser as br
 
-from .conftest import LiveServer, free_port
+from .conftest import free_port
 
 #: The attack: every request of the finding, each awaited; statuses are readable only from the
 #: dashboard's own origin (a foreign page's no-cors answers are opaque, status 0).
@@ -113,21 +113,6 @@ class ForeignSite:
     def __exit__(self, *exc):
         self.server.shutdown()
         self.server.server_close()
-
-
-@pytest.fixture(scope="module")
-def robot_server(tmp_path_factory):
-    from gaitdeck.server.main import attach_robot
-
-    srv = LiveServer(tmp_path_factory.mktemp("gaitdeck-security"))
-    line = attach_robot(srv.ctx, "builtin", None)
-    try:
-        assert line.startswith("built-in simulated robot"), line
-        with srv:
-            yield srv
-    finally:
-        srv.ctx.robot.close()
-        srv.ctx.session.close()
 
 
 def _api(srv, method: str, path: str) -> dict:
