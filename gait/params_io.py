@@ -44,10 +44,16 @@ def parse_params_document(data) -> GaitParams:
         raise params_error_from_validation(e, prefix) from e
 
 
+def load_document_text(text: str | bytes, fmt: str = "auto"):
+    """The parsed JSON or YAML document (``fmt`` 'json', 'yaml' or 'auto') within
+    :data:`PARAMS_LIMITS`, not yet validated; a document over a limit raises
+    :class:`~gaitdeck.kinematics.documents.DocumentError`."""
+    return parse_document(text, fmt, PARAMS_LIMITS, what="parameter file")
+
+
 def parse_params_text(text: str | bytes, fmt: str = "auto") -> GaitParams:
-    """Parse JSON or YAML text (``fmt`` 'json', 'yaml' or 'auto') within :data:`PARAMS_LIMITS`;
-    a document over a limit raises :class:`~gaitdeck.kinematics.documents.DocumentError`."""
-    return parse_params_document(parse_document(text, fmt, PARAMS_LIMITS, what="parameter file"))
+    """Parse JSON or YAML text (``fmt`` 'json', 'yaml' or 'auto') within :data:`PARAMS_LIMITS`."""
+    return parse_params_document(load_document_text(text, fmt))
 
 
 def load_params(path: str | Path) -> GaitParams:

@@ -19,6 +19,7 @@ from __future__ import annotations
 import asyncio
 import itertools
 import logging
+import math
 import secrets
 import threading
 import time
@@ -32,13 +33,14 @@ from websockets.exceptions import ConnectionClosed
 from ..gait.params import GaitParams
 from ..kinematics.profile import RobotProfile
 from . import protocol as P
+from .admission import CLOSE_TRY_LATER, PREAUTH_MAX_BYTES, Admission, PeerFailures, RateLimit, set_frame_limit
 from .auth import token_matches
 from .backends.base import Backend
-from .engine import Engine, EngineConfig, StagedSet
+from .engine import Engine, EngineConfig, StagedSet, Ticket
 from .safety import SafetyConfig, validate_push
 
 log = logging.getLogger("gaitdeck.bridge")
-BRIDGE_VERSION = "0.4"
+BRIDGE_VERSION = "0.5"
 MAX_AUTH_FAILURES = 3
 #: a connection that has not authenticated this long after it opened is closed (1008): anything on
 #: the robot's network could otherwise hold connections open for ever. Authenticated clients stay
@@ -78,6 +80,10 @@ class Client:
     last_seen: float = field(default_factory=time.monotonic)
     #: the close of a connection that did not authenticate in time (kept: a bare task may be collected)
     auth_close: asyncio.Task | None = None
+    peer: str = ""  # the remote address, for the per-address count of wrong tokens
+    rate: RateLimit = field(default_factory=RateLimit)
+    drop_window_start: float = 0.0
+    drops_in_window: int = 0
 
     @property
     def label(self) -> str:
@@ -119,6 +125,10 @@ class Bridge:
         self._validator = ThreadPoolExecutor(1, thread_name_prefix="gaitdeck-validate")
         self.push_log: list[dict] = []
         self.boot_id = secrets.token_hex(8)  # new at every start: a client can tell a restarted bridge
+        self.admission = Admission()
+        self.peer_failures = PeerFailures()
+        self.refused_connections = 0
+        self._refusal_logged = 0.0
 
     # ------------------------------------------------------------------ life cycle
     def start(self, timeout_s: float = 30.0) -> int:
@@ -162,7 +172,7 @@ class Bridge:
         self._stop_async = asyncio.Event()
         try:
             server = await serve(self._handle, self.host, self.port, max_size=P.HARD_LIMIT_BYTES,
-                                 ping_interval=5.0, ping_timeout=5.0)
+                                 ping_interval=5.0, ping_timeout=5.0, process_request=self._admit)
         except OSError as e:
             raise OSError(e.errno, f"cannot listen on {self.host}:{self.port}: {e.strerror}") from None
         async with server:
@@ -180,7 +190,13 @@ class Bridge:
     async def _handle(self, ws: ServerConnection) -> None:
         """One connection's messages, answered in order, except that the few in ``OVERTAKE`` do
         not wait for a push of the same client under validation (at most one is)."""
-        client = Client(ws, next(self._numbers))
+        why = self._refusal(ws)
+        if why is not None:  # admitted by the handshake, but others came meanwhile
+            await ws.close(CLOSE_TRY_LATER, why[:120])
+            return
+        set_frame_limit(ws, PREAUTH_MAX_BYTES)  # a hello or an auth is well under 1 kB
+        peer = ws.remote_address[0] if isinstance(ws.remote_address, tuple) else str(ws.remote_address)
+        client = Client(ws, next(self._numbers), peer=str(peer))
         self.clients.add(client)
         pushing: asyncio.Task | None = None
         # a handle, not a task awaiting the close: cancelling it when the handler ends is a no-op
@@ -190,8 +206,17 @@ class Bridge:
         try:
             async for raw in ws:
                 client.last_seen = time.monotonic()
+                over = client is not self.operator and not client.rate.allow()
+                if over and "estop" not in (raw if isinstance(raw, str) else raw.decode("utf-8", "replace")):
+                    if await self._dropped(client):  # unparsed: a flood costs the read, no more
+                        break
+                    continue
                 msg = await self._parse(client, raw)
                 if msg is None:
+                    continue
+                if over and msg.type != "estop":
+                    if await self._dropped(client):
+                        break
                     continue
                 if pushing is not None and msg.type not in OVERTAKE:
                     await pushing  # a start right after a push starts the pushed set
@@ -199,7 +224,10 @@ class Bridge:
                 if msg.type == "push":
                     pushing = asyncio.create_task(self._answer(client, msg))
                     continue
+                was_authed = client.authed
                 await self._answer(client, msg)
+                if client.authed and not was_authed:
+                    set_frame_limit(ws, P.HARD_LIMIT_BYTES)
                 if client.auth_failures >= MAX_AUTH_FAILURES:
                     await ws.close(1008, "too many failed authentications")
                     break
@@ -213,6 +241,42 @@ class Bridge:
             if self.operator is client:
                 self.operator = None  # the watchdog stands the robot if it was walking
                 self._broadcast_status()
+
+    def _refusal(self, ws) -> str | None:
+        peer = ws.remote_address[0] if isinstance(ws.remote_address, tuple) else str(ws.remote_address)
+        waiting = [c for c in self.clients if not c.authed]
+        why = self.admission.refusal(len(self.clients), len(waiting), sum(1 for c in waiting if c.peer == str(peer)))
+        if why is not None:
+            self.refused_connections += 1
+            if time.monotonic() - self._refusal_logged > 10.0:
+                self._refusal_logged = time.monotonic()
+                log.warning("refusing connections: %s (%d refused so far)", why, self.refused_connections)
+        return why
+
+    def _admit(self, connection, request):
+        """Before the websocket handshake: a connection over the caps gets a plain HTTP 503 and
+        costs neither a handshake nor a handler."""
+        why = self._refusal(connection)
+        return None if why is None else connection.respond(503, f"try again later: {why}\n")
+
+    async def _dropped(self, client: Client) -> bool:
+        """A request over the client's rate is dropped unanswered; once a second the client is
+        told (``rate_limited``, no ``re``: the requests were not read). A client that keeps
+        sending ten times the rate is closed (1008). Returns whether it was closed."""
+        now = time.monotonic()
+        if now - client.drop_window_start >= 1.0:
+            client.drop_window_start, client.drops_in_window = now, 0
+        client.drops_in_window += 1
+        if client.drops_in_window > 10 * client.rate.rate_hz:
+            log.warning("closing %s from %s: a request flood (over %g a second)", client.label, client.peer,
+                        10 * client.rate.rate_hz)
+            await client.ws.close(1008, "request flood: more than ten times the allowed rate")
+            return True
+        if client.drops_in_window == 1:
+            await self._send(client, P.error("rate_limited", f"more than {client.rate.rate_hz:g} requests a second "
+                                                             f"(bursts of {client.rate.burst:g}): requests are dropped "
+                                                             "unanswered; slow down", None, None))
+        return False
 
     def _auth_timeout(self, client: Client, after_s: float) -> None:
         if client.authed or client not in self.clients:
@@ -273,11 +337,17 @@ class Bridge:
         if not client.hello:
             raise P.ProtocolError("hello_first", "say hello first (protocol version check)", "type", msg.id)
         if t == "auth":
+            wait_s = self.peer_failures.blocked_for_s(client.peer)
+            if wait_s > 0:  # not checked: guesses from this address do not count while it waits
+                client.auth_failures = MAX_AUTH_FAILURES
+                raise P.ProtocolError("auth", f"too many wrong tokens from {client.peer}; try again in "
+                                              f"{math.ceil(wait_s):.0f} s", "token", msg.id)
             if token_matches(self.token, msg.token):
                 client.authed = True
                 client.auth_failures = 0
                 return {**ok, "authenticated": True, "status": self.status()}
             client.auth_failures += 1
+            self.peer_failures.failed(client.peer)
             raise P.ProtocolError("auth", "wrong token", "token", msg.id)
         if not client.authed:
             raise P.ProtocolError("auth_required", "authenticate first (auth with the bridge's token)", "type", msg.id)
@@ -301,16 +371,43 @@ class Bridge:
         if t == "push":
             return await self._push(client, msg, ok)
         if t in ("start", "stop", "reset"):
+            # answered with what the engine did on its next tick (10 ms at 100 Hz), awaited here:
+            # what this client sends next waits for it, so an estop after a reset is taken after it
             if t == "start":
                 self.engine.heartbeat()
-            self.engine.submit(t)
-            return ok
+            done, reasons, detail = await self._engine_command(t, msg.id)
+            if not done:
+                raise P.ProtocolError("refused", f"{t} refused: {'; '.join(reasons)}", "type", msg.id,
+                                      reasons=reasons, state=detail)
+            return {**ok, "state": self.engine.state, "detail": detail}
         if t == "disturb":
             if not self.engine.backend.simulated_time:
                 raise P.ProtocolError("not_supported", "disturb is for the physics backend only", "type", msg.id)
             self.engine.submit("disturb", impulse_n_s=np.array(msg.impulse_n_s))
             return ok
         raise P.ProtocolError("unknown_type", f"unhandled message type {t!r}", "type", msg.id)
+
+    async def _engine_command(self, kind: str, re, **args) -> tuple[bool, list[str], str]:
+        """Submit ``kind`` and wait for the engine's answer ``(done, reasons, detail)``. If the
+        engine has not taken it within ``STAGE_TIMEOUT_S`` it is cancelled (never carried out
+        later) and answered ``engine_timeout``."""
+        loop = asyncio.get_running_loop()
+        outcome: asyncio.Future = loop.create_future()
+
+        def reply(done: bool, reasons: list[str], detail: str) -> None:  # engine thread
+            loop.call_soon_threadsafe(lambda: outcome.done() or outcome.set_result((done, list(reasons), detail)))
+
+        ticket = Ticket()
+        self.engine.submit(kind, reply=reply, ticket=ticket, **args)
+        try:
+            return await asyncio.wait_for(asyncio.shield(outcome), STAGE_TIMEOUT_S)
+        except asyncio.TimeoutError:
+            if not ticket.cancel():  # taken in the very last moment: it is being carried out, its answer stands
+                return await outcome
+            what, undone = ("the set", "staged") if kind == "stage" else (f"the {kind}", "carried out")
+            raise P.ProtocolError("engine_timeout", f"the engine did not take {what} within {STAGE_TIMEOUT_S:g} s "
+                                                    f"(its loop is not running); it was not {undone}", "type",
+                                  re) from None
 
     def _lease(self, client: Client, msg, ok: dict) -> dict:
         if msg.action == "release":
@@ -331,44 +428,42 @@ class Bridge:
         return {**ok, "operator": True}
 
     async def _push(self, client: Client, msg, ok: dict) -> dict:
+        """The verdict on a push. A refused one carries ``code`` (see :data:`protocol.REFUSAL_CODES`):
+        ``invalid`` (the set fails its checks), ``robot_state`` (the engine will not stage it now:
+        e-stop, fault, fall, or its starting motion changed during the check), ``lease`` (the
+        lease went to another client during the check) or ``engine_timeout``."""
         loop = asyncio.get_running_loop()
         if self.engine.state in ("estop", "fault", "fallen"):
             reason = f"the robot is in {self.engine.state}: reset first"
             self.push_log.append({"version": msg.version, "accepted": False, "reasons": [reason], "time": time.time()})
-            return {**ok, "type": "refused", "accepted": False, "version": msg.version, "reasons": [reason],
-                    "errors": [], "summary": None, "changes": []}
+            return {**ok, "type": "refused", "code": "robot_state", "accepted": False, "version": msg.version,
+                    "reasons": [reason], "errors": [], "summary": None, "changes": []}
         previous = self.walk_params
         # Checked from where the engine will really start the ramp into it (taken in the
         # validator thread just before the check; Engine.transition_origin is thread-safe).
         verdict = await loop.run_in_executor(
             self._validator, lambda: validate_push(msg.params, msg.version, self.profile,
                                                    self.engine.transition_origin(), self.safety, previous))
+        code = "invalid"
         if verdict.accepted and client is not self.operator:  # the lease was taken meanwhile
-            verdict.accepted, verdict.staged = False, None
+            verdict.accepted, verdict.staged, code = False, None, "lease"
             holder = self.operator.label if self.operator else "nobody"
             verdict.reasons = [f"the operator lease went to {holder} while the set was checked"]
         applies = ""
         if verdict.accepted:
             # The answer is what the engine did with it on its next tick: it refuses a set whose
             # starting motion changed during the check, or any set after an e-stop / fault / fall.
-            outcome: asyncio.Future = loop.create_future()
-
-            def reply(staged: bool, reasons: list[str], when: str) -> None:  # engine thread
-                loop.call_soon_threadsafe(lambda: outcome.done() or outcome.set_result((staged, reasons, when)))
-
-            self.engine.submit("stage", staged=verdict.staged, reply=reply)
             try:
-                staged, reasons, applies = await asyncio.wait_for(outcome, STAGE_TIMEOUT_S)
-            except asyncio.TimeoutError:
-                staged, reasons = False, [f"the engine did not take the set within {STAGE_TIMEOUT_S:g} s "
-                                          "(its loop is not running); it was not staged"]
-                self.engine.submit("unstage", version=msg.version)
+                staged, reasons, applies = await self._engine_command("stage", msg.id, staged=verdict.staged)
+                code = "robot_state"
+            except P.ProtocolError as e:  # engine_timeout: cancelled, never staged
+                staged, reasons, code = False, [e.message], e.code
             if not staged:
                 verdict.accepted, verdict.reasons = False, list(reasons)
         self.push_log.append({"version": msg.version, "accepted": verdict.accepted, "reasons": verdict.reasons,
                               "time": time.time()})
         if not verdict.accepted:
-            return {**ok, "type": "refused", **verdict.to_dict()}
+            return {**ok, "type": "refused", "code": code, **verdict.to_dict()}
         self.walk_params = verdict.staged.gait.params
         return {**ok, "type": "accepted", **verdict.to_dict(), "applies": applies}
 

@@ -1,5 +1,6 @@
 """Domain errors -> HTTP, in one place: a bad field or an unreachable pose is 422 with the
-field path and the reason; an unknown preset 404; a read-only or unreadable preset 409; an
+field path and the reason; an unknown preset 404; a read-only or unreadable preset 409, and
+a change against a version of the live set that is no longer current 409; an
 analysis that does not finish in time 503. Nothing the client sends may produce a 5xx.
 
 Every error body has the same shape: ``{"detail": "...", "errors": [{"field", "reason"}]}``
@@ -19,6 +20,8 @@ from ...gait.analysis import to_jsonable
 from ...kinematics.documents import DocumentTooLargeError
 from ...kinematics.errors import InputError, UnreachablePoseError
 from ..robot_link import RobotLinkError
+from ..files import field_errors
+from ..session import VersionConflictError
 from ..store import PresetNotFoundError, PresetUnreadableError, ReadOnlyPresetError, StoreError
 
 _FIELD_PREFIX = re.compile(r"^([A-Za-z_][A-Za-z0-9_]*(?:\.[A-Za-z0-9_]+)*): (.*)$", re.S)
@@ -42,7 +45,8 @@ class ErrorBody(BaseModel):
 
 def error_responses(*codes: int) -> dict:
     """OpenAPI ``responses`` entries for the given error codes (all share :class:`ErrorBody`)."""
-    what = {404: "unknown preset", 409: "read-only (built-in) or unreadable preset", 413: "body too large",
+    what = {404: "unknown preset", 409: "read-only (built-in) or unreadable preset, or a change based on a version "
+                                        "of the live set that is no longer current", 413: "body too large",
             415: "unsupported media type", 422: "invalid field (path and reason) or unreachable pose",
             503: "the analysis did not finish in time, or the link to the robot bridge failed"}
     return {c: {"model": ErrorBody, "description": what.get(c, "error")} for c in codes}
@@ -78,11 +82,15 @@ def _error(status: int, detail: str, field: str, reason: str, **extra) -> JSONRe
         {"field": field, "reason": reason}], **extra}))
 
 
+def _refused(status: int, exc: Exception, **extra) -> JSONResponse:
+    return JSONResponse(status_code=status, content=to_jsonable({"detail": str(exc), "errors": field_errors(exc),
+                                                                 **extra}))
+
+
 def install(app: FastAPI) -> None:
     @app.exception_handler(InputError)
     async def input_error(request: Request, exc: InputError):
-        errors = getattr(exc, "errors", None) or [{"field": exc.field, "reason": exc.reason}]
-        return JSONResponse(status_code=422, content=to_jsonable({"detail": str(exc), "errors": errors}))
+        return _refused(422, exc)
 
     @app.exception_handler(PayloadTooLargeError)
     @app.exception_handler(DocumentTooLargeError)
@@ -102,19 +110,23 @@ def install(app: FastAPI) -> None:
 
     @app.exception_handler(PresetNotFoundError)
     async def not_found(request: Request, exc: PresetNotFoundError):
-        return _error(404, str(exc), "name", str(exc))
+        return _refused(404, exc)
 
     @app.exception_handler(ReadOnlyPresetError)
     async def read_only(request: Request, exc: ReadOnlyPresetError):
-        return _error(409, str(exc), "name", str(exc))
+        return _refused(409, exc)
 
     @app.exception_handler(PresetUnreadableError)
     async def unreadable(request: Request, exc: PresetUnreadableError):
-        return _error(409, str(exc), "name", exc.reason, file=str(exc.path))
+        return _refused(409, exc, file=str(exc.path))
+
+    @app.exception_handler(VersionConflictError)
+    async def version_conflict(request: Request, exc: VersionConflictError):
+        return _refused(409, exc, current_version=exc.current, set_version=exc.set_version)
 
     @app.exception_handler(StoreError)
     async def store_error(request: Request, exc: StoreError):
-        return _error(409, str(exc), "name", str(exc))
+        return _refused(409, exc)
 
     @app.exception_handler(StarletteHTTPException)
     async def http_error(request: Request, exc: StarletteHTTPException):

@@ -217,11 +217,13 @@ def test_observers_can_estop_but_not_move_the_robot(bridge, clients):
     assert bridge.engine.state == "walking"
     assert obs.estop()["state"] == "estop"
     wait_until(lambda: bridge.engine.state == "estop", 1.0, "the e-stop")
-    op.start()  # refused by the engine until reset
-    time.sleep(0.05)
+    with pytest.raises(BridgeError) as info:  # refused by the engine until reset, and answered so
+        op.start()
+    assert info.value.code == "refused" and info.value.reply["state"] == "estop"
+    assert "reset first" in info.value.reply["reasons"][0]
     assert bridge.engine.state == "estop"
-    op.reset()
-    wait_until(lambda: bridge.engine.state == "standing", 1.0, "the reset")
+    assert op.reset()["state"] == "standing"  # answered once the engine did it
+    assert bridge.engine.state == "standing"
 
 
 # ---------------------------------------------------------------------------- pushes
@@ -492,6 +494,7 @@ def test_heartbeats_and_an_estop_do_not_wait_behind_a_push(bridge, clients, held
     assert pushed and pushed[0]["version"] == "v2"
     # the answer is what the engine did: an e-stop during the check means the set was not staged
     assert pushed[0]["type"] == "refused" and "estop" in pushed[0]["reasons"][0], pushed[0]
+    assert pushed[0]["code"] == "robot_state"  # the robot's state, not the set: a 409 for the dashboard
     assert bridge.engine.staged is None and bridge.walk_params.frequency == get_preset("forward_walk").frequency
 
 
@@ -507,6 +510,7 @@ def test_a_lease_taken_during_the_check_refuses_the_push(bridge, clients, held_v
     held_validation.open()
     pusher.join(5.0)
     assert pushed[0]["type"] == "refused" and "lease went to other" in pushed[0]["reasons"][0], pushed[0]
+    assert pushed[0]["code"] == "lease"
     assert bridge.engine.staged is None
 
 
@@ -527,9 +531,94 @@ def test_a_push_the_engine_does_not_take_is_refused_and_never_staged(bridge, cli
     bridge.engine._running.clear()  # the engine loop stops taking commands
     bridge.engine._thread.join(2.0)
     v = op.push(doc("forward_walk"), "v1")
-    assert v["type"] == "refused" and "did not take the set" in v["reasons"][0]
+    assert v["type"] == "refused" and "did not take the set" in v["reasons"][0] and v["code"] == "engine_timeout"
     bridge.engine.tick()  # it comes back: the stale stage is dropped, not walked
     assert bridge.engine.staged is None
+
+
+def test_a_start_with_nothing_pushed_is_answered_refused_with_the_reason(bridge, clients):
+    op = clients("operator")
+    seen = collect(op)
+    op.acquire_lease()
+    with pytest.raises(BridgeError) as info:
+        op.start()
+    e = info.value
+    assert e.code == "refused" and e.field == "type" and e.reply["state"] == "standing"
+    assert e.reply["reasons"] == ["no parameter set pushed yet: push one first"]
+    assert e.message == "start refused: no parameter set pushed yet: push one first"
+    wait_until(lambda: events(seen, "refused"), 2.0, "the refused event for the other clients")
+    assert events(seen, "refused")[0]["command"] == "start" and bridge.engine.state == "standing"
+
+
+def test_start_stop_and_reset_answer_with_the_state_the_engine_left(bridge, clients):
+    op = clients("operator")
+    op.acquire_lease()
+    assert op.push(doc("forward_walk"), "v1")["type"] == "accepted"
+    started = op.start()
+    assert started["state"] == "walking" and started["detail"] == "walking v1"
+    assert op.start()["detail"] == "walking already"
+    stopped = op.stop()
+    assert stopped["state"] == "walking" and stopped["detail"].startswith("stopping")
+    with pytest.raises(BridgeError) as info:  # a start now would be ignored by the stand-down
+        op.start()
+    assert info.value.code == "refused" and "once it stands" in info.value.reply["reasons"][0]
+    assert op.reset()["detail"] == "nothing to reset (walking)"
+
+
+def test_a_refused_push_says_whether_the_set_or_the_robots_state_was_at_fault(bridge, clients):
+    op = clients("operator")
+    op.acquire_lease()
+    bad = get_preset("forward_walk").model_dump(mode="json")
+    bad["x"]["terms"][0]["amplitude"] = 0.2  # far outside the support polygon
+    assert op.push(bad, "bad")["code"] == "invalid"
+    op.estop()
+    wait_until(lambda: bridge.engine.state == "estop", 2.0, "the e-stop")
+    v = op.push(doc("forward_walk"), "v2")
+    assert v["type"] == "refused" and v["code"] == "robot_state" and "reset first" in v["reasons"][0]
+
+
+def test_a_command_the_engine_does_not_take_is_answered_and_never_carried_out(bridge, clients, monkeypatch):
+    import gaitdeck.hardware.bridge as bridge_module
+
+    monkeypatch.setattr(bridge_module, "STAGE_TIMEOUT_S", 0.3)
+    op = clients("operator")
+    op.acquire_lease()
+    assert op.push(doc("forward_walk"), "v1")["type"] == "accepted"
+    bridge.engine._running.clear()  # the engine loop stops taking commands
+    bridge.engine._thread.join(2.0)
+    with pytest.raises(BridgeError) as info:
+        op.start()
+    assert info.value.code == "engine_timeout" and "did not take the start within 0.3 s" in info.value.message
+    bridge.engine.tick()  # it comes back: the start it was not seen to take does not walk
+    assert bridge.engine.state == "standing"
+
+
+def test_a_push_without_the_lease_is_refused_with_its_holder(bridge, clients):
+    holder = clients("holder")
+    holder.acquire_lease()
+    other = clients("other")
+    with pytest.raises(BridgeError) as info:
+        other.push(doc("forward_walk"), "v1")
+    assert info.value.code == "lease_required" and "held by holder#" in info.value.message
+    with pytest.raises(BridgeError) as info:
+        other.acquire_lease()
+    assert info.value.code == "lease_held" and "holder#" in info.value.message
+
+
+def test_every_error_code_the_bridge_sends_is_documented():
+    """protocol.ERROR_CODES is the table the README copies: a code sent and not listed is a bug."""
+    import ast
+    import inspect
+
+    import gaitdeck.hardware.bridge as bridge_module
+
+    sent = set()
+    for module in (bridge_module, P):
+        for node in ast.walk(ast.parse(inspect.getsource(module))):
+            if isinstance(node, ast.Call) and getattr(node.func, "attr", getattr(node.func, "id", "")) in (
+                    "ProtocolError", "error") and node.args and isinstance(node.args[0], ast.Constant):
+                sent.add(node.args[0].value)
+    assert sent and sent <= set(P.ERROR_CODES), sent - set(P.ERROR_CODES)
 
 
 def test_what_follows_a_push_waits_for_its_verdict(bridge, held_validation):
@@ -708,3 +797,88 @@ def test_unauthenticated_connections_are_not_counted_as_clients(bridge, clients)
         assert op.status()["clients"] == 2
     finally:
         stranger.close()
+
+
+# ---------------------------------------------------------------------------- admission and limits
+
+
+def test_a_large_frame_before_authentication_closes_the_connection_unread(bridge):
+    from gaitdeck.hardware.admission import PREAUTH_MAX_BYTES
+
+    raw = Raw(bridge.url)
+    assert raw.call("hello", protocol=1)["type"] == "hello"
+    raw.send(json.dumps({"v": 1, "type": "auth", "id": 2, "token": "x" * (PREAUTH_MAX_BYTES + 10)}))
+    with pytest.raises(ConnectionClosed) as info:
+        raw.answer(2)
+    assert info.value.rcvd is not None and info.value.rcvd.code == 1009  # message too big
+    ok = Raw(bridge.url).login()  # after auth the full limit holds: a push of a few kB goes through
+    ok.call("lease", id_=3, action="acquire")
+    assert ok.call("push", id_=4, version="v1", params=doc("forward_walk"))["type"] == "accepted"
+    ok.close()
+
+
+def test_connections_over_the_unauthenticated_cap_are_refused_before_the_handshake(bridge):
+    from websockets.exceptions import InvalidStatus
+
+    from gaitdeck.hardware.admission import MAX_UNAUTHENTICATED_PER_PEER
+
+    idle = [connect(bridge.url) for _ in range(MAX_UNAUTHENTICATED_PER_PEER)]
+    try:
+        wait_until(lambda: len(bridge.clients) == MAX_UNAUTHENTICATED_PER_PEER, 5.0, "the idle connections")
+        with pytest.raises(InvalidStatus) as info:
+            connect(bridge.url)
+        assert info.value.response.status_code == 503
+        assert b"from this address that have not authenticated" in info.value.response.body
+        assert bridge.refused_connections == 1
+    finally:
+        for ws in idle:
+            ws.close()
+    wait_until(lambda: len(bridge.clients) == 0, 5.0, "the idle ones gone")
+    Raw(bridge.url).login().close()  # room again
+
+
+def test_wrong_tokens_are_counted_per_address_across_reconnects(bridge):
+    bridge.peer_failures.max_failures = 2
+    answers = []
+    for _ in range(3):  # 3 wrong tokens close a connection; the count goes on in the next one
+        raw = Raw(bridge.url)
+        raw.call("hello", protocol=1)
+        answers.append(raw.call("auth", id_=2, token="wrong-" + "x" * 30))
+        raw.close()
+    assert [a["message"] for a in answers[:2]] == ["wrong token"] * 2
+    assert answers[2]["message"].startswith("too many wrong tokens from 127.0.0.1; try again in")
+    raw = Raw(bridge.url)  # now even the right token waits: guesses are not checked
+    raw.call("hello", protocol=1)
+    assert raw.call("auth", id_=2, token=TOKEN)["code"] == "auth"
+    raw.close()
+    bridge.peer_failures = type(bridge.peer_failures)()
+    Raw(bridge.url).login().close()
+
+
+def test_an_observers_flood_is_dropped_unread_while_the_operator_walks(bridge, clients):
+    op, seen = walking(bridge, clients)
+    flood = Raw(bridge.url).login()
+    for i in range(300):
+        flood.send(json.dumps({"v": 1, "type": "status", "id": 100 + i}))
+    flood.send(json.dumps({"v": 1, "type": "estop", "id": 999}))  # an e-stop is never limited
+    assert flood.answer(999)["state"] == "estop"
+    answered = [m for m in flood.unasked if m.get("type") == "status" and 100 <= (m.get("re") or 0) < 400]
+    limited = [m for m in flood.unasked if m.get("code") == "rate_limited"]
+    assert 90 <= len(answered) <= 100 + 10  # the burst (less hello and auth), and what the rate refilled meanwhile
+    assert len(limited) == 1 and limited[0]["re"] is None and "dropped unanswered" in limited[0]["message"]
+    flood.close()
+    assert not events(seen, "watchdog") and not events(seen, "standing") or bridge.engine.state == "estop"
+
+
+def test_a_client_that_keeps_flooding_is_closed(bridge, caplog):
+    flood = Raw(bridge.url).login()
+    deadline = time.monotonic() + 20.0
+    with pytest.raises(ConnectionClosed) as info:
+        while time.monotonic() < deadline:  # as fast as this client can: far over ten times the rate
+            for i in range(100):
+                flood.send(json.dumps({"v": 1, "type": "status", "id": 100 + i}))
+        flood.answer(10**6, timeout_s=5.0)
+    # the close frame may be lost while this client is still writing: the bridge's word is its log
+    assert info.value.rcvd is None or info.value.rcvd.code == 1008
+    wait_until(lambda: len(bridge.clients) == 0, 10.0, "the flooder closed")
+    assert any("a request flood" in r.getMessage() for r in caplog.records)

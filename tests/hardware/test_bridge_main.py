@@ -26,14 +26,19 @@ TOKEN = "T0ken-for-the-push-tests-0123456789abcdef0"
 RAMP = 0.5
 
 
-@pytest.fixture
-def bridge(profile):
+def started_bridge(profile, stand_ramp_cycles: float = 0.5) -> Bridge:
     backend = IdealBackend()
     backend.simulated_time = False
     b = Bridge(backend, profile, TOKEN, get_preset("march_in_place"), port=0,
-               engine_config=EngineConfig(ramp_cycles=RAMP, stand_ramp_cycles=0.5, entry_cycles=0.0),
-               safety=SafetyConfig(ramp_cycles=RAMP, stand_ramp_cycles=0.5, entry_cycles=0.0))
+               engine_config=EngineConfig(ramp_cycles=RAMP, stand_ramp_cycles=stand_ramp_cycles, entry_cycles=0.0),
+               safety=SafetyConfig(ramp_cycles=RAMP, stand_ramp_cycles=stand_ramp_cycles, entry_cycles=0.0))
     b.start()
+    return b
+
+
+@pytest.fixture
+def bridge(profile):
+    b = started_bridge(profile)
     yield b
     b.engine.submit("estop")
     deadline = time.monotonic() + 2
@@ -95,6 +100,14 @@ def test_bad_input_exits_2_naming_what(bridge, token_file, tmp_path, capsys):
     assert "hold" in capsys.readouterr().err
 
 
+def test_a_file_with_a_huge_integer_exits_2_naming_the_field(bridge, token_file, tmp_path, capsys):
+    """It raised ValueError (Python's 4300-digit limit) with a traceback and exit 1."""
+    path = tmp_path / "big.json"
+    path.write_text('{"frequency": ' + "9" * 4301 + "}")
+    assert push(bridge, token_file, params=str(path)) == EXIT_BAD_INPUT
+    assert capsys.readouterr().err.strip() == "gaitdeck push: bad input: frequency: an integer of 4301 digits (at most 30)"
+
+
 def test_a_wrong_token_exits_2_and_no_bridge_exits_3(bridge, tmp_path, capsys):
     wrong = tmp_path / "wrong"
     wrong.write_text("W" * 43 + "\n")
@@ -147,3 +160,23 @@ def test_parse_inject_names_the_field():
         with pytest.raises(InputError) as e:
             parse_inject(bad)
         assert e.value.field == "inject"
+
+
+def test_a_start_the_robot_refuses_exits_1_and_says_why(profile, token_file, capsys):
+    """push --start to a robot that stands down (a stand-down of 20 cycles: the watchdog trips when
+    the first push command exits): the set is accepted for the next start, the start is refused,
+    and the command says so (it exited 0 before: the start was answered ok and ignored)."""
+    b = started_bridge(profile, stand_ramp_cycles=20.0)
+    try:
+        assert push(b, token_file, version="first", start=True, wait=10.0) == EXIT_OK
+        wait_until(lambda: b.engine.stop_request == "watchdog", 5.0, "the watchdog once the command exited")
+        capsys.readouterr()
+        assert push(b, token_file, version="second", start=True) == EXIT_REFUSED
+        out, err = capsys.readouterr()
+        assert "second accepted (on start)" in out
+        assert "start refused: the robot is stopping" in err and "start again once it stands" in err
+        assert b.engine.state == "walking" and b.engine.staged.gait.version == "second"
+    finally:
+        b.engine.submit("estop")
+        wait_until(lambda: b.engine.state == "estop", 2.0, "the e-stop")
+        b.stop()

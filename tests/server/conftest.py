@@ -107,12 +107,17 @@ def live_server(tmp_path_factory):
 @pytest.fixture(scope="module")
 def robot_server(tmp_path_factory):
     """The real app (uvicorn on a free port) with the built-in simulated robot attached."""
+    yield from served_with_robot(tmp_path_factory.mktemp("gaitdeck-robot"), "builtin", None, "built-in simulated robot")
+
+
+def served_with_robot(data_dir, robot: str, token_file: str | None, says: str):
+    """The live server with its robot attached (``attach_robot``'s line must start with ``says``)."""
     from gaitdeck.server.main import attach_robot
 
-    srv = LiveServer(tmp_path_factory.mktemp("gaitdeck-robot"))
-    line = attach_robot(srv.ctx, "builtin", None)
+    srv = LiveServer(data_dir)
+    line = attach_robot(srv.ctx, robot, token_file)
     try:
-        assert line.startswith("built-in simulated robot"), line
+        assert line.startswith(says), line
         with srv:
             yield srv
     finally:
