@@ -770,7 +770,7 @@ def test_import_and_apply_names_the_live_set_after_the_file(client, ctx):
     r = client.post("/api/import?apply=true", content=text, headers={"content-type": "application/yaml"})
     assert r.status_code == 200 and r.json()["applied"]["name"] == "left_turn"
     bare = json.dumps(doc("march_in_place"))
-    r = client.post("/api/import?apply=true", files={"file": ("my march.json", bare, "application/json")})
+    r = client.post("/api/import?apply=true", headers=csrf(client), files={"file": ("my march.json", bare, "application/json")})
     assert r.status_code == 200 and r.json()["applied"]["name"] == "my_march"
 
 # --- robot-aware bounds ------------------------------------------------------------------------------
