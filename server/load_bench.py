@@ -52,13 +52,25 @@ class Serve:
 
         self.port = port
         self.base = f"http://127.0.0.1:{port}"
+        self.token_file = os.path.join(data_dir, "dashboard-token")  # serve creates it (0600) with a fresh token
         self.proc = subprocess.Popen([sys.executable, "-m", "gaitdeck.server.cli", "serve", "--port", str(port),
-                                      "--data-dir", data_dir], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                      "--data-dir", data_dir, "--token-file", self.token_file],
+                                     stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                                      text=True, bufsize=1, env={**os.environ, "PYTHONUNBUFFERED": "1"})
         self.lines: list[str] = []
         self._reader = threading.Thread(target=lambda: self.lines.extend(ln.rstrip("\n") for ln in self.proc.stdout),
                                         daemon=True)
         self._reader.start()
+
+    @property
+    def headers(self) -> dict:
+        with open(self.token_file, encoding="utf-8") as f:
+            return {"Authorization": f"Bearer {f.read().strip()}"}
+
+    @property
+    def page_url(self) -> str:
+        """The URL a user opens: the token becomes the page's cookie."""
+        return self.base + "/?token=" + self.headers["Authorization"].split(" ", 1)[1]
 
     def wait_up(self, timeout_s: float) -> None:
         import httpx
@@ -66,10 +78,10 @@ class Serve:
         deadline = time.monotonic() + timeout_s
         while True:
             try:
-                r = httpx.get(f"{self.base}/api/robot", timeout=2)
+                r = httpx.get(f"{self.base}/api/robot", timeout=2, headers=self.headers)
                 if r.status_code == 200 and r.json().get("connected"):
                     return
-            except httpx.HTTPError:
+            except (httpx.HTTPError, OSError):  # OSError: the token file is not written yet
                 pass
             if self.proc.poll() is not None or time.monotonic() > deadline:
                 raise RuntimeError("gaitdeck serve did not come up with its robot:\n" + "\n".join(self.lines[-20:]))
@@ -78,7 +90,7 @@ class Serve:
     def robot(self) -> dict:
         import httpx
 
-        return httpx.get(f"{self.base}/api/robot", timeout=10).json()
+        return httpx.get(f"{self.base}/api/robot", timeout=10, headers=self.headers).json()
 
     def interrupt(self, timeout_s: float = 40.0) -> int:
         self.proc.send_signal(signal.SIGINT)
@@ -145,7 +157,7 @@ def run_load_benchmark(seconds: float = 60.0, hogs: int = 4, progress=None, brow
             if browser is None:
                 browser = br.launch(own.enter_context(sync_playwright()))
                 own.callback(browser.close)
-            page = br.open_dashboard(browser, serve.base + "/", timeout_s=120)
+            page = br.open_dashboard(browser, serve.page_url, timeout_s=120)
             t_click = time.monotonic()
             start_walk_from_page(page, timeout_s=120)
             while serve.robot()["bridge"].get("state") != "walking":
@@ -160,7 +172,7 @@ def run_load_benchmark(seconds: float = 60.0, hogs: int = 4, progress=None, brow
                 if second is None and t >= seconds / 2:  # opened without waiting: the polls go on meanwhile
                     t_open = time.monotonic()
                     second = browser.new_page(viewport={"width": 1280, "height": 720})
-                    second.goto(serve.base + "/", wait_until="commit")
+                    second.goto(serve.page_url, wait_until="commit")
                 if t_open is not None and "second_page_ready_s" not in report and second.evaluate(br.JS_READY):
                     report["second_page_ready_s"] = time.monotonic() - t_open
                 doc = serve.robot()

@@ -43,8 +43,9 @@ ANALYZE_BODY = {
     "requestBody": {
         "required": False,
         "description": "a parameter set (bare, or the parameter file envelope), or {params, sample_rate_hz}, "
-                       "or nothing for the session's current set",
-        "content": {"application/json": {"schema": {"anyOf": [
+                       "or nothing for the session's current set; a YAML parameter file as application/yaml "
+                       "(text/plain is refused, 415)",
+        "content": {"application/yaml": {"schema": {"type": "string"}}, "application/json": {"schema": {"anyOf": [
             {"$ref": "#/components/schemas/GaitParams"},
             {"type": "object", "additionalProperties": False, "properties": {
                 "params": {"$ref": "#/components/schemas/GaitParams"},

@@ -80,7 +80,7 @@ def read_set_body(body: Any, wrapper: type[BaseModel]) -> SetBody:
     """Dispatch a body (parsed JSON, or the raw bytes of a non-JSON body) by its shape."""
     if body is None or body == {} or body == b"":
         return SetBody()
-    if isinstance(body, (bytes, bytearray)):  # not declared JSON: a parameter file's text (YAML or JSON)
+    if isinstance(body, (bytes, bytearray)):  # application/yaml (text/plain is refused: server/security.py)
         return SetBody(file=read_params_bytes(bytes(body)))
     if not isinstance(body, dict):
         raise ParamsError("", f"the body must be a JSON object (a parameter file, a bare set or "

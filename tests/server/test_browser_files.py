@@ -33,7 +33,7 @@ def page(browser, live_server):
     live_server.dashboard.files_panel.message.content = ""  # the tab's message is shared: no stale outcome
     context = browser.new_context(accept_downloads=True, viewport={"width": VIEWPORT[0], "height": VIEWPORT[1]})
     p = context.new_page()
-    p.goto(live_server.base_url + "/")
+    p.goto(live_server.url)
     p.wait_for_function(br.JS_READY, timeout=60_000)
     p.get_by_role("tab", name="Files", exact=True).click()
     p.get_by_role("button", name="Export live set", exact=True).wait_for(timeout=10_000)

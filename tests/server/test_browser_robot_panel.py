@@ -21,7 +21,8 @@ from gaitdeck.gait.presets import get_preset
 from gaitdeck.server.dashboard import browser as br
 from gaitdeck.server.dashboard import robot_panel as rp
 
-from .conftest import LiveServer
+from .conftest import served_with_robot
+
 
 VIEWPORT = (1400, 860)
 INJECTION = '<img src=x onerror="window.__gdInjected=1">'
@@ -134,30 +135,8 @@ def test_a_push_without_a_verdict_is_not_shown_as_refused(profile):
 
 
 # --- the panel in the browser -----------------------------------------------------------------------
-@pytest.fixture(scope="module")
-def robot_server(tmp_path_factory):
-    """The real app (uvicorn on a free port) with the built-in simulated robot attached."""
-    yield from _served_with_robot(tmp_path_factory.mktemp("gaitdeck-robot"), "builtin", None,
-                                  "built-in simulated robot")
-
-
-def _served_with_robot(data_dir, robot: str, token_file: str | None, says: str):
-    """The live server with its robot attached (``attach_robot``'s line must start with ``says``)."""
-    from gaitdeck.server.main import attach_robot
-
-    srv = LiveServer(data_dir)
-    line = attach_robot(srv.ctx, robot, token_file)
-    try:
-        assert line.startswith(says), line
-        with srv:
-            yield srv
-    finally:
-        srv.ctx.robot.close()
-        srv.ctx.session.close()
-
-
 def _robot(srv) -> dict:
-    r = httpx.get(f"{srv.base_url}/api/robot", timeout=10)
+    r = httpx.get(f"{srv.base_url}/api/robot", headers=srv.auth, timeout=10)
     assert r.status_code == 200, r.text
     return r.json()
 
@@ -201,7 +180,7 @@ def _click(page, name: str) -> None:
 
 def test_push_start_estop_reset_from_the_robot_panel(robot_server, browser):
     srv = robot_server
-    page = br.open_dashboard(browser, srv.base_url + "/", viewport=VIEWPORT)
+    page = br.open_dashboard(browser, srv.url, viewport=VIEWPORT)
     try:
         page.evaluate("() => { window.__gdInjected = 0; }")
         _tab(page, "Gait", "Robot").click()
@@ -264,7 +243,7 @@ def test_a_refusal_with_markup_in_its_reason_is_shown_as_text(robot_server, brow
         raise RobotLinkError("refused", f"the bridge refused {INJECTION}", [INJECTION, "ZMP margin 1.0 mm < 5 mm"])
 
     monkeypatch.setattr(srv.ctx.robot, "push", refuse)
-    page = br.open_dashboard(browser, srv.base_url + "/", viewport=VIEWPORT)
+    page = br.open_dashboard(browser, srv.url, viewport=VIEWPORT)
     try:
         page.evaluate("() => { window.__gdInjected = 0; }")
         _tab(page, "Gait", "Robot").click()
@@ -371,7 +350,7 @@ def bridges_for_the_panel(tmp_path_factory):
 @pytest.fixture(scope="module")
 def panel_server(bridges_for_the_panel, tmp_path_factory):
     physics, _ = bridges_for_the_panel
-    yield from _served_with_robot(tmp_path_factory.mktemp("gaitdeck-panel"), physics.url, str(physics.token_file),
+    yield from served_with_robot(tmp_path_factory.mktemp("gaitdeck-panel"), physics.url, str(physics.token_file),
                                   "robot bridge at")
 
 
@@ -392,7 +371,7 @@ def test_each_refusal_and_each_stand_down_shows_in_the_panel_in_words(panel_serv
 
     srv = panel_server
     physics, servo = bridges_for_the_panel
-    page = br.open_dashboard(browser, srv.base_url + "/", viewport=VIEWPORT)
+    page = br.open_dashboard(browser, srv.url, viewport=VIEWPORT)
     try:
         _tab(page, "Gait", "Robot").click()
         _wait_panel(page, ".gd-robot-status[data-connected=true][data-state=standing]", "connected and standing")
@@ -401,7 +380,7 @@ def test_each_refusal_and_each_stand_down_shows_in_the_panel_in_words(panel_serv
         _click(page, "Start")
         _message(page, "no parameter set pushed yet")
         _said(page, "refused", "start refused: no parameter set pushed yet")
-        r = httpx.post(f"{srv.base_url}/api/robot/start", timeout=10)
+        r = httpx.post(f"{srv.base_url}/api/robot/start", headers=srv.auth, timeout=10)
         assert r.status_code == 409 and "no parameter set pushed yet" in r.json()["errors"][0]["reason"], r.text
 
         # during an e-stop: a start and a push are refused until reset
@@ -457,7 +436,7 @@ def test_each_refusal_and_each_stand_down_shows_in_the_panel_in_words(panel_serv
         _wait_panel(page, ".gd-robot-status[data-state=standing]", "standing before the fall")
 
         # a fall: a large impulse on the simulated torso
-        r = httpx.post(f"{srv.base_url}/api/robot/disturb", json={"impulse_n_s": [0.0, 120.0, 0.0]}, timeout=10)
+        r = httpx.post(f"{srv.base_url}/api/robot/disturb", json={"impulse_n_s": [0.0, 120.0, 0.0]}, headers=srv.auth, timeout=10)
         assert r.status_code == 200, r.text
         _said(page, "fallen", "fell: the robot fell")
         _wait_panel(page, ".gd-robot-status[data-state=fallen]", "fallen in the status")
@@ -465,7 +444,7 @@ def test_each_refusal_and_each_stand_down_shows_in_the_panel_in_words(panel_serv
         _wait_panel(page, ".gd-robot-status[data-state=standing]", "stood up again")
 
         # a fault: the servo-sim bridge whose servo 5 reports an overload; a reset meets it again
-        r = httpx.post(f"{srv.base_url}/api/robot/connect", json={"url": servo.url, "token": servo.token}, timeout=30)
+        r = httpx.post(f"{srv.base_url}/api/robot/connect", json={"url": servo.url, "token": servo.token}, headers=srv.auth, timeout=30)
         assert r.status_code == 200, r.text
         _wait_panel(page, ".gd-robot-status[data-state=fault]", "the servo fault in the status")
         _click(page, "Reset (after e-stop, fault or fall)")

@@ -41,7 +41,7 @@ def _drag(page, slider: br.Slider, dx_px: float) -> None:
 
 def test_the_hip_height_slider_offers_the_robots_reach_and_says_why_a_typed_value_is_refused(fresh, open_page):
     page = open_page()
-    bounds = httpx.get(f"{fresh.base_url}/api/bounds", timeout=10).json()["bounds"]["hip_height"]
+    bounds = httpx.get(f"{fresh.base_url}/api/bounds", headers=fresh.auth, timeout=10).json()["bounds"]["hip_height"]
     assert bounds["maximum"] < 0.68 and bounds["schema_maximum"] == 1.5
     hip = br.Slider(page, "hip height [m]")
     try:
@@ -91,7 +91,7 @@ def test_a_fine_slider_moves_an_amplitude_a_fraction_of_a_millimetre_per_pixel(f
             resolution[fine] = (v1 - v0) / 30 * 1000  # mm per pixel
             print(f"fine={fine}: span {span * 1000:.1f} mm, 30 px drag moved x1 by {(v1 - v0) * 1000:.1f} mm "
                   f"= {resolution[fine]:.2f} mm/px")
-            httpx.post(f"{fresh.base_url}/api/params/reset", json={"preset": "forward_walk"}, timeout=10)
+            httpx.post(f"{fresh.base_url}/api/params/reset", json={"preset": "forward_walk"}, headers=fresh.auth, timeout=10)
             br.pause(0.6)
     finally:
         _fine(page, True)

@@ -104,11 +104,11 @@ def test_a_dashboard_killed_with_minus_9_leaves_no_orphan_and_the_robot_stands_f
             dash.kill()
 
 
-def _wait_health(base: str, proc: GaitdeckProcess, timeout_s: float = 60.0) -> None:
+def _wait_health(base: str, proc: GaitdeckProcess, headers: dict, timeout_s: float = 60.0) -> None:
     deadline = time.monotonic() + timeout_s
     while True:
         try:
-            if httpx.get(f"{base}/api/health", timeout=1).status_code == 200:
+            if httpx.get(f"{base}/api/health", timeout=1, headers=headers).status_code == 200:
                 return
         except httpx.HTTPError:
             pass
@@ -119,15 +119,18 @@ def _wait_health(base: str, proc: GaitdeckProcess, timeout_s: float = 60.0) -> N
 
 def test_ctrl_c_stops_serve_cleanly_and_stands_the_walking_builtin_robot(tmp_path):
     port = free_port()
-    serve = GaitdeckProcess(["serve", "--port", str(port), "--data-dir", str(tmp_path)])
+    token_file = tmp_path / "dashboard-token"
+    serve = GaitdeckProcess(["serve", "--port", str(port), "--data-dir", str(tmp_path), "--token-file", str(token_file)])
     try:
         serve.wait_for_line(r"built-in simulated robot", 120)
         base = f"http://127.0.0.1:{port}"
-        _wait_health(base, serve)
-        assert httpx.post(f"{base}/api/robot/push", json={"version": "sigint-1"}, timeout=60).status_code == 200
-        assert httpx.post(f"{base}/api/robot/start", timeout=30).status_code == 200
+        auth = {"Authorization": f"Bearer {token_file.read_text().strip()}"}
+        _wait_health(base, serve, auth)
+        assert httpx.post(f"{base}/api/robot/push", json={"version": "sigint-1"}, timeout=60, headers=auth).status_code == 200
+        assert httpx.post(f"{base}/api/robot/start", timeout=30, headers=auth).status_code == 200
         deadline = time.monotonic() + 6 * PERIOD_S + 10
-        while (st := httpx.get(f"{base}/api/robot", timeout=10).json())["bridge"].get("applied_version") != "sigint-1":
+        while (st := httpx.get(f"{base}/api/robot", timeout=10, headers=auth).json())["bridge"].get(
+                "applied_version") != "sigint-1":
             assert time.monotonic() < deadline, (st["bridge"], st["events"], st["link"], st["error"], serve.lines)
             time.sleep(0.1)
         assert st["bridge"]["state"] == "walking", (st["events"], st["link"], st["error"], serve.lines)

@@ -11,13 +11,13 @@ from __future__ import annotations
 import time
 
 import pytest
-from fastapi.testclient import TestClient
 
 from gaitdeck.gait.presets import get_preset
 from gaitdeck.hardware.backends import make_backend
 from gaitdeck.hardware.bridge import Bridge
 from gaitdeck.hardware.client import BridgeClient
 
+from .conftest import served_client
 from .test_robot_e2e import wait_status
 
 TOKEN = "T0ken-for-the-robot-api-tests-0123456789"
@@ -37,7 +37,7 @@ def api(bridge, tmp_path_factory):
     from gaitdeck.server.main import build
 
     app, ctx = build("127.0.0.1", None, str(tmp_path_factory.mktemp("data")), dashboard=False)
-    with TestClient(app) as client:
+    with served_client(app, ctx) as client:
         r = client.post("/api/robot/connect", json={"url": bridge.url, "token": TOKEN})
         assert r.status_code == 200, r.text
         client.ctx = ctx
