@@ -104,8 +104,8 @@ class RateLimit:
 
 
 def set_frame_limit(ws, max_bytes: int) -> None:
-    """The largest frame the websocket connection ``ws`` reads from now on. websockets 14+
-    names it ``max_message_size`` on the protocol object, 13 ``max_size``."""
+    """The largest frame the websocket connection ``ws`` reads from now on. websockets 16
+    names it ``max_message_size`` on the protocol object, 14 and 15 ``max_size``."""
     protocol = ws.protocol
     if hasattr(protocol, "max_message_size"):
         protocol.max_message_size = max_bytes
