@@ -417,7 +417,19 @@ def main(argv: list[str] | None = None) -> int:
                              "missed ticks, sim lag, heartbeat round trip (needs Debian chromium)")
     parser.add_argument("--hogs", type=int, default=4, help="CPU hogs of --load (default 4)")
     parser.add_argument("--load-seconds", type=float, default=None, help="length of the --load walk [s]")
+    parser.add_argument("--flood", action="store_true",
+                        help="only the bridge under a network flood: a servo-sim bridge walking for the operator while "
+                             "attacker processes send 1 MB frames unauthenticated, hold up to 1000 idle connections "
+                             "and flood status requests (60 s, 15 with --quick): watchdog trips, missed ticks, "
+                             "heartbeat round trip, the bridge's memory")
     args = parser.parse_args(argv)
+    if args.flood:
+        from ..hardware.flood_bench import format_flood, run_flood
+
+        r = run_flood(15.0 if args.quick else 60.0, log=(lambda *a: None) if args.json else
+                      (lambda msg: print(f"... {msg}", file=sys.stderr, flush=True)))
+        print(json.dumps(r, indent=2) if args.json else format_flood(r))
+        return 0
     if args.load:
         from .load_bench import format_load_benchmark, run_load_benchmark
 
