@@ -43,8 +43,11 @@ class _Bridge:
         self.token = token_file.read_text().strip()
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture
 def bridge(tmp_path_factory):
+    """A fresh bridge and robot per test: one shared by the module was handed on fallen (a
+    forward walk started right after another test's stand-down fell about 1 run in 3), and a
+    fallen robot has no watchdog to trip."""
     b = _Bridge(tmp_path_factory.mktemp("bridge"))
     yield b
     b.proc.send_signal(signal.SIGTERM)
@@ -69,12 +72,17 @@ def stand(client: BridgeClient) -> None:
 
 
 def hold_the_gil(seconds: float) -> None:
-    """Hold this interpreter's GIL for at least ``seconds`` in one C call (``sum`` over a range
-    never lets another thread in while it runs), as a long analysis or serialisation can."""
-    t0 = time.perf_counter()
-    sum(range(1_000_000))
-    per_item = (time.perf_counter() - t0) / 1_000_000
-    sum(range(int(seconds / per_item)))  # a loaded machine only makes it last longer
+    """Hold this interpreter's GIL for ``seconds``, as a long analysis or serialisation can:
+    with a switch interval longer than the hold, no other thread of this process runs until it
+    ends (a single timed C call was calibrated on the fly, and lasted 0.8 s or 3 s with the load)."""
+    old = sys.getswitchinterval()
+    sys.setswitchinterval(10 * seconds)
+    try:
+        t_end = time.perf_counter() + seconds
+        while time.perf_counter() < t_end:
+            sum(range(10_000))
+    finally:
+        sys.setswitchinterval(old)
 
 
 def test_the_heartbeats_go_on_while_the_clients_interpreter_is_held(bridge):
@@ -105,6 +113,9 @@ CLIENT = textwrap.dedent("""
     from gaitdeck.gait.presets import get_preset
     from gaitdeck.hardware.client import BridgeClient
     c = BridgeClient(sys.argv[1], sys.argv[2], name="scripted", link=True).connect()
+    t_end = time.monotonic() + 30  # a robot still standing down from the test before refuses a start
+    while c.status()["state"] != "standing" and time.monotonic() < t_end:
+        time.sleep(0.1)
     mark = c.mark()
     c.acquire_lease(force=True)
     assert c.push(get_preset("forward_walk").model_dump(mode="json"), "scripted")["type"] == "accepted"
