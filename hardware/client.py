@@ -43,6 +43,30 @@ ALIVE_ID = "alive-"  # ids of the heartbeats to a link process (this client's ca
 _JSON_KINDS = {list: "array", str: "string", int: "number", float: "number", bool: "boolean", type(None): "null"}
 
 
+def bridge_url_problem(url) -> str | None:
+    """Why ``url`` is not a bridge address (``ws://HOST:PORT`` or ``wss://...``), or None. Checked
+    before anything is torn down: ``ws://127.0.0.1:99999`` or ``ws://[::1`` raised ValueError
+    deep in the websocket library, after the old link was closed."""
+    from urllib.parse import urlsplit
+
+    from ..kinematics.documents import quote
+
+    if not isinstance(url, str) or len(url) > 300:
+        return f"{quote(url, 60)} is not a ws:// or wss:// URL of at most 300 characters"
+    try:
+        parts = urlsplit(url)
+        port = parts.port  # ValueError when out of range or not a number
+    except ValueError as e:
+        return f"{quote(url, 80)} is not a valid URL: {e}"
+    if parts.scheme not in ("ws", "wss"):
+        return f"{quote(url, 80)} is not a ws:// or wss:// URL"
+    if not parts.hostname or len(parts.hostname) > 253:
+        return f"{quote(url, 80)} has no host name, or one longer than 253 characters"
+    if port == 0:
+        return f"{quote(url, 80)}: port 0 is not a port a bridge listens on"
+    return None
+
+
 class _BadFrame(Exception):
     """A frame no bridge sends: the link is closed (what else it says cannot be trusted)."""
 

@@ -35,7 +35,7 @@ from typing import Callable
 import numpy as np
 
 from ..gait.params import GaitParams
-from ..hardware.client import BridgeClient, BridgeError
+from ..hardware.client import BridgeClient, BridgeError, bridge_url_problem
 from ..kinematics.errors import GaitdeckError
 from ..kinematics.profile import JOINTS, RobotProfile
 
@@ -174,9 +174,11 @@ class RobotLink:
                 raise
 
     def connect(self, url: str, token: str) -> None:
-        """Connect to a remote bridge (the built-in one is stopped first)."""
-        if not (url.startswith("ws://") or url.startswith("wss://")):
-            raise RobotLinkError("bad_url", f"{url!r} is not a ws:// or wss:// URL", field="url")
+        """Connect to a remote bridge (the built-in one is stopped first). A bad URL is refused
+        before the present link is touched: a walking robot keeps its operator."""
+        problem = bridge_url_problem(url)
+        if problem is not None:
+            raise RobotLinkError("bad_url", problem, field="url")
         with self._lock:
             self.disconnect()
             self._attach(url, token)

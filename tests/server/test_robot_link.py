@@ -327,3 +327,15 @@ def test_a_start_an_older_bridge_refuses_is_still_a_refusal(profile, link):
     finally:
         old.engine.submit("estop")
         old.stop()
+
+
+@pytest.mark.parametrize("url", ["ws://127.0.0.1:99999", "ws://[::1", "ws://127.0.0.1:port", "ws://" + "h" * 300,
+                                 "http://127.0.0.1:8765", "ws://:8765", "ws://127.0.0.1:0"])
+def test_a_bad_bridge_url_is_refused_before_the_link_is_touched(bridges, link, url):
+    """It raised ValueError (a 500 from POST /api/robot/connect) after tearing the old link down."""
+    a = bridges()
+    link.connect(a.url, TOKEN)
+    with pytest.raises(RobotLinkError) as info:
+        link.connect(url, TOKEN)
+    assert info.value.kind == "bad_url" and info.value.field == "url" and len(info.value.message) < 250
+    assert link.connected and link.url == a.url
