@@ -144,3 +144,20 @@ def browser():
             yield b
         finally:
             b.close()
+
+
+@pytest.fixture
+def app_ctx(tmp_path):
+    """The real app without the dashboard, with its context (the API tests)."""
+    from gaitdeck.server.main import build
+
+    app, ctx = build("127.0.0.1", None, str(tmp_path / "data"), dashboard=False)
+    yield app, ctx
+    ctx.session.close()
+
+
+@pytest.fixture
+def client(app_ctx):
+    """A TestClient of ``app_ctx`` that reaches the app as a script does (served Host, token)."""
+    with served_client(*app_ctx) as c:
+        yield c

@@ -19,22 +19,8 @@ from gaitdeck.gait.params_io import dump_params, params_document, parse_params_d
 from gaitdeck.gait.presets import get_preset, preset_names
 from gaitdeck.kinematics.leg_fk import foot_pose_in_hip
 from gaitdeck.kinematics.profile import JOINTS, LEGS
-from gaitdeck.server.main import build
 
 from .conftest import served_client
-
-
-@pytest.fixture
-def app_ctx(tmp_path):
-    app, ctx = build("127.0.0.1", None, str(tmp_path / "data"), dashboard=False)
-    yield app, ctx
-    ctx.session.close()
-
-
-@pytest.fixture
-def client(app_ctx):
-    with served_client(*app_ctx) as c:
-        yield c
 
 
 @pytest.fixture

@@ -9,25 +9,10 @@ import pytest
 
 from gaitdeck.gait.presets import get_preset
 from gaitdeck.server.limits import MAX_BODY_BYTES
-from gaitdeck.server.main import build
 
-from .conftest import served_client
 
 LAUGHS = "".join(f"{c}: &{c} [{', '.join(['*' + p] * 9) if p else ', '.join(['lol'] * 9)}]\n"
                  for p, c in zip([""] + list("abcdefgh"), "abcdefghi"))
-
-
-@pytest.fixture
-def app_ctx(tmp_path):
-    app, ctx = build("127.0.0.1", None, str(tmp_path / "data"), dashboard=False)
-    yield app, ctx
-    ctx.session.close()
-
-
-@pytest.fixture
-def client(app_ctx):
-    with served_client(*app_ctx) as c:
-        yield c
 
 
 def live(client) -> dict:

@@ -138,7 +138,12 @@ def test_estop_leaves_the_gait_within_a_tick_and_stands_without_a_jump(api):
     api.post("/api/robot/record", json={"record": True})
     r = api.post("/api/robot/push", json={"params": doc("forward_walk"), "version": "e2e-3"})
     assert r.status_code == 200, r.text
-    assert api.post("/api/robot/start").status_code == 200
+    r = api.post("/api/robot/start")
+    if r.status_code == 409 and "once it stands" in r.text:
+        # the link change of the test before let the watchdog stand the robot: a start waits for that
+        wait_status(api, lambda d: d["bridge"]["state"] == "standing", 10, "the stand-down the last test left")
+        r = api.post("/api/robot/start")
+    assert r.status_code == 200, r.text
     wait_status(api, lambda d: d["bridge"]["state"] == "walking" and d["latest"] and d["latest"]["phase"] > 0.7,
                 10, "walking")
     assert api.post("/api/robot/estop").status_code == 200
