@@ -19,6 +19,7 @@ from gaitdeck.hardware import link as L
 from gaitdeck.hardware.client import BridgeClient, BridgeError
 
 from gaitdeck.hardware.bridge_main import READY
+from process_support import gone  # tests/ is on the path, as for conftest
 
 PERIOD_S = get_preset("forward_walk").period_s
 
@@ -132,20 +133,6 @@ def scripted_client(bridge) -> tuple[subprocess.Popen, int]:
     line = proc.stdout.readline()
     assert line.startswith("walking"), line
     return proc, int(line.split()[1])
-
-
-def gone(pid: int, timeout_s: float) -> bool:
-    """The process ended (or is a zombie left to its new parent) within ``timeout_s``."""
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        try:
-            with open(f"/proc/{pid}/stat") as f:
-                if f.read().rsplit(")", 1)[1].split()[0] == "Z":
-                    return True
-        except FileNotFoundError:
-            return True
-        time.sleep(0.05)
-    return False
 
 
 def test_a_client_killed_with_minus_9_ends_its_link_and_the_watchdog_stands_the_robot(bridge):

@@ -21,22 +21,9 @@ from gaitdeck.server.robot_link import RobotLink, RobotLinkError
 
 from .bridge_process import GaitdeckProcess
 from .conftest import free_port
+from process_support import gone  # tests/ is on the path, as for conftest
 
 PERIOD_S = get_preset("forward_walk").period_s
-
-
-def gone(pid: int, timeout_s: float) -> bool:
-    """The process ended (or is a zombie left to its new parent) within ``timeout_s``."""
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        try:
-            with open(f"/proc/{pid}/stat") as f:
-                if f.read().rsplit(")", 1)[1].split()[0] == "Z":
-                    return True
-        except FileNotFoundError:
-            return True
-        time.sleep(0.05)
-    return False
 
 
 def test_a_child_that_cannot_start_is_reported_with_its_own_words(profile, tmp_path):
