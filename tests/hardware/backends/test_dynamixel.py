@@ -563,8 +563,8 @@ def test_waiting_for_a_reply_sleeps_instead_of_spinning(raw_pty):
 
     port, _ = raw_pty
     port.reply_timeout_ms = 200.0
+    cpu, wall = time.process_time(), time.monotonic()  # before the timeout starts (a preemption between)
     port.setPacketTimeout(6)
-    cpu, wall = time.process_time(), time.monotonic()
     while not port.readPort(6) and not port.isPacketTimeout():
         pass  # the SDK's receive loop
     assert time.monotonic() - wall >= 0.2
