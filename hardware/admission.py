@@ -1,12 +1,13 @@
 """Who the bridge lets in, and how much a connection may ask of it.
 
-The bridge shares its machine (and, until the engine has a process of its own, its
-interpreter) with the real-time loop, so nothing on the robot's network may make it work
-without bound. The rules, each a small object with an injectable clock for the tests:
+The bridge's network loop shares the machine with the engine's process and reads the
+operator's heartbeats, so nothing on the robot's network may make it work without bound. The
+rules, each a small object with an injectable clock for the tests:
 
 * :class:`Admission`: at most ``max_connections`` open and ``max_unauthenticated`` of them not
   yet authenticated (``max_unauthenticated_per_peer`` from one address); one over is answered
-  HTTP 503 before the websocket handshake (or closed 1013 if others came meanwhile).
+  HTTP 503 before the websocket handshake (or closed 1013 if others came meanwhile), and in a
+  flood, beyond the first few refusals a second, reset as soon as it is accepted (the bridge).
 * :class:`PeerFailures`: wrong tokens counted per peer address across reconnects; after
   ``max_failures`` within ``window_s`` that address is refused without a token check until
   the window has passed (a guesser reconnecting got 134-369 tries a second).

@@ -32,7 +32,7 @@ def run_bridge_benchmark(seconds: float = 60.0, baseline_seconds: float = 10.0, 
                          progress=None) -> dict:
     from ..gait.presets import get_preset
     from ..kinematics.profile import default_profile
-    from .backends import make_backend
+    from .backends import BackendSpec
     from .bridge import Bridge
     from .client import BridgeClient
 
@@ -46,7 +46,8 @@ def run_bridge_benchmark(seconds: float = 60.0, baseline_seconds: float = 10.0, 
 
     say(f"bridge at 100 Hz on the emulated bus for {seconds:g} s")
     token = "bench-" + "x" * 26
-    bridge = Bridge(make_backend("servo-sim", profile), profile, token, walk, port=0)
+    # as `gaitdeck bridge` runs it: the engine and the emulated bus in a process of their own
+    bridge = Bridge(BackendSpec("servo-sim", profile), profile, token, walk, port=0)
     bridge.start()
     try:
         with BridgeClient(bridge.url, token, name="bench") as client:
@@ -57,8 +58,9 @@ def run_bridge_benchmark(seconds: float = 60.0, baseline_seconds: float = 10.0, 
             assert v["type"] == "accepted", v
             client.start()
             client.wait_for(lambda m: m.get("event") == "applied", 30, since=mark)
-            start_tick = bridge.engine.tick_index
-            bridge.engine.lateness_s.clear()
+            seq = bridge.engine.telemetry_seq
+            missed0 = bridge.engine.loop_stats().get("missed_ticks", 0)
+            samples = []
             push_rows = []
             sets = ["march_in_place", "forward_walk"]
             t_end = time.perf_counter() + seconds
@@ -70,12 +72,17 @@ def run_bridge_benchmark(seconds: float = 60.0, baseline_seconds: float = 10.0, 
                     k += 1
                     next_push = time.perf_counter() + max(5.0, seconds / (pushes + 1))
                 time.sleep(0.05)
-            samples = bridge.engine.samples_since(0)
-            compute = [s["compute_ms"] for s in samples if s["tick"] > start_tick]
-            late_ms = np.fromiter(bridge.engine.lateness_s, float) * 1e3
+                new = bridge.engine.samples_since(seq)
+                if new:
+                    samples.extend(new)
+                    seq = new[-1]["seq"]
+            time.sleep(0.1)  # the engine's last report
+            samples.extend(bridge.engine.samples_since(seq))
+            compute = [s["compute_ms"] for s in samples]
+            late_ms = np.array([s["late_ms"] for s in samples], float)
             state = bridge.engine.state
-            missed = bridge.engine.missed_ticks
-            ticks = bridge.engine.tick_index - start_tick
+            missed = bridge.engine.loop_stats().get("missed_ticks", 0) - missed0
+            ticks = len(samples)
     finally:
         bridge.stop()
     wall = time.perf_counter() - t0

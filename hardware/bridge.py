@@ -1,9 +1,11 @@
 """The robot bridge: the engine loop over a backend, served over the WebSocket protocol.
 
-Threads: the engine runs its real-time loop in its own thread (:mod:`engine`); the WebSocket
-server runs an asyncio loop in another; validation of pushes (two analyses and the
-transition check, ~15 ms) runs on a worker thread so neither the control loop nor the
-other clients wait for it. The engine's events are broadcast to every authenticated client,
+Processes and threads: given a backend factory (what ``gaitdeck bridge`` does), the engine
+runs its real-time loop in a process of its own (:mod:`engine_process`), where nothing on the
+network can take its CPU or its GIL; given a backend instance (tests that step the engine by
+hand), in a thread of this process. The WebSocket server runs an asyncio loop in a thread;
+validation of pushes (two analyses and the transition check, ~15 ms) runs on a worker thread
+so neither the network loop nor the other clients wait for it. The engine's events are broadcast to every authenticated client,
 its telemetry in batches at ``TELEMETRY_HZ`` to subscribers.
 
 Who may do what (see :mod:`protocol`): hello, then auth with the token (within
@@ -25,8 +27,10 @@ import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
+from typing import Callable
 
 import numpy as np
+from websockets.asyncio.connection import Connection
 from websockets.asyncio.server import ServerConnection, serve
 from websockets.exceptions import ConnectionClosed
 
@@ -36,7 +40,8 @@ from . import protocol as P
 from .admission import CLOSE_TRY_LATER, PREAUTH_MAX_BYTES, Admission, PeerFailures, RateLimit, set_frame_limit
 from .auth import token_matches
 from .backends.base import Backend
-from .engine import Engine, EngineConfig, StagedSet, Ticket
+from .engine import Engine, EngineConfig, StagedSet
+from .engine_process import EngineProcess
 from .safety import SafetyConfig, validate_push
 
 log = logging.getLogger("gaitdeck.bridge")
@@ -49,10 +54,35 @@ AUTH_TIMEOUT_S = 10.0
 STAGE_TIMEOUT_S = 2.0  # the engine takes a command on its next tick (10 ms at 100 Hz)
 #: a client whose socket holds more than this unsent is skipped for telemetry (it cannot keep up)
 SLOW_CLIENT_BYTES = 1 << 20
+#: refusals a second answered HTTP 503; beyond, a connection over the caps is reset at accept
+POLITE_REFUSALS_PER_S = 20
+#: the kernel's queue of connections not yet accepted: beyond it a flood's SYNs wait in the
+#: kernel (and are retried by the sender after a second), costing this process nothing
+LISTEN_BACKLOG = 64
 READER_CLOCK_S = 0.02  # how often the server loop tells the engine it runs (the watchdog's reader check)
 OVERTAKE = P.OVERTAKE  # what does not wait for a push under validation (see protocol)
 #: the lateness values the loop statistics of a telemetry batch are taken over
 STATS_TICKS = 1000
+
+
+def _host_of(address) -> str:
+    """The host of a socket address (a tuple), or the address itself as text."""
+    return str(address[0]) if isinstance(address, tuple) else str(address)
+
+
+def _admitting(bridge: "Bridge") -> type[ServerConnection]:
+    """The websocket connection class of ``bridge``: one over the caps in a flood is reset as
+    soon as it is accepted (no handshake read, no handler; see Bridge.turned_away_at_accept)."""
+
+    class AdmittingConnection(ServerConnection):
+        def connection_made(self, transport) -> None:
+            if bridge.turned_away_at_accept(transport.get_extra_info("peername")):
+                Connection.connection_made(self, transport)  # its buffers only: no handler is started
+                transport.abort()
+                return
+            super().connection_made(transport)
+
+    return AdmittingConnection
 
 
 def next_slot(last: float, now: float, period: float) -> float:
@@ -91,7 +121,8 @@ class Bridge:
     """The bridge over one backend. ``start()`` returns once it listens; ``stop()`` stands the
     robot (if walking) before closing."""
 
-    def __init__(self, backend: Backend, profile: RobotProfile, token: str, initial: GaitParams,
+    def __init__(self, backend: Backend | Callable[[], Backend], profile: RobotProfile, token: str,
+                 initial: GaitParams,
                  host: str = "127.0.0.1", port: int = 8765, engine_config: EngineConfig | None = None,
                  safety: SafetyConfig | None = None):
         self.profile = profile
@@ -109,7 +140,10 @@ class Bridge:
         else:
             stand = verdict.staged
         self._initial = stand
-        self.engine = Engine(backend, profile, stand, engine_config, on_event=self._on_engine_event)
+        if isinstance(backend, Backend):  # one that lives here: the engine in a thread
+            self.engine = Engine(backend, profile, stand, engine_config, on_event=self._on_engine_event)
+        else:  # a factory: the backend is built, and the engine runs, in a process of their own
+            self.engine = EngineProcess(backend, profile, stand, engine_config, on_event=self._on_engine_event)
         self.clients: set[Client] = set()
         self.operator: Client | None = None
         self.walk_params: GaitParams | None = initial  # what the robot holds: the base of "what changes"
@@ -125,7 +159,9 @@ class Bridge:
         self.admission = Admission()
         self.peer_failures = PeerFailures()
         self.refused_connections = 0
+        self.reset_connections = 0  # of those, reset at accept (a flood beyond the polite answers)
         self._refusal_logged = 0.0
+        self._polite_window_start, self._polite_in_window = 0.0, 0
 
     # ------------------------------------------------------------------ life cycle
     def start(self, timeout_s: float = 30.0) -> int:
@@ -169,7 +205,8 @@ class Bridge:
         self._stop_async = asyncio.Event()
         try:
             server = await serve(self._handle, self.host, self.port, max_size=P.HARD_LIMIT_BYTES,
-                                 ping_interval=5.0, ping_timeout=5.0, process_request=self._admit)
+                                 ping_interval=5.0, ping_timeout=5.0, process_request=self._admit,
+                                 create_connection=_admitting(self), backlog=LISTEN_BACKLOG)
         except OSError as e:
             raise OSError(e.errno, f"cannot listen on {self.host}:{self.port}: {e.strerror}") from None
         async with server:
@@ -189,13 +226,12 @@ class Bridge:
     async def _handle(self, ws: ServerConnection) -> None:
         """One connection's messages, answered in order, except that the few in ``OVERTAKE`` do
         not wait for a push of the same client under validation (at most one is)."""
-        why = self._refusal(ws)
+        why = self._refusal(ws.remote_address)
         if why is not None:  # admitted by the handshake, but others came meanwhile
             await ws.close(CLOSE_TRY_LATER, why[:120])
             return
         set_frame_limit(ws, PREAUTH_MAX_BYTES)  # a hello or an auth is well under 1 kB
-        peer = ws.remote_address[0] if isinstance(ws.remote_address, tuple) else str(ws.remote_address)
-        client = Client(ws, next(self._numbers), peer=str(peer))
+        client = Client(ws, next(self._numbers), peer=_host_of(ws.remote_address))
         self.clients.add(client)
         pushing: asyncio.Task | None = None
         # a handle, not a task awaiting the close: cancelling it when the handler ends is a no-op
@@ -241,21 +277,44 @@ class Bridge:
                 self.operator = None  # the watchdog stands the robot if it was walking
                 self._broadcast_status()
 
-    def _refusal(self, ws) -> str | None:
-        peer = ws.remote_address[0] if isinstance(ws.remote_address, tuple) else str(ws.remote_address)
+    def _why_refused(self, peer_address) -> str | None:
+        peer = _host_of(peer_address)
         waiting = [c for c in self.clients if not c.authed]
-        why = self.admission.refusal(len(self.clients), len(waiting), sum(1 for c in waiting if c.peer == str(peer)))
+        return self.admission.refusal(len(self.clients), len(waiting), sum(1 for c in waiting if c.peer == peer))
+
+    def _refusal(self, peer_address) -> str | None:
+        """Why a new connection from ``peer_address`` (a socket address) is refused, counted
+        and logged (once per 10 s), or None to take it."""
+        why = self._why_refused(peer_address)
         if why is not None:
             self.refused_connections += 1
             if time.monotonic() - self._refusal_logged > 10.0:
                 self._refusal_logged = time.monotonic()
-                log.warning("refusing connections: %s (%d refused so far)", why, self.refused_connections)
+                log.warning("refusing connections: %s (%d refused so far, %d of them reset at accept)", why,
+                            self.refused_connections, self.reset_connections)
         return why
+
+    def turned_away_at_accept(self, peer_address) -> bool:
+        """Whether a new TCP connection over the caps is reset at once, unread (True), rather
+        than answered HTTP 503 once its request is read: the first ``POLITE_REFUSALS_PER_S``
+        refusals of each second get the 503 (an honest client learns why); the rest of a flood
+        costs the accept and no more."""
+        if self._why_refused(peer_address) is None:
+            return False
+        now = time.monotonic()
+        if now - self._polite_window_start >= 1.0:
+            self._polite_window_start, self._polite_in_window = now, 0
+        self._polite_in_window += 1
+        if self._polite_in_window <= POLITE_REFUSALS_PER_S:
+            return False  # _admit answers it, after the request is read
+        self.reset_connections += 1
+        self._refusal(peer_address)
+        return True
 
     def _admit(self, connection, request):
         """Before the websocket handshake: a connection over the caps gets a plain HTTP 503 and
         costs neither a handshake nor a handler."""
-        why = self._refusal(connection)
+        why = self._refusal(connection.remote_address)
         return None if why is None else connection.respond(503, f"try again later: {why}\n")
 
     async def _dropped(self, client: Client) -> bool:
@@ -396,7 +455,7 @@ class Bridge:
         def reply(done: bool, reasons: list[str], detail: str) -> None:  # engine thread
             loop.call_soon_threadsafe(lambda: outcome.done() or outcome.set_result((done, list(reasons), detail)))
 
-        ticket = Ticket()
+        ticket = self.engine.new_ticket()
         self.engine.submit(kind, reply=reply, ticket=ticket, **args)
         try:
             return await asyncio.wait_for(asyncio.shield(outcome), STAGE_TIMEOUT_S)
@@ -550,10 +609,4 @@ class Bridge:
             asyncio.ensure_future(self._send_text(c, text))
 
     def loop_stats(self) -> dict:
-        # from the end: the deque holds 200 000 values, and walking them took 6 ms per batch
-        late = np.fromiter(itertools.islice(reversed(self.engine.lateness_s), STATS_TICKS), float)
-        if late.size == 0:
-            return {"ticks": 0}
-        return {"ticks": self.engine.tick_index, "late_p50_ms": float(np.median(late) * 1e3),
-                "late_p99_ms": float(np.percentile(late, 99) * 1e3), "late_max_ms": float(late.max() * 1e3),
-                "missed_ticks": self.engine.missed_ticks, "sim_lag_s": self.engine.sim_lag_s}
+        return self.engine.loop_stats(STATS_TICKS)

@@ -8,7 +8,9 @@ import re
 import signal
 import sys
 import threading
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Callable
 
 EXIT_OK, EXIT_REFUSED, EXIT_BAD_INPUT, EXIT_LINK, EXIT_ROBOT = 0, 1, 2, 3, 4
 #: the line a started bridge prints; a parent (the dashboard) reads the URL from it
@@ -63,15 +65,24 @@ def parse_inject(spec: str) -> tuple[str, int, float]:
                                    f"{', '.join(f.value for f in Fault)}") from None
 
 
-def _schedule_faults(bk, drills: list[tuple[str, int, float]]) -> None:
-    """Fault drills on the emulated chain: inject each fault SECONDS after the bridge starts."""
-    from .dxl_protocol import P1ErrorBit
+@dataclass(frozen=True)
+class DrilledBackend:
+    """A backend spec whose emulated chain gets fault drills: each fault injected SECONDS
+    after the backend is built (in the engine's process, where the chain lives)."""
 
-    for fault, sid, delay in drills:
-        kw = {"error_bits": int(P1ErrorBit.OVERLOAD)} if fault == "error_bit" else {}
-        t = threading.Timer(delay, lambda f=fault, i=sid, k=kw: bk.chain.inject(i, f, **k))
-        t.daemon = True
-        t.start()
+    spec: Callable
+    drills: tuple[tuple[str, int, float], ...]
+
+    def __call__(self):
+        from .dxl_protocol import P1ErrorBit
+
+        bk = self.spec()
+        for fault, sid, delay in self.drills:
+            kw = {"error_bits": int(P1ErrorBit.OVERLOAD)} if fault == "error_bit" else {}
+            t = threading.Timer(delay, lambda f=fault, i=sid, k=kw: bk.chain.inject(i, f, **k))
+            t.daemon = True
+            t.start()
+        return bk
 
 
 def run_bridge(backend: str, device: str | None, baud: int | None, protocol: int | None, host: str, port: int,
@@ -87,7 +98,7 @@ def run_bridge(backend: str, device: str | None, baud: int | None, protocol: int
     from ..kinematics.errors import InputError
     from ..kinematics.profile import default_profile, load_profile
     from .auth import default_token_file, load_or_create_token
-    from .backends import make_backend
+    from .backends import BackendSpec
     from .backends.base import BackendError
     from .bridge import Bridge
     from .engine import EngineConfig
@@ -117,7 +128,9 @@ def run_bridge(backend: str, device: str | None, baud: int | None, protocol: int
             opts = {"device": device or "/dev/ttyUSB0", "baud": baud, "protocol": protocol}
         elif backend == "servo-sim":
             opts = {"baud": baud, "protocol": protocol}
-        bk = make_backend(backend, profile, **opts)
+        bk = BackendSpec(backend, profile, opts)  # built and run in the engine's own process
+        if drills:
+            bk = DrilledBackend(bk, tuple(drills))
         safety = SafetyConfig(rate_hz=rate_hz, **({} if min_margin_m is None else {"min_zmp_margin_m": min_margin_m}))
         bridge = Bridge(bk, profile, token, initial, host=host, port=port, engine_config=EngineConfig(rate_hz=rate_hz),
                         safety=safety)
@@ -132,6 +145,10 @@ def run_bridge(backend: str, device: str | None, baud: int | None, protocol: int
               flush=True)
     try:
         bridge.start()
+    except BackendError as e:  # told by the engine's process
+        print(f"gaitdeck bridge: cannot open the {backend} backend: {e}", file=sys.stderr)
+        bridge.stop()
+        return EXIT_LINK
     except (OSError, RuntimeError) as e:
         print(f"gaitdeck bridge: {e}", file=sys.stderr)
         try:
@@ -142,8 +159,6 @@ def run_bridge(backend: str, device: str | None, baud: int | None, protocol: int
     except Exception as e:  # noqa: BLE001 - the backend failed to open
         print(f"gaitdeck bridge: cannot start the {backend} backend: {e}", file=sys.stderr)
         return EXIT_LINK
-    if drills:
-        _schedule_faults(bk, drills)
     done, parent_gone = threading.Event(), threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: done.set())

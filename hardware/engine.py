@@ -56,6 +56,7 @@ robot started walking) rather than play a ramp nobody checked.
 
 from __future__ import annotations
 
+import itertools
 import math
 import queue
 import threading
@@ -108,6 +109,9 @@ class EngineConfig:
     stand_ramp_cycles: float = 0.5  # stand-down after stop / watchdog: one step
     entry_cycles: float = 2.0  # starting from stand: the sway alone is blended in first, feet flat
     heartbeat_timeout_s: float = 0.5
+    #: a heartbeat reader (the bridge's network loop) silent this long is gone, not stalled:
+    #: the watchdog trips even though it never saw the reader run past the deadline [s]
+    reader_stall_limit_s: float = 2.0
     #: a simulated robot catches up this far behind real time; a stall beyond it is given up [s]
     lockstep_catchup_s: float = 0.5
     #: the final clamp allows this fraction of the servo's no-load speed per tick
@@ -149,9 +153,11 @@ class TransitionOrigin:
     stand: CompiledGait
 
     def covers(self, now: "TransitionOrigin") -> bool:
-        """True if every start ``now`` allows was one of this origin's (gaits by identity)."""
-        walk_ok = now.walking is None or (self.walking is not None and now.walking.parts == self.walking.parts)
-        return walk_ok and now.stand is self.stand
+        """True if every start ``now`` allows was one of this origin's (gaits by their ``key``:
+        an origin may have crossed a process boundary as a copy)."""
+        walk_ok = now.walking is None or (self.walking is not None and
+                                          [p.key for p in now.walking.parts] == [p.key for p in self.walking.parts])
+        return walk_ok and now.stand.key == self.stand.key
 
     def describe(self) -> str:
         if self.walking is None:
@@ -207,7 +213,8 @@ class Engine:
     loop in its own thread, absolute deadlines) or :meth:`tick` (tests, simulated time)."""
 
     def __init__(self, backend: Backend, profile: RobotProfile, initial: StagedSet, config: EngineConfig | None = None,
-                 on_event: Callable[[dict], None] | None = None, clock: Callable[[], float] = time.monotonic):
+                 on_event: Callable[[dict], None] | None = None, clock: Callable[[], float] = time.monotonic,
+                 beats=None):
         self.backend = backend
         self.profile = profile
         self.config = config or EngineConfig()
@@ -235,8 +242,10 @@ class Engine:
         #: the last staged set dropped before it walked ({"version", "reason"}), for a start's refusal
         self.abandoned: dict | None = None
         self.faults: list[dict] = []
-        self.last_heartbeat = clock()
-        self._reader_runs: tuple[float, float] | None = None  # the last two reader_ran() times, once called
+        #: [last heartbeat, the reader's last run but one, its last run] on ``clock`` [s] (NaN:
+        #: not yet); a shared array when the heartbeats are read in another process
+        self._beats = beats if beats is not None else [0.0, math.nan, math.nan]
+        self._beats[0] = clock()
         self.goal = self._stand_goal(stand)
         self.measurement: Measurement | None = None
         self.rate_limited_ticks = 0
@@ -258,23 +267,41 @@ class Engine:
         ``ticket=`` (a :class:`Ticket`: not carried out once its sender cancelled it)."""
         self._commands.put((kind, args))
 
+    def new_ticket(self) -> Ticket:
+        return Ticket()
+
+    @property
+    def last_heartbeat(self) -> float:
+        return self._beats[0]
+
     def heartbeat(self) -> None:
-        self.last_heartbeat = self.clock()
+        self._beats[0] = self.clock()
 
     def reader_ran(self) -> None:
         """Called by the thread that reads the heartbeats (the bridge's server loop) every few
         ms. Once it has, the watchdog trips only when that reader has run twice after the
-        heartbeat was due and still saw none: a bridge process that was stalled as a whole
-        (a loaded machine) wakes with heartbeats queued unread, and the engine thread, waking
-        first, took that for a lost link."""
+        heartbeat was due and still saw none (a reader stalled with the heartbeats queued
+        unread is not a lost link), or when the reader itself has been silent for
+        ``reader_stall_limit_s`` (it is gone)."""
         now = self.clock()
-        self._reader_runs = (now if self._reader_runs is None else self._reader_runs[1], now)
+        last = self._beats[2]
+        self._beats[1] = now if math.isnan(last) else last
+        self._beats[2] = now
+
+    def reader_gone(self) -> None:
+        """The heartbeat reader will not run again (its process ended): the watchdog trips."""
+        self._beats[1] = self._beats[2] = math.nan
+        self._beats[0] = -math.inf
 
     def _heartbeat_lost(self) -> bool:
-        due = self.last_heartbeat + self.config.heartbeat_timeout_s
-        if self.clock() <= due:
+        due = self._beats[0] + self.config.heartbeat_timeout_s
+        now = self.clock()
+        if now <= due:
             return False
-        return self._reader_runs is None or self._reader_runs[0] > due
+        before_last = self._beats[1]
+        if math.isnan(before_last) or before_last > due:
+            return True
+        return now > due + self.config.reader_stall_limit_s
 
     # ------------------------------------------------------------------ the tick
     def open(self) -> Measurement:
@@ -297,7 +324,8 @@ class Engine:
             self.stop_request = "watchdog"
             self.reason = (f"watchdog: no heartbeat for {self.config.heartbeat_timeout_s:g} s: finishing the step, "
                            "then standing")
-            self._event("watchdog", reason=self.reason[len("watchdog: "):])
+            self._event("watchdog", reason=self.reason[len("watchdog: "):],
+                        silent_s=self.clock() - self._beats[0])  # since the last heartbeat
 
         desired, torque = self._desired(dt)
         if desired is not None and self.state in ("walking", "standing") and self.measurement is not None \
@@ -515,7 +543,7 @@ class Engine:
         self.state = "walking"
         self.reason = ""
         self.phase = 0.0
-        self.last_heartbeat = self.clock()
+        self.heartbeat()
         self.mix = Mixture.single(self.stand)
         if self.config.entry_cycles > 0:
             self.ramp = Ramp(self.mix, chosen.sway, 0.0, self.config.entry_cycles, "entry")
@@ -574,7 +602,7 @@ class Engine:
 
     # ------------------------------------------------------------------ telemetry
     def _event(self, kind: str, **data) -> None:
-        self.on_event({"event": kind, "time_s": self.time_s, "state": self.state, **data})
+        self.on_event({"event": kind, "time_s": self.time_s, "tick": self.tick_index, "state": self.state, **data})
 
     def _record(self, m: Measurement, late_s: float, compute_s: float) -> None:
         ramp = self.ramp
@@ -603,6 +631,16 @@ class Engine:
                 return []
             n = min(self.telemetry_seq - seq, len(self.telemetry))
             return list(self.telemetry)[-n:]
+
+    def loop_stats(self, ticks: int = 1000) -> dict:
+        """Lateness of the last ``ticks`` ticks [ms], with the counts of ticks run and missed."""
+        # from the end: the deque holds 200 000 values
+        late = np.fromiter(itertools.islice(reversed(self.lateness_s), ticks), float)
+        if late.size == 0:
+            return {"ticks": 0}
+        return {"ticks": self.tick_index, "late_p50_ms": float(np.median(late) * 1e3),
+                "late_p99_ms": float(np.percentile(late, 99) * 1e3), "late_max_ms": float(late.max() * 1e3),
+                "missed_ticks": self.missed_ticks, "sim_lag_s": self.sim_lag_s}
 
     def status(self) -> dict:
         # called from other threads: each attribute the engine may set to None is read once

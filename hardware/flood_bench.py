@@ -120,7 +120,10 @@ async def _observer(url: str, token: str, until: float, stats: dict) -> None:
         r.cancel()
 
 
-def _attacker(kind: str, url: str, token: str, duration_s: float, out, idle_target: int = 1000) -> None:
+def _attacker(kind: str, url: str, token: str, duration_s: float, out, idle_target: int = 1000,
+              nice: int = 0) -> None:
+    if nice:
+        os.nice(nice)
     stats: dict = {}
     until = time.monotonic() + duration_s
 
@@ -140,7 +143,20 @@ def _attacker(kind: str, url: str, token: str, duration_s: float, out, idle_targ
 
 
 # ------------------------------------------------------------------------------ the run
-def run_flood(duration_s: float = 60.0, idle_target: int = 1000, kinds=("big", "idle", "observer"), log=print) -> dict:
+def _children(pid: int) -> list[int]:
+    try:
+        with open(f"/proc/{pid}/task/{pid}/children") as f:
+            return [int(x) for x in f.read().split()]
+    except OSError:
+        return []
+
+
+def run_flood(duration_s: float = 60.0, idle_target: int = 1000, kinds=("big", "idle", "observer"), log=print,
+              attacker_nice: int = 0, baseline_s: float = 10.0) -> dict:
+    """The bridge walking for ``baseline_s`` with no attacker, then ``duration_s`` under all
+    ``kinds`` at once. ``attacker_nice`` > 0 runs the attackers at that niceness: a model of
+    attackers on other machines (their CPU is not the robot's), where 0 has them share this
+    machine's cores with the bridge."""
     from websockets.sync.client import connect
 
     from ..gait.presets import get_preset
@@ -188,29 +204,37 @@ def run_flood(duration_s: float = 60.0, idle_target: int = 1000, kinds=("big", "
         while not any(e.get("event") == "walking" for e in events) and time.monotonic() < t_walk:
             call("heartbeat")
             time.sleep(HEARTBEAT_PERIOD_S)
+        engines = _children(bridge.pid)  # the engine's own process (and nothing else of the bridge's)
+
+        def beat_for(seconds: float) -> tuple[list, list, int]:
+            rtts, rss, lost = [], [], 0
+            t_end = time.monotonic() + seconds
+            next_beat = time.monotonic()
+            while time.monotonic() < t_end:
+                t0 = time.perf_counter()
+                try:
+                    call("heartbeat")
+                except TimeoutError:  # no answer within 10 s: the bridge is starved (its answer may come later)
+                    lost += 1
+                rtts.append(time.perf_counter() - t0)
+                rss.append(_rss_mb(bridge.pid) + sum(_rss_mb(pid) for pid in engines))
+                next_beat += HEARTBEAT_PERIOD_S
+                time.sleep(max(0.0, next_beat - time.monotonic()))
+            return rtts, rss, lost
+
+        log(f"flood: walking; {baseline_s:g} s with no attacker first")
+        base_rtts, _, _ = beat_for(baseline_s)
         ticks0 = last.get("loop", {}).get("ticks", 0)
         missed0 = last.get("loop", {}).get("missed_ticks", 0)
-
         q = mp.get_context("spawn").Queue()
-        procs = [mp.get_context("spawn").Process(target=_attacker, args=(k, url, token, duration_s, q, idle_target),
+        procs = [mp.get_context("spawn").Process(target=_attacker, args=(k, url, token, duration_s, q, idle_target,
+                                                                         attacker_nice),
                                                  daemon=True) for k in kinds]
         for p in procs:
             p.start()
-        log(f"flood: walking; {len(procs)} attacker processes for {duration_s:g} s")
-        rtts, rss = [], []
-        t_end = time.monotonic() + duration_s
-        next_beat = time.monotonic()
-        lost = 0
-        while time.monotonic() < t_end:
-            t0 = time.perf_counter()
-            try:
-                call("heartbeat")
-            except TimeoutError:  # no answer within 10 s: the bridge is starved (its answer may come later)
-                lost += 1
-            rtts.append(time.perf_counter() - t0)
-            rss.append(_rss_mb(bridge.pid))
-            next_beat += HEARTBEAT_PERIOD_S
-            time.sleep(max(0.0, next_beat - time.monotonic()))
+        log(f"flood: walking; {len(procs)} attacker processes ({', '.join(kinds)}) for {duration_s:g} s"
+            + (f" at nice {attacker_nice}" if attacker_nice else ""))
+        rtts, rss, lost = beat_for(duration_s)
         attackers = {}
         for _ in procs:
             try:
@@ -227,10 +251,15 @@ def run_flood(duration_s: float = 60.0, idle_target: int = 1000, kinds=("big", "
         call("stop")
         op.close()
         r = np.array(rtts) * 1e3
+        b = np.array(base_rtts) * 1e3
         ticks = loop.get("ticks", 0) - ticks0
         missed = loop.get("missed_ticks", 0) - missed0
         return {
-            "duration_s": duration_s, "watchdog_trips": sum(e.get("event") == "watchdog" for e in events),
+            "duration_s": duration_s, "kinds": list(kinds), "attacker_nice": attacker_nice,
+            "engine_process": bool(engines),
+            "baseline_heartbeat_rtt_ms": {"p50": float(np.median(b)), "p99": float(np.percentile(b, 99)),
+                                          "n": int(b.size)},
+            "watchdog_trips": sum(e.get("event") == "watchdog" for e in events),
             "state_at_end": status.get("state"), "ticks": ticks, "missed_ticks": missed,
             "missed_fraction": missed / ticks if ticks else float("nan"),
             "heartbeat_rtt_ms": {"p50": float(np.median(r)), "p99": float(np.percentile(r, 99)), "max": float(r.max()),
@@ -255,14 +284,17 @@ def _reachable(port: int) -> bool:
 
 
 def format_flood(r: dict) -> str:
-    h, m = r["heartbeat_rtt_ms"], r["bridge_rss_mb"]
+    h, m, b = r["heartbeat_rtt_ms"], r["bridge_rss_mb"], r["baseline_heartbeat_rtt_ms"]
+    nice = f", attackers at nice {r['attacker_nice']}" if r["attacker_nice"] else ", attackers sharing the cores"
     lines = [
-        f"bridge under a network flood, {r['duration_s']:g} s walking (load {r['load_avg'][0]:.1f}):",
+        f"bridge under a network flood ({', '.join(r['kinds'])}{nice}), {r['duration_s']:g} s walking "
+        f"(load {r['load_avg'][0]:.1f}; engine in its own process: {'yes' if r['engine_process'] else 'no'}):",
+        f"  before the flood      heartbeat round trip p50 {b['p50']:.1f} ms, p99 {b['p99']:.1f} ms",
         f"  watchdog trips        {r['watchdog_trips']} (state at the end: {r['state_at_end']})",
         f"  missed ticks          {r['missed_ticks']} of {r['ticks']} ({r['missed_fraction'] * 100:.2f} %)",
         f"  heartbeat round trip  p50 {h['p50']:.1f} ms, p99 {h['p99']:.1f} ms, max {h['max']:.1f} ms ({h['n']} beats, "
         f"{h['unanswered_10s']} unanswered within 10 s)",
-        f"  bridge memory (RSS)   {m['start']:.0f} MB at the start, {m['max']:.0f} MB at most, {m['end']:.0f} MB at the end",
+        f"  memory (RSS, bridge and engine) {m['start']:.0f} MB at the start, {m['max']:.0f} MB at most, {m['end']:.0f} MB at the end",
     ]
     for kind, stats in sorted(r["attackers"].items()):
         lines.append(f"  attacker {kind:<9}    " + ", ".join(f"{k} {v}" for k, v in sorted(stats.items())))
@@ -271,4 +303,5 @@ def format_flood(r: dict) -> str:
 
 if __name__ == "__main__":  # pragma: no cover
     print(format_flood(run_flood(float(sys.argv[1]) if len(sys.argv) > 1 else 60.0,
-                                 kinds=sys.argv[2].split(",") if len(sys.argv) > 2 else ("big", "idle", "observer"))))
+                                 kinds=sys.argv[2].split(",") if len(sys.argv) > 2 else ("big", "idle", "observer"),
+                                 attacker_nice=int(sys.argv[3]) if len(sys.argv) > 3 else 0)))

@@ -19,7 +19,9 @@ are continuous with continuous speed (smoothstep has zero slope at both ends).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import itertools
+import os
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -34,6 +36,7 @@ SCALARS = ("frequency", "stance_width", "x_offset", "z_ground_offset", "hip_heig
            "gyro_hip_roll_gain", "gyro_ankle_roll_gain", "gyro_hip_pitch_gain", "gyro_ankle_pitch_gain")
 _F, _W, _XO, _ZO, _H, _P = range(6)
 GAIN_SLICE = slice(6, 10)
+_KEYS = itertools.count(1)
 
 
 def stand_params(params: GaitParams) -> GaitParams:
@@ -81,6 +84,9 @@ class CompiledGait:
     #: spread over [0, 1): the engine's feed-forward. It lives and dies with the gait it belongs
     #: to (the engine once kept tables keyed by id(), which a later gait could inherit).
     torque_nm: np.ndarray | None = None
+    #: who it is: unique across processes and kept by a pickled copy (the engine may run in a
+    #: process of its own, and checks that a set was validated from the gaits it holds)
+    key: tuple[int, int] = field(default_factory=lambda: (os.getpid(), next(_KEYS)))
 
     @classmethod
     def of(cls, params: GaitParams, version: str = "", torque_nm=None) -> "CompiledGait":

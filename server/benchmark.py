@@ -422,11 +422,17 @@ def main(argv: list[str] | None = None) -> int:
                              "attacker processes send 1 MB frames unauthenticated, hold up to 1000 idle connections "
                              "and flood status requests (60 s, 15 with --quick): watchdog trips, missed ticks, "
                              "heartbeat round trip, the bridge's memory")
+    parser.add_argument("--attacker-nice", type=int, default=0,
+                        help="run --flood's attackers at this niceness (e.g. 19): a model of attackers on other "
+                             "machines, whose CPU is not the robot's (default 0: they share the cores)")
     args = parser.parse_args(argv)
     if args.flood:
         from ..hardware.flood_bench import format_flood, run_flood
 
-        r = run_flood(15.0 if args.quick else 60.0, log=(lambda *a: None) if args.json else
+        if not 0 <= args.attacker_nice <= 19:
+            parser.error("--attacker-nice must be 0-19")
+        r = run_flood(15.0 if args.quick else 60.0, attacker_nice=args.attacker_nice,
+                      log=(lambda *a: None) if args.json else
                       (lambda msg: print(f"... {msg}", file=sys.stderr, flush=True)))
         print(json.dumps(r, indent=2) if args.json else format_flood(r))
         return 0

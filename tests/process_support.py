@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import sys
 import time
 
 
@@ -17,3 +18,17 @@ def gone(pid: int, timeout_s: float) -> bool:
             return True
         time.sleep(0.05)
     return False
+
+
+def hold_the_gil(seconds: float) -> None:
+    """Hold this interpreter's GIL for ``seconds``, as a long analysis or serialisation can:
+    with a switch interval longer than the hold, no other thread of this process runs until it
+    ends (a single timed C call was calibrated on the fly, and lasted 0.8 s or 3 s with the load)."""
+    old = sys.getswitchinterval()
+    sys.setswitchinterval(10 * seconds)
+    try:
+        t_end = time.perf_counter() + seconds
+        while time.perf_counter() < t_end:
+            sum(range(10_000))
+    finally:
+        sys.setswitchinterval(old)

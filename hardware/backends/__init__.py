@@ -7,7 +7,22 @@ robot computer without MuJoCo can still run the Dynamixel bridge.
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
+
 BACKENDS = ("dynamixel", "servo-sim", "physics")
+
+
+@dataclass(frozen=True)
+class BackendSpec:
+    """A backend to build where it will run (the engine's own process): unlike an open
+    backend, it pickles. Calling it builds the backend (:func:`make_backend`)."""
+
+    name: str
+    profile: object
+    options: dict = field(default_factory=dict)
+
+    def __call__(self):
+        return make_backend(self.name, self.profile, **self.options)
 
 
 def make_backend(name: str, profile, **options):

@@ -315,9 +315,11 @@ def test_telemetry_batches_are_sent_at_25_hz(bridge, clients):
     op.add_listener(lambda m: batches.append(m) if m.get("type") == "telemetry" else None)
     op.subscribe()
     time.sleep(2.2)
+    # enough batches for a median: a loaded machine that stalls this process skips slots
+    wait_until(lambda: len(sent) >= 50, 30.0, "50 telemetry batches")
     op.subscribe(False)
     t = np.array(sent)
-    assert len(t) >= 40 and t[-1] - t[0] > 1.9, f"{len(t)} batches over {t[-1] - t[0]:.2f} s"
+    assert t[-1] - t[0] > 1.9, f"{len(t)} batches over {t[-1] - t[0]:.2f} s"
     gaps = np.diff(t)
     rate = 1.0 / np.median(gaps)
     assert abs(rate - P.TELEMETRY_HZ) <= 0.5, (f"{rate:.2f} Hz; {len(t)} batches, gaps {gaps.min() * 1e3:.1f}-"
@@ -436,12 +438,14 @@ def test_losing_the_operator_stands_the_robot(bridge, clients):
     obs = clients("observer")
     seen = collect(obs)
     period = 1.0 / get_preset("forward_walk").frequency
-    t0 = time.monotonic()
+    rate = bridge.engine.config.rate_hz
     op.close()  # the dashboard is gone: no more heartbeats
-    obs.wait_for(lambda m: m.get("event") == "standing", 0.5 + period + 1.0)
-    elapsed = time.monotonic() - t0
-    assert elapsed <= 0.5 + period + 0.3
-    assert events(seen, "watchdog") and events(seen, "standing")[-1]["reason"] == "heartbeat lost"
+    obs.wait_for(lambda m: m.get("event") == "standing", 0.5 + period + 10.0)
+    watchdog, standing = events(seen, "watchdog")[-1], events(seen, "standing")[-1]
+    # (when the watchdog trips, on the real clock, is test_engine's, with a fake clock) the stand-down is on the gait's clock (a late tick slows the gait, never skips it): at
+    # most half a cycle to the next step boundary, then the stand ramp (RAMP cycles)
+    assert standing["tick"] - watchdog["tick"] <= (0.5 + RAMP) * period * rate + 2
+    assert standing["reason"] == "heartbeat lost"
     assert bridge.operator is None and bridge.engine.state == "standing"
 
 
@@ -837,6 +841,40 @@ def test_connections_over_the_unauthenticated_cap_are_refused_before_the_handsha
     Raw(bridge.url).login().close()  # room again
 
 
+def test_a_connection_flood_over_the_caps_is_reset_at_accept_beyond_the_polite_answers(bridge):
+    """Over the caps, the first refusals of a second are answered 503; the rest of a flood is
+    reset as soon as it is accepted, its request unread, and the bridge goes on serving."""
+    from websockets.exceptions import InvalidStatus
+
+    from gaitdeck.hardware.admission import MAX_UNAUTHENTICATED_PER_PEER
+    from gaitdeck.hardware.bridge import POLITE_REFUSALS_PER_S
+
+    idle = [connect(bridge.url) for _ in range(MAX_UNAUTHENTICATED_PER_PEER)]
+    answered, reset = 0, 0
+    try:
+        wait_until(lambda: len(bridge.clients) == MAX_UNAUTHENTICATED_PER_PEER, 5.0, "the idle connections")
+        t0 = time.monotonic()
+        for _ in range(POLITE_REFUSALS_PER_S + 20):
+            try:
+                connect(bridge.url, open_timeout=5).close()
+            except InvalidStatus as e:
+                assert e.response.status_code == 503
+                answered += 1
+            except Exception:  # noqa: BLE001 - reset before any answer (the client's error varies)
+                reset += 1
+        within_a_second = time.monotonic() - t0 < 1.0
+    finally:
+        for ws in idle:
+            ws.close()
+    if within_a_second:  # one window: exactly the polite share answered
+        assert answered == POLITE_REFUSALS_PER_S and reset == 20, (answered, reset)
+    else:  # a loaded machine spread the attempts over more windows: some more were answered
+        assert answered >= POLITE_REFUSALS_PER_S and answered + reset == POLITE_REFUSALS_PER_S + 20
+    assert bridge.reset_connections == reset
+    wait_until(lambda: len(bridge.clients) == 0, 5.0, "the idle ones gone")
+    Raw(bridge.url).login().close()  # room again
+
+
 def test_wrong_tokens_are_counted_per_address_across_reconnects(bridge):
     bridge.peer_failures.max_failures = 2
     answers = []
@@ -857,14 +895,20 @@ def test_wrong_tokens_are_counted_per_address_across_reconnects(bridge):
 
 def test_an_observers_flood_is_dropped_unread_while_the_operator_walks(bridge, clients):
     op, seen = walking(bridge, clients)
+    from gaitdeck.hardware.admission import RateLimit
+
     flood = Raw(bridge.url).login()
+    t0 = time.monotonic()
     for i in range(300):
         flood.send(json.dumps({"v": 1, "type": "status", "id": 100 + i}))
     flood.send(json.dumps({"v": 1, "type": "estop", "id": 999}))  # an e-stop is never limited
     assert flood.answer(999)["state"] == "estop"
+    read_s = time.monotonic() - t0  # the bridge read them all within this (longer on a loaded machine)
     answered = [m for m in flood.unasked if m.get("type") == "status" and 100 <= (m.get("re") or 0) < 400]
     limited = [m for m in flood.unasked if m.get("code") == "rate_limited"]
-    assert 90 <= len(answered) <= 100 + 10  # the burst (less hello and auth), and what the rate refilled meanwhile
+    bucket = RateLimit()
+    # the burst (less hello and auth), and at most what the rate refilled while they were read
+    assert bucket.burst - 10 <= len(answered) <= bucket.burst + bucket.rate_hz * read_s, (len(answered), read_s)
     assert len(limited) == 1 and limited[0]["re"] is None and "dropped unanswered" in limited[0]["message"]
     flood.close()
     assert not events(seen, "watchdog") and not events(seen, "standing") or bridge.engine.state == "estop"

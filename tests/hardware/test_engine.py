@@ -476,6 +476,37 @@ def test_the_watchdog_waits_for_a_stalled_reader_to_read_what_came_meanwhile(pro
     assert rig.events_of("watchdog") and 0.5 < rig.t[0] - last_heartbeat <= 0.5 + 2 * DT + 1e-9
 
 
+def test_a_reader_silent_past_the_stall_limit_is_gone_and_the_watchdog_trips(profile):
+    """A stalled reader delays the trip, but not for ever: past ``reader_stall_limit_s`` after
+    the heartbeat was due, the reader is taken for gone (a dead network loop must not leave
+    the robot walking)."""
+    rig = Rig(profile)
+    rig.walk()
+    e = rig.engine
+    e.heartbeat()
+    last_heartbeat = rig.t[0]
+    e.reader_ran()
+    for _ in range(400):
+        rig.tick(heartbeat=False)
+        if rig.events_of("watchdog"):
+            break
+    limit = e.config.heartbeat_timeout_s + e.config.reader_stall_limit_s
+    assert rig.events_of("watchdog") and limit < rig.t[0] - last_heartbeat <= limit + 2 * DT + 1e-9
+
+
+def test_a_reader_gone_trips_the_watchdog_on_the_next_tick(profile):
+    rig = Rig(profile)
+    rig.walk()
+    e = rig.engine
+    e.heartbeat()
+    e.reader_ran()
+    rig.tick(heartbeat=False)
+    assert not rig.events_of("watchdog")
+    e.reader_gone()
+    rig.tick(heartbeat=False)
+    assert rig.events_of("watchdog") and e.stop_request == "watchdog"
+
+
 # ---------------------------------------------------------------------------- e-stop, faults, falls
 
 

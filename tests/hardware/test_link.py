@@ -19,7 +19,7 @@ from gaitdeck.hardware import link as L
 from gaitdeck.hardware.client import BridgeClient, BridgeError
 
 from gaitdeck.hardware.bridge_main import READY
-from process_support import gone  # tests/ is on the path, as for conftest
+from process_support import gone, hold_the_gil  # tests/ is on the path, as for conftest
 
 PERIOD_S = get_preset("forward_walk").period_s
 
@@ -70,20 +70,6 @@ def stand(client: BridgeClient) -> None:
         mark = client.mark()
         client.stop()
         client.wait_for(lambda m: m.get("event") == "standing", 3 * PERIOD_S + 5, since=mark)
-
-
-def hold_the_gil(seconds: float) -> None:
-    """Hold this interpreter's GIL for ``seconds``, as a long analysis or serialisation can:
-    with a switch interval longer than the hold, no other thread of this process runs until it
-    ends (a single timed C call was calibrated on the fly, and lasted 0.8 s or 3 s with the load)."""
-    old = sys.getswitchinterval()
-    sys.setswitchinterval(10 * seconds)
-    try:
-        t_end = time.perf_counter() + seconds
-        while time.perf_counter() < t_end:
-            sum(range(10_000))
-    finally:
-        sys.setswitchinterval(old)
 
 
 def test_the_heartbeats_go_on_while_the_clients_interpreter_is_held(bridge):

@@ -230,13 +230,19 @@ def test_killing_the_dashboard_trips_the_watchdog_and_stands_within_one_cycle_of
             mark = observer.mark()
             t_kill = time.monotonic()
             dash.kill()
-            observer.wait_for(lambda m: m.get("event") == "watchdog", 2.0, since=mark)
+            trip = observer.wait_for(lambda m: m.get("event") == "watchdog", 5.0, since=mark)
             t_trip = time.monotonic()
-            observer.wait_for(lambda m: m.get("event") == "standing", 2 * PERIOD_S, since=mark)
+            stood = observer.wait_for(lambda m: m.get("event") == "standing", 2 * PERIOD_S + 5.0, since=mark)
             t_stand = time.monotonic()
-            assert observer.status()["state"] == "standing"
+            status = observer.status()
+            assert status["state"] == "standing"
     finally:
         dash.kill() if dash.proc.poll() is None else None
-    assert t_trip - t_kill <= WATCHDOG_S + 0.3
-    assert t_stand - t_trip <= PERIOD_S + 0.2, f"stood {t_stand - t_trip:.2f} s after the watchdog tripped"
-    print(f"killed -> watchdog {t_trip - t_kill:.2f} s -> standing {t_stand - t_trip:.2f} s (cycle {PERIOD_S:.2f} s)")
+    # the engine's own clock: how long the link was silent when it tripped (the heartbeats came
+    # from the killed dashboard's link process), and the stand-down in ticks (a late tick slows
+    # the gait, never skips it): at most one cycle
+    assert trip["silent_s"] <= WATCHDOG_S + 0.3, trip
+    rate = status["rate_hz"]
+    assert stood["tick"] - trip["tick"] <= PERIOD_S * rate + 2, (trip, stood)
+    print(f"killed -> watchdog {t_trip - t_kill:.2f} s (silent {trip['silent_s']:.2f} s) -> standing "
+          f"{t_stand - t_trip:.2f} s, {stood['tick'] - trip['tick']} ticks (cycle {PERIOD_S:.2f} s)")
