@@ -34,7 +34,7 @@ from ..kinematics.robot_model import RobotModel
 from ..kinematics.zmp import GRAVITY, zmp_from_wrench, zmp_lipm
 from .errors import ParamsError, params_error_from_validation
 from .params import GaitParams
-from .trajectory import LEGS, feet_trajectory
+from .trajectory import LEGS, cycle_times, feet_trajectory
 from .world import Footprint
 
 
@@ -274,8 +274,8 @@ def analyze(params, profile: RobotProfile | None = None, options: AnalysisOption
     _check_consistency(params, profile)
 
     period = params.period_s
-    n = max(8, int(round(period * options.sample_rate_hz)))
-    dt = period / n
+    time, dt = cycle_times(params, options.sample_rate_hz)
+    n = time.shape[0]
     # Derivatives are central differences over +/- k samples: k dt ~ derivative_step_s, so an
     # impact at touchdown is spread over that time whatever the sample rate.
     k = max(1, int(round(options.derivative_step_s / dt)))
@@ -364,7 +364,6 @@ def analyze(params, profile: RobotProfile | None = None, options: AnalysisOption
     current = joint_current(profile, torques)
     energy = energy_table(profile, current, torques, dq, options.energy_window_s)
 
-    time = np.arange(n) * dt
     feet_walk = np.concatenate([pos_w[:, inner], yaw_w[:, inner, None]], axis=2)
     footprint_args = (feet_world_all[:, one], contact_w[:, one], corners_local, dt, period, n)
 

@@ -67,47 +67,61 @@ class FeetTrajectory:
     contact: np.ndarray
 
 
-def _term_table(params: GaitParams) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """All terms of all axes at once: angular frequencies (K,) [rad/s], phases (K,) [rad]
-    and the (K, 8) weights mapping sin(w t + phi) to (axis, leg) columns x_R, x_L, y_R, ...
+def term_table(params: GaitParams) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """All terms of all axes at once: multiples (K,), phases (K,) [rad] and the (K, 8)
+    weights mapping sin(2 pi f m t + phi) to (axis, leg) columns x_R, x_L, y_R, y_L, z_R, z_L,
+    yaw_R, yaw_L.
 
     The left foot's weight of an anti-phase term is (-1)^m A: half a cycle later,
     sin(arg + m pi) = (-1)^m sin(arg).
     """
-    omega, phase, rows = [], [], []
-    two_pi_f = 2 * np.pi * params.frequency
+    mult, phase, rows = [], [], []
     for a, axis in enumerate(AXES):
         spec = params.axis(axis)
         for t in spec.terms:
-            omega.append(two_pi_f * t.multiple)
-            phase.append(t.phase)
             anti = (t.legs or spec.legs) == "anti_phase"
             w = [0.0] * 8
             w[2 * a] = t.amplitude
             w[2 * a + 1] = -t.amplitude if (anti and t.multiple % 2) else t.amplitude
+            mult.append(t.multiple)
+            phase.append(t.phase)
             rows.append(w)
-    return np.array(omega), np.array(phase), np.array(rows).reshape(-1, 8)
+    return np.array(mult, dtype=float), np.array(phase, dtype=float), np.array(rows).reshape(-1, 8)
+
+
+def feet_from_sums(sums: np.ndarray, x_offset, stance_width, z_ground_offset) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Feet in W from the (axis, leg) sums of sinusoids: ``sums`` (4, 2, N) [m, rad]; the
+    offsets [m] are one value or (N,), one a sample (a blend between sets).
+
+    Returns (position (2, N, 3) [m] with z the lift clipped at the ground, yaw (2, N) [rad],
+    raw lift (2, N) [m] before clipping).
+    """
+    raw_lift = sums[2] + z_ground_offset
+    pos = np.empty((2, sums.shape[2], 3))
+    pos[..., 0] = sums[0] + x_offset
+    pos[..., 1] = sums[1] + FOOT_SIDE[:, None] * stance_width / 2
+    pos[..., 2] = np.maximum(raw_lift, 0.0)  # z clipped at the ground
+    return pos, sums[3], raw_lift
 
 
 def feet_trajectory(params: GaitParams, times_s: np.ndarray) -> FeetTrajectory:
     """Evaluate both feet at ``times_s`` (vectorised over samples)."""
     times_s = np.asarray(times_s, dtype=float)
-    omega, phase, weights = _term_table(params)
+    mult, phase, weights = term_table(params)
+    omega = 2 * np.pi * params.frequency * mult  # (K,) [rad/s]
     s = (np.sin(times_s[:, None] * omega + phase) @ weights).T.reshape(4, 2, -1)  # (axis, leg, N)
-    raw_lift = s[2] + params.z_ground_offset
-    pos = np.empty((2, times_s.shape[0], 3))
-    pos[..., 0] = s[0] + params.x_offset
-    pos[..., 1] = s[1] + (FOOT_SIDE * params.stance_width / 2)[:, None]
-    pos[..., 2] = np.maximum(raw_lift, 0.0)  # z clipped at the ground
-    return FeetTrajectory(times_s, pos, s[3], raw_lift, raw_lift <= 0.0)
+    pos, yaw, raw_lift = feet_from_sums(s, params.x_offset, params.stance_width, params.z_ground_offset)
+    return FeetTrajectory(times_s, pos, yaw, raw_lift, raw_lift <= 0.0)
+
+
+def samples_per_cycle(period_s: float, sample_rate_hz: float) -> int:
+    """Samples in one cycle: the rate times the period, rounded, and never fewer than 8."""
+    return max(8, int(round(period_s * sample_rate_hz)))
 
 
 def cycle_times(params: GaitParams, sample_rate_hz: float, cycles: int = 1) -> tuple[np.ndarray, float]:
-    """Sample times covering ``cycles`` whole cycles, and the exact step dt [s].
-
-    The number of samples per cycle is the rate times the period, rounded, so the cycle is
-    sampled exactly periodically (dt = period / n).
-    """
-    n = max(8, int(round(params.period_s * sample_rate_hz)))
+    """Sample times covering ``cycles`` whole cycles, and the exact step dt [s]: n samples a
+    cycle (:func:`samples_per_cycle`) with dt = period / n, so sampling is exactly periodic."""
+    n = samples_per_cycle(params.period_s, sample_rate_hz)
     dt = params.period_s / n
     return np.arange(n * cycles) * dt, dt

@@ -70,7 +70,7 @@ from ..gait.params import GaitParams
 from ..kinematics.errors import UnreachablePoseError
 from ..kinematics.profile import RobotProfile
 from .backends.base import Backend, JointCommand, Measurement
-from .gait_player import (GAIN_SLICE, CompiledGait, Mixture, hip_y_of, joint_goals, smoothstep, stand_params,
+from ..gait.player import (GAIN_SLICE, CompiledGait, Mixture, hip_y_of, joint_goals, smoothstep, stand_params,
                           sway_params)
 
 STATES = ("starting", "standing", "walking", "estop", "fault", "fallen", "closed")

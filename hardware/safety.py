@@ -35,7 +35,7 @@ from ..gait.params import GaitParams
 from ..kinematics.errors import UnreachablePoseError
 from ..kinematics.profile import JOINTS, LEGS, RobotProfile
 from .engine import StagedSet, TransitionOrigin
-from .gait_player import CompiledGait, Mixture, hip_y_of, joint_goals, smoothstep, stand_params, sway_params
+from ..gait.player import CompiledGait, Mixture, hip_y_of, joint_goals, smoothstep, stand_params, sway_params
 
 
 @dataclass(frozen=True)

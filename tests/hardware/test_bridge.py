@@ -19,7 +19,7 @@ from gaitdeck.hardware import protocol as P
 from gaitdeck.hardware.bridge import Bridge, next_slot
 from gaitdeck.hardware.client import BridgeClient, BridgeError
 from gaitdeck.hardware.engine import EngineConfig
-from gaitdeck.hardware.gait_player import CompiledGait, hip_y_of, joint_goals, stand_params
+from gaitdeck.gait.player import CompiledGait, hip_y_of, joint_goals, stand_params
 from gaitdeck.hardware.safety import SafetyConfig
 
 from .ideal_backend import IdealBackend

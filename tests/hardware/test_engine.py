@@ -2,7 +2,7 @@
 
 The engine runs with ``tick()`` and a fake clock, so every test is deterministic and fast;
 one test runs the real-time loop. Expectations are recomputed here from the gait player's
-public functions (themselves checked against the analysis and FK in test_gait_player.py):
+public functions (themselves checked against the analysis and FK in tests/gait/test_player.py):
 the blend of a ramp anchored at the integer phase the event names, the stand pose of a set,
 and the servo speed limit ``profile.max_joint_speed_rad_s`` x dt.
 """
@@ -20,7 +20,7 @@ from gaitdeck.gait.params import GaitParams
 from gaitdeck.gait.presets import get_preset
 from gaitdeck.hardware.backends.base import BackendFault
 from gaitdeck.hardware.engine import Engine, EngineConfig, StagedSet
-from gaitdeck.hardware.gait_player import CompiledGait, hip_y_of, joint_goals, smoothstep, stand_params
+from gaitdeck.gait.player import CompiledGait, hip_y_of, joint_goals, smoothstep, stand_params
 
 from .ideal_backend import IdealBackend
 
@@ -982,7 +982,7 @@ def test_random_command_sequences_keep_the_invariants(profile, seed):
 def test_start_from_stand_sways_with_both_feet_down_before_stepping(profile):
     """The entry: the sway alone over entry_cycles (no foot lifts), then the steps ramp in."""
     from gaitdeck.gait.trajectory import feet_trajectory  # noqa: F401  (documentation of the model)
-    from gaitdeck.hardware.gait_player import feet_in_walk
+    from gaitdeck.gait.player import feet_in_walk
 
     events: list[dict] = []
     t = [0.0]

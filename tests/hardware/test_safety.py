@@ -15,7 +15,7 @@ from gaitdeck.gait.params import GaitParams
 from gaitdeck.gait.presets import get_preset, preset_names
 from gaitdeck.hardware import protocol
 from gaitdeck.hardware.engine import Engine, EngineConfig, StagedSet, TransitionOrigin
-from gaitdeck.hardware.gait_player import (CompiledGait, Mixture, hip_y_of, joint_goals, smoothstep, stand_params,
+from gaitdeck.gait.player import (CompiledGait, Mixture, hip_y_of, joint_goals, smoothstep, stand_params,
                                            sway_params)
 from gaitdeck.hardware.safety import (SafetyConfig, check_transition, describe_changes, ramp_goals, stand_down_goals,
                                       validate_push)

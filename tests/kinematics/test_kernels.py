@@ -276,7 +276,7 @@ def test_walk_cycle_equals_the_numpy_pipeline(name, shift):
 
 def test_pelvis_and_foot_poses_with_a_height_and_pitch_per_sample(profile, rng):
     """The numpy reference takes one hip height and torso pitch per sample (a ramp between
-    sets, gait_player): the same as calling it sample by sample with scalars."""
+    sets, gait.player): the same as calling it sample by sample with scalars."""
     m = 40
     walk = rng.normal(size=(m, 3)) * 0.1
     feet = rng.normal(size=(2, m, 3)) * 0.1

@@ -1,8 +1,9 @@
-"""The gait player (hardware/gait_player.py): the joint goals the bridge sends.
+"""The gait player (gait/player.py): the joint goals the bridge sends.
 
-Checked against pipelines it does not share code with: ``gait.analysis.analyze`` (the
-dashboard's preview) at its sample phases, ``gait.trajectory.feet_trajectory`` for the feet of
-each set, and the leg FK (kinematics/leg_fk.py) of the goals for where the feet end up. Blends
+Checked against ``gait.analysis.analyze`` (the dashboard's preview) at its sample phases,
+``gait.trajectory.feet_trajectory`` for the feet of each set (the two share the term table and
+the feet rule; the player evaluates by phase and blends sets), and the leg FK
+(kinematics/leg_fk.py) of the goals for where the feet end up. Blends
 are checked for linearity, continuity (goal steps shrink with the time step) and for the zero
 slope of smoothstep at both ends of a ramp.
 """
@@ -16,7 +17,7 @@ from gaitdeck.gait.analysis import analyze
 from gaitdeck.gait.params import AXES, GaitParams
 from gaitdeck.gait.presets import all_presets, get_preset
 from gaitdeck.gait.trajectory import feet_trajectory
-from gaitdeck.hardware.gait_player import (
+from gaitdeck.gait.player import (
     SCALARS, CompiledGait, Mixture, feet_in_walk, hip_y_of, joint_goals, smoothstep, stand_params,
 )
 from gaitdeck.kinematics.errors import UnreachablePoseError
@@ -315,7 +316,7 @@ def test_sway_params_keep_both_feet_down_and_together(name):
     """The entry from stand (engine: entry_cycles) sways the body over the feet with both on
     the ground: no lift, and no motion of one foot relative to the other (that would be the
     legs fighting in double support, section 4.3), only the common lateral sway."""
-    from gaitdeck.hardware.gait_player import sway_params
+    from gaitdeck.gait.player import sway_params
 
     params = PRESETS[name]
     sway = sway_params(params)

@@ -1,20 +1,11 @@
 """Joint goals of a running gait at any phase, and smooth blends between parameter sets.
 
-The bridge plays the very gait the dashboard previews: the feet follow the sums of
-sinusoids of :mod:`gaitdeck.gait.trajectory` (Eq. 4.7 with harmonics, z clipped at the
-ground), each foot's pose in its hip frame 0 comes from :func:`gaitdeck.gait.world.pelvis_and_foot_poses`
-and the joint angles from the closed-form IK of section 2.2. Only the walking-frame motion
-matters for the joint goals (the stance foot pinning of the world integration moves the
-whole robot, not a joint).
-
-Time is a *phase* in cycles (phase 1.0 = one full cycle), so a term of multiple m is
-sin(2 pi m phase + phi) and a change of frequency is a change of the phase rate, never a
-jump. A :class:`Mixture` is a weighted set of compiled parameter sets whose weights sum to 1:
-every per-axis sum and every scalar (stance width, offsets, hip height, torso pitch, the
-frequency) is the weighted sum. Ramping from mixture A to set B over a weight
-a = smoothstep(progress) is therefore the parameter interpolation of the issue: amplitudes of
-terms the two sets share move linearly, terms only one set has fade in or out, and the goals
-are continuous with continuous speed (smoothstep has zero slope at both ends).
+The bridge plays the gait the dashboard previews: the feet of :mod:`gaitdeck.gait.trajectory`
+(Eq. 4.7 with harmonics), their poses in the hip frames (:func:`gait.world.pelvis_and_foot_poses`)
+and the closed-form IK of section 2.2. Time is a phase in cycles, so a change of frequency
+changes the phase rate and never jumps. A :class:`Mixture` weights compiled sets (weights sum
+to 1): every axis sum and scalar is the weighted sum, so a ramp a = smoothstep(progress)
+moves shared terms linearly, fades the others, and keeps goals and speeds continuous.
 """
 
 from __future__ import annotations
@@ -23,11 +14,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..gait.params import AXES, GaitParams
-from ..gait.trajectory import FOOT_SIDE
-from ..gait.world import pelvis_and_foot_poses
 from ..kinematics.leg_ik import solve_legs_ik
 from ..kinematics.profile import RobotProfile
+from .params import AXES, GaitParams
+from .trajectory import feet_from_sums, term_table
+from .world import pelvis_and_foot_poses
 
 #: Scalars of a set that are blended linearly (all SI): the order of ``CompiledGait.scalars``.
 SCALARS = ("frequency", "stance_width", "x_offset", "z_ground_offset", "hip_height", "torso_pitch",
@@ -51,7 +42,7 @@ def sway_params(params: GaitParams) -> GaitParams:
     """The set's lateral sway alone, both feet flat: every x, z and yaw amplitude zero and no
     ground offset. Starting from stand, the robot first sways (the COM swings over each foot
     in turn, Eq. 4.6) and only then starts stepping; blending the whole gait in at once lifts
-    a foot before the body is over the other one (seen falling in MuJoCo)."""
+    a foot before the body is over the other one, and the robot falls (in MuJoCo too)."""
     doc = params.model_dump()
     for axis in ("x", "z", "yaw"):
         doc[axis]["terms"] = [dict(t, amplitude=0.0) for t in doc[axis]["terms"]]
@@ -66,10 +57,8 @@ def sway_params(params: GaitParams) -> GaitParams:
 
 @dataclass(frozen=True, eq=False)
 class CompiledGait:
-    """One parameter set as arrays: per term its multiple (K,), phase (K,) [rad] and the
-    (K, 8) weights onto (axis, leg) columns x_R, x_L, y_R, y_L, z_R, z_L, yaw_R, yaw_L (the
-    left foot of an anti-phase term of odd multiple has the opposite sign: half a cycle
-    later, sin(arg + m pi) = (-1)^m sin(arg)); and the scalars of :data:`SCALARS`."""
+    """One parameter set as arrays: the term table of :func:`trajectory.term_table` (multiples
+    (K,), phases (K,) [rad], weights (K, 8)) and the scalars of :data:`SCALARS`."""
 
     params: GaitParams
     version: str
@@ -78,29 +67,18 @@ class CompiledGait:
     weights: np.ndarray
     scalars: np.ndarray
     #: the joint torque the analysis predicts over one cycle, (2, n, 6) [N m] at n phases evenly
-    #: spread over [0, 1): the engine's feed-forward. It lives and dies with the gait it belongs
-    #: to (the engine once kept tables keyed by id(), which a later gait could inherit).
+    #: spread over [0, 1): the engine's feed-forward. It is held by the gait it belongs to, so a
+    #: later gait can never inherit it.
     torque_nm: np.ndarray | None = None
 
     @classmethod
     def of(cls, params: GaitParams, version: str = "", torque_nm=None) -> "CompiledGait":
-        mult, phase, rows = [], [], []
-        for a, axis in enumerate(AXES):
-            spec = params.axis(axis)
-            for t in spec.terms:
-                anti = (t.legs or spec.legs) == "anti_phase"
-                w = np.zeros(8)
-                w[2 * a] = t.amplitude
-                w[2 * a + 1] = -t.amplitude if (anti and t.multiple % 2) else t.amplitude
-                mult.append(t.multiple)
-                phase.append(t.phase)
-                rows.append(w)
+        mult, phase, weights = term_table(params)
         scalars = np.array([float(getattr(params, name)) for name in SCALARS])
         table = None if torque_nm is None else np.asarray(torque_nm, dtype=float)
         if table is not None and (table.ndim != 3 or table.shape[0] != 2 or table.shape[2] != 6 or not table.shape[1]):
             raise ValueError(f"torque_nm: need shape (2, n, 6) with n > 0, got {table.shape}")
-        return cls(params, version, np.array(mult, dtype=float), np.array(phase, dtype=float),
-                   np.array(rows).reshape(-1, 8), scalars, table)
+        return cls(params, version, mult, phase, weights, scalars, table)
 
     def torque_at(self, phase_cycles: float) -> np.ndarray | None:
         """The predicted torque (2, 6) [N m] at a phase [cycles], or None without a table."""
@@ -183,12 +161,8 @@ def feet_in_walk(parts: tuple[CompiledGait, ...], weights: np.ndarray, phase_cyc
         w = weights[:, j]
         s += part.axis_sums(phase_cycles) * w
         scal += w[:, None] * part.scalars
-    s = s.reshape(4, 2, -1)
-    pos = np.empty((2, phase_cycles.shape[0], 3))
-    pos[..., 0] = s[0] + scal[:, _XO]
-    pos[..., 1] = s[1] + FOOT_SIDE[:, None] * scal[:, _W] / 2
-    pos[..., 2] = np.maximum(s[2] + scal[:, _ZO], 0.0)  # z clipped at the ground
-    return pos, s[3], scal
+    pos, yaw, _ = feet_from_sums(s.reshape(4, 2, -1), scal[:, _XO], scal[:, _W], scal[:, _ZO])
+    return pos, yaw, scal
 
 
 def joint_goals(profile: RobotProfile, hip_y: np.ndarray, parts: tuple[CompiledGait, ...], weights: np.ndarray,
