@@ -34,6 +34,7 @@ from ..kinematics.robot_model import RobotModel
 from ..kinematics.zmp import GRAVITY, zmp_from_wrench, zmp_lipm
 from .errors import ParamsError, params_error_from_validation
 from .params import GaitParams
+from .jsonable import to_jsonable
 from .trajectory import LEGS, cycle_times, feet_trajectory
 from .world import Footprint
 
@@ -206,30 +207,6 @@ ARRAY_FIELDS = (
     "margin_multimass", "margin_exact", "ground_force", "contact_share", "joint_torques", "available_torque",
     "joint_current",
 )
-
-
-def to_jsonable(obj):
-    """Recursively convert numpy values to JSON types (non-finite floats -> None)."""
-    if isinstance(obj, np.ndarray):
-        if obj.dtype == bool:
-            return obj.tolist()
-        if np.issubdtype(obj.dtype, np.integer):
-            return obj.tolist()
-        if np.all(np.isfinite(obj)):
-            return obj.tolist()
-        return np.where(np.isfinite(obj), obj, None).tolist() if obj.ndim else None
-    if isinstance(obj, dict):
-        return {k: to_jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [to_jsonable(v) for v in obj]
-    if isinstance(obj, (np.floating, float)):
-        f = float(obj)
-        return f if math.isfinite(f) else None
-    if isinstance(obj, (np.integer,)):
-        return int(obj)
-    if isinstance(obj, np.bool_):
-        return bool(obj)
-    return obj
 
 
 _MODELS: dict[int, tuple[RobotProfile, RobotModel]] = {}

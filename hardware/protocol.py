@@ -44,6 +44,7 @@ from typing import Annotated, Any, Literal, Union
 
 from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, ValidationError
 
+from ..gait.jsonable import to_jsonable
 from ..kinematics.documents import DocumentError, Limits, parse_json, quote
 
 PROTOCOL_VERSION = 1
@@ -219,6 +220,4 @@ def parse(raw: str | bytes):
 
 def dumps(msg: dict) -> str:
     """Encode a bridge message (numpy values as lists; NaN / inf as null: JSON has neither)."""
-    from ..gait.analysis import to_jsonable
-
     return json.dumps(to_jsonable(msg), separators=(",", ":"), allow_nan=False)

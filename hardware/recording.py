@@ -27,7 +27,7 @@ import time
 import weakref
 from pathlib import Path
 
-from ..gait.analysis import to_jsonable
+from ..gait.jsonable import to_jsonable
 
 log = logging.getLogger("gaitdeck.recording")
 #: a chunk is ended (compressed, indexed, written) once its first message is this old: what a

@@ -16,7 +16,7 @@ from fastapi.responses import JSONResponse
 from pydantic import BaseModel, Field
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
-from ...gait.analysis import to_jsonable
+from ...gait.jsonable import to_jsonable
 from ...kinematics.documents import DocumentTooLargeError
 from ...kinematics.errors import InputError, UnreachablePoseError
 from ..robot_link import RobotLinkError

@@ -16,7 +16,7 @@ from typing import Any
 from fastapi import APIRouter, Body, Depends
 from pydantic import BaseModel, ConfigDict, Field
 
-from ...gait.analysis import to_jsonable
+from ...gait.jsonable import to_jsonable
 from ...gait.errors import ParamsError
 from ...gait.params import GaitParams
 from ..context import AppContext

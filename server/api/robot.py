@@ -5,7 +5,7 @@ from __future__ import annotations
 from fastapi import APIRouter, Depends
 from fastapi.responses import Response
 
-from ...gait.analysis import to_jsonable
+from ...gait.jsonable import to_jsonable
 from ..context import AppContext
 from ..export import safe_file_stem
 from .deps import get_ctx

@@ -20,7 +20,7 @@ from fastapi import APIRouter, Body, Depends, Query
 from fastapi.responses import FileResponse
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
-from ...gait.analysis import to_jsonable
+from ...gait.jsonable import to_jsonable
 from ...gait.params import GaitParams
 from ..context import AppContext
 from ..robot_link import RobotLink, RobotLinkError
