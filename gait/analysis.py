@@ -13,7 +13,8 @@ padding each side; speeds and accelerations are central differences over +/- k s
 k dt = ``derivative_step_s`` (10 ms), so an impact at touchdown is spread over that time and
 the results converge as the sample rate rises. World quantities drift by a stride per cycle
 and are differenced in the world frame. The per-sample loops run compiled
-(``kinematics/_kernels.pyx``); each has a numpy form the tests compare it with.
+(``kinematics/_kernels.pyx``); each has a numpy form the tests compare it with
+(tests/gait/references.py, tests/kinematics/references.py).
 """
 
 from __future__ import annotations
@@ -265,10 +266,9 @@ def analyze(params, profile: RobotProfile | None = None, options: AnalysisOption
     yaw_w = feet.yaw_in_walk
     contact_w = feet.contact
     planar = np.concatenate([pos_w[..., :2], yaw_w[..., None]], axis=2)
-    # World integration with the stance foot pinned (compiled; the numpy forms are
-    # world.stance_schedule, world.integrate_world and world.double_support_slip_track, and
-    # the tests compare them). The cycle is extended by periodicity so a double support that
-    # straddles t = 0 or the end is handled from its real start and end.
+    # World integration with the stance foot pinned (gait/world.py says the rule). The cycle is
+    # extended by periodicity so a double support that straddles t = 0 or the end is handled
+    # from its real start and end.
     walk = np.empty((m, 3))
     feet_world_all = np.empty((2, m, 4))
     stance_w = np.empty(m, dtype=np.int64)
@@ -289,8 +289,7 @@ def analyze(params, profile: RobotProfile | None = None, options: AnalysisOption
     t_w = idx * dt
     q, excess = solve_legs_ik(profile, poses, np.mod(t_w, period), LEGS)
 
-    # Joint speeds / accelerations and pinocchio's q, v, a over samples 0..n-1 (compiled form
-    # of rnea_inputs_reference below; the tests compare them).
+    # Joint speeds / accelerations and pinocchio's q, v, a over samples 0..n-1.
     nv = model.model.nv
     qpin = np.empty((n, model.model.nq))
     vpin = np.empty((n, nv))
@@ -301,14 +300,14 @@ def analyze(params, profile: RobotProfile | None = None, options: AnalysisOption
                          model.leg_v_index_c, k, dt, qpin, vpin, apin, dq, ddq)
 
     frames = model.leg_frames(q)  # (2, m, 8, 4, 4)
-    bodies = model.body_positions_fast(pelvis, frames)  # (m, B, 3)
+    bodies = model.body_positions(pelvis, frames)  # (m, B, 3)
     masses = model.body_masses
     body_acc = central_differences(bodies, k, dt)[1]
     com_all = model.center_of_mass(bodies)
     com = com_all[inner]
     com_acc = central_differences(com_all, k, dt)[1]
     zmp_l = zmp_lipm(com, com_acc)  # Eq. 4.5
-    zmp_m = np.empty((n, 2))  # Eq. 4.3 (compiled form of zmp.zmp_multimass; the tests compare them)
+    zmp_m = np.empty((n, 2))  # Eq. 4.3
     _kernels.zmp_multimass(bodies, body_acc, masses, GRAVITY, k, zmp_m)
     p_pel = pelvis[:, :3, 3]
     tau = model.inverse_dynamics(qpin, vpin, apin)
@@ -330,9 +329,8 @@ def analyze(params, profile: RobotProfile | None = None, options: AnalysisOption
     margin_m, margin_l, margin_x = margins
 
     # Torques with the ground wrench at the feet.
-    share = np.empty((2, n))  # compiled form of dynamics.contact_shares (the tests compare them)
+    share = np.empty((2, n))  # the share rule of kinematics/dynamics.py
     _kernels.contact_shares(np.ascontiguousarray(zmp_x), sole_center, contact_u8, share)
-    # compiled form of dynamics.leg_joint_torques (the tests compare them)
     torques = np.empty((2, n, 6))
     _kernels.leg_torques(pelvis, hip_y, frames, np.ascontiguousarray(tau), model.leg_v_index_c,
                          np.ascontiguousarray(force), np.ascontiguousarray(moment_p), share, torques, k)
@@ -374,34 +372,6 @@ def central_differences(x: np.ndarray, k: int, dt: float, axis: int = 0) -> tupl
     hi[axis], mid[axis], lo[axis] = slice(2 * k, None), slice(k, m - k), slice(None, m - 2 * k)
     xh, xm, xl = x[tuple(hi)], x[tuple(mid)], x[tuple(lo)]
     return (xh - xl) / (2 * k * dt), (xh - 2 * xm + xl) / (k * dt) ** 2
-
-
-def rnea_inputs_reference(model: RobotModel, pelvis: np.ndarray, yaw: np.ndarray, torso_pitch: float, q: np.ndarray,
-                          k: int, dt: float):
-    """numpy reference of ``_kernels.rnea_inputs``: (qpin, vpin, apin, dq, ddq) over samples
-    0..n-1 of a window padded by k samples.
-
-    Free-flyer velocity / acceleration in pelvis coordinates (pinocchio's convention):
-    v = (R^T pdot, R^T w), a = (R^T pddot - w_l x v_l, R^T wdot) with w = (0, 0, yawdot).
-    """
-    dq, ddq = central_differences(q, k, dt, axis=1)
-    pdot, pddot = central_differences(pelvis[:, :3, 3], k, dt)
-    yawdot, yawddot = central_differences(yaw, k, dt)
-    inner = slice(k, pelvis.shape[0] - k)
-    RT = np.swapaxes(pelvis[inner, :3, :3], 1, 2)
-    omega_l = RT[:, :, 2] * yawdot[:, None]
-    v_l = (RT @ pdot[:, :, None])[..., 0]
-    a_l = (RT @ pddot[:, :, None])[..., 0] - cross(omega_l, v_l)
-    n, nv = RT.shape[0], model.model.nv
-    qpin = model.configuration(pelvis[inner], q[:, inner])
-    vpin = np.zeros((n, nv))
-    apin = np.zeros((n, nv))
-    vpin[:, :3], vpin[:, 3:6] = v_l, omega_l
-    apin[:, :3], apin[:, 3:6] = a_l, RT[:, :, 2] * yawddot[:, None]
-    for leg in range(2):
-        vpin[:, model.leg_v_index[leg]] = dq[leg]
-        apin[:, model.leg_v_index[leg]] = ddq[leg]
-    return qpin, vpin, apin, dq, ddq
 
 
 def _check_consistency(params: GaitParams, profile: RobotProfile) -> None:

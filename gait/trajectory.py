@@ -20,37 +20,6 @@ LEGS: tuple[str, str] = ("right", "left")
 FOOT_SIDE = np.array([-1.0, 1.0])
 
 
-def axis_terms(params: GaitParams, axis: str) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """(A, m, phi, left_shift) arrays of an axis's terms; left_shift is the left foot's
-    extra phase [rad]: m pi for an anti-phase term (half a cycle later), 0 in phase."""
-    spec = params.axis(axis)
-    terms = spec.terms
-    mult = np.array([t.multiple for t in terms], dtype=float)
-    anti = np.array([(t.legs or spec.legs) == "anti_phase" for t in terms], dtype=bool)
-    return (
-        np.array([t.amplitude for t in terms], dtype=float),
-        mult,
-        np.array([t.phase for t in terms], dtype=float),
-        np.where(anti, np.pi * mult, 0.0),
-    )
-
-
-def axis_sum(params: GaitParams, axis: str, times_s: np.ndarray) -> np.ndarray:
-    """(2, N) s_a(t) for the right and the left foot (before offsets and clipping)."""
-    amp, mult, phase, left_shift = axis_terms(params, axis)
-    out = np.zeros((2, times_s.shape[0]))
-    if amp.size == 0:
-        return out
-    omega = 2 * np.pi * params.frequency * mult  # (K,)
-    arg = omega[None, :] * times_s[:, None] + phase[None, :]  # (N, K)
-    sin_arg = np.sin(arg)
-    out[0] = sin_arg @ amp
-    # half a cycle later for anti-phase terms: a term of multiple m shifts its phase by m pi,
-    # i.e. sin(arg + m pi) = (-1)^m sin(arg)
-    out[1] = sin_arg @ (amp * np.cos(left_shift)) if left_shift.any() else out[0]
-    return out
-
-
 @dataclass(frozen=True)
 class FeetTrajectory:
     """Feet in the walking frame W over sample times.

@@ -194,25 +194,6 @@ class RobotModel:
         return q
 
     # --- vectorised mass kinematics ------------------------------------------------------
-    def body_positions(self, pelvis_in_world: np.ndarray, leg_frames: np.ndarray) -> np.ndarray:
-        """World positions of every concentrated mass.
-
-        pelvis_in_world: (N, 4, 4); leg_frames: (2, N, 8, 4, 4) from :func:`leg_frames_in_hip`.
-        Returns (N, B, 3) with B = 2 L + U ordered right-leg bodies, left-leg bodies, upper body.
-        """
-        mp = self.mass_points
-        out = []
-        for leg_i, leg in enumerate(LEGS):
-            hip = np.eye(4)
-            hip[:3, 3] = self.profile.hip_origin_in_pelvis(leg)
-            hip_in_world = pelvis_in_world @ hip  # (N, 4, 4)
-            frames = leg_frames[leg_i][:, mp.leg_frame_index]  # (N, L, 4, 4)
-            local = np.einsum("nlij,lj->nli", frames, mp.leg_com_local)  # in frame 0
-            out.append(np.einsum("nij,nlj->nli", hip_in_world, local)[..., :3])
-        upper = np.einsum("nij,uj->nui", pelvis_in_world[:, :3, :3], mp.upper_com_in_pelvis) + pelvis_in_world[:, None, :3, 3]
-        out.append(upper)
-        return np.concatenate(out, axis=1)
-
     @cached_property
     def body_masses(self) -> np.ndarray:
         """(B,) masses in the order of :meth:`body_positions` [kg]."""
@@ -236,8 +217,12 @@ class RobotModel:
                            np.ascontiguousarray(p.foot_rotation), np.ascontiguousarray(q_legs.reshape(2 * n, 6)), out)
         return out.reshape(2, n, 8, 4, 4)
 
-    def body_positions_fast(self, pelvis_in_world: np.ndarray, leg_frames: np.ndarray) -> np.ndarray:
-        """Compiled :meth:`body_positions` (same layout; the tests compare the two)."""
+    def body_positions(self, pelvis_in_world: np.ndarray, leg_frames: np.ndarray) -> np.ndarray:
+        """World positions of every concentrated mass, (N, B, 3) [m] (compiled).
+
+        pelvis_in_world: (N, 4, 4); leg_frames: (2, N, 8, 4, 4) from :meth:`leg_frames`.
+        B = 2 L + U ordered right-leg bodies, left-leg bodies, upper body.
+        """
         mp = self.mass_points
         out = np.empty((pelvis_in_world.shape[0], len(self.body_masses), 3))
         _kernels.body_positions(np.ascontiguousarray(pelvis_in_world), self._hip_y, np.ascontiguousarray(leg_frames),

@@ -11,7 +11,9 @@ from hypothesis import strategies as st
 
 from gaitdeck.gait.params import AXES, GaitParams
 from gaitdeck.gait.presets import all_presets, get_preset
-from gaitdeck.gait.trajectory import FOOT_SIDE, LEGS, axis_sum, cycle_times, feet_trajectory
+from gaitdeck.gait.trajectory import FOOT_SIDE, LEGS, cycle_times, feet_trajectory
+
+from .references import axis_sum
 
 
 def reference_axis(params: GaitParams, axis: str, t: np.ndarray) -> np.ndarray:

@@ -16,7 +16,10 @@ from hypothesis.extra.numpy import arrays
 from gaitdeck.gait.analysis import analyze
 from gaitdeck.gait.presets import PRESET_DESCRIPTIONS, get_preset
 from gaitdeck.gait.trajectory import feet_trajectory
-from gaitdeck.gait.world import double_support_slip, integrate_world, se2_compose, se2_inverse, stance_schedule
+from gaitdeck.kinematics import _kernels
+
+from .references import (double_support_slip, double_support_slip_track, integrate_world, se2_compose, se2_inverse,
+                         stance_schedule)
 
 
 def _mat(p):
@@ -277,3 +280,35 @@ def test_progress_matches_the_preset_descriptions(walk):
     assert side.lateral_speed_m_s > 0  # to the left
     assert side.lateral_speed_m_s == pytest.approx(_claimed("side_step_left", "m/s"), rel=0.1)
     assert abs(side.forward_speed_m_s) < 1e-9 and abs(side.turn_rate_rad_s) < 1e-9
+
+
+@pytest.mark.parametrize("name, shift", [("forward_walk", 0), ("forward_walk", 40), ("turn_left", 23),
+                                         ("side_step_left", 70)])
+def test_walk_cycle_equals_the_numpy_pipeline(name, shift):
+    """walk_cycle == stance_schedule + integrate_world + re-origin + double_support_slip_track
+    on explicitly tiled cycles (one before, one after), for cycles that start anywhere."""
+    p = get_preset(name)
+    n, k = 150, 2
+    dt = p.period_s / n
+    m = n + 2 * k
+    feet = feet_trajectory(p, (np.arange(-k, n + k) + shift) * dt)
+    planar = np.concatenate([feet.position_in_walk[..., :2], feet.yaw_in_walk[..., None]], axis=2)
+    walk, fw, st, slip = np.empty((m, 3)), np.empty((2, m, 4)), np.empty(m, dtype=np.int64), np.empty(2)
+    _kernels.walk_cycle(np.ascontiguousarray(planar), np.ascontiguousarray(feet.contact).view(np.uint8),
+                        np.ascontiguousarray(feet.position_in_walk[..., 2]), n, k, walk, fw, st, slip)
+    # reference: samples -n-k .. 2n+k-1 evaluated directly (not copied)
+    ext_t = (np.arange(-n - k, 2 * n + k) + shift) * dt
+    fe = feet_trajectory(p, ext_t)
+    pe = np.concatenate([fe.position_in_walk[..., :2], fe.yaw_in_walk[..., None]], axis=2)
+    stance, _ = stance_schedule(fe.contact)
+    single = fe.contact[0] ^ fe.contact[1]
+    first = int(np.flatnonzero(single[: n + 1])[-1])
+    path = integrate_world(pe, fe.position_in_walk[..., 2], fe.contact, stance, origin_index=n + k, first_index=first)
+    np.testing.assert_allclose(walk, path.walk_in_world[n:n + m], atol=1e-9)
+    np.testing.assert_allclose(fw, path.feet_in_world[:, n:n + m], atol=1e-9)
+    np.testing.assert_array_equal(st, stance[n:n + m])
+    track = double_support_slip_track(pe, fe.contact)[n + k:2 * n + k]
+    assert slip[0] == pytest.approx(track.max(), abs=1e-12) and int(slip[1]) == int(np.argmax(track))
+    # the re-origin: the walking frame is the identity at t = 0
+    np.testing.assert_allclose(walk[k], 0.0, atol=1e-12)
+    np.testing.assert_allclose(se2_compose(se2_inverse(walk[k]), walk[k]), 0.0, atol=1e-12)

@@ -12,12 +12,13 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from gaitdeck.kinematics.dynamics import contact_shares, ground_wrench, leg_joint_torques
+from gaitdeck.kinematics.dynamics import ground_wrench
 from gaitdeck.kinematics.leg_fk import foot_pose_in_hip, leg_frames_in_hip
 from gaitdeck.kinematics.profile import JOINTS, LEGS
 from gaitdeck.kinematics.zmp import zmp_from_wrench
 
 from .pinocchio_ref import pin_configuration
+from .references import body_positions_reference, contact_shares, leg_joint_torques
 
 G = 9.81
 
@@ -101,7 +102,7 @@ def test_static_ground_wrench_holds_up_the_weight(profile, robot, rng):
         np.testing.assert_allclose(moment[k], np.cross(com - pelvis[k, :3, 3], F), atol=1e-9)
     # the ZMP of a static robot is the ground projection of its COM
     zmp = zmp_from_wrench(force, moment + np.cross(pelvis[:, :3, 3], force))
-    com = robot.center_of_mass(robot.body_positions(pelvis, robot.leg_frames(q_legs)))
+    com = robot.center_of_mass(body_positions_reference(robot, pelvis, robot.leg_frames(q_legs)))
     np.testing.assert_allclose(zmp, com[:, :2], atol=1e-12)
 
 
@@ -190,7 +191,7 @@ def test_double_support_static_balance(profile, robot, rng):
     pelvis, q_legs = random_static(profile, rng, n)
     pelvis[:, :3, :3] = np.eye(3)  # upright pelvis, feet roughly below
     q_legs[..., 1] *= 0.3
-    com = robot.center_of_mass(robot.body_positions(pelvis, robot.leg_frames(q_legs)))
+    com = robot.center_of_mass(body_positions_reference(robot, pelvis, robot.leg_frames(q_legs)))
     centres = _sole_centres(profile, pelvis, q_legs)
     contact = np.ones((2, n), dtype=bool)
     share = contact_shares(com[:, :2], centres, contact)
@@ -232,7 +233,7 @@ def test_symmetric_standing_pose(profile, robot):
     q_legs = np.stack([q_leg[None], q_leg[None]])
     pelvis = np.eye(4)[None].copy()
     pelvis[0, 2, 3] = 0.6
-    com = robot.center_of_mass(robot.body_positions(pelvis, robot.leg_frames(q_legs)))
+    com = robot.center_of_mass(body_positions_reference(robot, pelvis, robot.leg_frames(q_legs)))
     centres = _sole_centres(profile, pelvis, q_legs)
     share = contact_shares(com[:, :2], centres, np.ones((2, 1), dtype=bool))
     np.testing.assert_allclose(share[:, 0], [0.5, 0.5], atol=1e-12)

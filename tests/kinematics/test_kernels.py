@@ -11,23 +11,16 @@ import math
 import numpy as np
 import pytest
 
-from gaitdeck.gait.analysis import central_differences, rnea_inputs_reference
+from gaitdeck.gait.analysis import central_differences
 from gaitdeck.gait.presets import get_preset
 from gaitdeck.gait.trajectory import feet_trajectory
-from gaitdeck.gait.world import (
-    double_support_slip_track,
-    integrate_world,
-    pelvis_and_foot_poses,
-    se2_compose,
-    se2_inverse,
-    stance_schedule,
-)
+from gaitdeck.gait.world import pelvis_and_foot_poses
 from gaitdeck.kinematics import _kernels
 from gaitdeck.kinematics.actuators import available_torque
-from gaitdeck.kinematics.dynamics import contact_shares, leg_joint_torques
 from gaitdeck.kinematics.leg_fk import foot_pose_in_hip
 from gaitdeck.kinematics.leg_ik import reach_deficit, solve_leg_ik_candidates
-from gaitdeck.kinematics.zmp import zmp_multimass
+
+from .references import contact_shares, leg_joint_torques, rnea_inputs_reference, zmp_multimass
 
 
 def random_pelvis(rng, n, pitch=0.1):
@@ -240,38 +233,6 @@ def test_feet_stats(profile, rng):
     td = contact & ~np.roll(contact, 1, axis=1)
     speeds = np.where(td, vz, 0.0)
     assert fv[4] == pytest.approx(speeds.max()) and (fi[4], fi[5]) == np.unravel_index(np.argmax(speeds), speeds.shape)
-
-
-@pytest.mark.parametrize("name, shift", [("forward_walk", 0), ("forward_walk", 40), ("turn_left", 23),
-                                         ("side_step_left", 70)])
-def test_walk_cycle_equals_the_numpy_pipeline(name, shift):
-    """walk_cycle == stance_schedule + integrate_world + re-origin + double_support_slip_track
-    on explicitly tiled cycles (one before, one after), for cycles that start anywhere."""
-    p = get_preset(name)
-    n, k = 150, 2
-    dt = p.period_s / n
-    m = n + 2 * k
-    feet = feet_trajectory(p, (np.arange(-k, n + k) + shift) * dt)
-    planar = np.concatenate([feet.position_in_walk[..., :2], feet.yaw_in_walk[..., None]], axis=2)
-    walk, fw, st, slip = np.empty((m, 3)), np.empty((2, m, 4)), np.empty(m, dtype=np.int64), np.empty(2)
-    _kernels.walk_cycle(np.ascontiguousarray(planar), np.ascontiguousarray(feet.contact).view(np.uint8),
-                        np.ascontiguousarray(feet.position_in_walk[..., 2]), n, k, walk, fw, st, slip)
-    # reference: samples -n-k .. 2n+k-1 evaluated directly (not copied)
-    ext_t = (np.arange(-n - k, 2 * n + k) + shift) * dt
-    fe = feet_trajectory(p, ext_t)
-    pe = np.concatenate([fe.position_in_walk[..., :2], fe.yaw_in_walk[..., None]], axis=2)
-    stance, _ = stance_schedule(fe.contact)
-    single = fe.contact[0] ^ fe.contact[1]
-    first = int(np.flatnonzero(single[: n + 1])[-1])
-    path = integrate_world(pe, fe.position_in_walk[..., 2], fe.contact, stance, origin_index=n + k, first_index=first)
-    np.testing.assert_allclose(walk, path.walk_in_world[n:n + m], atol=1e-9)
-    np.testing.assert_allclose(fw, path.feet_in_world[:, n:n + m], atol=1e-9)
-    np.testing.assert_array_equal(st, stance[n:n + m])
-    track = double_support_slip_track(pe, fe.contact)[n + k:2 * n + k]
-    assert slip[0] == pytest.approx(track.max(), abs=1e-12) and int(slip[1]) == int(np.argmax(track))
-    # the re-origin: the walking frame is the identity at t = 0
-    np.testing.assert_allclose(walk[k], 0.0, atol=1e-12)
-    np.testing.assert_allclose(se2_compose(se2_inverse(walk[k]), walk[k]), 0.0, atol=1e-12)
 
 
 def test_pelvis_and_foot_poses_with_a_height_and_pitch_per_sample(profile, rng):

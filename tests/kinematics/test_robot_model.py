@@ -17,6 +17,7 @@ from gaitdeck.kinematics.profile import JOINTS, LEGS
 from gaitdeck.kinematics.robot_model import quaternion_xyzw, urdf_from_profile
 
 from .pinocchio_ref import pin_configuration
+from .references import body_positions_reference
 
 
 def random_rotations(rng, n):
@@ -160,7 +161,7 @@ def test_body_positions_match_pinocchio_frames(profile, robot, rng):
     joint_point = np.array([[0, 0, 0], [0, 0, 0], [0, 0, 0], [0, 0, -profile.l3],
                             [0, 0, -profile.l3 - profile.l4], [0, 0, -profile.l3 - profile.l4]])
     pelvis, q_legs = random_state(profile, rng, 100)
-    got = robot.body_positions(pelvis, robot.leg_frames(q_legs))
+    got = body_positions_reference(robot, pelvis, robot.leg_frames(q_legs))
     nl = len(profile.leg_bodies)
     for k in range(100):
         pin.forwardKinematics(model, data, pin_configuration(model, pelvis[k], q_legs[:, k]))
@@ -175,11 +176,11 @@ def test_body_positions_match_pinocchio_frames(profile, robot, rng):
             np.testing.assert_allclose(got[k, 2 * nl + ui], ref, atol=1e-12)
 
 
-def test_body_positions_fast_equals_body_positions(profile, robot, rng):
-    """The compiled body_positions_fast gives the same layout and numbers as body_positions."""
+def test_body_positions_equal_the_numpy_reference(profile, robot, rng):
+    """RobotModel.body_positions (compiled) gives the same layout and numbers as the numpy reference."""
     pelvis, q_legs = random_state(profile, rng, 200)
     frames = robot.leg_frames(q_legs)
-    np.testing.assert_allclose(robot.body_positions_fast(pelvis, frames), robot.body_positions(pelvis, frames),
+    np.testing.assert_allclose(robot.body_positions(pelvis, frames), body_positions_reference(robot, pelvis, frames),
                                atol=1e-13)
 
 
@@ -189,7 +190,7 @@ def test_center_of_mass_matches_pinocchio(profile, robot, rng):
     data = model.createData()
     pelvis, q_legs = random_state(profile, rng, 300)
     q_legs[:, :50] = rng.uniform(-math.pi, math.pi, size=(2, 50, 6))  # any angles, not only in limits
-    com = robot.center_of_mass(robot.body_positions(pelvis, robot.leg_frames(q_legs)))
+    com = robot.center_of_mass(body_positions_reference(robot, pelvis, robot.leg_frames(q_legs)))
     assert com.shape == (300, 3)
     for k in range(300):
         ref = pin.centerOfMass(model, data, pin_configuration(model, pelvis[k], q_legs[:, k]))
@@ -205,7 +206,7 @@ def test_center_of_mass_hand_value_at_zero_pose(profile, robot):
     for b in profile.upper_bodies:
         num += b.mass_kg * b.com_m
     expected = num / 12.139
-    com = robot.center_of_mass(robot.body_positions(np.eye(4)[None], robot.leg_frames(np.zeros((2, 1, 6)))))
+    com = robot.center_of_mass(body_positions_reference(robot, np.eye(4)[None], robot.leg_frames(np.zeros((2, 1, 6)))))
     np.testing.assert_allclose(com[0], expected, atol=1e-14)
     assert expected[1] == pytest.approx(0.0, abs=1e-15)  # left/right symmetric
 

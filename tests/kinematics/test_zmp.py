@@ -14,15 +14,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from gaitdeck.kinematics import _kernels
-from gaitdeck.kinematics.zmp import (
-    GRAVITY,
-    convex_hull,
-    polygon_signed_distance,
-    support_margin,
-    zmp_from_wrench,
-    zmp_lipm,
-    zmp_multimass,
-)
+from gaitdeck.kinematics.zmp import GRAVITY, zmp_from_wrench, zmp_lipm
+
+from .references import convex_hull, polygon_signed_distance, support_margin, zmp_multimass
 
 UNIT_SQUARE = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]])
 
