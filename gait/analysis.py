@@ -31,7 +31,7 @@ from ..kinematics.actuators import EnergyTable, available_torque, energy_table, 
 from ..kinematics.dynamics import cross, ground_wrench
 from ..kinematics.leg_ik import solve_legs_ik
 from ..kinematics.profile import JOINTS, RobotProfile, default_profile
-from ..kinematics.robot_model import RobotModel
+from ..kinematics.robot_model import RobotModel, leg_frames_in_world
 from ..kinematics.zmp import GRAVITY, zmp_from_wrench, zmp_lipm
 from .errors import ParamsError, params_error_from_validation
 from .params import GaitParams
@@ -165,14 +165,11 @@ class GaitResult:
     joint_names: tuple[str, ...] = JOINTS
     legs: tuple[str, ...] = LEGS
 
-    def link_frames_in_world(self) -> np.ndarray:
-        """(2, n, 8, 4, 4) world poses of every D-H frame and the foot frame."""
-        out = np.empty(self.leg_frames_in_hip.shape)
-        for leg in range(2):
-            hip = np.eye(4)
-            hip[1, 3] = self._hip_y[leg]
-            out[leg] = np.einsum("nij,jk,nlkm->nlim", self.pelvis_in_world, hip, self.leg_frames_in_hip[leg])
-        return out
+    def link_frames_in_world(self, samples=slice(None)) -> np.ndarray:
+        """(2, n, 8, 4, 4) world poses of every D-H frame and the foot frame (of ``samples``)."""
+        hips = np.zeros((2, 3))
+        hips[:, 1] = self._hip_y
+        return leg_frames_in_world(self.pelvis_in_world[samples], self.leg_frames_in_hip[:, samples], hips)
 
     _hip_y: tuple = field(default=(0.0, 0.0), repr=False)
     _footprint_args: tuple = field(default=(), repr=False, compare=False)

@@ -30,7 +30,10 @@ PELVIS = "pelvis"
 
 
 def quaternion_xyzw(R: np.ndarray) -> np.ndarray:
-    """(N, 4) unit quaternions (x, y, z, w: pinocchio's order) of (N, 3, 3) rotations."""
+    """(..., 4) unit quaternions (x, y, z, w: pinocchio's order, w >= 0) of (..., 3, 3) rotations."""
+    R = np.asarray(R, dtype=float)
+    shape = R.shape[:-2]
+    R = R.reshape(-1, 3, 3)
     tr = R[:, 0, 0] + R[:, 1, 1] + R[:, 2, 2]
     cand = np.stack([
         np.stack([R[:, 2, 1] - R[:, 1, 2], R[:, 0, 2] - R[:, 2, 0], R[:, 1, 0] - R[:, 0, 1], 1 + tr], 1),
@@ -41,7 +44,27 @@ def quaternion_xyzw(R: np.ndarray) -> np.ndarray:
     best = np.argmax(np.stack([tr, R[:, 0, 0], R[:, 1, 1], R[:, 2, 2]], 1), axis=1)
     q = cand[np.arange(R.shape[0]), best]
     q /= np.linalg.norm(q, axis=1, keepdims=True)
-    return q * np.where(q[:, 3:4] < 0, -1.0, 1.0)
+    return (q * np.where(q[:, 3:4] < 0, -1.0, 1.0)).reshape(shape + (4,))
+
+
+def quaternion_wxyz(R: np.ndarray) -> np.ndarray:
+    """(..., 4) the quaternions of :func:`quaternion_xyzw` in (w, x, y, z) order (viser's)."""
+    return quaternion_xyzw(R)[..., [3, 0, 1, 2]]
+
+
+def leg_frames_in_world(pelvis_in_world: np.ndarray, frames_in_hip: np.ndarray,
+                        hip_origins_in_pelvis: np.ndarray) -> np.ndarray:
+    """(2, N, F, 4, 4) world poses of leg frames: pelvis o T(hip origin) o frame in hip frame 0.
+
+    pelvis_in_world: (N, 4, 4); frames_in_hip: (2, N, F, 4, 4) (the D-H frames 0..6 and the
+    foot frame of :meth:`RobotModel.leg_frames`); hip_origins_in_pelvis: (2, 3) [m].
+    """
+    out = np.empty(frames_in_hip.shape)
+    for leg in range(2):
+        hip = np.eye(4)
+        hip[:3, 3] = hip_origins_in_pelvis[leg]
+        np.matmul((pelvis_in_world @ hip)[:, None], frames_in_hip[leg], out=out[leg])
+    return out
 
 
 def joint_name(leg: str, joint: str) -> str:

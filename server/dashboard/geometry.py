@@ -13,6 +13,7 @@ import numpy as np
 
 from ...gait.analysis import GaitResult
 from ...kinematics.profile import LEGS, RobotProfile
+from ...kinematics.robot_model import quaternion_wxyz
 
 #: Unit cube centred at the origin (the batched robot parts scale it per part).
 CUBE_VERTICES = np.array(
@@ -42,31 +43,6 @@ UPPER_BODY_BOXES = {  # name in profile.upper_bodies -> box dimensions (x, y, z)
 LEG_COLORS = {"right": (220, 70, 60), "left": (50, 110, 220)}
 
 
-def rotation_to_wxyz(r: np.ndarray) -> np.ndarray:
-    """(..., 3, 3) rotation matrices -> (..., 4) unit quaternions ``wxyz`` (w >= 0)."""
-    r = np.asarray(r, dtype=float)
-    m00, m11, m22 = r[..., 0, 0], r[..., 1, 1], r[..., 2, 2]
-    # Shepperd's method, vectorised: pick the largest of w, x, y, z for stability.
-    t = np.stack([1 + m00 + m11 + m22, 1 + m00 - m11 - m22, 1 - m00 + m11 - m22, 1 - m00 - m11 + m22], axis=-1)
-    k = np.argmax(t, axis=-1)
-    q = np.empty(r.shape[:-2] + (4,))
-    s = np.sqrt(np.maximum(np.take_along_axis(t, k[..., None], axis=-1)[..., 0], 1e-300)) * 2  # 4 * |component|
-    b0 = k == 0
-    b1 = k == 1
-    b2 = k == 2
-    b3 = k == 3
-    q[..., 0] = np.select([b0, b1, b2, b3], [s / 4, (r[..., 2, 1] - r[..., 1, 2]) / s,
-                                             (r[..., 0, 2] - r[..., 2, 0]) / s, (r[..., 1, 0] - r[..., 0, 1]) / s])
-    q[..., 1] = np.select([b0, b1, b2, b3], [(r[..., 2, 1] - r[..., 1, 2]) / s, s / 4,
-                                             (r[..., 0, 1] + r[..., 1, 0]) / s, (r[..., 0, 2] + r[..., 2, 0]) / s])
-    q[..., 2] = np.select([b0, b1, b2, b3], [(r[..., 0, 2] - r[..., 2, 0]) / s, (r[..., 0, 1] + r[..., 1, 0]) / s,
-                                             s / 4, (r[..., 1, 2] + r[..., 2, 1]) / s])
-    q[..., 3] = np.select([b0, b1, b2, b3], [(r[..., 1, 0] - r[..., 0, 1]) / s, (r[..., 0, 2] + r[..., 2, 0]) / s,
-                                             (r[..., 1, 2] + r[..., 2, 1]) / s, s / 4])
-    q *= np.where(q[..., :1] < 0, -1.0, 1.0)
-    return q / np.linalg.norm(q, axis=-1, keepdims=True)
-
-
 def wxyz_to_rotation(q: np.ndarray) -> np.ndarray:
     """(..., 4) ``wxyz`` -> (..., 3, 3)."""
     w, x, y, z = np.moveaxis(np.asarray(q, dtype=float), -1, 0)
@@ -75,22 +51,6 @@ def wxyz_to_rotation(q: np.ndarray) -> np.ndarray:
         np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
         np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1),
     ], -2)
-
-
-def leg_frames_in_world(result: GaitResult, profile: RobotProfile, samples=slice(None)) -> np.ndarray:
-    """(2, n, 8, 4, 4) world poses of the D-H frames 0..6 and the foot frame (of ``samples``).
-
-    Same numbers as ``GaitResult.link_frames_in_world()``, with batched matmuls instead of
-    an einsum (about 10x faster, which matters inside a 15 ms redraw budget).
-    """
-    pelvis = result.pelvis_in_world[samples]
-    frames_in_hip = result.leg_frames_in_hip[:, samples]
-    out = np.empty(frames_in_hip.shape)
-    for li, leg in enumerate(LEGS):
-        hip = np.eye(4)
-        hip[:3, 3] = profile.hip_origin_in_pelvis(leg)
-        np.matmul((pelvis @ hip)[:, None], frames_in_hip[li], out=out[li])  # transform_hip_to_world
-    return out
 
 
 def _segment_rotation(p0: np.ndarray, p1: np.ndarray, forward: np.ndarray) -> np.ndarray:
@@ -134,7 +94,7 @@ def robot_parts(result: GaitResult, profile: RobotProfile, samples=slice(None)) 
     on the pelvis (the waist and arms are held still while walking). ``samples`` (a slice
     or index array) poses only those samples: the animation poses one frame at a time.
     """
-    frames = leg_frames_in_world(result, profile, samples)  # (2, n, 8, 4, 4)
+    frames = result.link_frames_in_world(samples)  # (2, n, 8, 4, 4)
     names, scales, colors, pos, rot = [], [], [], [], []
     seg_p0, seg_p1, seg_fwd = [], [], []
     for li, leg in enumerate(LEGS):
@@ -186,7 +146,7 @@ def robot_poses(result: GaitResult, profile: RobotProfile, samples=slice(None)) 
     """:func:`robot_parts` with ``wxyz`` quaternions and float32 arrays (viser's wire types)."""
     parts = robot_parts(result, profile, samples)
     return RobotPoses(parts.names, parts.scales.astype(np.float32), parts.colors,
-                      parts.positions.astype(np.float32), rotation_to_wxyz(parts.rotations).astype(np.float32))
+                      parts.positions.astype(np.float32), quaternion_wxyz(parts.rotations).astype(np.float32))
 
 
 def box_vertices(parts: RobotParts, sample: int = 0) -> np.ndarray:

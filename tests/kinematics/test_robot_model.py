@@ -14,7 +14,7 @@ import pytest
 
 from gaitdeck.kinematics.leg_fk import leg_frames_in_hip
 from gaitdeck.kinematics.profile import JOINTS, LEGS
-from gaitdeck.kinematics.robot_model import quaternion_xyzw, urdf_from_profile
+from gaitdeck.kinematics.robot_model import leg_frames_in_world, quaternion_wxyz, quaternion_xyzw, urdf_from_profile
 
 from .pinocchio_ref import pin_configuration
 from .references import body_positions_reference
@@ -104,6 +104,29 @@ def test_link_inertias_are_table_5_2(profile, robot):
             inertia = m.inertias[m.getJointId(f"{leg}_{JOINTS[i]}")]
             assert inertia.mass == pytest.approx(b.mass_kg, abs=1e-12)
             np.testing.assert_allclose(inertia.inertia, np.diag(b.inertia_diag_kg_m2), atol=1e-12)
+
+
+def test_quaternions_keep_the_batch_shape_and_wxyz_is_xyzw_reordered(rng):
+    R = np.array(list(random_rotations(rng, 24))).reshape(2, 3, 4, 3, 3)
+    xyzw = quaternion_xyzw(R)
+    assert xyzw.shape == (2, 3, 4, 4)
+    np.testing.assert_array_equal(xyzw.reshape(-1, 4), quaternion_xyzw(R.reshape(-1, 3, 3)))
+    np.testing.assert_array_equal(quaternion_wxyz(R), np.roll(xyzw, 1, axis=-1))
+    assert quaternion_xyzw(np.eye(3)).tolist() == [0.0, 0.0, 0.0, 1.0]
+
+
+def test_leg_frames_in_world_are_pelvis_then_hip_offset_then_frame(profile, robot, rng):
+    n = 7
+    pelvis = np.tile(np.eye(4), (n, 1, 1))
+    pelvis[:, :3, :3] = np.array(list(random_rotations(rng, n)))
+    pelvis[:, :3, 3] = rng.normal(size=(n, 3))
+    frames = robot.leg_frames(rng.uniform(-0.5, 0.5, (2, n, 6)))
+    hips = np.array([profile.hip_origin_in_pelvis(leg) for leg in LEGS])
+    got = leg_frames_in_world(pelvis, frames, hips)
+    for li in range(2):
+        hip = np.eye(4)
+        hip[:3, 3] = hips[li]
+        np.testing.assert_allclose(got[li], np.einsum("nij,jk,nlkm->nlim", pelvis, hip, frames[li]), atol=1e-13)
 
 
 # --------------------------------------------------------------------------- configuration

@@ -15,6 +15,7 @@ import pytest
 from gaitdeck.gait.analysis import analyze
 from gaitdeck.gait.params import AMPLITUDE_BOUND, GaitParams
 from gaitdeck.gait.presets import get_preset
+from gaitdeck.kinematics.robot_model import quaternion_wxyz
 from gaitdeck.server.dashboard import geometry as geo
 from gaitdeck.server.dashboard.controls import (get_path, needs_recentre, scalar_specs, set_path, slider_window,
                                                  term_specs)
@@ -31,14 +32,16 @@ def test_quaternions_round_trip(rng):
     q = rng.normal(size=(500, 4))
     q /= np.linalg.norm(q, axis=1, keepdims=True)
     r = geo.wxyz_to_rotation(q)
-    q2 = geo.rotation_to_wxyz(r)
+    q2 = quaternion_wxyz(r)
     assert np.allclose(geo.wxyz_to_rotation(q2), r, atol=1e-12)
     assert np.all(q2[:, 0] >= 0)
     assert np.allclose(np.abs(np.sum(q * q2, axis=1)), 1.0)  # same rotation, up to sign
 
 
-def test_leg_frames_match_the_result(walk, profile):
-    assert np.allclose(geo.leg_frames_in_world(walk, profile), walk.link_frames_in_world(), atol=1e-12)
+def test_leg_frames_of_some_samples_are_those_samples_of_the_whole_cycle(walk):
+    every = walk.link_frames_in_world()
+    np.testing.assert_array_equal(walk.link_frames_in_world(slice(3, 9)), every[:, 3:9])
+    np.testing.assert_array_equal(walk.link_frames_in_world([7]), every[:, [7]])
 
 
 def test_robot_poses_follow_fk(walk, profile):
