@@ -7,7 +7,7 @@ Public names load on first use (the schema does not need pinocchio; the analysis
 from importlib import import_module
 
 _EXPORTS = {
-    "AnalysisOptions": "analysis", "GaitResult": "analysis", "GaitWarning": "analysis", "Summary": "analysis",
+    "AnalysisOptions": "analysis_options", "GaitResult": "analysis", "GaitWarning": "checks", "Summary": "checks",
     "analyze": "analysis", "ParamsError": "errors", "GaitParams": "params", "SineTerm": "params",
     "AxisTrajectory": "params", "dump_params": "params_io", "load_params": "params_io",
     "parse_params_document": "params_io", "get_preset": "presets", "preset_names": "presets",

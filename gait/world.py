@@ -10,9 +10,12 @@ velocity. Its numpy form, which the tests compare it with, is in tests/gait/refe
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
+
+from .trajectory import LEGS
 
 
 @dataclass(frozen=True)
@@ -33,6 +36,43 @@ class Footprint:
             "leg": self.leg, "t_on_s": self.t_on_s, "t_off_s": self.t_off_s, "x": self.x, "y": self.y,
             "yaw": self.yaw, "corners": self.corners.tolist(), "slip_m": self.slip_m,
         }
+
+
+def footprints(feet_world: np.ndarray, contact_w: np.ndarray, corners_local: np.ndarray, dt: float, period: float,
+               n: int) -> tuple[Footprint, ...]:
+    """One footprint per contact interval that overlaps samples 0..n-1 of the window.
+
+    feet_world: (2, n+2, 4) over samples -1..n; a footprint is where the foot stood at its
+    first sample in the window; slip_m is how far it moved while down.
+    """
+    out = []
+    m = contact_w.shape[1]
+    padded = np.zeros((2, m + 2), dtype=np.int8)
+    padded[:, 1:-1] = contact_w
+    legs, edges = np.nonzero(np.diff(padded, axis=1))  # starts and ends alternate per leg
+    runs = [(int(legs[k]), int(edges[k]), int(edges[k + 1])) for k in range(0, len(edges), 2)]
+    last_start = {leg: s0 for leg, s0, e in runs if e == m}  # the contact still on at the window end
+    first_end = {leg: e for leg, s0, e in runs if s0 == 0}  # the contact already on at the window start
+    for leg, s0, e in runs:  # contact over window samples s0 .. e-1 (window sample i is cycle sample i - 1)
+        if e <= 1 or s0 >= m - 1:
+            continue
+        s_in = max(s0, 1)
+        t_on = (s0 - 1) * dt
+        if s0 == 0 and last_start.get(leg, 0) > 0:
+            # on at t = 0: by periodicity it began where the contact at the end of the cycle began
+            t_on = (last_start[leg] - 1 - n) * dt
+        t_off = (e - 1) * dt
+        if e == m and first_end.get(leg, m) < m:  # still on at the end: it lifts where the first one did
+            t_off = (first_end[leg] - 1 + n) * dt
+        x, y, _, yaw = feet_world[leg, s_in].tolist()
+        c_, sn = math.cos(yaw), math.sin(yaw)
+        corners = corners_local @ np.array([[c_, sn], [-sn, c_]]) + (x, y)
+        seg = feet_world[leg, s_in:min(e, m - 1), :2]
+        slip = float(np.hypot(seg[:, 0] - x, seg[:, 1] - y).max()) if len(seg) else 0.0
+        out.append(Footprint(leg=LEGS[leg], t_on_s=t_on, t_off_s=t_off, x=x, y=y, yaw=yaw,
+                             corners=corners, slip_m=slip))
+    out.sort(key=lambda f: f.t_on_s)
+    return tuple(out)
 
 
 def pelvis_and_foot_poses(walk: np.ndarray, feet_in_walk: np.ndarray, feet_yaw: np.ndarray,

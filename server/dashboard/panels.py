@@ -18,7 +18,8 @@ import numpy as np
 import viser
 import viser.uplot as uplot
 
-from ...gait.analysis import GaitResult, Summary
+from ...gait.analysis import GaitResult
+from ...gait.checks import Summary
 from ...kinematics.profile import JOINTS, LEGS
 from ._props import assign
 from .geometry import LEG_COLORS, decimate
