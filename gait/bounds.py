@@ -1,23 +1,13 @@
 """Robot-aware bounds of the stance parameters: what the legs can reach standing.
 
-The schema's bounds (:mod:`gaitdeck.gait.params`) are robot-agnostic outer limits (hip height
-0.2-1.5 m). The legs of a given profile reach far less: CHARLI-2's leg is straight at 0.68 m.
-For the stance the gait oscillates around (both feet flat on the ground, yaw 0, at
-``x_offset`` and +/- ``stance_width``/2, the pelvis at ``hip_height`` pitched by
-``torso_pitch``), a value of one of :data:`STANCE_FIELDS` is *reachable* when, with the other
-three held at their current values,
-
-* each ankle is within the annulus the knee can reach (straight leg above, folded below:
-  Eq. 2.11-2.13),
-* a closed-form IK branch (section 2.2) puts every joint inside its limits (the knee, hip
-  pitch and ankle pitch limits set the lowest hip), and
-* the soles do not overlap (stance width at least the sole width).
-
-:func:`stance_bounds` scans each field's schema range with those checks (vectorised over the
-scan) and refines each edge of the reachable interval that holds the current value by
-bisection, so a bound is exact to ``BOUND_TOL`` and says which check sets it. The schema
-bounds stay the outer limit. Only the stance is bounded here: the cycle's own excursions
-(a long stride needs a lower hip) are found and located by ``analyze``.
+The schema's bounds are robot-agnostic outer limits; a profile's legs reach far less. For the
+stance the gait oscillates around (feet flat, yaw 0, at ``x_offset`` and +/- ``stance_width``/2,
+the pelvis at ``hip_height`` pitched by ``torso_pitch``), a value of one of :data:`STANCE_FIELDS`
+is reachable, the other three held, when each ankle is inside the annulus the knee reaches
+(Eq. 2.11-2.13), a closed-form IK branch (section 2.2) keeps every joint inside its limits, and
+the soles do not overlap. :func:`stance_bounds` scans each field's schema range and refines the
+edges by bisection to ``BOUND_TOL``, naming the check that sets each bound. The cycle's own
+excursions (a long stride needs a lower hip) are the analysis's to find.
 """
 
 from __future__ import annotations

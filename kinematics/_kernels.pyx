@@ -1,19 +1,18 @@
 # cython: language_level=3, boundscheck=False, wraparound=False, cdivision=True, initializedcheck=False
-"""Compiled per-sample loops of the hot path (one cycle in about a millisecond).
+"""Compiled per-sample loops of the analysis hot path.
 
-Each function is the loop form of a numpy reference implementation that stays in the
-package and that the tests compare it with:
+Kinematics: ``leg_ik_principal`` (the principal branch of section 2.2, ``leg_ik._branches``
+with no flips), ``dh_frames`` (Eq. 2.1-2.9, ``leg_fk.leg_frames_in_hip``), ``body_positions``
+(the masses of Fig. 5.1), ``rnea_inputs`` (pinocchio's q, v, a by central differences).
+Gait: ``walk_cycle`` (world integration, gait/world.py), ``pelvis_and_foot_poses``
+(``gait.world.pelvis_and_foot_poses``), ``feet_stats`` and ``joint_load_stats`` (one pass each
+for the checks of gait/checks.py). Support and dynamics: ``sole_corners``, ``support_margins``,
+``quad_distance``, ``zmp_multimass`` (Eq. 4.3), ``contact_shares`` and ``leg_torques`` (the
+rule of kinematics/dynamics.py). The tests compare each with a numpy form (in the package
+where the product uses it, else in tests/gait/references.py or tests/kinematics/references.py).
 
-- ``leg_ik_principal``: the principal branch of the closed-form IK of section 2.2
-  (``leg_ik._branches`` with no flips), Eq. 2.11-2.35.
-- ``dh_frames``: the D-H chain of Eq. 2.1-2.9 (``leg_fk.leg_frames_in_hip``).
-- ``body_positions``: world positions of the concentrated masses of Fig. 5.1.
-- ``support_margins``: signed distance of ZMP points to the convex hull of the soles in
-  contact (``zmp.support_margin``).
-- ``quad_distance``: distance between two sole rectangles, minus the penetration depth when they overlap.
-
-Arrays are C-contiguous float64; shapes are given per function. No Python objects are
-touched inside the loops.
+Arrays are C-contiguous float64; shapes are given per function; outputs are passed in.
+No Python objects are touched inside the loops.
 """
 
 from libc.math cimport sin, cos, atan2, asin, acos, sqrt, fabs, hypot, INFINITY, NAN, M_PI
@@ -366,7 +365,7 @@ cdef inline void _compose_inv(double ax, double ay, double ath, double bx, doubl
 
 cdef void _integrate(const double[:, :, ::1] feet, const signed char[::1] code, const long[::1] stance,
                      Py_ssize_t first, double[:, ::1] walk) noexcept nogil:
-    """The walking frame's world pose with stance feet pinned (loop form of world.integrate_world).
+    """The walking frame's world pose with stance feet pinned (loop form of references.integrate_world).
 
     feet: (2, M, 3) foot poses (x, y, yaw) in the walking frame; code: (M,) contact code
     (1 right, 2 left, 3 both, 0 none); stance: (M,) the older foot in double support;
@@ -466,7 +465,7 @@ def walk_cycle(const double[:, :, ::1] planar, const unsigned char[:, ::1] conta
     stance schedule (the older foot in double support), integration from the last single
     support before t = 0 (_integrate), re-origin so the walking frame is the identity at
     t = 0, feet in the world, and the largest relative foot motion in double support over
-    samples 0..n-1 (world.double_support_slip_track). Outputs walk (m, 3), feet_world
+    samples 0..n-1 (references.double_support_slip_track). Outputs walk (m, 3), feet_world
     (2, m, 4), stance_out (m,), slip = [largest slip, its sample].
     """
     cdef Py_ssize_t m = planar.shape[1], E = 3 * n + 2 * k, e, j, w, leg, first = -1, ds_start = 0
@@ -580,7 +579,7 @@ def pelvis_and_foot_poses(const double[:, ::1] walk, const double[:, :, ::1] fee
 def leg_torques(const double[:, :, ::1] pelvis, const double[::1] hip_y, const double[:, :, :, :, ::1] frames,
                 const double[:, ::1] tau, const long[:, ::1] leg_v_index, const double[:, ::1] force,
                 const double[:, ::1] moment_p, const double[:, ::1] share, double[:, :, ::1] out, Py_ssize_t offset=0):
-    """Leg joint torques with each foot's share of the ground wrench (dynamics.leg_joint_torques).
+    """Leg joint torques with each foot's share of the ground wrench (references.leg_joint_torques).
 
     pelvis: (N, 4, 4); frames: (2, N, 8, 4, 4); tau: (N, nv) RNEA; leg_v_index: (2, 6);
     force, moment_p: (N, 3) ground wrench about the pelvis origin; share: (2, N); out: (2, N, 6).
@@ -627,7 +626,7 @@ def sole_corners(const double[:, :, ::1] feet_world, const double[:, ::1] corner
 
 def zmp_multimass(const double[:, :, ::1] pos, const double[:, :, ::1] acc, const double[::1] masses, double g,
                   Py_ssize_t offset, double[:, ::1] out):
-    """Eq. 4.3 (loop form of zmp.zmp_multimass): pos (M, B, 3) sampled with ``offset`` samples
+    """Eq. 4.3 (loop form of references.zmp_multimass): pos (M, B, 3) sampled with ``offset`` samples
     of padding before acc (N, B, 3); out (N, 2) [m]."""
     cdef Py_ssize_t s, b, n = acc.shape[0], nb = masses.shape[0]
     cdef double w, den, nx, ny
@@ -726,7 +725,7 @@ def rnea_inputs(const double[:, :, ::1] pelvis, const double[::1] yaw, double to
 
 def contact_shares(const double[:, ::1] zmp, const double[:, :, ::1] centers, const unsigned char[:, ::1] contact,
                    double[:, ::1] share):
-    """Loop form of dynamics.contact_shares: (2, N) share of the ground wrench per foot."""
+    """Loop form of references.contact_shares: (2, N) share of the ground wrench per foot."""
     cdef Py_ssize_t s, n = zmp.shape[0]
     cdef double dx, dy, dd, lam, zx, zy
     with nogil:

@@ -12,8 +12,6 @@ import numpy as np
 import pytest
 
 from gaitdeck.gait.analysis import central_differences
-from gaitdeck.gait.presets import get_preset
-from gaitdeck.gait.trajectory import feet_trajectory
 from gaitdeck.gait.world import pelvis_and_foot_poses
 from gaitdeck.kinematics import _kernels
 from gaitdeck.kinematics.actuators import available_torque
