@@ -4,7 +4,7 @@ world integration and ``analyze(params, profile) -> GaitResult``.
 Public names load on first use (the schema does not need pinocchio; the analysis does).
 """
 
-from importlib import import_module
+from ..kinematics.lazy_exports import lazy_getattr
 
 _EXPORTS = {
     "AnalysisOptions": "analysis_options", "GaitResult": "analysis", "GaitWarning": "checks", "Summary": "checks",
@@ -14,8 +14,4 @@ _EXPORTS = {
 }
 __all__ = sorted(_EXPORTS)
 
-
-def __getattr__(name):
-    if name in _EXPORTS:
-        return getattr(import_module(f".{_EXPORTS[name]}", __name__), name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+__getattr__ = lazy_getattr(__name__, _EXPORTS)

@@ -4,7 +4,7 @@ the pinocchio whole-body model, ZMP and support polygon, torques, actuator model
 Public names load on first use, so ``gaitdeck.kinematics.errors`` stays light (no pinocchio).
 """
 
-from importlib import import_module
+from .lazy_exports import lazy_getattr
 
 _EXPORTS = {
     "GaitdeckError": "errors", "InputError": "errors", "ProfileError": "errors", "UnreachablePoseError": "errors",
@@ -14,8 +14,4 @@ _EXPORTS = {
 }
 __all__ = sorted(_EXPORTS)
 
-
-def __getattr__(name):
-    if name in _EXPORTS:
-        return getattr(import_module(f".{_EXPORTS[name]}", __name__), name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+__getattr__ = lazy_getattr(__name__, _EXPORTS)

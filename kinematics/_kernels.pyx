@@ -12,7 +12,8 @@ rule of kinematics/dynamics.py). The tests compare each with a numpy form (in th
 where the product uses it, else in tests/gait/references.py or tests/kinematics/references.py).
 
 Arrays are C-contiguous float64; shapes are given per function; outputs are passed in.
-No Python objects are touched inside the loops.
+No Python objects are touched inside the loops. One module of ~750 lines: one extension to
+build, and the loops share their inline helpers (planar poses, hulls, distances).
 """
 
 from libc.math cimport sin, cos, atan2, asin, acos, sqrt, fabs, hypot, INFINITY, NAN, M_PI

@@ -7,9 +7,12 @@ leg is straight) in that leg's hip origin frame 0 [m].
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
-from .profile import RobotProfile
+if TYPE_CHECKING:  # annotations only: profile.py uses this module to check a D-H table
+    from .profile import RobotProfile
 
 
 def dh_transforms(theta: np.ndarray, alpha: np.ndarray, a: np.ndarray, d: np.ndarray) -> np.ndarray:

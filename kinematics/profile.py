@@ -26,6 +26,7 @@ from pydantic import ValidationError
 
 from .documents import DocumentError, parse_document
 from .errors import ProfileError
+from .leg_fk import foot_pose_in_hip
 from .profile_file import DEFAULT_REGISTERS, JOINTS, LEG_SIDE, LEGS, Links, ProfileFile
 
 __all__ = ["DEFAULT_REGISTERS", "JOINTS", "LEGS", "LEG_SIDE", "JointActuator", "MappedServo", "RigidBody",
@@ -380,8 +381,6 @@ def _check_structure(profile: RobotProfile) -> None:
     The profile's D-H FK must equal the Table 2.1 leg built joint by joint at random angles;
     a D-H table of another shape is refused rather than solved wrongly.
     """
-    from .leg_fk import foot_pose_in_hip
-
     q = np.random.default_rng(7).uniform(-1.0, 1.0, size=(16, 6))
     err = np.abs(foot_pose_in_hip(profile, q) - _table_2_1_chain(profile, q)).max()
     if not err < 1e-9:
