@@ -18,10 +18,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..kinematics.leg_ik import LIMIT_TOL_RAD, REACH_TOL_M, solve_leg_ik_candidates
-from ..kinematics.profile import JOINTS, LEG_SIDE, LEGS, RobotProfile
+from ..kinematics.leg_ik import LIMIT_TOL_RAD, REACH_TOL_M, ankle_distance, reach_deficit, solve_leg_ik_candidates
+from ..kinematics.profile import JOINTS, LEGS, RobotProfile
 from .params import GaitParams
-from .trajectory import FOOT_SIDE
+from .trajectory import feet_from_sums
 from .world import pelvis_and_foot_poses
 
 #: The fields bounded by the robot, with their unit.
@@ -74,11 +74,8 @@ def stance_poses(profile: RobotProfile, hip_height, stance_width, x_offset, tors
     h, w, x, p = np.broadcast_arrays(*(np.atleast_1d(np.asarray(v, dtype=float)) for v in
                                        (hip_height, stance_width, x_offset, torso_pitch)))
     m = h.shape[0]
-    feet = np.zeros((2, m, 3))
-    feet[..., 0] = x
-    feet[..., 1] = FOOT_SIDE[:, None] * w / 2
-    hip_y = np.array([LEG_SIDE[leg] * profile.hip_spacing_m / 2 for leg in LEGS])
-    _, poses = pelvis_and_foot_poses(np.zeros((m, 3)), feet, np.zeros((2, m)), h, p, hip_y)
+    feet, yaw, _ = feet_from_sums(np.zeros((4, 2, m)), x, w, 0.0)  # the gait with every amplitude zero
+    _, poses = pelvis_and_foot_poses(np.zeros((m, 3)), feet, yaw, h, p, profile.hip_y_m)
     return poses
 
 
@@ -87,9 +84,8 @@ def check_stance(profile: RobotProfile, hip_height, stance_width, x_offset, tors
     poses = stance_poses(profile, hip_height, stance_width, x_offset, torso_pitch)
     m = poses.shape[1]
     cand, reachable = solve_leg_ik_candidates(profile, poses.reshape(2 * m, 4, 4))  # (2M, 8, 6)
-    ankle = poses[..., :3, 3] + profile.l6 * poses[..., :3, 2]  # Eq. 2.11
-    l05 = np.linalg.norm(ankle, axis=-1)  # (2, M) Eq. 2.12
-    deficit = np.maximum(l05 - (profile.l3 + profile.l4), abs(profile.l3 - profile.l4) - l05)
+    l05 = ankle_distance(profile, poses)  # (2, M)
+    deficit = reach_deficit(profile, poses)
     lo, hi = profile.joint_min_rad, profile.joint_max_rad
     excess = np.maximum(0.0, np.maximum(lo - cand, cand - hi))
     excess[excess < LIMIT_TOL_RAD] = 0.0

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..kinematics.leg_ik import solve_legs_ik
-from ..kinematics.profile import LEGS, RobotProfile
+from ..kinematics.profile import RobotProfile
 from .params import AXES, GaitParams
 from .trajectory import feet_from_sums, term_table
 from .world import pelvis_and_foot_poses
@@ -181,4 +181,4 @@ def joint_goals(profile: RobotProfile, hip_y: np.ndarray, parts: tuple[CompiledG
 
 def hip_y_of(profile: RobotProfile) -> np.ndarray:
     """(2,) hip origin y in the pelvis frame for (right, left) [m]."""
-    return np.array([profile.hip_origin_in_pelvis(leg)[1] for leg in LEGS])
+    return profile.hip_y_m

@@ -42,10 +42,16 @@ def _wrap(angle: np.ndarray) -> np.ndarray:
     return angle - (2 * np.pi) * np.round(angle / (2 * np.pi))
 
 
+def ankle_distance(profile: RobotProfile, poses: np.ndarray) -> np.ndarray:
+    """(...,) distance from the hip origin to the ankle [m] of (..., 4, 4) foot poses in the hip
+    frame 0 (Eq. 2.11-2.12)."""
+    ankle = poses[..., :3, 3] + profile.l6 * poses[..., :3, 2]  # Eq. 2.11
+    return np.linalg.norm(ankle, axis=-1)  # Eq. 2.12
+
+
 def reach_deficit(profile: RobotProfile, poses: np.ndarray) -> np.ndarray:
-    """(N,) how far each ankle is outside the annulus the knee can reach [m] (<= 0: reachable)."""
-    ankle = poses[:, :3, 3] + profile.l6 * poses[:, :3, 2]  # Eq. 2.11
-    l05 = np.linalg.norm(ankle, axis=1)  # Eq. 2.12
+    """(...,) how far each ankle is outside the annulus the knee can reach [m] (<= 0: reachable)."""
+    l05 = ankle_distance(profile, poses)
     return np.maximum(l05 - (profile.l3 + profile.l4), abs(profile.l3 - profile.l4) - l05)
 
 

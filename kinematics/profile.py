@@ -215,6 +215,20 @@ class RobotProfile:
         return np.array([0.0, LEG_SIDE[leg] * self.hip_spacing_m / 2, 0.0])
 
     @cached_property
+    def hip_origins_m(self) -> np.ndarray:
+        """(2, 3) both hip origins in the pelvis frame, (right, left) [m] (read-only)."""
+        out = np.array([self.hip_origin_in_pelvis(leg) for leg in LEGS])
+        out.setflags(write=False)
+        return out
+
+    @cached_property
+    def hip_y_m(self) -> np.ndarray:
+        """(2,) the y of both hip origins in the pelvis frame, (right, left) [m] (read-only)."""
+        out = np.ascontiguousarray(self.hip_origins_m[:, 1])
+        out.setflags(write=False)
+        return out
+
+    @cached_property
     def max_joint_torque_nm(self) -> np.ndarray:
         """(6,) stall torque at each joint [N m]."""
         return np.array([a.max_torque_nm for a in self.actuators])

@@ -182,7 +182,7 @@ class RobotModel:
         )
         self.leg_q_index_c = np.ascontiguousarray(self.leg_q_index, dtype=np.int64)  # for the kernels
         self.leg_v_index_c = np.ascontiguousarray(self.leg_v_index, dtype=np.int64)
-        self._hip_y = np.array([profile.hip_origin_in_pelvis(leg)[1] for leg in LEGS])
+        self._hip_y = profile.hip_y_m
         zero = zero_pose_frames(profile)
         frame_index, com_local, masses, inertias = [], [], [], []
         for b in profile.leg_bodies:

@@ -34,6 +34,7 @@ import viser
 from ...gait.analysis import robot_model
 from ...hardware.safety import describe_changes
 from ...kinematics.profile import JOINTS, LEGS
+from ...kinematics.robot_model import leg_frames_in_world
 from .panels import BAD, GOOD, WARN, _b, _series, _table, assign_data
 
 log = logging.getLogger("gaitdeck.dashboard.robot")
@@ -220,10 +221,7 @@ class RobotPanel:
         frames = model.leg_frames(q[:, None, :])[:, 0]  # (2, 8, 4, 4) in the hip frames
         pelvis = r.pelvis_in_world[self.dashboard._sample % len(r.time_s)]
         pts = []
-        for leg in range(2):
-            hip = np.eye(4)
-            hip[1, 3] = model._hip_y[leg]
-            world = np.einsum("ij,jk,nkl->nil", pelvis, hip, frames[leg])[:, :3, 3]
+        for world in leg_frames_in_world(pelvis[None], frames[:, None], self.ctx.profile.hip_origins_m)[:, 0, :, :3, 3]:
             pts.append(np.stack([world[:-1], world[1:]], axis=1))
         seg = np.concatenate(pts).astype(np.float32)
         if not hasattr(self, "_legs"):
