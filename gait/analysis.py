@@ -205,9 +205,9 @@ def analyze(params, profile: RobotProfile | None = None, options: AnalysisOption
     share = np.empty((2, n))  # the share rule of kinematics/dynamics.py
     _kernels.contact_shares(np.ascontiguousarray(zmp_x), sole_center, np.ascontiguousarray(contact).view(np.uint8),
                             share)
-    torques = np.empty((2, n, 6))  # with each foot's share of the ground wrench
-    _kernels.leg_torques(pelvis, model._hip_y, frames, np.ascontiguousarray(tau), model.leg_v_index_c,
-                         np.ascontiguousarray(force), np.ascontiguousarray(moment_p), share, torques, k)
+    torques = _kernels.leg_torques(pelvis, model._hip_y, frames, np.ascontiguousarray(tau),  # with each foot's share
+                                   model.leg_v_index_c, np.ascontiguousarray(force), np.ascontiguousarray(moment_p),
+                                   share, k)
     avail = available_torque(profile, dq)
     current = joint_current(profile, torques)
     energy = energy_table(profile, current, torques, dq, options.energy_window_s)
@@ -241,14 +241,11 @@ def _walk_cycle(feet: FeetTrajectory, n: int, k: int):
     periodicity so a double support that straddles t = 0 or the end is handled from its real
     start and end: walk (m, 3), feet_world (2, m, 4), stance (m,), (worst double-support
     slip [m], its sample)."""
-    pos_w, m = feet.position_in_walk, n + 2 * k
+    pos_w = feet.position_in_walk
     planar = np.concatenate([pos_w[..., :2], feet.yaw_in_walk[..., None]], axis=2)
-    walk = np.empty((m, 3))
-    feet_world = np.empty((2, m, 4))
-    stance = np.empty(m, dtype=np.int64)
-    slip = np.empty(2)
-    _kernels.walk_cycle(np.ascontiguousarray(planar), np.ascontiguousarray(feet.contact).view(np.uint8),
-                        np.ascontiguousarray(pos_w[..., 2]), n, k, walk, feet_world, stance, slip)
+    walk, feet_world, stance, slip = _kernels.walk_cycle(
+        np.ascontiguousarray(planar), np.ascontiguousarray(feet.contact).view(np.uint8),
+        np.ascontiguousarray(pos_w[..., 2]), n, k)
     return walk, feet_world, stance, (float(slip[0]), int(slip[1]))
 
 
@@ -268,16 +265,11 @@ def _rnea_inputs(model: RobotModel, pelvis: np.ndarray, yaw: np.ndarray, torso_p
                  dt: float):
     """Pinocchio's (q, v, a) and the joint speeds and accelerations (2, n, 6) over samples
     0..n-1 of a window padded by k samples."""
-    n = pelvis.shape[0] - 2 * k
-    nv = model.model.nv
-    qpin = np.empty((n, model.model.nq))
-    vpin = np.empty((n, nv))
-    apin = np.empty((n, nv))
-    dq = np.empty((2, n, 6))
-    ddq = np.empty((2, n, 6))
-    _kernels.rnea_inputs(pelvis, np.ascontiguousarray(yaw), torso_pitch, q, model.leg_q_index_c,
-                         model.leg_v_index_c, k, dt, qpin, vpin, apin, dq, ddq)
-    return qpin, vpin, apin, dq, ddq
+    if (model.model.nq, model.model.nv) != (19, 18):
+        raise RuntimeError(f"the compiled RNEA inputs assume a free flyer and 12 leg joints (nq 19, nv 18), "
+                           f"not nq {model.model.nq}, nv {model.model.nv}")
+    return _kernels.rnea_inputs(pelvis, np.ascontiguousarray(yaw), torso_pitch, q, model.leg_q_index_c,
+                                model.leg_v_index_c, k, dt)
 
 
 def _support(feet_world: np.ndarray, corners_local: np.ndarray, contact: np.ndarray, zmps: np.ndarray):

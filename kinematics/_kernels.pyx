@@ -11,7 +11,8 @@ for the checks of gait/checks.py). Support and dynamics: ``sole_corners``, ``sup
 rule of kinematics/dynamics.py). The tests compare each with a numpy form (in the package
 where the product uses it, else in tests/gait/references.py or tests/kinematics/references.py).
 
-Arrays are C-contiguous float64; shapes are given per function; outputs are passed in.
+Arrays are C-contiguous float64; shapes are given per function. ``walk_cycle``, ``leg_torques``
+and ``rnea_inputs`` return their outputs; the others write into the arrays they are given.
 No Python objects are touched inside the loops. One module of ~750 lines: one extension to
 build, and the loops share their inline helpers (planar poses, hulls, distances).
 """
@@ -455,8 +456,7 @@ cdef void _integrate(const double[:, :, ::1] feet, const signed char[::1] code, 
 
 
 def walk_cycle(const double[:, :, ::1] planar, const unsigned char[:, ::1] contact, const double[:, ::1] lift,
-               Py_ssize_t n, Py_ssize_t k, double[:, ::1] walk, double[:, :, ::1] feet_world, long[::1] stance_out,
-               double[::1] slip):
+               Py_ssize_t n, Py_ssize_t k):
     """World integration of one cycle sampled over -k .. n+k-1 (a window of m = n + 2k).
 
     planar: (2, m, 3) feet (x, y, yaw) in the walking frame; contact: (2, m); lift: (2, m).
@@ -466,8 +466,8 @@ def walk_cycle(const double[:, :, ::1] planar, const unsigned char[:, ::1] conta
     stance schedule (the older foot in double support), integration from the last single
     support before t = 0 (_integrate), re-origin so the walking frame is the identity at
     t = 0, feet in the world, and the largest relative foot motion in double support over
-    samples 0..n-1 (references.double_support_slip_track). Outputs walk (m, 3), feet_world
-    (2, m, 4), stance_out (m,), slip = [largest slip, its sample].
+    samples 0..n-1 (references.double_support_slip_track). Returns walk (m, 3), feet_world
+    (2, m, 4), stance (m,) and slip = [largest slip, its sample].
     """
     cdef Py_ssize_t m = planar.shape[1], E = 3 * n + 2 * k, e, j, w, leg, first = -1, ds_start = 0
     cdef long td0 = -1, td1 = -1
@@ -479,6 +479,11 @@ def walk_cycle(const double[:, :, ::1] planar, const unsigned char[:, ::1] conta
     code_e = np.empty(E, dtype=np.int8)
     stance_e = np.empty(E, dtype=np.int64)
     walk_e = np.empty((E, 3))
+    walk_a, feet_world_a, stance_a, slip_a = np.empty((m, 3)), np.empty((2, m, 4)), np.empty(m, dtype=np.int64), np.empty(2)
+    cdef double[:, ::1] walk = walk_a
+    cdef double[:, :, ::1] feet_world = feet_world_a
+    cdef long[::1] stance_out = stance_a
+    cdef double[::1] slip = slip_a
     cdef double[:, :, ::1] fe = feet_e
     cdef signed char[::1] ce = code_e
     cdef long[::1] se = stance_e
@@ -541,6 +546,7 @@ def walk_cycle(const double[:, :, ::1] planar, const unsigned char[:, ::1] conta
                     best = d; best_i = e - n - k
         slip[0] = best
         slip[1] = best_i
+    return walk_a, feet_world_a, stance_a, slip_a
 
 
 def pelvis_and_foot_poses(const double[:, ::1] walk, const double[:, :, ::1] feet_in_walk, const double[:, ::1] feet_yaw,
@@ -579,15 +585,19 @@ def pelvis_and_foot_poses(const double[:, ::1] walk, const double[:, :, ::1] fee
 
 def leg_torques(const double[:, :, ::1] pelvis, const double[::1] hip_y, const double[:, :, :, :, ::1] frames,
                 const double[:, ::1] tau, const long[:, ::1] leg_v_index, const double[:, ::1] force,
-                const double[:, ::1] moment_p, const double[:, ::1] share, double[:, :, ::1] out, Py_ssize_t offset=0):
+                const double[:, ::1] moment_p, const double[:, ::1] share, Py_ssize_t offset=0):
     """Leg joint torques with each foot's share of the ground wrench (references.leg_joint_torques).
 
     pelvis: (N, 4, 4); frames: (2, N, 8, 4, 4); tau: (N, nv) RNEA; leg_v_index: (2, 6);
-    force, moment_p: (N, 3) ground wrench about the pelvis origin; share: (2, N); out: (2, N, 6).
-    tau_j = tau_rnea_j - u_j . (share M_p + (p - o_j) x share F). Sample s of tau, force,
-    share and out is sample s + offset of pelvis and frames (no copy of a padded window).
+    force, moment_p: (N, 3) ground wrench about the pelvis origin; share: (2, N). Returns
+    (2, N, 6) [N m]: tau_j = tau_rnea_j - u_j . (share M_p + (p - o_j) x share F). Sample s of
+    tau, force, share and the result is sample s + offset of pelvis and frames (no copy of a
+    padded window).
     """
-    cdef Py_ssize_t s, t, leg, j, r, n = out.shape[1]
+    cdef Py_ssize_t s, t, leg, j, r, n = share.shape[1]
+    import numpy as np
+    out_a = np.empty((2, n, 6))
+    cdef double[:, :, ::1] out = out_a
     cdef double u[3], o[3], lx, ly, lz, fx, fy, fz, mx, my, mz, x, y, z, w
     with nogil:
         for leg in range(2):
@@ -606,6 +616,7 @@ def leg_torques(const double[:, :, ::1] pelvis, const double[::1] hip_y, const d
                     lx = pelvis[t, 0, 3] - o[0]; ly = pelvis[t, 1, 3] - o[1]; lz = pelvis[t, 2, 3] - o[2]
                     out[leg, s, j] = tau[s, leg_v_index[leg, j]] - (
                         u[0] * (mx + ly * fz - lz * fy) + u[1] * (my + lz * fx - lx * fz) + u[2] * (mz + lx * fy - ly * fx))
+    return out_a
 
 
 def sole_corners(const double[:, :, ::1] feet_world, const double[:, ::1] corners_local,
@@ -676,8 +687,7 @@ def joint_load_stats(const double[:, :, ::1] dq, const double[:, :, ::1] tau, co
 
 
 def rnea_inputs(const double[:, :, ::1] pelvis, const double[::1] yaw, double torso_pitch, const double[:, :, ::1] q,
-                const long[:, ::1] leg_q_index, const long[:, ::1] leg_v_index, Py_ssize_t k, double dt,
-                double[:, ::1] qpin, double[:, ::1] vpin, double[:, ::1] apin, double[:, :, ::1] dq, double[:, :, ::1] ddq):
+                const long[:, ::1] leg_q_index, const long[:, ::1] leg_v_index, Py_ssize_t k, double dt):
     """Pinocchio configurations, velocities and accelerations over samples 0..n-1 of a window
     padded by k samples, by central differences over +/- k samples.
 
@@ -685,9 +695,18 @@ def rnea_inputs(const double[:, :, ::1] pelvis, const double[::1] yaw, double to
     Free flyer (pinocchio's convention, pelvis coordinates): v = (R^T pdot, R^T w),
     a = (R^T pddot - w_l x v_l, R^T wdot), with w = (0, 0, yawdot); the quaternion (x, y, z, w)
     of Rz(yaw) Ry(pitch) is (-s_y s_p, c_y s_p, s_y c_p, c_y c_p) of the half angles.
-    Outputs: qpin (N, nq), vpin, apin (N, nv), dq, ddq (2, N, 6).
+    Returns qpin (N, nq), vpin, apin (N, nv) for the free flyer and the twelve leg joints
+    (nq = 19, nv = 18: ``RobotModel``'s layout), and dq, ddq (2, N, 6), N = M - 2k.
     """
-    cdef Py_ssize_t s, t, i, r, leg, j, n = qpin.shape[0]
+    cdef Py_ssize_t s, t, i, r, leg, j, n = pelvis.shape[0] - 2 * k
+    import numpy as np
+    qpin_a, vpin_a, apin_a = np.empty((n, 7 + 12)), np.empty((n, 6 + 12)), np.empty((n, 6 + 12))
+    dq_a, ddq_a = np.empty((2, n, 6)), np.empty((2, n, 6))
+    cdef double[:, ::1] qpin = qpin_a
+    cdef double[:, ::1] vpin = vpin_a
+    cdef double[:, ::1] apin = apin_a
+    cdef double[:, :, ::1] dq = dq_a
+    cdef double[:, :, ::1] ddq = ddq_a
     cdef double h1 = 1.0 / (2.0 * k * dt), h2 = 1.0 / ((k * dt) * (k * dt))
     cdef double pd[3], pdd[3], vl[3], wl[3], yd, ydd, hp = 0.5 * torso_pitch, hy
     with nogil:
@@ -722,6 +741,7 @@ def rnea_inputs(const double[:, :, ::1] pelvis, const double[::1] yaw, double to
                     qpin[s, leg_q_index[leg, j]] = q[leg, t, j]
                     vpin[s, leg_v_index[leg, j]] = dq[leg, s, j]
                     apin[s, leg_v_index[leg, j]] = ddq[leg, s, j]
+    return qpin_a, vpin_a, apin_a, dq_a, ddq_a
 
 
 def contact_shares(const double[:, ::1] zmp, const double[:, :, ::1] centers, const unsigned char[:, ::1] contact,

@@ -293,9 +293,9 @@ def test_walk_cycle_equals_the_numpy_pipeline(name, shift):
     m = n + 2 * k
     feet = feet_trajectory(p, (np.arange(-k, n + k) + shift) * dt)
     planar = np.concatenate([feet.position_in_walk[..., :2], feet.yaw_in_walk[..., None]], axis=2)
-    walk, fw, st, slip = np.empty((m, 3)), np.empty((2, m, 4)), np.empty(m, dtype=np.int64), np.empty(2)
-    _kernels.walk_cycle(np.ascontiguousarray(planar), np.ascontiguousarray(feet.contact).view(np.uint8),
-                        np.ascontiguousarray(feet.position_in_walk[..., 2]), n, k, walk, fw, st, slip)
+    walk, fw, st, slip = _kernels.walk_cycle(np.ascontiguousarray(planar), np.ascontiguousarray(feet.contact).view(np.uint8),
+                                             np.ascontiguousarray(feet.position_in_walk[..., 2]), n, k)
+    assert walk.shape == (m, 3) and fw.shape == (2, m, 4) and st.shape == (m,) and slip.shape == (2,)
     # reference: samples -n-k .. 2n+k-1 evaluated directly (not copied)
     ext_t = (np.arange(-n - k, 2 * n + k) + shift) * dt
     fe = feet_trajectory(p, ext_t)

@@ -75,8 +75,8 @@ def test_leg_torques_equal_leg_joint_torques(profile, robot, rng):
     tau = rng.normal(size=(n, robot.model.nv))
     force, moment = rng.normal(size=(n, 3)), rng.normal(size=(n, 3))
     share = rng.uniform(size=(2, n))
-    out = np.empty((2, n, 6))
-    _kernels.leg_torques(pelvis, robot._hip_y, frames, tau, robot.leg_v_index_c, force, moment, share, out, k)
+    out = _kernels.leg_torques(pelvis, robot._hip_y, frames, tau, robot.leg_v_index_c, force, moment, share, k)
+    assert out.shape == (2, n, 6)
     # the numpy form from joint axes and origins in the world
     inner = slice(k, k + n)
     axes, origins = np.empty((2, n, 6, 3)), np.empty((2, n, 6, 3))
@@ -151,9 +151,8 @@ def test_rnea_inputs_equal_the_numpy_reference(robot, rng):
     pelvis[:, 1, 0], pelvis[:, 1, 1], pelvis[:, 1, 2] = s * cp, c, s * sp
     pelvis[:, :3, 3] = np.stack([0.1 * t, 0.02 * np.sin(3 * t), 0.6 + 0 * t], axis=1)
     q = 0.3 * np.sin(np.outer(t, np.arange(1, 7)))[None].repeat(2, axis=0)
-    got = [np.empty((n, robot.model.nq)), np.empty((n, robot.model.nv)), np.empty((n, robot.model.nv)),
-           np.empty((2, n, 6)), np.empty((2, n, 6))]
-    _kernels.rnea_inputs(pelvis, yaw, 0.15, np.ascontiguousarray(q), robot.leg_q_index_c, robot.leg_v_index_c, k, dt, *got)
+    got = _kernels.rnea_inputs(pelvis, yaw, 0.15, np.ascontiguousarray(q), robot.leg_q_index_c, robot.leg_v_index_c, k, dt)
+    assert [g.shape for g in got] == [(n, robot.model.nq), (n, robot.model.nv), (n, robot.model.nv), (2, n, 6), (2, n, 6)]
     ref = rnea_inputs_reference(robot, pelvis, yaw, 0.15, q, k, dt)
     for a, b in zip(got, ref):
         np.testing.assert_allclose(a, b, atol=1e-9)
