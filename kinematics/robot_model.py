@@ -30,7 +30,10 @@ PELVIS = "pelvis"
 
 
 def quaternion_xyzw(R: np.ndarray) -> np.ndarray:
-    """(N, 4) unit quaternions (x, y, z, w: pinocchio's order) of (N, 3, 3) rotations."""
+    """(..., 4) unit quaternions (x, y, z, w: pinocchio's order, w >= 0) of (..., 3, 3) rotations."""
+    R = np.asarray(R, dtype=float)
+    shape = R.shape[:-2]
+    R = R.reshape(-1, 3, 3)
     tr = R[:, 0, 0] + R[:, 1, 1] + R[:, 2, 2]
     cand = np.stack([
         np.stack([R[:, 2, 1] - R[:, 1, 2], R[:, 0, 2] - R[:, 2, 0], R[:, 1, 0] - R[:, 0, 1], 1 + tr], 1),
@@ -41,7 +44,27 @@ def quaternion_xyzw(R: np.ndarray) -> np.ndarray:
     best = np.argmax(np.stack([tr, R[:, 0, 0], R[:, 1, 1], R[:, 2, 2]], 1), axis=1)
     q = cand[np.arange(R.shape[0]), best]
     q /= np.linalg.norm(q, axis=1, keepdims=True)
-    return q * np.where(q[:, 3:4] < 0, -1.0, 1.0)
+    return (q * np.where(q[:, 3:4] < 0, -1.0, 1.0)).reshape(shape + (4,))
+
+
+def quaternion_wxyz(R: np.ndarray) -> np.ndarray:
+    """(..., 4) the quaternions of :func:`quaternion_xyzw` in (w, x, y, z) order (viser's)."""
+    return quaternion_xyzw(R)[..., [3, 0, 1, 2]]
+
+
+def leg_frames_in_world(pelvis_in_world: np.ndarray, frames_in_hip: np.ndarray,
+                        hip_origins_in_pelvis: np.ndarray) -> np.ndarray:
+    """(2, N, F, 4, 4) world poses of leg frames: pelvis o T(hip origin) o frame in hip frame 0.
+
+    pelvis_in_world: (N, 4, 4); frames_in_hip: (2, N, F, 4, 4) (the D-H frames 0..6 and the
+    foot frame of :meth:`RobotModel.leg_frames`); hip_origins_in_pelvis: (2, 3) [m].
+    """
+    out = np.empty(frames_in_hip.shape)
+    for leg in range(2):
+        hip = np.eye(4)
+        hip[:3, 3] = hip_origins_in_pelvis[leg]
+        np.matmul((pelvis_in_world @ hip)[:, None], frames_in_hip[leg], out=out[leg])
+    return out
 
 
 def joint_name(leg: str, joint: str) -> str:
@@ -159,7 +182,7 @@ class RobotModel:
         )
         self.leg_q_index_c = np.ascontiguousarray(self.leg_q_index, dtype=np.int64)  # for the kernels
         self.leg_v_index_c = np.ascontiguousarray(self.leg_v_index, dtype=np.int64)
-        self._hip_y = np.array([profile.hip_origin_in_pelvis(leg)[1] for leg in LEGS])
+        self._hip_y = profile.hip_y_m
         zero = zero_pose_frames(profile)
         frame_index, com_local, masses, inertias = [], [], [], []
         for b in profile.leg_bodies:
@@ -194,25 +217,6 @@ class RobotModel:
         return q
 
     # --- vectorised mass kinematics ------------------------------------------------------
-    def body_positions(self, pelvis_in_world: np.ndarray, leg_frames: np.ndarray) -> np.ndarray:
-        """World positions of every concentrated mass.
-
-        pelvis_in_world: (N, 4, 4); leg_frames: (2, N, 8, 4, 4) from :func:`leg_frames_in_hip`.
-        Returns (N, B, 3) with B = 2 L + U ordered right-leg bodies, left-leg bodies, upper body.
-        """
-        mp = self.mass_points
-        out = []
-        for leg_i, leg in enumerate(LEGS):
-            hip = np.eye(4)
-            hip[:3, 3] = self.profile.hip_origin_in_pelvis(leg)
-            hip_in_world = pelvis_in_world @ hip  # (N, 4, 4)
-            frames = leg_frames[leg_i][:, mp.leg_frame_index]  # (N, L, 4, 4)
-            local = np.einsum("nlij,lj->nli", frames, mp.leg_com_local)  # in frame 0
-            out.append(np.einsum("nij,nlj->nli", hip_in_world, local)[..., :3])
-        upper = np.einsum("nij,uj->nui", pelvis_in_world[:, :3, :3], mp.upper_com_in_pelvis) + pelvis_in_world[:, None, :3, 3]
-        out.append(upper)
-        return np.concatenate(out, axis=1)
-
     @cached_property
     def body_masses(self) -> np.ndarray:
         """(B,) masses in the order of :meth:`body_positions` [kg]."""
@@ -236,8 +240,12 @@ class RobotModel:
                            np.ascontiguousarray(p.foot_rotation), np.ascontiguousarray(q_legs.reshape(2 * n, 6)), out)
         return out.reshape(2, n, 8, 4, 4)
 
-    def body_positions_fast(self, pelvis_in_world: np.ndarray, leg_frames: np.ndarray) -> np.ndarray:
-        """Compiled :meth:`body_positions` (same layout; the tests compare the two)."""
+    def body_positions(self, pelvis_in_world: np.ndarray, leg_frames: np.ndarray) -> np.ndarray:
+        """World positions of every concentrated mass, (N, B, 3) [m] (compiled).
+
+        pelvis_in_world: (N, 4, 4); leg_frames: (2, N, 8, 4, 4) from :meth:`leg_frames`.
+        B = 2 L + U ordered right-leg bodies, left-leg bodies, upper body.
+        """
         mp = self.mass_points
         out = np.empty((pelvis_in_world.shape[0], len(self.body_masses), 3))
         _kernels.body_positions(np.ascontiguousarray(pelvis_in_world), self._hip_y, np.ascontiguousarray(leg_frames),

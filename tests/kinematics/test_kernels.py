@@ -11,23 +11,14 @@ import math
 import numpy as np
 import pytest
 
-from gaitdeck.gait.analysis import central_differences, rnea_inputs_reference
-from gaitdeck.gait.presets import get_preset
-from gaitdeck.gait.trajectory import feet_trajectory
-from gaitdeck.gait.world import (
-    double_support_slip_track,
-    integrate_world,
-    pelvis_and_foot_poses,
-    se2_compose,
-    se2_inverse,
-    stance_schedule,
-)
+from gaitdeck.gait.analysis import central_differences
+from gaitdeck.gait.world import pelvis_and_foot_poses
 from gaitdeck.kinematics import _kernels
 from gaitdeck.kinematics.actuators import available_torque
-from gaitdeck.kinematics.dynamics import contact_shares, leg_joint_torques
 from gaitdeck.kinematics.leg_fk import foot_pose_in_hip
 from gaitdeck.kinematics.leg_ik import reach_deficit, solve_leg_ik_candidates
-from gaitdeck.kinematics.zmp import zmp_multimass
+
+from .references import contact_shares, leg_joint_torques, rnea_inputs_reference, zmp_multimass
 
 
 def random_pelvis(rng, n, pitch=0.1):
@@ -84,8 +75,8 @@ def test_leg_torques_equal_leg_joint_torques(profile, robot, rng):
     tau = rng.normal(size=(n, robot.model.nv))
     force, moment = rng.normal(size=(n, 3)), rng.normal(size=(n, 3))
     share = rng.uniform(size=(2, n))
-    out = np.empty((2, n, 6))
-    _kernels.leg_torques(pelvis, robot._hip_y, frames, tau, robot.leg_v_index_c, force, moment, share, out, k)
+    out = _kernels.leg_torques(pelvis, robot._hip_y, frames, tau, robot.leg_v_index_c, force, moment, share, k)
+    assert out.shape == (2, n, 6)
     # the numpy form from joint axes and origins in the world
     inner = slice(k, k + n)
     axes, origins = np.empty((2, n, 6, 3)), np.empty((2, n, 6, 3))
@@ -160,9 +151,8 @@ def test_rnea_inputs_equal_the_numpy_reference(robot, rng):
     pelvis[:, 1, 0], pelvis[:, 1, 1], pelvis[:, 1, 2] = s * cp, c, s * sp
     pelvis[:, :3, 3] = np.stack([0.1 * t, 0.02 * np.sin(3 * t), 0.6 + 0 * t], axis=1)
     q = 0.3 * np.sin(np.outer(t, np.arange(1, 7)))[None].repeat(2, axis=0)
-    got = [np.empty((n, robot.model.nq)), np.empty((n, robot.model.nv)), np.empty((n, robot.model.nv)),
-           np.empty((2, n, 6)), np.empty((2, n, 6))]
-    _kernels.rnea_inputs(pelvis, yaw, 0.15, np.ascontiguousarray(q), robot.leg_q_index_c, robot.leg_v_index_c, k, dt, *got)
+    got = _kernels.rnea_inputs(pelvis, yaw, 0.15, np.ascontiguousarray(q), robot.leg_q_index_c, robot.leg_v_index_c, k, dt)
+    assert [g.shape for g in got] == [(n, robot.model.nq), (n, robot.model.nv), (n, robot.model.nv), (2, n, 6), (2, n, 6)]
     ref = rnea_inputs_reference(robot, pelvis, yaw, 0.15, q, k, dt)
     for a, b in zip(got, ref):
         np.testing.assert_allclose(a, b, atol=1e-9)
@@ -242,41 +232,9 @@ def test_feet_stats(profile, rng):
     assert fv[4] == pytest.approx(speeds.max()) and (fi[4], fi[5]) == np.unravel_index(np.argmax(speeds), speeds.shape)
 
 
-@pytest.mark.parametrize("name, shift", [("forward_walk", 0), ("forward_walk", 40), ("turn_left", 23),
-                                         ("side_step_left", 70)])
-def test_walk_cycle_equals_the_numpy_pipeline(name, shift):
-    """walk_cycle == stance_schedule + integrate_world + re-origin + double_support_slip_track
-    on explicitly tiled cycles (one before, one after), for cycles that start anywhere."""
-    p = get_preset(name)
-    n, k = 150, 2
-    dt = p.period_s / n
-    m = n + 2 * k
-    feet = feet_trajectory(p, (np.arange(-k, n + k) + shift) * dt)
-    planar = np.concatenate([feet.position_in_walk[..., :2], feet.yaw_in_walk[..., None]], axis=2)
-    walk, fw, st, slip = np.empty((m, 3)), np.empty((2, m, 4)), np.empty(m, dtype=np.int64), np.empty(2)
-    _kernels.walk_cycle(np.ascontiguousarray(planar), np.ascontiguousarray(feet.contact).view(np.uint8),
-                        np.ascontiguousarray(feet.position_in_walk[..., 2]), n, k, walk, fw, st, slip)
-    # reference: samples -n-k .. 2n+k-1 evaluated directly (not copied)
-    ext_t = (np.arange(-n - k, 2 * n + k) + shift) * dt
-    fe = feet_trajectory(p, ext_t)
-    pe = np.concatenate([fe.position_in_walk[..., :2], fe.yaw_in_walk[..., None]], axis=2)
-    stance, _ = stance_schedule(fe.contact)
-    single = fe.contact[0] ^ fe.contact[1]
-    first = int(np.flatnonzero(single[: n + 1])[-1])
-    path = integrate_world(pe, fe.position_in_walk[..., 2], fe.contact, stance, origin_index=n + k, first_index=first)
-    np.testing.assert_allclose(walk, path.walk_in_world[n:n + m], atol=1e-9)
-    np.testing.assert_allclose(fw, path.feet_in_world[:, n:n + m], atol=1e-9)
-    np.testing.assert_array_equal(st, stance[n:n + m])
-    track = double_support_slip_track(pe, fe.contact)[n + k:2 * n + k]
-    assert slip[0] == pytest.approx(track.max(), abs=1e-12) and int(slip[1]) == int(np.argmax(track))
-    # the re-origin: the walking frame is the identity at t = 0
-    np.testing.assert_allclose(walk[k], 0.0, atol=1e-12)
-    np.testing.assert_allclose(se2_compose(se2_inverse(walk[k]), walk[k]), 0.0, atol=1e-12)
-
-
 def test_pelvis_and_foot_poses_with_a_height_and_pitch_per_sample(profile, rng):
     """The numpy reference takes one hip height and torso pitch per sample (a ramp between
-    sets, gait_player): the same as calling it sample by sample with scalars."""
+    sets, gait.player): the same as calling it sample by sample with scalars."""
     m = 40
     walk = rng.normal(size=(m, 3)) * 0.1
     feet = rng.normal(size=(2, m, 3)) * 0.1
