@@ -51,7 +51,7 @@ def _watch_parent(stream, parent_pid: int, gone: threading.Event) -> None:
 def parse_inject(spec: str) -> tuple[str, int, float]:
     """``FAULT:ID@SECONDS`` (e.g. ``drop_reply:5@3``) -> (fault, servo id, delay [s])."""
     from ..kinematics.errors import InputError
-    from .servo_sim import Fault
+    from .dynamixel.emulator import Fault
 
     try:
         what, when = spec.split("@")
@@ -65,7 +65,7 @@ def parse_inject(spec: str) -> tuple[str, int, float]:
 
 def _schedule_faults(bk, drills: list[tuple[str, int, float]]) -> None:
     """Fault drills on the emulated chain: inject each fault SECONDS after the bridge starts."""
-    from .dxl_protocol import P1ErrorBit
+    from .dynamixel.packets import P1ErrorBit
 
     for fault, sid, delay in drills:
         kw = {"error_bits": int(P1ErrorBit.OVERLOAD)} if fault == "error_bit" else {}

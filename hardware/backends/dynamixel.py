@@ -3,7 +3,7 @@
 Joint <-> servo: the profile's servo map (``profile.servo_map``) gives each joint's servos (ID,
 direction, offset, model) and the joint's gear ratio; the servo angle from its centre tick is
 ``offset + direction * gear_ratio * joint`` (:class:`~gaitdeck.kinematics.profile.MappedServo`),
-ticks follow from the model's resolution (``servo_models``). A measured joint is the mean of its
+ticks follow from the model's resolution (``dynamixel.models``). A measured joint is the mean of its
 servos.
 
 One tick (:meth:`DynamixelBackend.step`):
@@ -65,8 +65,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from ...kinematics.profile import JOINTS, LEGS, MappedServo, RobotProfile, ServoMap, default_profile
-from ..dxl_protocol import P2_ALERT, HardwareErrorBit, Protocol, describe_error
-from ..servo_models import Area, Field, ServoModel, UnknownModelError, get_model
+from ..dynamixel.packets import HardwareErrorBit, P2_ALERT, Protocol, describe_error
+from ..dynamixel.models import Area, DynamixelModel, Field, UnknownModelError, get_model
 from .base import Backend, BackendError, BackendFault, JointCommand, Measurement
 
 __all__ = ["DynamixelBackend", "link_errors"]
@@ -172,7 +172,7 @@ class _Read:
         return int.from_bytes(bytes(data[off:off + f.size]), "little", signed=f.signed)
 
 
-def _reads_of(model: ServoModel) -> tuple[_Read, _Read]:
+def _reads_of(model: DynamixelModel) -> tuple[_Read, _Read]:
     """(position only, position + current) reads of a model (the same when it senses no current)."""
     pos = model.field("present_position")
     only = _Read(pos.address, pos.size, pos, None)
@@ -186,7 +186,7 @@ def _reads_of(model: ServoModel) -> tuple[_Read, _Read]:
 class _Servo:
     """Runtime state of one mapped servo."""
 
-    def __init__(self, cfg: MappedServo, model: ServoModel):
+    def __init__(self, cfg: MappedServo, model: DynamixelModel):
         self.cfg = cfg
         self.model = model
         self.id = cfg.id
@@ -309,7 +309,7 @@ class DynamixelBackend(Backend):
 
     # -- construction helpers ----------------------------------------------------------------
 
-    def _model_of(self, s: MappedServo) -> ServoModel:
+    def _model_of(self, s: MappedServo) -> DynamixelModel:
         try:
             model = get_model(s.model)
         except UnknownModelError as e:

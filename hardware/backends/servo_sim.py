@@ -1,4 +1,4 @@
-"""The emulated bus: a :class:`~gaitdeck.hardware.servo_sim.ServoChain` on a pty, driven by the
+"""The emulated bus: a :class:`~gaitdeck.hardware.dynamixel.emulator.ServoChain` on a pty, driven by the
 very same :class:`~gaitdeck.hardware.backends.dynamixel.DynamixelBackend` as a real robot.
 
 The chain is built from the profile's servo map (IDs, models, protocol, baud rate) at the
@@ -25,8 +25,8 @@ from __future__ import annotations
 import numpy as np
 
 from ...kinematics.profile import RobotProfile, default_profile
-from ..servo_models import get_model
-from ..servo_sim import ChainStateError, ServoChain, ServoSimError, ServoSpec
+from ..dynamixel.models import get_model
+from ..dynamixel.emulator import ChainStateError, ServoChain, ServoSimError, ServoSpec
 from .base import Backend, BackendError, JointCommand, Measurement
 from .dynamixel import DynamixelBackend
 

@@ -6,8 +6,8 @@ import pytest
 
 from gaitdeck.hardware.backends.base import BackendError
 from gaitdeck.hardware.calibrate import calibrate_joint
-from gaitdeck.hardware.servo_models import EX_106_PLUS
-from gaitdeck.hardware.servo_sim import ServoChain, ServoSpec
+from gaitdeck.hardware.dynamixel.models import EX_106_PLUS
+from gaitdeck.hardware.dynamixel.emulator import ServoChain, ServoSpec
 from gaitdeck.kinematics.errors import InputError
 from gaitdeck.kinematics.profile import default_profile
 from gaitdeck.server.cli import main

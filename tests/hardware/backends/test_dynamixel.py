@@ -6,7 +6,7 @@ never waits for the wall clock. The fault tests shorten the reply timeout so tha
 cost little. On a loaded host a reply now and then comes past its timeout: assertions
 allow for a lost read where it is not their subject.
 (That the SDK pings, reads, writes and sync-writes the chain correctly in Protocol 1.0 and 2.0
-is tested in ``tests/hardware/test_servo_sim.py``.)
+is tested in ``tests/hardware/dynamixel/test_emulator.py``.)
 """
 
 import json
@@ -18,11 +18,10 @@ import pytest
 from gaitdeck.hardware.backends.base import BackendError, JointCommand
 from gaitdeck.hardware.backends.bus_bench import STAND_RAD, p2_profile
 from gaitdeck.hardware.backends.dynamixel import DynamixelBackend
-from gaitdeck.hardware.dxl_protocol import (
-    P2_ALERT, HardwareErrorBit, Instruction, P1ErrorBit, Protocol, parse_read, parse_sync_write,
-)
-from gaitdeck.hardware.servo_models import EX_106_PLUS, MX_106_2, get_model
-from gaitdeck.hardware.servo_sim import Fault, ServoChain, ServoSpec
+from gaitdeck.hardware.dynamixel.instructions import parse_read, parse_sync_write
+from gaitdeck.hardware.dynamixel.packets import HardwareErrorBit, Instruction, P1ErrorBit, P2_ALERT, Protocol
+from gaitdeck.hardware.dynamixel.models import EX_106_PLUS, MX_106_2, get_model
+from gaitdeck.hardware.dynamixel.emulator import Fault, ServoChain, ServoSpec
 from gaitdeck.kinematics.profile import JOINTS, LEGS, default_profile, profile_from_dict
 
 P1 = default_profile()

@@ -11,8 +11,8 @@ from gaitdeck.hardware.backends.base import BackendError, JointCommand
 from gaitdeck.hardware.backends.bus_bench import STAND_RAD, bench_step, p2_profile
 from gaitdeck.hardware.backends.dynamixel import DynamixelBackend
 from gaitdeck.hardware.backends.servo_sim import ServoSimBackend
-from gaitdeck.hardware.servo_models import EX_106_PLUS
-from gaitdeck.hardware.servo_sim import Fault
+from gaitdeck.hardware.dynamixel.models import EX_106_PLUS
+from gaitdeck.hardware.dynamixel.emulator import Fault
 from gaitdeck.kinematics.profile import JOINTS, default_profile, profile_from_dict
 
 P1 = default_profile()

@@ -1,4 +1,4 @@
-"""The emulated servo chain (hardware/servo_sim.py) with the official dynamixel-sdk as client.
+"""The emulated servo chain (hardware/dynamixel/emulator) with the official dynamixel-sdk as client.
 
 The SDK is unmodified and talks to the pty exactly as to a USB2Dynamixel; every expectation is
 a value of the servo's e-manual control table or a result code of the SDK. Motion tests use the
@@ -11,13 +11,14 @@ import time
 import pytest
 
 import dynamixel_sdk as sdk
-from gaitdeck.hardware.dxl_protocol import (
-    BROADCAST_ID, P2_ALERT, HardwareErrorBit, Instruction, InstructionPacket, P1ErrorBit, P2Error, PacketStream,
-    Protocol, StatusPacket, read_params, sync_write_params, to_le, write_params,
+from gaitdeck.hardware.dynamixel.instructions import read_params, sync_write_params, write_params
+from gaitdeck.hardware.dynamixel.packets import (
+    BROADCAST_ID, HardwareErrorBit, Instruction, InstructionPacket, P1ErrorBit, P2Error, P2_ALERT, PacketStream,
+    Protocol, StatusPacket, to_le,
 )
 from gaitdeck.hardware.backends.dynamixel import _port_class
-from gaitdeck.hardware.servo_models import EX_106_PLUS, MX_106_2, RX_28, RX_64, UnknownModelError, get_model
-from gaitdeck.hardware.servo_sim import (
+from gaitdeck.hardware.dynamixel.models import EX_106_PLUS, MX_106_2, RX_28, RX_64, UnknownModelError, get_model
+from gaitdeck.hardware.dynamixel.emulator import (
     BusEmulator, ChainConfig, ChainConfigError, ChainStateError, Fault, ServoChain, ServoSpec, UnknownServoError,
 )
 
@@ -526,7 +527,7 @@ def test_p1_bulk_read_is_not_for_these_servos(bus1):
     chain, port, ph = bus1
     group = sdk.GroupBulkRead(port, ph)
     group.addParam(1, 36, 2)
-    with pytest.raises(TypeError):  # SDK regression, see test_dxl_protocol
+    with pytest.raises(TypeError):  # SDK regression, see test_packets
         group.txRxPacket()
     port.is_using = False
     # sent by hand, the EX / RX servos ignore it (no BULK_READ in their instruction set)

@@ -1,7 +1,8 @@
 """Dynamixel Protocol 1.0 and 2.0 on the wire: packets, checksum, CRC-16, byte stuffing.
 
 Everything here is pure bytes-in / bytes-out (no serial port, no threads), so the bridge, the
-emulated servo chain and the tests share one encoder and one decoder.
+emulated servo chain and the tests share one encoder and one decoder. The parameter layouts of
+the instructions are in :mod:`.instructions`, the errors in :mod:`.errors`.
 
 Sources (the byte vectors of their examples are the unit tests' fixtures):
 
@@ -21,18 +22,16 @@ Multi-byte values are little endian in both protocols.
 from __future__ import annotations
 
 import enum
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import Literal, Union
 
+from .errors import ChecksumError, EncodeError, HeaderError, IdError, LengthError, PacketError
+
 __all__ = [
     "BROADCAST_ID", "P1_HEADER", "P2_HEADER", "P2_ALERT", "Protocol", "Instruction", "P1ErrorBit", "P2Error",
-    "HardwareErrorBit", "DynamixelError", "PacketError", "HeaderError", "LengthError", "ChecksumError",
-    "IdError", "ParameterError", "EncodeError", "InstructionPacket", "StatusPacket", "CorruptPacket", "Packet",
-    "PacketStream", "checksum_p1", "crc16", "stuff", "unstuff", "decode_packet", "to_le", "from_le",
-    "read_params", "parse_read", "write_params", "parse_write", "sync_write_params", "parse_sync_write",
-    "sync_read_params", "parse_sync_read", "bulk_read_params", "parse_bulk_read", "bulk_write_params",
-    "parse_bulk_write", "describe_error",
+    "HardwareErrorBit", "InstructionPacket", "StatusPacket", "CorruptPacket", "Packet", "PacketStream",
+    "checksum_p1", "crc16", "stuff", "unstuff", "decode_packet", "to_le", "from_le", "describe_error",
 ]
 
 BROADCAST_ID = 0xFE
@@ -136,75 +135,6 @@ def describe_error(protocol: Protocol | int, error: int) -> str:
     except ValueError:
         text = f"unknown error 0x{number:02X}"
     return text + (", alert (check Hardware Error Status)" if error & P2_ALERT else "")
-
-
-# ---------------------------------------------------------------------------------------------
-# errors
-
-
-class DynamixelError(Exception):
-    """Base of the errors of the Dynamixel wire protocol and of the emulated servo chain.
-
-    Subclasses keep their data as attributes and pickle across processes (the emulated chain can
-    run in a child process and send errors back).
-    """
-
-    def __reduce__(self):
-        return (_restore_error, (type(self), self.args, dict(self.__dict__)))
-
-
-def _restore_error(cls, args, state):
-    e = cls.__new__(cls)
-    Exception.__init__(e, *args)
-    e.__dict__.update(state)
-    return e
-
-
-class PacketError(DynamixelError, ValueError):
-    """Bytes that are not a valid packet. ``data`` holds the offending bytes."""
-
-    def __init__(self, message: str, *, protocol: Protocol | None = None, data: bytes = b""):
-        self.protocol = protocol
-        self.data = bytes(data)
-        shown = self.data[:32].hex(" ").upper() + (" ..." if len(self.data) > 32 else "")
-        super().__init__(f"{message} [{shown}]" if self.data else message)
-
-
-class HeaderError(PacketError):
-    """The packet does not start with FF FF (1.0) or FF FF FD 00 (2.0)."""
-
-
-class LengthError(PacketError):
-    """The length field is impossible, or the bytes present do not match it."""
-
-
-class ChecksumError(PacketError):
-    """The checksum (1.0) or CRC-16 (2.0) does not match the packet."""
-
-    def __init__(self, message: str, *, expected: int, received: int, protocol=None, data: bytes = b"",
-                 packet_id: int | None = None):
-        self.expected = expected
-        self.received = received
-        self.packet_id = packet_id
-        super().__init__(message, protocol=protocol, data=data)
-
-
-class IdError(PacketError):
-    """A packet ID that the protocol does not allow (0xFF; 0xFD in 2.0)."""
-
-
-class ParameterError(DynamixelError, ValueError):
-    """The parameters of an instruction do not have the layout the instruction needs."""
-
-    def __init__(self, instruction: str, reason: str, params: bytes = b""):
-        self.instruction = instruction
-        self.reason = reason
-        self.params = bytes(params)
-        super().__init__(f"{instruction}: {reason} (params {self.params.hex(' ').upper() or 'empty'})")
-
-
-class EncodeError(DynamixelError, ValueError):
-    """A packet cannot be built from these values (ID, byte range, length)."""
 
 
 # ---------------------------------------------------------------------------------------------
@@ -542,124 +472,3 @@ class PacketStream:
         if buf[4] in (0xFD, 0xFF) or length < minimum or length + 7 > self.max_packet:
             return -1
         return length + 7
-
-
-# ---------------------------------------------------------------------------------------------
-# instruction parameters (the layouts of the e-manual's Instruction Details)
-
-
-def _addr_len(protocol: Protocol) -> int:
-    return 1 if Protocol.of(protocol) is Protocol.V1 else 2
-
-
-def read_params(protocol, address: int, length: int) -> bytes:
-    n = _addr_len(protocol)
-    return to_le(address, n) + to_le(length, n)
-
-
-def parse_read(protocol, params: bytes) -> tuple[int, int]:
-    """READ parameters -> (address, length)."""
-    n = _addr_len(protocol)
-    if len(params) != 2 * n:
-        raise ParameterError("READ", f"needs {2 * n} parameter bytes (address, length), got {len(params)}",
-                             params)
-    return from_le(params[:n]), from_le(params[n:])
-
-
-def write_params(protocol, address: int, data: bytes) -> bytes:
-    return to_le(address, _addr_len(protocol)) + bytes(data)
-
-
-def parse_write(protocol, params: bytes, instruction: str = "WRITE") -> tuple[int, bytes]:
-    """WRITE / REG_WRITE parameters -> (address, data)."""
-    n = _addr_len(protocol)
-    if len(params) < n + 1:
-        raise ParameterError(instruction, f"needs an address ({n} byte(s)) and at least one data byte", params)
-    return from_le(params[:n]), bytes(params[n:])
-
-
-def sync_write_params(protocol, address: int, length: int, data_by_id: Mapping[int, bytes]) -> bytes:
-    n = _addr_len(protocol)
-    out = bytearray(to_le(address, n) + to_le(length, n))
-    for dxl_id, data in data_by_id.items():
-        if len(data) != length:
-            raise EncodeError(f"SYNC_WRITE data for ID {dxl_id} has {len(data)} bytes, not {length}")
-        out.append(dxl_id)
-        out += bytes(data)
-    return bytes(out)
-
-
-def parse_sync_write(protocol, params: bytes) -> tuple[int, int, dict[int, bytes]]:
-    """SYNC_WRITE parameters -> (address, length, {id: data}) in packet order."""
-    n = _addr_len(protocol)
-    if len(params) < 2 * n:
-        raise ParameterError("SYNC_WRITE", f"needs address and length ({2 * n} bytes)", params)
-    address, length = from_le(params[:n]), from_le(params[n:2 * n])
-    body = params[2 * n:]
-    if length == 0 or len(body) % (length + 1):
-        raise ParameterError("SYNC_WRITE", f"{len(body)} data bytes are not a whole number of "
-                             f"(ID + {length}-byte) blocks", params)
-    blocks = {}
-    for i in range(0, len(body), length + 1):
-        blocks.setdefault(body[i], bytes(body[i + 1:i + 1 + length]))  # first block of an ID wins
-    return address, length, blocks
-
-
-def sync_read_params(address: int, length: int, ids: Iterable[int]) -> bytes:
-    return to_le(address, 2) + to_le(length, 2) + bytes(ids)
-
-
-def parse_sync_read(params: bytes) -> tuple[int, int, list[int]]:
-    """2.0 SYNC_READ parameters -> (address, length, ids)."""
-    if len(params) < 5:
-        raise ParameterError("SYNC_READ", "needs address (2), length (2) and at least one ID", params)
-    return from_le(params[:2]), from_le(params[2:4]), list(params[4:])
-
-
-def bulk_read_params(protocol, requests: Iterable[tuple[int, int, int]]) -> bytes:
-    """BULK_READ parameters from (id, address, length) triples (1.0 starts with a 0x00 byte)."""
-    if Protocol.of(protocol) is Protocol.V1:
-        out = bytearray(b"\x00")
-        for dxl_id, address, length in requests:
-            out += bytes((length, dxl_id, address))
-        return bytes(out)
-    out = bytearray()
-    for dxl_id, address, length in requests:
-        out += bytes((dxl_id,)) + to_le(address, 2) + to_le(length, 2)
-    return bytes(out)
-
-
-def parse_bulk_read(protocol, params: bytes) -> list[tuple[int, int, int]]:
-    """BULK_READ parameters -> [(id, address, length)] in packet order."""
-    if Protocol.of(protocol) is Protocol.V1:
-        if len(params) < 4 or params[0] != 0 or (len(params) - 1) % 3:
-            raise ParameterError("BULK_READ", "1.0 layout is 0x00 then (length, ID, address) triples", params)
-        return [(params[i + 1], params[i + 2], params[i]) for i in range(1, len(params), 3)]
-    if not params or len(params) % 5:
-        raise ParameterError("BULK_READ", "2.0 layout is (ID, address (2), length (2)) blocks", params)
-    return [(params[i], from_le(params[i + 1:i + 3]), from_le(params[i + 3:i + 5])) for i in range(0, len(params), 5)]
-
-
-def bulk_write_params(blocks: Iterable[tuple[int, int, bytes]]) -> bytes:
-    out = bytearray()
-    for dxl_id, address, data in blocks:
-        out += bytes((dxl_id,)) + to_le(address, 2) + to_le(len(data), 2) + bytes(data)
-    return bytes(out)
-
-
-def parse_bulk_write(params: bytes) -> list[tuple[int, int, bytes]]:
-    """2.0 BULK_WRITE parameters -> [(id, address, data)]."""
-    out, i = [], 0
-    while i < len(params):
-        if i + 5 > len(params):
-            raise ParameterError("BULK_WRITE", f"block at byte {i} is cut short", params)
-        dxl_id, address, length = params[i], from_le(params[i + 1:i + 3]), from_le(params[i + 3:i + 5])
-        data = params[i + 5:i + 5 + length]
-        if length == 0 or len(data) != length:
-            raise ParameterError("BULK_WRITE", f"block for ID {dxl_id} announces {length} bytes, has {len(data)}",
-                                 params)
-        out.append((dxl_id, address, bytes(data)))
-        i += 5 + length
-    if not out:
-        raise ParameterError("BULK_WRITE", "no blocks", params)
-    return out

@@ -1,4 +1,4 @@
-"""Dynamixel packets (hardware/dxl_protocol.py).
+"""Dynamixel packets and instruction parameters (hardware/dynamixel/packets.py, instructions.py).
 
 (a) The e-manual's example packets, byte for byte (Protocol 1.0 and 2.0 pages: PING, READ,
 WRITE, REG_WRITE, ACTION, FACTORY_RESET, REBOOT, CLEAR, SYNC_READ/WRITE, BULK_READ/WRITE);
@@ -12,12 +12,16 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import dynamixel_sdk as sdk
-from gaitdeck.hardware.dxl_protocol import (
-    BROADCAST_ID, ChecksumError, CorruptPacket, EncodeError, HeaderError, IdError, Instruction, InstructionPacket,
-    LengthError, P1ErrorBit, P2Error, PacketError, PacketStream, ParameterError, Protocol, StatusPacket,
-    bulk_read_params, bulk_write_params, checksum_p1, crc16, decode_packet, describe_error, from_le,
-    parse_bulk_read, parse_bulk_write, parse_read, parse_sync_read, parse_sync_write, parse_write, read_params,
-    stuff, sync_read_params, sync_write_params, to_le, unstuff, write_params,
+from gaitdeck.hardware.dynamixel.errors import (
+    ChecksumError, EncodeError, HeaderError, IdError, LengthError, PacketError, ParameterError,
+)
+from gaitdeck.hardware.dynamixel.instructions import (
+    bulk_read_params, bulk_write_params, parse_bulk_read, parse_bulk_write, parse_read, parse_sync_read,
+    parse_sync_write, parse_write, read_params, sync_read_params, sync_write_params, write_params,
+)
+from gaitdeck.hardware.dynamixel.packets import (
+    BROADCAST_ID, CorruptPacket, Instruction, InstructionPacket, P1ErrorBit, P2Error, PacketStream, Protocol,
+    StatusPacket, checksum_p1, crc16, decode_packet, describe_error, from_le, stuff, to_le, unstuff,
 )
 
 V1, V2 = Protocol.V1, Protocol.V2
@@ -165,7 +169,7 @@ class CapturePort:
 
 
 def test_crc_table_is_the_sdks():
-    from gaitdeck.hardware.dxl_protocol import CRC16_TABLE
+    from gaitdeck.hardware.dynamixel.packets import CRC16_TABLE
 
     ph = sdk.PacketHandler(2.0)
     for i in range(256):

@@ -6,7 +6,7 @@ the specification table of the same page. Where the manual is silent or contradi
 field's or model's ``note`` says what was chosen and why.
 
 Units at this edge are the servo's raw units, named in the field (``unit``); the conversions to
-SI (rad, rad/s, A, V) are methods of :class:`ServoModel`. Positions: tick ``center_tick`` is
+SI (rad, rad/s, A, V) are methods of :class:`DynamixelModel`. Positions: tick ``center_tick`` is
 0 rad, increasing ticks are counter-clockwise seen from the horn (the e-manual's convention),
 which gaitdeck reads as the positive direction.
 """
@@ -20,10 +20,11 @@ from dataclasses import dataclass
 from functools import cached_property
 from types import MappingProxyType
 
-from .dxl_protocol import DynamixelError, Protocol
+from .errors import DynamixelError
+from .packets import Protocol
 
 __all__ = [
-    "Access", "Area", "Field", "ServoModel", "UnknownModelError", "UnknownFieldError", "MODELS", "get_model",
+    "Access", "Area", "Field", "DynamixelModel", "UnknownModelError", "UnknownFieldError", "MODELS", "get_model",
     "EX_106_PLUS", "RX_64", "RX_28", "MX_106_2",
 ]
 
@@ -91,7 +92,7 @@ def _f(name, address, size, access, area, initial=None, lo=None, hi=None, signed
 
 
 @dataclass(frozen=True)
-class ServoModel:
+class DynamixelModel:
     """A servo model: its control table, position scale and motor line (DC-motor model).
 
     ``roles`` maps the generic names the emulator and the bridge use (``speed_limit``,
@@ -295,7 +296,7 @@ def _with_initial(fields: tuple[Field, ...], **initial: int) -> tuple[Field, ...
     return tuple(out)
 
 
-EX_106_PLUS = ServoModel(
+EX_106_PLUS = DynamixelModel(
     name="EX-106+",
     protocol=Protocol.V1,
     model_number=107,
@@ -325,7 +326,7 @@ EX_106_PLUS = ServoModel(
     ),
 )
 
-RX_64 = ServoModel(
+RX_64 = DynamixelModel(
     name="RX-64",
     protocol=Protocol.V1,
     model_number=64,
@@ -346,7 +347,7 @@ RX_64 = ServoModel(
     notes=("No current sensing: Present Load (40) is the only effort feedback.",),
 )
 
-RX_28 = ServoModel(
+RX_28 = DynamixelModel(
     name="RX-28",
     protocol=Protocol.V1,
     model_number=28,
@@ -370,7 +371,7 @@ RX_28 = ServoModel(
 # ---------------------------------------------------------------------------------------------
 # Protocol 2.0 model
 
-MX_106_2 = ServoModel(
+MX_106_2 = DynamixelModel(
     name="MX-106(2.0)",
     protocol=Protocol.V2,
     model_number=321,
@@ -453,16 +454,16 @@ MX_106_2 = ServoModel(
     ),
 )
 
-MODELS: Mapping[str, ServoModel] = MappingProxyType({m.name: m for m in (EX_106_PLUS, RX_64, RX_28, MX_106_2)})
+MODELS: Mapping[str, DynamixelModel] = MappingProxyType({m.name: m for m in (EX_106_PLUS, RX_64, RX_28, MX_106_2)})
 
 
 def _key(name: str) -> str:
     return "".join(c for c in name.lower() if c.isalnum() or c == "+")
 
 
-def get_model(name: str | ServoModel) -> ServoModel:
+def get_model(name: str | DynamixelModel) -> DynamixelModel:
     """A model by name, forgiving case and punctuation (``'ex-106+'``, ``'EX106+'``, ``'mx-106(2.0)'``)."""
-    if isinstance(name, ServoModel):
+    if isinstance(name, DynamixelModel):
         return name
     wanted = _key(name)
     for model in MODELS.values():
