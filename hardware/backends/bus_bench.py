@@ -19,23 +19,13 @@ import time
 import numpy as np
 
 from ...kinematics.profile import RobotProfile, default_profile, profile_from_dict
+from ..dynamixel.models import MX_106_2, profile_entry
 from .base import JointCommand
 
 __all__ = ["STAND_RAD", "bench_step", "p2_profile", "main"]
 
 #: a bent-knee stand inside CHARLI-2's joint limits (Table 2.1 signs) [rad]
 STAND_RAD = np.array([[0.0, 0.0, -0.25, 0.5, -0.25, 0.0]] * 2)
-
-#: datasheet entry for the MX-106(2.0) in a profile (ROBOTIS e-manual, at 12 V)
-MX_106_2_SPEC = {
-    "stall_torque": {"value": 8.4, "source": "ROBOTIS MX-106(2.0) e-manual: 8.4 N m at 12 V, 5.2 A"},
-    "stall_current": {"value": 5.2, "source": "ROBOTIS MX-106(2.0) e-manual"},
-    "rated_voltage": {"value": 12.0, "source": "ROBOTIS MX-106(2.0) e-manual"},
-    "no_load_speed_rpm": {"value": 45.0, "source": "ROBOTIS MX-106(2.0) e-manual: 45 rpm at 12 V"},
-    "standby_current": {"value": 0.1, "source": "ROBOTIS MX-106(2.0) e-manual"},
-    "range_deg": {"value": 360.0, "source": "ROBOTIS MX-106(2.0) e-manual: 0-4095 over one turn"},
-    "resolution_deg": {"value": 0.088, "source": "ROBOTIS MX-106(2.0) e-manual"},
-}
 
 
 def p2_profile(base: RobotProfile | None = None) -> RobotProfile:
@@ -44,7 +34,7 @@ def p2_profile(base: RobotProfile | None = None) -> RobotProfile:
     A what-if for the 2.0 code path: the joint ranges still fit (360 deg at the servo).
     """
     doc = copy.deepcopy((base or default_profile()).source_file.model_dump(mode="json", exclude_none=True))
-    doc["actuators"]["models"]["MX-106(2.0)"] = MX_106_2_SPEC
+    doc["actuators"]["models"]["MX-106(2.0)"] = profile_entry(MX_106_2)
     for drive in doc["actuators"]["joints"].values():
         drive["model"] = "MX-106(2.0)"
     doc["servo_map"]["bus"] = {"protocol": 2, "baud": 1_000_000, "source": "what-if: MX-106(2.0) on Protocol 2.0"}

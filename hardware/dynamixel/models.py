@@ -2,8 +2,9 @@
 
 Every address, size, access and initial value below is copied from the model's ROBOTIS e-manual
 page (the ``source`` of each model); the motor data (stall torque, no-load speed, currents) from
-the specification table of the same page. Where the manual is silent or contradicts itself the
-field's or model's ``note`` says what was chosen and why.
+the specification table of the same page, except the EX-106+'s, which the shipped CHARLI-2
+profile holds (``actuators.models``, with its sources) and this module reads. Where the manual is
+silent or contradicts itself the field's or model's ``note`` says what was chosen and why.
 
 Units at this edge are the servo's raw units, named in the field (``unit``); the conversions to
 SI (rad, rad/s, A, V) are methods of :class:`DynamixelModel`. Positions: tick ``center_tick`` is
@@ -18,14 +19,16 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from functools import cached_property
+from importlib import resources
 from types import MappingProxyType
 
+from ...kinematics.documents import parse_document
 from .errors import DynamixelError
 from .packets import Protocol
 
 __all__ = [
     "Access", "Area", "Field", "DynamixelModel", "UnknownModelError", "UnknownFieldError", "MODELS", "get_model",
-    "EX_106_PLUS", "RX_64", "RX_28", "MX_106_2",
+    "EX_106_PLUS", "RX_64", "RX_28", "MX_106_2", "profile_entry",
 ]
 
 RPM_TO_RAD_S = 2.0 * math.pi / 60.0
@@ -296,6 +299,28 @@ def _with_initial(fields: tuple[Field, ...], **initial: int) -> tuple[Field, ...
     return tuple(out)
 
 
+#: DynamixelModel field -> key of a profile's ``actuators.models`` entry (kinematics/profile.py)
+_PROFILE_KEYS = {"stall_torque_nm": "stall_torque", "stall_current_a": "stall_current",
+                 "spec_voltage_v": "rated_voltage", "no_load_speed_rpm": "no_load_speed_rpm",
+                 "standby_current_a": "standby_current", "position_range_deg": "range_deg"}
+
+
+def _profile_motor_data(model: str) -> dict[str, float]:
+    """The motor data of ``model`` in the shipped profile (``charli2.yaml``, ``actuators.models``;
+    the profile loader checks it), as :class:`DynamixelModel` fields."""
+    text = resources.files("gaitdeck.kinematics.profiles").joinpath("charli2.yaml").read_text(encoding="utf-8")
+    entry = parse_document(text, "yaml", what="charli2.yaml")["actuators"]["models"][model]
+    return {name: float(entry[key]["value"]) for name, key in _PROFILE_KEYS.items()}
+
+
+def profile_entry(model: DynamixelModel) -> dict:
+    """The ``actuators.models`` entry of a profile for ``model``: its motor data, sourced to its e-manual."""
+    source = f"ROBOTIS {model.name} e-manual ({model.source})"
+    entry = {key: {"value": getattr(model, name), "source": source} for name, key in _PROFILE_KEYS.items()}
+    entry["resolution_deg"] = {"value": model.position_range_deg / model.position_max_tick, "source": source}
+    return entry
+
+
 EX_106_PLUS = DynamixelModel(
     name="EX-106+",
     protocol=Protocol.V1,
@@ -305,13 +330,8 @@ EX_106_PLUS = DynamixelModel(
                          model_number=107),
     roles=MappingProxyType({**_P1_ROLES, "present_current": "sensed_current"}),
     position_max_tick=4095,
-    position_range_deg=251.0,
     speed_unit_rpm=0.111,
-    no_load_speed_rpm=91.0,
-    stall_torque_nm=10.9,
-    stall_current_a=7.0,
-    spec_voltage_v=18.5,
-    standby_current_a=0.055,
+    **_profile_motor_data("EX-106+"),
     baud_rates=_P1_BAUD,
     current_unit_a=0.010,
     current_zero_raw=512,
