@@ -19,6 +19,7 @@ import tempfile
 from pathlib import Path
 
 from ..kinematics.errors import InputError
+from .user_dirs import user_dir
 
 
 class TokenFileError(InputError):
@@ -26,8 +27,7 @@ class TokenFileError(InputError):
 
 
 def default_token_file() -> Path:
-    base = os.environ.get("XDG_CONFIG_HOME") or os.path.join(os.path.expanduser("~"), ".config")
-    return Path(base) / "gaitdeck" / "bridge-token"
+    return user_dir("config") / "bridge-token"
 
 
 def load_or_create_token(path: str | os.PathLike | None = None) -> tuple[str, bool]:

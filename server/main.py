@@ -13,15 +13,8 @@ import socket
 import sys
 from pathlib import Path
 
+from ..hardware.user_dirs import user_dir
 from ..kinematics.errors import InputError
-
-
-def default_data_dir() -> Path:
-    """$XDG_DATA_HOME/gaitdeck, or ~/.local/share/gaitdeck."""
-    import os
-
-    base = os.environ.get("XDG_DATA_HOME") or str(Path.home() / ".local" / "share")
-    return Path(base) / "gaitdeck"
 
 
 def port_is_free(host: str, port: int) -> tuple[bool, str]:
@@ -44,7 +37,7 @@ def build(host: str, profile_path: str | None, data_dir: str | None, dashboard: 
     from .session import TuningSession
 
     profile = default_profile() if profile_path is None else load_profile(profile_path)
-    ddir = Path(data_dir) if data_dir else default_data_dir()
+    ddir = Path(data_dir) if data_dir else user_dir("data")
     from .security import serve_policy
 
     ctx = AppContext(profile=profile, session=TuningSession(profile), data_dir=ddir,
