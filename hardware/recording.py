@@ -28,6 +28,7 @@ import weakref
 from pathlib import Path
 
 from ..gait.analysis import to_jsonable
+from .foxglove_messages import FRAME_TRANSFORM_SCHEMA, frame_transform
 
 log = logging.getLogger("gaitdeck.recording")
 #: a chunk is ended (compressed, indexed, written) once its first message is this old: what a
@@ -58,15 +59,6 @@ EVENT_SCHEMA = {"title": "gaitdeck.RobotEvent", "type": "object",
 PUSH_SCHEMA = {"title": "gaitdeck.RobotPush", "type": "object",
                "properties": {"version": {"type": "string"}, "params": {"type": "object"},
                               "verdict": {"type": "object"}}}
-FRAME_TRANSFORM_SCHEMA = {
-    "title": "foxglove.FrameTransform", "type": "object",
-    "properties": {
-        "timestamp": {"type": "object", "properties": {"sec": {"type": "integer"}, "nsec": {"type": "integer"}}},
-        "parent_frame_id": {"type": "string"}, "child_frame_id": {"type": "string"},
-        "translation": {"type": "object", "properties": {k: {"type": "number"} for k in "xyz"}},
-        "rotation": {"type": "object", "properties": {k: {"type": "number"} for k in "xyzw"}},
-    },
-}
 TOPICS = {"/robot/telemetry": TELEMETRY_SCHEMA, "/robot/events": EVENT_SCHEMA, "/robot/pushes": PUSH_SCHEMA,
           "/robot/torso": FRAME_TRANSFORM_SCHEMA}
 
@@ -138,12 +130,8 @@ class TelemetryRecorder:
         self._add("/robot/telemetry", ns, sample)
         pos, quat = sample.get("torso_position_m"), sample.get("torso_quat_wxyz")
         if pos is not None and quat is not None and None not in list(pos) + list(quat):
-            w, x, y, z = (float(v) for v in quat)
-            self._add("/robot/torso", ns, {
-                "timestamp": {"sec": ns // 1_000_000_000, "nsec": ns % 1_000_000_000},
-                "parent_frame_id": "world", "child_frame_id": "torso",
-                "translation": {"x": float(pos[0]), "y": float(pos[1]), "z": float(pos[2])},
-                "rotation": {"x": x, "y": y, "z": z, "w": w}})
+            w, x, y, z = quat
+            self._add("/robot/torso", ns, frame_transform(ns, "world", "torso", pos, (x, y, z, w)))
 
     def add_event(self, event: dict) -> None:
         self._add("/robot/events", self._ns(event.get("time_s")) if self._t0 is not None else time.time_ns(), event)

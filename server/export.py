@@ -42,6 +42,9 @@ import numpy as np
 from ..gait.analysis import GaitResult
 from ..gait.params import GaitParams
 from ..gait.params_io import dump_params, params_document
+from ..hardware.foxglove_messages import (
+    BOOL, FRAME_TRANSFORM_SCHEMA, INT, NUM, SCENE_UPDATE_SCHEMA, STR, frame_transform, json_array, timestamp,
+)
 from ..kinematics.robot_model import PELVIS, foot_frame_name, quaternion_xyzw
 
 FORMATS = ("json", "yaml", "mcap")
@@ -94,66 +97,7 @@ def export_mcap(result: GaitResult, name: str | None = None, version: int | None
     return Exported(mcap_bytes(result, name), MEDIA_TYPES["mcap"], export_filename(name, "mcap", version))
 
 
-# --- JSON schemas ------------------------------------------------------------------------
-# Written here from Foxglove's published message definitions (the shape Foxglove expects
-# for JSON-encoded messages); only the names and shapes matter to Foxglove.
-
-def _obj(title: str | None, properties: dict, description: str = "", required=None) -> dict:
-    d = {"type": "object"}
-    if title:
-        d["title"] = title
-    if description:
-        d["description"] = description
-    d["properties"] = properties
-    d["required"] = list(properties) if required is None else required
-    return d
-
-
-def _arr(items: dict, description: str = "") -> dict:
-    d = {"type": "array", "items": items}
-    if description:
-        d["description"] = description
-    return d
-
-
-_NUM = {"type": "number"}
 _NUM_OR_NULL = {"type": ["number", "null"]}
-_INT = {"type": "integer"}
-_BOOL = {"type": "boolean"}
-_STR = {"type": "string"}
-_TIME = _obj("time", {"sec": {"type": "integer", "minimum": 0},
-                      "nsec": {"type": "integer", "minimum": 0, "maximum": 999_999_999}})
-_DURATION = _obj("duration", {"sec": _INT, "nsec": {"type": "integer", "minimum": 0, "maximum": 999_999_999}})
-_VEC3 = _obj("foxglove.Vector3", {"x": _NUM, "y": _NUM, "z": _NUM})
-_POINT3 = _obj("foxglove.Point3", {"x": _NUM, "y": _NUM, "z": _NUM})
-_QUAT = _obj("foxglove.Quaternion", {"x": _NUM, "y": _NUM, "z": _NUM, "w": _NUM})
-_POSE = _obj("foxglove.Pose", {"position": _VEC3, "orientation": _QUAT})
-_COLOR = _obj("foxglove.Color", {"r": _NUM, "g": _NUM, "b": _NUM, "a": _NUM})
-_KEY_VALUE = _obj("foxglove.KeyValuePair", {"key": _STR, "value": _STR})
-_LINE = _obj("foxglove.LinePrimitive", {
-    "type": {"type": "integer", "enum": [0, 1, 2], "description": "0 LINE_STRIP, 1 LINE_LOOP, 2 LINE_LIST"},
-    "pose": _POSE, "thickness": _NUM, "scale_invariant": _BOOL, "points": _arr(_POINT3), "color": _COLOR,
-    "colors": _arr(_COLOR), "indices": _arr({"type": "integer", "minimum": 0}),
-})
-_SPHERE = _obj("foxglove.SpherePrimitive", {"pose": _POSE, "size": _VEC3, "color": _COLOR})
-_CUBE = _obj("foxglove.CubePrimitive", {"pose": _POSE, "size": _VEC3, "color": _COLOR})
-_TEXT = _obj("foxglove.TextPrimitive", {"pose": _POSE, "billboard": _BOOL, "font_size": _NUM,
-                                        "scale_invariant": _BOOL, "color": _COLOR, "text": _STR})
-_UNUSED = {"type": "object", "description": "not used by gaitdeck (always empty)"}
-_ENTITY = _obj("foxglove.SceneEntity", {
-    "timestamp": _TIME, "frame_id": _STR, "id": _STR, "lifetime": _DURATION, "frame_locked": _BOOL,
-    "metadata": _arr(_KEY_VALUE), "arrows": _arr(_UNUSED), "cubes": _arr(_CUBE), "spheres": _arr(_SPHERE),
-    "cylinders": _arr(_UNUSED), "lines": _arr(_LINE), "triangles": _arr(_UNUSED), "texts": _arr(_TEXT),
-    "models": _arr(_UNUSED),
-}, "A visual element in a 3D scene")
-_DELETION = _obj("foxglove.SceneEntityDeletion", {"timestamp": _TIME, "type": {"type": "integer", "enum": [0, 1]},
-                                                  "id": _STR})
-
-SCENE_UPDATE_SCHEMA = _obj("foxglove.SceneUpdate", {"deletions": _arr(_DELETION), "entities": _arr(_ENTITY)},
-                           "An update to the entities displayed in a 3D scene")
-FRAME_TRANSFORM_SCHEMA = _obj("foxglove.FrameTransform", {
-    "timestamp": _TIME, "parent_frame_id": _STR, "child_frame_id": _STR, "translation": _VEC3, "rotation": _QUAT,
-}, "A transform between two reference frames in 3D space")
 
 
 def _per_leg_joint(value: dict, description: str) -> dict:
@@ -171,7 +115,7 @@ def _plain_schemas() -> dict[str, dict]:
     xyz = {"type": "object", "properties": {"x": _NUM_OR_NULL, "y": _NUM_OR_NULL, "z": _NUM_OR_NULL},
            "required": ["x", "y", "z"]}
     per_leg_num = {"type": "object", "properties": {lg: _NUM_OR_NULL for lg in LEGS}, "required": list(LEGS)}
-    per_leg_bool = {"type": "object", "properties": {lg: _BOOL for lg in LEGS}, "required": list(LEGS)}
+    per_leg_bool = {"type": "object", "properties": {lg: BOOL for lg in LEGS}, "required": list(LEGS)}
     params_schema = GaitParams.model_json_schema(ref_template="#/$defs/{model}")
     defs = params_schema.pop("$defs", {})
     defs["GaitParams"] = params_schema
@@ -179,17 +123,17 @@ def _plain_schemas() -> dict[str, dict]:
         "gaitdeck.ParamsDocument": {
             "title": "gaitdeck.ParamsDocument", "type": "object",
             "description": "the parameter file (params_io envelope): kind, schema version, units, the set",
-            "properties": {"gaitdeck": {"const": "gait-params"}, "schema_version": _INT, "name": _STR,
-                           "units": {"type": "object", "additionalProperties": _STR},
+            "properties": {"gaitdeck": {"const": "gait-params"}, "schema_version": INT, "name": STR,
+                           "units": {"type": "object", "additionalProperties": STR},
                            "params": {"$ref": "#/$defs/GaitParams"}},
             "required": ["gaitdeck", "schema_version", "units", "params"], "$defs": defs,
         },
         "gaitdeck.CycleSummary": {
             "title": "gaitdeck.CycleSummary", "type": "object",
             "description": "verdict of the analysed cycle: summary, located warnings, Table 7.1 energy layout",
-            "properties": {"profile": _STR, "options": {"type": "object"}, "summary": {"type": "object"},
-                           "warnings": _arr({"type": "object", "properties": {
-                               "code": _STR, "severity": _STR, "message": _STR, "time_s": _NUM_OR_NULL,
+            "properties": {"profile": STR, "options": {"type": "object"}, "summary": {"type": "object"},
+                           "warnings": json_array({"type": "object", "properties": {
+                               "code": STR, "severity": STR, "message": STR, "time_s": _NUM_OR_NULL,
                                "leg": {"type": ["string", "null"]}, "joint": {"type": ["string", "null"]},
                                "value": _NUM_OR_NULL, "limit": _NUM_OR_NULL}}),
                            "energy": {"type": "object"}},
@@ -199,7 +143,7 @@ def _plain_schemas() -> dict[str, dict]:
             "title": "gaitdeck.JointState", "type": "object",
             "description": "joint angles (Table 2.1 convention) and their derivatives, per leg and joint",
             "properties": {
-                "time_s": _NUM,
+                "time_s": NUM,
                 "position_rad": _per_leg_joint(_NUM_OR_NULL, "joint angle [rad]"),
                 "velocity_rad_s": _per_leg_joint(_NUM_OR_NULL, "joint speed [rad/s]"),
                 "acceleration_rad_s2": _per_leg_joint(_NUM_OR_NULL, "joint acceleration [rad/s^2]"),
@@ -211,7 +155,7 @@ def _plain_schemas() -> dict[str, dict]:
             "title": "gaitdeck.JointLoad", "type": "object",
             "description": "joint torque against what the actuator gives at that speed, and the current",
             "properties": {
-                "time_s": _NUM,
+                "time_s": NUM,
                 "torque_nm": _per_leg_joint(_NUM_OR_NULL, "joint torque [N m] (RNEA with the ground wrench)"),
                 "available_torque_nm": _per_leg_joint(_NUM_OR_NULL, "actuator torque available at the joint speed [N m]"),
                 "current_a": _per_leg_joint(_NUM_OR_NULL, "current of the joint's servos [A]"),
@@ -222,7 +166,7 @@ def _plain_schemas() -> dict[str, dict]:
             "title": "gaitdeck.Balance", "type": "object",
             "description": "COM (Eq. 5.1), ZMP three ways (Eq. 4.5, 4.3, 4.1) and their margins to the support polygon",
             "properties": {
-                "time_s": _NUM, "stance": {"type": "string", "enum": ["right", "left", "none"]},
+                "time_s": NUM, "stance": {"type": "string", "enum": ["right", "left", "none"]},
                 "contact": per_leg_bool, "contact_share": per_leg_num, "com_m": xyz,
                 "zmp_lipm_m": xy, "zmp_multimass_m": xy, "zmp_exact_m": xy,
                 "margin_m": {"type": "object", "properties": {"lipm": _NUM_OR_NULL, "multimass": _NUM_OR_NULL,
@@ -257,10 +201,6 @@ def _f(v) -> float | None:
     return v if math.isfinite(v) else None
 
 
-def _stamp(ns: int) -> dict:
-    return {"sec": ns // 1_000_000_000, "nsec": ns % 1_000_000_000}
-
-
 def _color(r, g, b, a=1.0) -> dict:
     return {"r": r, "g": g, "b": b, "a": a}
 
@@ -289,7 +229,7 @@ def _sphere(p, diameter: float, color: dict) -> dict:
 
 
 def _entity(ns: int, eid: str, lines=(), spheres=(), metadata=None) -> dict:
-    return {"timestamp": _stamp(ns), "frame_id": WORLD, "id": eid, "lifetime": {"sec": 0, "nsec": 0},
+    return {"timestamp": timestamp(ns), "frame_id": WORLD, "id": eid, "lifetime": {"sec": 0, "nsec": 0},
             "frame_locked": False, "metadata": [{"key": k, "value": str(v)} for k, v in (metadata or {}).items()],
             "arrows": [], "cubes": [], "spheres": list(spheres), "cylinders": [], "lines": list(lines),
             "triangles": [], "texts": [], "models": []}
@@ -298,13 +238,6 @@ def _entity(ns: int, eid: str, lines=(), spheres=(), metadata=None) -> dict:
 def _per_leg_joint_values(a: np.ndarray, legs, joints) -> dict:
     """(2, 6) -> {leg: {joint: value}}."""
     return {lg: {j: _f(a[li, k]) for k, j in enumerate(joints)} for li, lg in enumerate(legs)}
-
-
-def _transform(ns: int, child: str, pos, quat_xyzw) -> dict:
-    return {"timestamp": _stamp(ns), "parent_frame_id": WORLD, "child_frame_id": child,
-            "translation": {"x": float(pos[0]), "y": float(pos[1]), "z": float(pos[2])},
-            "rotation": {"x": float(quat_xyzw[0]), "y": float(quat_xyzw[1]), "z": float(quat_xyzw[2]),
-                         "w": float(quat_xyzw[3])}}
 
 
 def _dumps(msg) -> bytes:
@@ -365,10 +298,10 @@ def mcap_bytes(result: GaitResult, name: str | None = None) -> bytes:
     stance_name = {0: "right", 1: "left"}
     for i in range(n):
         t = ns[i]
-        add("/tf", t, _transform(t, PELVIS, r.pelvis_in_world[i, :3, 3], quat_pelvis[i]))
+        add("/tf", t, frame_transform(t, WORLD, PELVIS, r.pelvis_in_world[i, :3, 3], quat_pelvis[i]))
         for li in range(len(legs)):
             for k, child in enumerate(names[li]):
-                add("/tf", t, _transform(t, child, frames[li, i, k, :3, 3], quat_frames[li, i, k]))
+                add("/tf", t, frame_transform(t, WORLD, child, frames[li, i, k, :3, 3], quat_frames[li, i, k]))
         hull = r.support_hull[i]
         hull = hull[np.all(np.isfinite(hull), axis=1)]
         support = [_line(1, _points(np.column_stack([hull, np.full(len(hull), 0.002)])), _color(0.1, 0.7, 0.3, 0.8))]

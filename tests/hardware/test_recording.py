@@ -9,13 +9,14 @@ import sys
 import threading
 import time
 
+import jsonschema
 import numpy as np
 import pytest
 from mcap.reader import NonSeekingReader, make_reader
 
 from gaitdeck.gait.presets import get_preset
 from gaitdeck.hardware.engine import Engine, EngineConfig, StagedSet
-from gaitdeck.hardware.recording import TOPICS, TelemetryRecorder
+from gaitdeck.hardware.recording import FALLBACK_CHUNK_BYTES, TOPICS, TelemetryRecorder
 
 from .ideal_backend import IdealBackend
 
@@ -63,8 +64,11 @@ def test_channels_schemas_and_every_message_decodes(tmp_path):
         assert schema.name == SCHEMA_NAMES[topic] and schema.encoding == "jsonschema"
         assert channel.message_encoding == "json"
         assert json.loads(schema.data)["title"] == SCHEMA_NAMES[topic]
+    validators = {topic: jsonschema.Draft202012Validator(json.loads(summary.schemas[c.schema_id].data))
+                  for topic, c in channels.items()}
     counts = {channels_topic: 0 for channels_topic in TOPICS}
     for _, topic, _, doc in messages:
+        validators[topic].validate(doc)  # Foxglove reads the torso transform by its schema's shape
         counts[topic] += 1
     assert counts == {"/robot/telemetry": 51, "/robot/events": 2, "/robot/pushes": 1, "/robot/torso": 50}
     assert metadata == {"gaitdeck": {"bridge": "0.4", "rate_hz": "100.0"}}
@@ -252,4 +256,13 @@ def test_without_writer_flush_small_chunks_and_a_warning(tmp_path, monkeypatch, 
     shutil.copy(rec.path, tmp_path / "copy.mcap")
     rec.finish()
     ticks = [d["tick"] for d in read_cut(tmp_path / "copy.mcap")]
-    assert ticks == list(range(len(ticks))) and len(ticks) >= 180
+    assert ticks == list(range(len(ticks)))
+    # the cut lost the open chunk (less than its size limit, and the sample that filled it) and
+    # at most the chunk before it, compressed in the file's write buffer (io.DEFAULT_BUFFER_SIZE)
+    _, messages, _ = read_all(tmp_path / "old.mcap")
+    sample_bytes = {}  # log time -> bytes of that sample's message records (31 bytes of header each)
+    for _, _, msg, _ in messages:
+        sample_bytes[msg.log_time] = sample_bytes.get(msg.log_time, 0) + 31 + len(msg.data)
+    per_sample = [sample_bytes[ns] for ns in sorted(sample_bytes)]
+    assert len(per_sample) == 200
+    assert sum(per_sample[len(ticks):]) < 2 * FALLBACK_CHUNK_BYTES + max(per_sample)
