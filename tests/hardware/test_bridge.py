@@ -22,7 +22,8 @@ from gaitdeck.hardware.engine import EngineConfig
 from gaitdeck.hardware.gait_player import CompiledGait, hip_y_of, joint_goals, stand_params
 from gaitdeck.hardware.safety import SafetyConfig
 
-from .ideal_backend import IdealBackend
+from tests.support.ideal_backend import IdealBackend
+from tests.support.waiting import wait_until
 
 TOKEN = "T0ken-for-the-bridge-tests-0123456789abcdef"
 RAMP = 0.5
@@ -30,14 +31,6 @@ RAMP = 0.5
 
 def doc(name):
     return get_preset(name).model_dump(mode="json")
-
-
-def wait_until(predicate, timeout_s=5.0, what="condition"):
-    deadline = time.monotonic() + timeout_s
-    while not predicate():
-        if time.monotonic() > deadline:
-            raise AssertionError(f"timed out after {timeout_s} s waiting for {what}")
-        time.sleep(0.005)
 
 
 class Raw:

@@ -20,7 +20,8 @@ from gaitdeck.hardware.engine import EngineConfig
 from gaitdeck.hardware.safety import SafetyConfig
 from gaitdeck.kinematics.errors import InputError
 
-from .ideal_backend import IdealBackend
+from tests.support.ideal_backend import IdealBackend
+from tests.support.waiting import wait_until
 
 TOKEN = "T0ken-for-the-push-tests-0123456789abcdef0"
 RAMP = 0.5
@@ -57,13 +58,6 @@ def token_file(tmp_path):
 
 def push(bridge, token_file, params="forward_walk", version="cli-1", start=False, wait=0.0, force=False, hold=0.0):
     return run_push(params, bridge.url, token_file, version, start, wait, force, hold)
-
-
-def wait_until(pred, timeout_s, what):
-    deadline = time.monotonic() + timeout_s
-    while not pred():
-        assert time.monotonic() < deadline, f"timed out waiting for {what}"
-        time.sleep(0.01)
 
 
 def test_an_accepted_push_exits_0_and_with_wait_reports_it_applied(bridge, token_file, capsys):

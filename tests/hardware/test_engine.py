@@ -22,7 +22,7 @@ from gaitdeck.hardware.backends.base import BackendFault
 from gaitdeck.hardware.engine import Engine, EngineConfig, StagedSet
 from gaitdeck.hardware.gait_player import CompiledGait, hip_y_of, joint_goals, smoothstep, stand_params
 
-from .ideal_backend import IdealBackend
+from tests.support.ideal_backend import IdealBackend
 
 DT = 0.01
 

@@ -19,7 +19,7 @@ from gaitdeck.hardware import link as L
 from gaitdeck.hardware.client import BridgeClient, BridgeError
 
 from gaitdeck.hardware.bridge_main import READY
-from process_support import gone  # tests/ is on the path, as for conftest
+from tests.support.processes import gone
 
 PERIOD_S = get_preset("forward_walk").period_s
 

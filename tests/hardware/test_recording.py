@@ -18,7 +18,7 @@ from gaitdeck.gait.presets import get_preset
 from gaitdeck.hardware.engine import Engine, EngineConfig, StagedSet
 from gaitdeck.hardware.recording import FALLBACK_CHUNK_BYTES, TOPICS, TelemetryRecorder
 
-from .ideal_backend import IdealBackend
+from tests.support.ideal_backend import IdealBackend
 
 SCHEMA_NAMES = {"/robot/telemetry": "gaitdeck.RobotTelemetry", "/robot/events": "gaitdeck.RobotEvent",
                 "/robot/pushes": "gaitdeck.RobotPush", "/robot/torso": "foxglove.FrameTransform"}

@@ -20,7 +20,7 @@ from gaitdeck.hardware.gait_player import (CompiledGait, Mixture, hip_y_of, join
 from gaitdeck.hardware.safety import (SafetyConfig, check_transition, describe_changes, ramp_goals, stand_down_goals,
                                       validate_push)
 
-from .ideal_backend import IdealBackend
+from tests.support.ideal_backend import IdealBackend
 
 GOOD = [n for n in preset_names() if n != "han_figs_4_9_to_4_11"]
 

@@ -9,6 +9,7 @@ throttle, so the tests pause between inputs.
 
 from __future__ import annotations
 
+import functools
 import io
 import time
 
@@ -18,6 +19,7 @@ import pytest
 
 from gaitdeck.gait.presets import get_preset
 from gaitdeck.server.dashboard import browser as br
+from tests.support.waiting import wait_until
 
 VIEWPORT = (1100, 680)
 
@@ -53,12 +55,8 @@ def _api(srv):
     return httpx.get(f"{srv.base_url}/api/params", headers=srv.auth, timeout=10).json()
 
 
-def _wait(cond, timeout=10.0, what="condition"):
-    deadline = time.monotonic() + timeout
-    while not cond():
-        if time.monotonic() > deadline:
-            raise AssertionError(f"timed out waiting for {what}")
-        time.sleep(0.03)
+#: waits on the page: a browser round trip per poll
+_wait = functools.partial(wait_until, timeout_s=10.0, poll_s=0.03)
 
 
 def test_page_loads_with_the_robot_and_footprints(fresh, open_page):

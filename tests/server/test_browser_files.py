@@ -9,8 +9,8 @@ source of truth, so the outcomes are read from the session and the store as well
 
 from __future__ import annotations
 
+import functools
 import json
-import time
 
 import pytest
 import yaml
@@ -18,6 +18,8 @@ import yaml
 from gaitdeck.gait.params_io import parse_params_document
 from gaitdeck.gait.presets import get_preset
 from gaitdeck.server.dashboard import browser as br
+
+from tests.support.waiting import wait_until
 
 from .test_export import read_mcap
 
@@ -41,12 +43,8 @@ def page(browser, live_server):
     context.close()
 
 
-def _wait(cond, what: str, timeout: float = 15.0):
-    deadline = time.monotonic() + timeout
-    while not cond():
-        if time.monotonic() > deadline:
-            raise AssertionError(f"timed out waiting for {what}")
-        time.sleep(0.03)
+#: waits on the page: a browser round trip per poll
+_wait = functools.partial(wait_until, timeout_s=15.0, poll_s=0.03)
 
 
 def _input(page, label: str):
@@ -70,7 +68,7 @@ def _choose(page, label: str, option: str) -> None:
 def _type_name(page, srv, name: str) -> None:
     box = _input(page, "set name")
     box.fill(name)
-    _wait(lambda: srv.dashboard.files_panel.name.value == name, f"the server to hold the name {name!r}")
+    _wait(lambda: srv.dashboard.files_panel.name.value == name, what=f"the server to hold the name {name!r}")
     br.pause()
 
 
@@ -88,7 +86,7 @@ def _message(page, contains: str) -> str:
 
 def _export(page, srv, fmt: str):
     _choose(page, "file format", fmt)
-    _wait(lambda: srv.dashboard.files_panel.format.value == fmt, f"format {fmt}")
+    _wait(lambda: srv.dashboard.files_panel.format.value == fmt, what=f"format {fmt}")
     with page.expect_download(timeout=20_000) as info:
         _click(page, "Export live set")
     download = info.value
@@ -159,7 +157,7 @@ def test_save_imported_set_as_a_name_then_delete_it(page, live_server):
     content = get_preset("march_in_place").model_dump_json().encode()
     _upload(page, "march.json", content, "application/json")
     _message(page, "read march.json")
-    _wait(lambda: live_server.dashboard.files_panel.name.value == "march", "the name field to show the file's name")
+    _wait(lambda: live_server.dashboard.files_panel.name.value == "march", what="the name field to show the file's name")
     _type_name(page, live_server, "my_march")
     _click(page, "Save imported set as name")
     _message(page, "saved my_march (from march.json)")
@@ -179,17 +177,17 @@ def test_save_the_live_set_as_a_name_then_delete_it(page, live_server):
     _message(page, "saved the live set as tuned_walk")
     assert store.params("tuned_walk") == state.params
     # the live set bears its new name: the next export is named for it
-    _wait(lambda: live_server.session.name == "tuned_walk", "the live set to be named tuned_walk")
+    _wait(lambda: live_server.session.name == "tuned_walk", what="the live set to be named tuned_walk")
     filename, content = _export(page, live_server, "yaml")
     assert filename == f"tuned_walk-v{live_server.session.state().version}.yaml"
     # the preset picker of the Gait tab offers it too (the same store)
-    _wait(lambda: "saved: tuned_walk" in live_server.dashboard.session_controls.preset.options, "the preset picker")
+    _wait(lambda: "saved: tuned_walk" in live_server.dashboard.session_controls.preset.options, what="the preset picker")
     _choose(page, "saved set", "tuned_walk")
     _click(page, "Delete saved set")
     _message(page, "deleted the saved set tuned_walk")
     assert "tuned_walk" not in store.names()
     _wait(lambda: "saved: tuned_walk" not in live_server.dashboard.session_controls.preset.options,
-          "the preset picker to drop it")
+          what="the preset picker to drop it")
 
 
 def test_refusals_are_shown_in_the_page_with_the_field_and_the_reason(page, live_server):

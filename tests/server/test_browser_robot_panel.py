@@ -20,6 +20,7 @@ from gaitdeck.gait.analysis import analyze
 from gaitdeck.gait.presets import get_preset
 from gaitdeck.server.dashboard import browser as br
 from gaitdeck.server.dashboard import robot_panel as rp
+from tests.support.waiting import wait_until
 
 from .conftest import served_with_robot
 
@@ -142,17 +143,19 @@ def _robot(srv) -> dict:
 
 
 def _wait_api(srv, predicate, what: str, timeout: float = 20.0) -> dict:
-    deadline = time.monotonic() + timeout
-    while True:
-        doc = _robot(srv)
-        if predicate(doc):
-            return doc
-        if time.monotonic() > deadline:
-            b = doc.get("bridge") or {}
-            raise AssertionError(f"timed out after {timeout:g} s waiting for {what}; the bridge says state "
-                                 f"{b.get('state')!r} ({b.get('reason')!r}), applied {b.get('applied_version')!r}, "
-                                 f"staged {b.get('staged_version')!r}, link error {doc.get('error')!r}")
-        time.sleep(0.1)
+    last = {}
+
+    def robot():
+        last["doc"] = doc = _robot(srv)
+        return doc if predicate(doc) else None
+
+    def explain():
+        doc = last["doc"]
+        b = doc.get("bridge") or {}
+        return (f"the bridge says state {b.get('state')!r} ({b.get('reason')!r}), applied {b.get('applied_version')!r}, "
+                f"staged {b.get('staged_version')!r}, link error {doc.get('error')!r}")
+
+    return wait_until(robot, timeout, what, poll_s=0.1, explain=explain)
 
 
 def _wait_panel(page, selector: str, what: str, timeout: float = 20.0):
@@ -334,7 +337,7 @@ def test_a_long_gap_in_the_readings_stays_a_gap():
 def bridges_for_the_panel(tmp_path_factory):
     """Two ``gaitdeck bridge`` processes: MuJoCo physics, and the emulated servo bus with a servo
     error drill (``--inject error_bit:5@1``: servo 5 reports an overload from 1 s on, until cleared)."""
-    from .bridge_process import BridgeProcess
+    from tests.support.processes import BridgeProcess
 
     servo = BridgeProcess(tmp_path_factory.mktemp("servo-bridge"), "servo-sim", ["--inject", "error_bit:5@1"])
     try:

@@ -18,6 +18,7 @@ import viser
 from gaitdeck.gait.params_io import dump_params
 from gaitdeck.gait.presets import get_preset
 from gaitdeck.server.dashboard import browser as br
+from tests.support.waiting import wait_until
 
 from .conftest import free_port
 
@@ -122,10 +123,11 @@ def _api(srv, method: str, path: str) -> dict:
 
 
 def _wait_state(srv, state: str, timeout_s: float = 30.0) -> None:
-    deadline = time.monotonic() + timeout_s
-    while (now := _api(srv, "GET", "/api/robot")["bridge"]["state"]) != state:
-        assert time.monotonic() < deadline, f"the robot is {now}, not {state}"
-        time.sleep(0.1)
+    def robot_state():
+        return _api(srv, "GET", "/api/robot")["bridge"]["state"]
+
+    wait_until(lambda: robot_state() == state, timeout_s, f"the robot {state}", poll_s=0.1,
+               explain=lambda: f"the robot is {robot_state()}")
 
 
 def _attack_args(srv, button: str, import_type: str, settle: bool = False, mode: str = "no-cors") -> dict:

@@ -11,7 +11,7 @@ import pytest
 
 from gaitdeck.server.dashboard import browser as br
 
-from .test_browser_dashboard import _api, _wait, fresh, open_page  # noqa: F401 (fixtures)
+from .test_browser_dashboard import _api, fresh, open_page  # noqa: F401 (fixtures)
 
 
 def _note_under(page, slider: br.Slider):

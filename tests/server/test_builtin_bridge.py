@@ -19,9 +19,9 @@ from gaitdeck.hardware.client import BridgeClient
 from gaitdeck.server.builtin_bridge import BuiltinBridge, BuiltinBridgeError
 from gaitdeck.server.robot_link import RobotLink, RobotLinkError
 
-from .bridge_process import GaitdeckProcess
+from tests.support.processes import GaitdeckProcess, gone
+
 from .conftest import free_port
-from process_support import gone  # tests/ is on the path, as for conftest
 
 PERIOD_S = get_preset("forward_walk").period_s
 

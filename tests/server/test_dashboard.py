@@ -19,6 +19,7 @@ from gaitdeck.server.dashboard import geometry as geo
 from gaitdeck.server.dashboard.controls import (get_path, needs_recentre, scalar_specs, set_path, slider_window,
                                                  term_specs)
 from gaitdeck.server.dashboard.panels import energy_html, status_html, summary_rows, top_view_svg, verdict_line
+from tests.support.waiting import wait_until
 
 
 @pytest.fixture(scope="module")
@@ -298,14 +299,14 @@ def test_a_refused_value_is_reported_under_its_control_and_written_back(dash):
     note = dash.controls.notes["hip_height"]
     _browser_edit(h, 1.6)  # the number box lets a user type past the slider's bound
     assert s.state().version == v0
-    _wait_until(lambda: note.visible and "1.6 m" in note.content)
+    wait_until(lambda: note.visible and "1.6 m" in note.content)
     assert "hip_height: 1.6 m is above the robot's 0.679 m" in note.content and "straight" in note.content
     assert "kept 0.59 m" in note.content
-    _wait_until(lambda: h.value == pytest.approx(0.59))  # the server's value, once the edit's grace is over
+    wait_until(lambda: h.value == pytest.approx(0.59))  # the server's value, once the edit's grace is over
     amp = dash.controls.handles["x.terms.0.amplitude"]
     _browser_edit(amp, 0.2)
     amp_note = dash.controls.notes["x.terms.0.amplitude"]
-    _wait_until(lambda: amp_note.visible and "0.2 m exceeds the x bound of 0.15" in amp_note.content)
+    wait_until(lambda: amp_note.visible and "0.2 m exceeds the x bound of 0.15" in amp_note.content)
     assert "x.terms.0.amplitude" in amp_note.content and s.state().version == v0
 
 
@@ -321,12 +322,12 @@ def test_a_refusal_note_outlives_the_number_box_clamp_and_goes_with_the_next_edi
     _browser_edit(h, end)  # the box clamps to the slider's end at once (on blur)
     _drawn(dash, s.state().version)
     assert s.params.hip_height == pytest.approx(end)
-    _wait_until(lambda: "0.7 m is above the robot's 0.679 m" in note.content and note.visible)
+    wait_until(lambda: "0.7 m is above the robot's 0.679 m" in note.content and note.visible)
     time.sleep(0.5)
     _drawn(dash, s.update("test", lambda d: d))
     _browser_edit(h, 0.65)
     _drawn(dash, s.state().version)
-    _wait_until(lambda: "robot range <span" in note.content and "0.532</span>" in note.content)  # back to the range line
+    wait_until(lambda: "robot range <span" in note.content and "0.532</span>" in note.content)  # back to the range line
     assert "0.7 m" not in note.content
     # typing "0.55" sends 0.5 (refused) then 0.55: the accepted value replaces the reason
     _browser_edit(h, 0.5)
@@ -343,10 +344,10 @@ def test_the_stance_sliders_offer_the_robots_range(dash):
     h = c.handles["hip_height"]
     assert 0.532 <= h.min < h.value < h.max <= 0.679
     _browser_edit(c.fine, False)
-    _wait_until(lambda: (h.min, h.max) == (0.532, 0.679))
+    wait_until(lambda: (h.min, h.max) == (0.532, 0.679))
     # a wider stance lowers the straight-leg hip: the range follows
     _drawn(dash, dash.session.update("test", lambda d: {**d, "stance_width": 0.4}))
-    _wait_until(lambda: h.max < 0.67)
+    wait_until(lambda: h.max < 0.67)
     assert c.allowed("hip_height")[1] == h.max
 
 
@@ -359,7 +360,7 @@ def test_fine_sliders_span_a_window_that_follows_the_value(dash):
     assert amp.min < amp.value < amp.max
     # a value from elsewhere, outside the window: the window moves at once
     _drawn(dash, dash.session.update("test", lambda d: set_path(d, "x.terms.0.amplitude", -0.1)))
-    _wait_until(lambda: amp.value == pytest.approx(-0.1) and amp.min < -0.1 < amp.max)
+    wait_until(lambda: amp.value == pytest.approx(-0.1) and amp.min < -0.1 < amp.max)
     # a drag in the middle of the window leaves it where it is
     lo, hi = amp.min, amp.max
     _browser_edit(amp, -0.1 + 0.004)
@@ -370,7 +371,7 @@ def test_fine_sliders_span_a_window_that_follows_the_value(dash):
     _browser_edit(amp, hi)
     _drawn(dash, dash.session.state().version)
     assert (amp.min, amp.max) == (lo, hi)  # not under a moving drag
-    _wait_until(lambda: amp.min > lo and amp.min < hi < amp.max, timeout=controls.RECENTRE_QUIET_S + 3)
+    wait_until(lambda: amp.min > lo and amp.min < hi < amp.max, timeout_s=controls.RECENTRE_QUIET_S + 3)
 
 
 def test_terms_are_added_and_removed(dash):
@@ -478,7 +479,7 @@ def test_saved_sets_are_offered_for_loading_and_comparison(dash):
     params = get_preset("forward_walk").model_copy(update={"stance_width": 0.21})
     store.save("wide_walk", params)
     dash._on_connect(None)  # a page connecting re-reads the saved sets
-    _wait_until(lambda: "saved: wide_walk" in dash.session_controls.compare.options)
+    wait_until(lambda: "saved: wide_walk" in dash.session_controls.compare.options)
     sc = dash.session_controls
     assert "saved: wide_walk" in sc.preset.options
     _browser_edit(sc.compare, "saved: wide_walk")
@@ -486,13 +487,6 @@ def test_saved_sets_are_offered_for_loading_and_comparison(dash):
     sc.preset.value = "saved: wide_walk"
     _browser_edit(sc.load, True)
     assert dash.session.params.stance_width == pytest.approx(0.21)
-
-
-def _wait_until(cond, timeout=5.0):
-    deadline = time.monotonic() + timeout
-    while not cond():
-        assert time.monotonic() < deadline, "timed out"
-        time.sleep(0.02)
 
 
 def test_playback_moves_the_robot(dash):

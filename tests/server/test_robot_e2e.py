@@ -17,7 +17,8 @@ from gaitdeck.gait.presets import get_preset
 from gaitdeck.hardware.client import BridgeClient, BridgeError
 from gaitdeck.kinematics.profile import default_profile
 
-from .bridge_process import BridgeProcess, GaitdeckProcess
+from tests.support.processes import BridgeProcess, GaitdeckProcess
+from tests.support.waiting import wait_until
 from .conftest import free_port, served_client
 
 PERIOD_S = get_preset("forward_walk").period_s
@@ -46,15 +47,18 @@ def api(bridge, tmp_path_factory):
 
 
 def wait_status(api, predicate, timeout_s: float, what: str) -> dict:
-    deadline = time.monotonic() + timeout_s
-    while True:
-        doc = api.get("/api/robot").json()
-        if predicate(doc):
-            return doc
-        if time.monotonic() > deadline:
-            seen = [{k: e.get(k) for k in ("event", "version", "reason") if k in e} for e in list(api.ctx.robot.events)[-8:]]
-            raise AssertionError(f"timed out waiting for {what}; last events: {seen}; last status: {doc['bridge']}")
-        time.sleep(0.05)
+    """The robot status once ``predicate`` holds for it; on timeout, the last events and status."""
+    last = {}
+
+    def status():
+        last["doc"] = doc = api.get("/api/robot").json()
+        return doc if predicate(doc) else None
+
+    def explain():
+        seen = [{k: e.get(k) for k in ("event", "version", "reason") if k in e} for e in list(api.ctx.robot.events)[-8:]]
+        return f"last events: {seen}; last status: {last['doc']['bridge']}"
+
+    return wait_until(status, timeout_s, what, poll_s=0.05, explain=explain)
 
 
 def events(api, kind: str) -> list[dict]:

@@ -14,7 +14,7 @@ from gaitdeck.gait.presets import get_preset
 from gaitdeck.hardware.client import BridgeClient, BridgeError
 from gaitdeck.kinematics.profile import default_profile
 
-from .bridge_process import BridgeProcess
+from tests.support.processes import BridgeProcess
 
 SERVO = 5  # a servo of a dual pair on CHARLI-2's map (see the profile's servo_map)
 EXPECTED = {"drop_reply": "no_reply", "disappear": "no_reply", "corrupt_checksum": "checksum",

@@ -18,17 +18,10 @@ from gaitdeck.hardware.engine import EngineConfig
 from gaitdeck.hardware.safety import SafetyConfig
 from gaitdeck.server import robot_link as rl
 from gaitdeck.server.robot_link import RobotLink, RobotLinkError
-from hardware.ideal_backend import IdealBackend  # tests/hardware (tests/ is on the path, as for conftest)
+from tests.support.ideal_backend import IdealBackend
+from tests.support.waiting import wait_until
 
 TOKEN = "T0ken-for-the-robot-link-tests-0123456789"
-
-
-def wait_until(predicate, timeout_s=5.0, what="condition"):
-    deadline = time.monotonic() + timeout_s
-    while not predicate():
-        if time.monotonic() > deadline:
-            raise AssertionError(f"timed out after {timeout_s} s waiting for {what}")
-        time.sleep(0.01)
 
 
 def make_bridge(profile, port=0, token=TOKEN):

@@ -11,30 +11,23 @@ import time
 import pytest
 
 import dynamixel_sdk as sdk
-from gaitdeck.hardware.dynamixel.instructions import read_params, sync_write_params, write_params
-from gaitdeck.hardware.dynamixel.packets import (
-    BROADCAST_ID, HardwareErrorBit, Instruction, InstructionPacket, P1ErrorBit, P2Error, P2_ALERT, PacketStream,
-    Protocol, StatusPacket, to_le,
-)
 from gaitdeck.hardware.backends.dynamixel import _port_class
-from gaitdeck.hardware.dynamixel.models import EX_106_PLUS, MX_106_2, RX_28, RX_64, UnknownModelError, get_model
 from gaitdeck.hardware.dynamixel.emulator import (
     BusEmulator, ChainConfig, ChainConfigError, ChainStateError, Fault, ServoChain, ServoSpec, UnknownServoError,
 )
+from gaitdeck.hardware.dynamixel.instructions import read_params, sync_write_params, write_params
+from gaitdeck.hardware.dynamixel.models import EX_106_PLUS, MX_106_2, RX_28, RX_64, UnknownModelError, get_model
+from gaitdeck.hardware.dynamixel.packets import (
+    BROADCAST_ID, P2_ALERT, HardwareErrorBit, Instruction, InstructionPacket, P1ErrorBit, P2Error, PacketStream,
+    Protocol, StatusPacket, to_le,
+)
+from tests.support.waiting import wait_until
 
 OK, TIMEOUT, CORRUPT = sdk.COMM_SUCCESS, sdk.COMM_RX_TIMEOUT, sdk.COMM_RX_CORRUPT
 
 # CHARLI-2 style: 2 and 3 are the two synchronized EX-106+ of one joint; plus the RX models
 P1_SERVOS = {1: "EX-106+", 2: "EX-106+", 3: "EX-106+", 4: "EX-106+", 10: "RX-64", 11: "RX-28"}
 P2_SERVOS = {1: "MX-106(2.0)", 2: "MX-106(2.0)", 3: "MX-106(2.0)", 4: "MX-106(2.0)"}
-
-
-def wait_for(predicate, timeout_s=2.0, what="condition"):
-    deadline = time.monotonic() + timeout_s
-    while not predicate():
-        if time.monotonic() > deadline:
-            raise AssertionError(f"timed out after {timeout_s} s waiting for {what}")
-        time.sleep(0.001)
 
 
 class Patient:
@@ -488,7 +481,7 @@ def test_fault_late_reply(bus1):
     chain.inject(1, Fault.LATE_REPLY, count=1, delay_s=0.08)  # beyond it
     delivered = chain.stats().replies_delivered
     assert ph.raw.read2ByteTxRx(port, 1, 36)[1] == TIMEOUT
-    wait_for(lambda: chain.stats().replies_delivered > delivered, what="the late reply")
+    wait_until(lambda: chain.stats().replies_delivered > delivered, 2.0, "the late reply", poll_s=0.001)
     assert ok(ph.read2ByteTxRx(port, 1, 0)) == 107  # the stale reply is flushed before the next transaction
 
 

@@ -1,4 +1,5 @@
-"""A ``gaitdeck bridge`` (or ``gaitdeck serve``) in its own process, for the end-to-end tests."""
+"""Child processes of the tests: a ``gaitdeck bridge`` (or ``gaitdeck serve``) in its own process,
+for the end-to-end tests, and whether a process has ended."""
 
 from __future__ import annotations
 
@@ -70,3 +71,17 @@ class BridgeProcess(GaitdeckProcess):
         m = self.wait_for_line(r"robot at (ws://\S+)")
         self.url = m.group(1)
         self.token = self.token_file.read_text().strip()
+
+
+def gone(pid: int, timeout_s: float) -> bool:
+    """The process ended (or is a zombie left to its new parent) within ``timeout_s``."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        try:
+            with open(f"/proc/{pid}/stat") as f:
+                if f.read().rsplit(")", 1)[1].split()[0] == "Z":
+                    return True
+        except FileNotFoundError:
+            return True
+        time.sleep(0.05)
+    return False
