@@ -181,6 +181,11 @@ class ServoChain:
         raise ChainStateError("the chain is not started: call start() or use it as a context manager")
 
     @property
+    def pid(self) -> int | None:
+        """The emulator process's ID; None while it runs in this process (or is not started)."""
+        return self._process.pid if self._process is not None else None
+
+    @property
     def scheduling(self) -> str:
         """How the emulator is scheduled: ``'SCHED_FIFO 10'`` in its own process where the OS
         allows it, else ``'normal (...)'`` with the reason."""

@@ -5,7 +5,8 @@ receive loop, which polls the port without sleeping; that adds about 0.5 ms medi
 every transaction and would hide the real bus timing. So by default a chain runs in a child
 (``python -m gaitdeck.hardware.dynamixel.emulator --control-fd N``), which is sent the
 :class:`~.config.ChainConfig`, builds the chain in its own process and answers chain calls,
-pickled over a socket pair, until told to stop or until the parent is gone.
+pickled over a socket pair, until told to stop or until the parent is gone (it ignores SIGINT:
+a Ctrl-C meant for the parent must not take the bus away before the parent stands the robot).
 
 Scheduling: a real servo answers after its Return Delay Time whatever the host does; this one
 shares the host's CPUs. The child therefore asks for SCHED_FIFO, so its replies do not wait
@@ -18,6 +19,7 @@ controller tested against this chain must survive the odd COMM_RX_TIMEOUT, as on
 from __future__ import annotations
 
 import os
+import signal
 import socket
 import subprocess
 import sys
@@ -58,6 +60,10 @@ class EmulatorProcess:
             self._close()
             raise value
         self.device_path, self.scheduling = value
+
+    @property
+    def pid(self) -> int | None:
+        return self._proc.pid if self._proc is not None else None
 
     def call(self, name: str, args: tuple, kwargs: dict):
         """Run the chain call ``name`` in the emulator process; its result, or raise its error."""
@@ -117,6 +123,9 @@ def serve(fd: int) -> None:
     """The emulator process: build the chain it is sent, answer chain calls until told to stop."""
     from .chain import CHAIN_CALLS, ServoChain
 
+    # Ctrl-C reaches the whole process group: the parent stands the robot through this emulator
+    # and then stops it, so it must outlive the signal
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     conn = Connection(fd)
     config: ChainConfig = conn.recv()
     scheduling = servo_scheduling()  # before the line thread starts: it inherits the policy

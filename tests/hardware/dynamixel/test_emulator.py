@@ -875,3 +875,23 @@ def test_the_emulator_process_runs_at_real_time_priority_where_allowed(bus1):
     assert allowed or chain.scheduling.startswith("normal (SCHED_FIFO refused")
     with ServoChain({1: "EX-106+"}, isolation="thread") as local:
         assert local.scheduling.startswith("normal")  # in the caller's process: left alone
+
+
+def test_a_ctrl_c_meant_for_the_controller_leaves_the_emulator_serving():
+    """Ctrl-C signals the whole process group; the controller (the bridge) stands the robot
+    through the chain after it, so the emulator process ignores SIGINT and stops when told."""
+    import os
+    import signal
+
+    with ServoChain({1: "EX-106+"}) as chain:
+        pid = chain.pid
+        os.kill(pid, signal.SIGINT)
+        deadline = time.monotonic() + 0.5
+        while time.monotonic() < deadline:  # calls keep being answered, the process stays
+            assert chain.state(1).id == 1
+            time.sleep(0.05)
+        assert chain.pid == pid and os.waitpid(pid, os.WNOHANG) == (0, 0)
+    assert chain.pid is None
+    with ServoChain({1: "EX-106+"}, isolation="thread") as local:
+        assert local.pid is None
+
