@@ -346,47 +346,33 @@ EX_106_PLUS = DynamixelModel(
     ),
 )
 
-RX_64 = DynamixelModel(
-    name="RX-64",
-    protocol=Protocol.V1,
-    model_number=64,
-    fields=_with_initial(_p1_fields(position_max=1023, ccw_initial=1023, max_voltage_initial=190, punch_initial=32,
-                                    drive_mode=False, sensed_current=False, voltage_range=None),
-                         model_number=64),
-    roles=_P1_ROLES,
-    position_max_tick=1023,
-    position_range_deg=300.0,
-    speed_unit_rpm=0.111,
-    no_load_speed_rpm=64.0,
-    stall_torque_nm=5.3,
-    stall_current_a=2.6,
-    spec_voltage_v=18.5,
-    standby_current_a=0.050,
-    baud_rates=_P1_BAUD,
-    source="https://emanual.robotis.com/docs/en/dxl/rx/rx-64/",
-    notes=("No current sensing: Present Load (40) is the only effort feedback.",),
-)
+def _rx(name: str, model_number: int, *, no_load_speed_rpm: float, stall_torque_nm: float,
+        stall_current_a: float) -> DynamixelModel:
+    """An RX-series servo: the RX e-manual pages share their control table but for the model number."""
+    return DynamixelModel(
+        name=name,
+        protocol=Protocol.V1,
+        model_number=model_number,
+        fields=_with_initial(_p1_fields(position_max=1023, ccw_initial=1023, max_voltage_initial=190,
+                                        punch_initial=32, drive_mode=False, sensed_current=False, voltage_range=None),
+                             model_number=model_number),
+        roles=_P1_ROLES,
+        position_max_tick=1023,
+        position_range_deg=300.0,
+        speed_unit_rpm=0.111,
+        no_load_speed_rpm=no_load_speed_rpm,
+        stall_torque_nm=stall_torque_nm,
+        stall_current_a=stall_current_a,
+        spec_voltage_v=18.5,
+        standby_current_a=0.050,
+        baud_rates=_P1_BAUD,
+        source=f"https://emanual.robotis.com/docs/en/dxl/rx/{name.lower()}/",
+        notes=("No current sensing: Present Load (40) is the only effort feedback.",),
+    )
 
-RX_28 = DynamixelModel(
-    name="RX-28",
-    protocol=Protocol.V1,
-    model_number=28,
-    fields=_with_initial(_p1_fields(position_max=1023, ccw_initial=1023, max_voltage_initial=190, punch_initial=32,
-                                    drive_mode=False, sensed_current=False, voltage_range=None),
-                         model_number=28),
-    roles=_P1_ROLES,
-    position_max_tick=1023,
-    position_range_deg=300.0,
-    speed_unit_rpm=0.111,
-    no_load_speed_rpm=85.0,
-    stall_torque_nm=3.7,
-    stall_current_a=1.9,
-    spec_voltage_v=18.5,
-    standby_current_a=0.050,
-    baud_rates=_P1_BAUD,
-    source="https://emanual.robotis.com/docs/en/dxl/rx/rx-28/",
-    notes=("No current sensing: Present Load (40) is the only effort feedback.",),
-)
+
+RX_64 = _rx("RX-64", 64, no_load_speed_rpm=64.0, stall_torque_nm=5.3, stall_current_a=2.6)
+RX_28 = _rx("RX-28", 28, no_load_speed_rpm=85.0, stall_torque_nm=3.7, stall_current_a=1.9)
 
 # ---------------------------------------------------------------------------------------------
 # Protocol 2.0 model
