@@ -53,7 +53,7 @@ def _watch_parent(stream, parent_pid: int, gone: threading.Event) -> None:
 def parse_inject(spec: str) -> tuple[str, int, float]:
     """``FAULT:ID@SECONDS`` (e.g. ``drop_reply:5@3``) -> (fault, servo id, delay [s])."""
     from ..kinematics.errors import InputError
-    from .servo_sim import Fault
+    from .dynamixel.emulator import Fault
 
     try:
         what, when = spec.split("@")
@@ -74,7 +74,7 @@ class DrilledBackend:
     drills: tuple[tuple[str, int, float], ...]
 
     def __call__(self):
-        from .dxl_protocol import P1ErrorBit
+        from .dynamixel.packets import P1ErrorBit
 
         bk = self.spec()
         for fault, sid, delay in self.drills:

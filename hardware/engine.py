@@ -5,7 +5,7 @@ safe and hands them to the backend (:class:`~gaitdeck.hardware.backends.base.Bac
 
     standing --start--> walking --stop (next cycle boundary)--> stand-down ramp --> standing
                           |  a pushed set is staged and applied at the next cycle boundary,
-                          |  ramped over ``ramp_cycles`` (gait_player.Mixture, smoothstep)
+                          |  ramped over ``ramp_cycles`` (gait.player.Mixture, smoothstep)
                           +--heartbeat lost 0.5 s--> finish the step (next half-cycle) --> stand
     any --estop--> goals leave the gait on the next tick and move to the stand pose at the
                    servos' speed limit ("estop", held until reset)
@@ -168,7 +168,7 @@ class TransitionOrigin:
 @dataclass
 class StagedSet:
     """A validated set ready to walk: the compiled gait, its stand pose and its entry sway
-    (:func:`gait_player.sway_params`, played first when starting from stand), each with the
+    (:func:`gait.player.sway_params`, played first when starting from stand), each with the
     torque the analysis predicts over its cycle (``CompiledGait.torque_nm``), and the origin
     it was validated against (None: not checked against the engine's state)."""
 

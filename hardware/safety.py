@@ -5,7 +5,7 @@ dashboard previews (IK over the whole cycle, joint angle / speed / torque limits
 margin against the support polygon, double-support conflict, foot collision), whatever the
 dashboard said: a set is accepted only if its summary is ``ok`` and its minimum multi-mass ZMP
 margin (Eq. 4.3) is at least the bridge's threshold. Its stand pose is analysed too, and so is
-its entry sway (:func:`gait_player.sway_params`: the sway alone, feet flat), which the robot
+its entry sway (:func:`gait.player.sway_params`: the sway alone, feet flat), which the robot
 plays in full when it starts from stand before the steps blend in.
 
 The transitions the engine will play are checked as well, from where it will really start

@@ -19,9 +19,9 @@ from gaitdeck.hardware.bridge_main import READY
 from gaitdeck.hardware.client import BridgeClient, BridgeError
 from gaitdeck.hardware.engine import Engine, EngineConfig
 from gaitdeck.hardware.engine_process import EngineProcess
-from process_support import gone, hold_the_gil  # tests/ is on the path, as for conftest
+from tests.support.processes import gone, hold_the_gil
 
-from .ideal_backend import IdealBackend
+from tests.support.ideal_backend import IdealBackend
 
 TOKEN = "T0ken-for-the-engine-process-tests-0123456789"
 RAMP = 0.5

@@ -1,4 +1,4 @@
-"""The emulated servo chain (hardware/servo_sim.py) with the official dynamixel-sdk as client.
+"""The emulated servo chain (hardware/dynamixel/emulator) with the official dynamixel-sdk as client.
 
 The SDK is unmodified and talks to the pty exactly as to a USB2Dynamixel; every expectation is
 a value of the servo's e-manual control table or a result code of the SDK. Motion tests use the
@@ -11,29 +11,23 @@ import time
 import pytest
 
 import dynamixel_sdk as sdk
-from gaitdeck.hardware.dxl_protocol import (
-    BROADCAST_ID, P2_ALERT, HardwareErrorBit, Instruction, InstructionPacket, P1ErrorBit, P2Error, PacketStream,
-    Protocol, StatusPacket, read_params, sync_write_params, to_le, write_params,
-)
 from gaitdeck.hardware.backends.dynamixel import _port_class
-from gaitdeck.hardware.servo_models import EX_106_PLUS, MX_106_2, RX_28, RX_64, UnknownModelError, get_model
-from gaitdeck.hardware.servo_sim import (
+from gaitdeck.hardware.dynamixel.emulator import (
     BusEmulator, ChainConfig, ChainConfigError, ChainStateError, Fault, ServoChain, ServoSpec, UnknownServoError,
 )
+from gaitdeck.hardware.dynamixel.instructions import read_params, sync_write_params, write_params
+from gaitdeck.hardware.dynamixel.models import EX_106_PLUS, MX_106_2, RX_28, RX_64, UnknownModelError, get_model
+from gaitdeck.hardware.dynamixel.packets import (
+    BROADCAST_ID, P2_ALERT, HardwareErrorBit, Instruction, InstructionPacket, P1ErrorBit, P2Error, PacketStream,
+    Protocol, StatusPacket, to_le,
+)
+from tests.support.waiting import wait_until
 
 OK, TIMEOUT, CORRUPT = sdk.COMM_SUCCESS, sdk.COMM_RX_TIMEOUT, sdk.COMM_RX_CORRUPT
 
 # CHARLI-2 style: 2 and 3 are the two synchronized EX-106+ of one joint; plus the RX models
 P1_SERVOS = {1: "EX-106+", 2: "EX-106+", 3: "EX-106+", 4: "EX-106+", 10: "RX-64", 11: "RX-28"}
 P2_SERVOS = {1: "MX-106(2.0)", 2: "MX-106(2.0)", 3: "MX-106(2.0)", 4: "MX-106(2.0)"}
-
-
-def wait_for(predicate, timeout_s=2.0, what="condition"):
-    deadline = time.monotonic() + timeout_s
-    while not predicate():
-        if time.monotonic() > deadline:
-            raise AssertionError(f"timed out after {timeout_s} s waiting for {what}")
-        time.sleep(0.001)
 
 
 class Patient:
@@ -487,7 +481,7 @@ def test_fault_late_reply(bus1):
     chain.inject(1, Fault.LATE_REPLY, count=1, delay_s=0.08)  # beyond it
     delivered = chain.stats().replies_delivered
     assert ph.raw.read2ByteTxRx(port, 1, 36)[1] == TIMEOUT
-    wait_for(lambda: chain.stats().replies_delivered > delivered, what="the late reply")
+    wait_until(lambda: chain.stats().replies_delivered > delivered, 2.0, "the late reply", poll_s=0.001)
     assert ok(ph.read2ByteTxRx(port, 1, 0)) == 107  # the stale reply is flushed before the next transaction
 
 
@@ -526,7 +520,7 @@ def test_p1_bulk_read_is_not_for_these_servos(bus1):
     chain, port, ph = bus1
     group = sdk.GroupBulkRead(port, ph)
     group.addParam(1, 36, 2)
-    with pytest.raises(TypeError):  # SDK regression, see test_dxl_protocol
+    with pytest.raises(TypeError):  # SDK regression, see test_packets
         group.txRxPacket()
     port.is_using = False
     # sent by hand, the EX / RX servos ignore it (no BULK_READ in their instruction set)
@@ -881,3 +875,23 @@ def test_the_emulator_process_runs_at_real_time_priority_where_allowed(bus1):
     assert allowed or chain.scheduling.startswith("normal (SCHED_FIFO refused")
     with ServoChain({1: "EX-106+"}, isolation="thread") as local:
         assert local.scheduling.startswith("normal")  # in the caller's process: left alone
+
+
+def test_a_ctrl_c_meant_for_the_controller_leaves_the_emulator_serving():
+    """Ctrl-C signals the whole process group; the controller (the bridge) stands the robot
+    through the chain after it, so the emulator process ignores SIGINT and stops when told."""
+    import os
+    import signal
+
+    with ServoChain({1: "EX-106+"}) as chain:
+        pid = chain.pid
+        os.kill(pid, signal.SIGINT)
+        deadline = time.monotonic() + 0.5
+        while time.monotonic() < deadline:  # calls keep being answered, the process stays
+            assert chain.state(1).id == 1
+            time.sleep(0.05)
+        assert chain.pid == pid and os.waitpid(pid, os.WNOHANG) == (0, 0)
+    assert chain.pid is None
+    with ServoChain({1: "EX-106+"}, isolation="thread") as local:
+        assert local.pid is None
+

@@ -2,11 +2,12 @@
 
 Every address, size, access and initial value below is copied from the model's ROBOTIS e-manual
 page (the ``source`` of each model); the motor data (stall torque, no-load speed, currents) from
-the specification table of the same page. Where the manual is silent or contradicts itself the
-field's or model's ``note`` says what was chosen and why.
+the specification table of the same page, except the EX-106+'s, which the shipped CHARLI-2
+profile holds (``actuators.models``, with its sources) and this module reads. Where the manual is
+silent or contradicts itself the field's or model's ``note`` says what was chosen and why.
 
 Units at this edge are the servo's raw units, named in the field (``unit``); the conversions to
-SI (rad, rad/s, A, V) are methods of :class:`ServoModel`. Positions: tick ``center_tick`` is
+SI (rad, rad/s, A, V) are methods of :class:`DynamixelModel`. Positions: tick ``center_tick`` is
 0 rad, increasing ticks are counter-clockwise seen from the horn (the e-manual's convention),
 which gaitdeck reads as the positive direction.
 """
@@ -18,13 +19,16 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from functools import cached_property
+from importlib import resources
 from types import MappingProxyType
 
-from .dxl_protocol import DynamixelError, Protocol
+from ...kinematics.documents import parse_document
+from .errors import DynamixelError
+from .packets import Protocol
 
 __all__ = [
-    "Access", "Area", "Field", "ServoModel", "UnknownModelError", "UnknownFieldError", "MODELS", "get_model",
-    "EX_106_PLUS", "RX_64", "RX_28", "MX_106_2",
+    "Access", "Area", "Field", "DynamixelModel", "UnknownModelError", "UnknownFieldError", "MODELS", "get_model",
+    "EX_106_PLUS", "RX_64", "RX_28", "MX_106_2", "profile_entry",
 ]
 
 RPM_TO_RAD_S = 2.0 * math.pi / 60.0
@@ -91,7 +95,7 @@ def _f(name, address, size, access, area, initial=None, lo=None, hi=None, signed
 
 
 @dataclass(frozen=True)
-class ServoModel:
+class DynamixelModel:
     """A servo model: its control table, position scale and motor line (DC-motor model).
 
     ``roles`` maps the generic names the emulator and the bridge use (``speed_limit``,
@@ -295,7 +299,29 @@ def _with_initial(fields: tuple[Field, ...], **initial: int) -> tuple[Field, ...
     return tuple(out)
 
 
-EX_106_PLUS = ServoModel(
+#: DynamixelModel field -> key of a profile's ``actuators.models`` entry (kinematics/profile.py)
+_PROFILE_KEYS = {"stall_torque_nm": "stall_torque", "stall_current_a": "stall_current",
+                 "spec_voltage_v": "rated_voltage", "no_load_speed_rpm": "no_load_speed_rpm",
+                 "standby_current_a": "standby_current", "position_range_deg": "range_deg"}
+
+
+def _profile_motor_data(model: str) -> dict[str, float]:
+    """The motor data of ``model`` in the shipped profile (``charli2.yaml``, ``actuators.models``;
+    the profile loader checks it), as :class:`DynamixelModel` fields."""
+    text = resources.files("gaitdeck.kinematics.profiles").joinpath("charli2.yaml").read_text(encoding="utf-8")
+    entry = parse_document(text, "yaml", what="charli2.yaml")["actuators"]["models"][model]
+    return {name: float(entry[key]["value"]) for name, key in _PROFILE_KEYS.items()}
+
+
+def profile_entry(model: DynamixelModel) -> dict:
+    """The ``actuators.models`` entry of a profile for ``model``: its motor data, sourced to its e-manual."""
+    source = f"ROBOTIS {model.name} e-manual ({model.source})"
+    entry = {key: {"value": getattr(model, name), "source": source} for name, key in _PROFILE_KEYS.items()}
+    entry["resolution_deg"] = {"value": model.position_range_deg / model.position_max_tick, "source": source}
+    return entry
+
+
+EX_106_PLUS = DynamixelModel(
     name="EX-106+",
     protocol=Protocol.V1,
     model_number=107,
@@ -304,13 +330,8 @@ EX_106_PLUS = ServoModel(
                          model_number=107),
     roles=MappingProxyType({**_P1_ROLES, "present_current": "sensed_current"}),
     position_max_tick=4095,
-    position_range_deg=251.0,
     speed_unit_rpm=0.111,
-    no_load_speed_rpm=91.0,
-    stall_torque_nm=10.9,
-    stall_current_a=7.0,
-    spec_voltage_v=18.5,
-    standby_current_a=0.055,
+    **_profile_motor_data("EX-106+"),
     baud_rates=_P1_BAUD,
     current_unit_a=0.010,
     current_zero_raw=512,
@@ -325,52 +346,38 @@ EX_106_PLUS = ServoModel(
     ),
 )
 
-RX_64 = ServoModel(
-    name="RX-64",
-    protocol=Protocol.V1,
-    model_number=64,
-    fields=_with_initial(_p1_fields(position_max=1023, ccw_initial=1023, max_voltage_initial=190, punch_initial=32,
-                                    drive_mode=False, sensed_current=False, voltage_range=None),
-                         model_number=64),
-    roles=_P1_ROLES,
-    position_max_tick=1023,
-    position_range_deg=300.0,
-    speed_unit_rpm=0.111,
-    no_load_speed_rpm=64.0,
-    stall_torque_nm=5.3,
-    stall_current_a=2.6,
-    spec_voltage_v=18.5,
-    standby_current_a=0.050,
-    baud_rates=_P1_BAUD,
-    source="https://emanual.robotis.com/docs/en/dxl/rx/rx-64/",
-    notes=("No current sensing: Present Load (40) is the only effort feedback.",),
-)
+def _rx(name: str, model_number: int, *, no_load_speed_rpm: float, stall_torque_nm: float,
+        stall_current_a: float) -> DynamixelModel:
+    """An RX-series servo: the RX e-manual pages share their control table but for the model number."""
+    return DynamixelModel(
+        name=name,
+        protocol=Protocol.V1,
+        model_number=model_number,
+        fields=_with_initial(_p1_fields(position_max=1023, ccw_initial=1023, max_voltage_initial=190,
+                                        punch_initial=32, drive_mode=False, sensed_current=False, voltage_range=None),
+                             model_number=model_number),
+        roles=_P1_ROLES,
+        position_max_tick=1023,
+        position_range_deg=300.0,
+        speed_unit_rpm=0.111,
+        no_load_speed_rpm=no_load_speed_rpm,
+        stall_torque_nm=stall_torque_nm,
+        stall_current_a=stall_current_a,
+        spec_voltage_v=18.5,
+        standby_current_a=0.050,
+        baud_rates=_P1_BAUD,
+        source=f"https://emanual.robotis.com/docs/en/dxl/rx/{name.lower()}/",
+        notes=("No current sensing: Present Load (40) is the only effort feedback.",),
+    )
 
-RX_28 = ServoModel(
-    name="RX-28",
-    protocol=Protocol.V1,
-    model_number=28,
-    fields=_with_initial(_p1_fields(position_max=1023, ccw_initial=1023, max_voltage_initial=190, punch_initial=32,
-                                    drive_mode=False, sensed_current=False, voltage_range=None),
-                         model_number=28),
-    roles=_P1_ROLES,
-    position_max_tick=1023,
-    position_range_deg=300.0,
-    speed_unit_rpm=0.111,
-    no_load_speed_rpm=85.0,
-    stall_torque_nm=3.7,
-    stall_current_a=1.9,
-    spec_voltage_v=18.5,
-    standby_current_a=0.050,
-    baud_rates=_P1_BAUD,
-    source="https://emanual.robotis.com/docs/en/dxl/rx/rx-28/",
-    notes=("No current sensing: Present Load (40) is the only effort feedback.",),
-)
+
+RX_64 = _rx("RX-64", 64, no_load_speed_rpm=64.0, stall_torque_nm=5.3, stall_current_a=2.6)
+RX_28 = _rx("RX-28", 28, no_load_speed_rpm=85.0, stall_torque_nm=3.7, stall_current_a=1.9)
 
 # ---------------------------------------------------------------------------------------------
 # Protocol 2.0 model
 
-MX_106_2 = ServoModel(
+MX_106_2 = DynamixelModel(
     name="MX-106(2.0)",
     protocol=Protocol.V2,
     model_number=321,
@@ -453,16 +460,16 @@ MX_106_2 = ServoModel(
     ),
 )
 
-MODELS: Mapping[str, ServoModel] = MappingProxyType({m.name: m for m in (EX_106_PLUS, RX_64, RX_28, MX_106_2)})
+MODELS: Mapping[str, DynamixelModel] = MappingProxyType({m.name: m for m in (EX_106_PLUS, RX_64, RX_28, MX_106_2)})
 
 
 def _key(name: str) -> str:
     return "".join(c for c in name.lower() if c.isalnum() or c == "+")
 
 
-def get_model(name: str | ServoModel) -> ServoModel:
+def get_model(name: str | DynamixelModel) -> DynamixelModel:
     """A model by name, forgiving case and punctuation (``'ex-106+'``, ``'EX106+'``, ``'mx-106(2.0)'``)."""
-    if isinstance(name, ServoModel):
+    if isinstance(name, DynamixelModel):
         return name
     wanted = _key(name)
     for model in MODELS.values():
