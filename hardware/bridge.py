@@ -3,7 +3,8 @@
 Processes and threads: given a backend factory (what ``gaitdeck bridge`` does), the engine
 runs its real-time loop in a process of its own (:mod:`engine_process`), where nothing on the
 network can take its CPU or its GIL; given a backend instance (tests that step the engine by
-hand), in a thread of this process. The WebSocket server runs an asyncio loop in a thread;
+hand), in a thread of this process. The WebSocket server runs an asyncio loop in a thread,
+accepting connections at a bounded rate (:mod:`listener`);
 validation of pushes (two analyses and the transition check, ~15 ms) runs on a worker thread
 so neither the network loop nor the other clients wait for it. The engine's events are broadcast to every authenticated client,
 its telemetry in batches at ``TELEMETRY_HZ`` to subscribers.
@@ -30,9 +31,9 @@ from dataclasses import dataclass, field
 from typing import Callable
 
 import numpy as np
-from websockets.asyncio.connection import Connection
-from websockets.asyncio.server import ServerConnection, serve
+from websockets.asyncio.server import Server, ServerConnection
 from websockets.exceptions import ConnectionClosed
+from websockets.server import ServerProtocol
 
 from ..gait.params import GaitParams
 from ..kinematics.profile import RobotProfile
@@ -42,6 +43,7 @@ from .auth import token_matches
 from .backends.base import Backend
 from .engine import Engine, EngineConfig, StagedSet
 from .engine_process import EngineProcess
+from .listener import BoundedListener, CuttingConnection, listening_sockets
 from .safety import SafetyConfig, validate_push
 
 log = logging.getLogger("gaitdeck.bridge")
@@ -59,6 +61,10 @@ POLITE_REFUSALS_PER_S = 20
 #: the kernel's queue of connections not yet accepted: beyond it a flood's SYNs wait in the
 #: kernel (and are retried by the sender after a second), costing this process nothing
 LISTEN_BACKLOG = 64
+#: connections accepted a second at most (bursts of LISTEN_BACKLOG): what a connection flood
+#: can cost the network loop, whatever its rate (see listener)
+ACCEPTS_PER_S = 200
+PING_INTERVAL_S = PING_TIMEOUT_S = 5.0
 READER_CLOCK_S = 0.02  # how often the server loop tells the engine it runs (the watchdog's reader check)
 OVERTAKE = P.OVERTAKE  # what does not wait for a push under validation (see protocol)
 #: the lateness values the loop statistics of a telemetry batch are taken over
@@ -68,21 +74,6 @@ STATS_TICKS = 1000
 def _host_of(address) -> str:
     """The host of a socket address (a tuple), or the address itself as text."""
     return str(address[0]) if isinstance(address, tuple) else str(address)
-
-
-def _admitting(bridge: "Bridge") -> type[ServerConnection]:
-    """The websocket connection class of ``bridge``: one over the caps in a flood is reset as
-    soon as it is accepted (no handshake read, no handler; see Bridge.turned_away_at_accept)."""
-
-    class AdmittingConnection(ServerConnection):
-        def connection_made(self, transport) -> None:
-            if bridge.turned_away_at_accept(transport.get_extra_info("peername")):
-                Connection.connection_made(self, transport)  # its buffers only: no handler is started
-                transport.abort()
-                return
-            super().connection_made(transport)
-
-    return AdmittingConnection
 
 
 def next_slot(last: float, now: float, period: float) -> float:
@@ -97,7 +88,7 @@ def next_slot(last: float, now: float, period: float) -> float:
 
 @dataclass(eq=False)
 class Client:
-    ws: ServerConnection
+    ws: CuttingConnection
     number: int
     name: str = ""
     hello: bool = False
@@ -160,6 +151,7 @@ class Bridge:
         self.peer_failures = PeerFailures()
         self.refused_connections = 0
         self.reset_connections = 0  # of those, reset at accept (a flood beyond the polite answers)
+        self.listener: BoundedListener | None = None  # accepts at ACCEPTS_PER_S at most
         self._refusal_logged = 0.0
         self._polite_window_start, self._polite_in_window = 0.0, 0
 
@@ -204,33 +196,56 @@ class Bridge:
         self._loop = asyncio.get_running_loop()
         self._stop_async = asyncio.Event()
         try:
-            server = await serve(self._handle, self.host, self.port, max_size=P.HARD_LIMIT_BYTES,
-                                 ping_interval=5.0, ping_timeout=5.0, process_request=self._admit,
-                                 create_connection=_admitting(self), backlog=LISTEN_BACKLOG)
+            sockets = listening_sockets(self.host, self.port, LISTEN_BACKLOG)
         except OSError as e:
             raise OSError(e.errno, f"cannot listen on {self.host}:{self.port}: {e.strerror}") from None
-        async with server:
-            self.port = server.sockets[0].getsockname()[1] if self.port == 0 else self.port
+        server = Server(self._handle, process_request=self._admit)
+        listener = BoundedListener(sockets, self._connection_factory(server), self.turned_away_at_accept,
+                                   rate_hz=ACCEPTS_PER_S, burst=LISTEN_BACKLOG)
+        self.listener = listener
+        server.wrap(listener)
+        listener.start()
+        try:
+            self.port = sockets[0].getsockname()[1] if self.port == 0 else self.port
             self._ready.set()
             telemetry = asyncio.create_task(self._telemetry_pump())
             reader = asyncio.create_task(self._reader_clock())
             await self._stop_async.wait()
             telemetry.cancel()
             reader.cancel()
+        finally:
+            server.close()
+            await server.wait_closed()
+
+    @staticmethod
+    def _connection_factory(server: Server) -> Callable[[], ServerConnection]:
+        """The protocol of one accepted connection, as websockets' ``serve`` makes it, but without
+        permessage-deflate: with it, an unauthenticated client's 1 MB frames that compress to
+        1 kB were neither refused by the pre-authentication frame limit nor answered, and the
+        bridge read them (2-3 GB) until the authentication deadline closed the connection 10 s
+        later; it would also spend the network loop's CPU compressing every subscriber's
+        telemetry. Until the client authenticates, a frame may be PREAUTH_MAX_BYTES at most,
+        from its very first one (a limit set once the handler runs came after the first frame
+        was read)."""
+
+        def factory() -> ServerConnection:
+            protocol = ServerProtocol(max_size=PREAUTH_MAX_BYTES, logger=server.logger)
+            return CuttingConnection(protocol, server, ping_interval=PING_INTERVAL_S, ping_timeout=PING_TIMEOUT_S)
+
+        return factory
 
     @property
     def url(self) -> str:
         return f"ws://{self.host}:{self.port}"
 
     # ------------------------------------------------------------------ connections
-    async def _handle(self, ws: ServerConnection) -> None:
+    async def _handle(self, ws: CuttingConnection) -> None:
         """One connection's messages, answered in order, except that the few in ``OVERTAKE`` do
         not wait for a push of the same client under validation (at most one is)."""
         why = self._refusal(ws.remote_address)
         if why is not None:  # admitted by the handshake, but others came meanwhile
             await ws.close(CLOSE_TRY_LATER, why[:120])
             return
-        set_frame_limit(ws, PREAUTH_MAX_BYTES)  # a hello or an auth is well under 1 kB
         client = Client(ws, next(self._numbers), peer=_host_of(ws.remote_address))
         self.clients.add(client)
         pushing: asyncio.Task | None = None
@@ -263,6 +278,7 @@ class Bridge:
                 await self._answer(client, msg)
                 if client.authed and not was_authed:
                     set_frame_limit(ws, P.HARD_LIMIT_BYTES)
+                    ws.trusted()
                 if client.auth_failures >= MAX_AUTH_FAILURES:
                     await ws.close(1008, "too many failed authentications")
                     break

@@ -21,6 +21,7 @@ import asyncio
 import json
 import multiprocessing as mp
 import os
+import queue
 import socket
 import subprocess
 import sys
@@ -96,28 +97,38 @@ async def _idle(url: str, until: float, stats: dict, target: int) -> None:
 
 
 async def _observer(url: str, token: str, until: float, stats: dict) -> None:
+    """Status requests as fast as the socket takes them; when the bridge closes the
+    connection for flooding, log in again and go on."""
     import websockets
 
-    async with websockets.connect(url, max_size=None) as ws:
-        await ws.send(json.dumps({"v": 1, "type": "hello", "id": 1, "protocol": 1, "client": "flood"}))
-        await ws.send(json.dumps({"v": 1, "type": "auth", "id": 2, "token": token}))
-        n = 10
+    while time.monotonic() < until:
+        try:
+            async with websockets.connect(url, max_size=None, open_timeout=5) as ws:
+                await ws.send(json.dumps({"v": 1, "type": "hello", "id": 1, "protocol": 1, "client": "flood"}))
+                await ws.send(json.dumps({"v": 1, "type": "auth", "id": 2, "token": token}))
+                n = 10
 
-        async def reader():
-            async for raw in ws:
-                m = json.loads(raw)
-                if m.get("type") == "status":
-                    stats["status_answered"] = stats.get("status_answered", 0) + 1
-                elif m.get("code") == "rate_limited":
-                    stats["status_limited"] = stats.get("status_limited", 0) + 1
+                async def reader():
+                    async for raw in ws:
+                        m = json.loads(raw)
+                        if m.get("type") == "status":
+                            stats["status_answered"] = stats.get("status_answered", 0) + 1
+                        elif m.get("code") == "rate_limited":
+                            stats["status_limited"] = stats.get("status_limited", 0) + 1
 
-        r = asyncio.ensure_future(reader())
-        while time.monotonic() < until:
-            for _ in range(50):
-                n += 1
-                await ws.send(json.dumps({"v": 1, "type": "status", "id": n}))
-            await asyncio.sleep(0)
-        r.cancel()
+                r = asyncio.ensure_future(reader())
+                try:
+                    while time.monotonic() < until:
+                        for _ in range(50):
+                            n += 1
+                            await ws.send(json.dumps({"v": 1, "type": "status", "id": n}))
+                        await asyncio.sleep(0)
+                finally:
+                    r.cancel()
+        except Exception as e:  # noqa: BLE001 - closed for flooding, as it should be
+            stats["observer_closed"] = stats.get("observer_closed", 0) + 1
+            stats["observer_last_close"] = f"{type(e).__name__}: {e}"[:120]
+            await asyncio.sleep(0.01)
 
 
 def _attacker(kind: str, url: str, token: str, duration_s: float, out, idle_target: int = 1000,
@@ -235,19 +246,22 @@ def run_flood(duration_s: float = 60.0, idle_target: int = 1000, kinds=("big", "
         log(f"flood: walking; {len(procs)} attacker processes ({', '.join(kinds)}) for {duration_s:g} s"
             + (f" at nice {attacker_nice}" if attacker_nice else ""))
         rtts, rss, lost = beat_for(duration_s)
+        status = call("status")["status"]
+        loop = dict(last.get("loop", {}))
+        flood_events = list(events)
         attackers = {}
-        for _ in procs:
+        t_results = time.monotonic() + 30.0
+        while len(attackers) < len(procs) and time.monotonic() < t_results:
+            call("heartbeat")  # the operator keeps its link alive while the attackers report
             try:
-                kind, stats = q.get(timeout=30.0)
+                kind, stats = q.get(timeout=HEARTBEAT_PERIOD_S)
                 attackers[kind] = stats
-            except Exception:  # noqa: BLE001
-                break
+            except queue.Empty:
+                pass
         for p in procs:
             p.join(5.0)
             if p.is_alive():
                 p.kill()
-        status = call("status")["status"]
-        loop = last.get("loop", {})
         call("stop")
         op.close()
         r = np.array(rtts) * 1e3
@@ -259,7 +273,9 @@ def run_flood(duration_s: float = 60.0, idle_target: int = 1000, kinds=("big", "
             "engine_process": bool(engines),
             "baseline_heartbeat_rtt_ms": {"p50": float(np.median(b)), "p99": float(np.percentile(b, 99)),
                                           "n": int(b.size)},
-            "watchdog_trips": sum(e.get("event") == "watchdog" for e in events),
+            "watchdog_trips": sum(e.get("event") == "watchdog" for e in flood_events),
+            "watchdog_silent_s": [e.get("silent_s") for e in flood_events if e.get("event") == "watchdog"],
+            "events": [e.get("event") for e in flood_events],
             "state_at_end": status.get("state"), "ticks": ticks, "missed_ticks": missed,
             "missed_fraction": missed / ticks if ticks else float("nan"),
             "heartbeat_rtt_ms": {"p50": float(np.median(r)), "p99": float(np.percentile(r, 99)), "max": float(r.max()),

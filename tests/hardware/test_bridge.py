@@ -814,6 +814,36 @@ def test_a_large_frame_before_authentication_closes_the_connection_unread(bridge
     ok.close()
 
 
+@pytest.mark.parametrize("compression", ["deflate", None])
+def test_a_client_sending_on_after_its_frame_was_refused_is_cut_within_a_second(bridge, compression):
+    """An unauthenticated client that sends 1 MB frames (1 kB deflated) without reading is
+    refused at its first frame (1009), then cut within PREAUTH_CLOSE_TIMEOUT_S: before, the
+    bridge read on until the authentication deadline closed it 10 s later (2-3 GB)."""
+    import asyncio
+
+    import websockets
+
+    from gaitdeck.hardware.listener import PREAUTH_CLOSE_TIMEOUT_S
+
+    frame = json.dumps({"v": 1, "type": "hello", "protocol": 1, "pad": "x" * 1_000_000})
+
+    async def flood():
+        sent = 0
+        async with websockets.connect(bridge.url, max_size=None, compression=compression) as ws:
+            t0 = time.monotonic()
+            try:
+                while time.monotonic() - t0 < 8.0:
+                    await ws.send(frame)  # never yields to the reader while the socket takes it
+                    sent += 1
+            except (ConnectionClosed, OSError, AttributeError):  # AttributeError: websockets 16 on a cut socket
+                pass
+            return time.monotonic() - t0, sent, ws.close_code
+
+    took_s, sent, _ = asyncio.run(flood())
+    assert took_s < PREAUTH_CLOSE_TIMEOUT_S + 2.0, f"cut after {took_s:.1f} s ({sent} frames of 1 MB sent)"
+    Raw(bridge.url).login().close()  # the bridge goes on serving
+
+
 def test_connections_over_the_unauthenticated_cap_are_refused_before_the_handshake(bridge):
     from websockets.exceptions import InvalidStatus
 
