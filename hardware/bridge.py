@@ -43,7 +43,7 @@ from .auth import token_matches
 from .backends.base import Backend
 from .engine import Engine, EngineConfig, StagedSet
 from .engine_process import EngineProcess
-from .listener import BoundedListener, CuttingConnection, listening_sockets
+from .listener import BoundedListener, CuttingConnection, SummarisedHandshakeFailures, listening_sockets
 from .safety import SafetyConfig, validate_push
 
 log = logging.getLogger("gaitdeck.bridge")
@@ -152,6 +152,7 @@ class Bridge:
         self.refused_connections = 0
         self.reset_connections = 0  # of those, reset at accept (a flood beyond the polite answers)
         self.listener: BoundedListener | None = None  # accepts at ACCEPTS_PER_S at most
+        self.handshake_failures = SummarisedHandshakeFailures()
         self._refusal_logged = 0.0
         self._polite_window_start, self._polite_in_window = 0.0, 0
 
@@ -199,7 +200,9 @@ class Bridge:
             sockets = listening_sockets(self.host, self.port, LISTEN_BACKLOG)
         except OSError as e:
             raise OSError(e.errno, f"cannot listen on {self.host}:{self.port}: {e.strerror}") from None
-        server = Server(self._handle, process_request=self._admit)
+        ws_log = logging.getLogger(f"gaitdeck.bridge.websockets.{id(self):x}")  # one filter per bridge
+        ws_log.addFilter(self.handshake_failures)
+        server = Server(self._handle, process_request=self._admit, logger=ws_log)
         listener = BoundedListener(sockets, self._connection_factory(server), self.turned_away_at_accept,
                                    rate_hz=ACCEPTS_PER_S, burst=LISTEN_BACKLOG)
         self.listener = listener

@@ -176,14 +176,16 @@ def run_flood(duration_s: float = 60.0, idle_target: int = 1000, kinds=("big", "
     token_file = tmp / "token"
     port = _free_port()
     url = f"ws://127.0.0.1:{port}"
+    bridge_log = tmp / "bridge.log"  # a file, not a pipe nobody reads: a full pipe would block its logging
+    log_file = bridge_log.open("w")
     bridge = subprocess.Popen([sys.executable, "-m", "gaitdeck.server.cli", "bridge", "--backend", "servo-sim",
                                "--port", str(port), "--token-file", str(token_file)],
-                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+                              stdout=log_file, stderr=subprocess.STDOUT, text=True)
     try:
         deadline = time.monotonic() + 60.0
         while not token_file.exists() or not _reachable(port):
             if bridge.poll() is not None or time.monotonic() > deadline:
-                raise RuntimeError(f"the bridge did not start: {bridge.stdout.read()[-2000:]}")
+                raise RuntimeError(f"the bridge did not start: {bridge_log.read_text()[-2000:]}")
             time.sleep(0.1)
         token = token_file.read_text().strip()
         op = connect(url, max_size=None)
@@ -282,6 +284,8 @@ def run_flood(duration_s: float = 60.0, idle_target: int = 1000, kinds=("big", "
                                  "n": int(r.size), "unanswered_10s": lost},
             "bridge_rss_mb": {"start": rss[0], "max": float(np.nanmax(rss)), "end": rss[-1]},
             "attackers": attackers, "load_avg": os.getloadavg(),
+            "bridge_log": {"path": str(bridge_log), "bytes": bridge_log.stat().st_size,
+                           "lines": len(bridge_log.read_text().splitlines())},
         }
     finally:
         bridge.terminate()
@@ -289,6 +293,7 @@ def run_flood(duration_s: float = 60.0, idle_target: int = 1000, kinds=("big", "
             bridge.wait(15.0)
         except subprocess.TimeoutExpired:
             bridge.kill()
+        log_file.close()
 
 
 def _reachable(port: int) -> bool:
@@ -311,6 +316,7 @@ def format_flood(r: dict) -> str:
         f"  heartbeat round trip  p50 {h['p50']:.1f} ms, p99 {h['p99']:.1f} ms, max {h['max']:.1f} ms ({h['n']} beats, "
         f"{h['unanswered_10s']} unanswered within 10 s)",
         f"  memory (RSS, bridge and engine) {m['start']:.0f} MB at the start, {m['max']:.0f} MB at most, {m['end']:.0f} MB at the end",
+        f"  the bridge's log      {r['bridge_log']['lines']} lines, {r['bridge_log']['bytes'] / 1024:.1f} kB",
     ]
     for kind, stats in sorted(r["attackers"].items()):
         lines.append(f"  attacker {kind:<9}    " + ", ".join(f"{k} {v}" for k, v in sorted(stats.items())))

@@ -217,3 +217,33 @@ class CuttingConnection(ServerConnection):
         if self._cut is not None:
             self._cut.cancel()
         super().connection_lost(exc)
+
+
+class SummarisedHandshakeFailures(logging.Filter):
+    """websockets logs each failed opening handshake at ERROR with its traceback (~30 lines):
+    a flood of half-made connections filled the bridge's log at 1.5 kB a second, and a log
+    nobody drains (a full pipe) then blocked the network loop. This filter lets through one
+    line every ``every_s`` that counts them and names the last cause, without the traceback."""
+
+    def __init__(self, every_s: float = 10.0, clock: Callable[[], float] = time.monotonic):
+        super().__init__()
+        self.every_s, self.clock = every_s, clock
+        self.failed = 0  # since the start
+        self._unreported = 0
+        self._reported_at = -float("inf")
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        if record.msg != "opening handshake failed":
+            return True
+        self.failed += 1
+        self._unreported += 1
+        now = self.clock()
+        if now - self._reported_at < self.every_s:
+            return False
+        exc = record.exc_info[1] if record.exc_info else None
+        cause = f"{type(exc).__name__}: {exc}"[:120] if exc is not None else "unknown"
+        record.msg, record.args = "%d opening handshakes failed (%d since the start; the last: %s)", (
+            self._unreported, self.failed, cause)
+        record.exc_info, record.exc_text, record.levelno, record.levelname = None, None, logging.WARNING, "WARNING"
+        self._unreported, self._reported_at = 0, now
+        return True

@@ -85,8 +85,10 @@ def test_a_burst_of_connections_is_accepted_at_the_rate_and_the_rest_waits_in_th
 def test_a_connection_turned_away_is_reset_before_any_protocol_exists():
     served = Served(rate_hz=100.0, burst=10, turn_away=lambda address: address[0] == "127.0.0.1")
     try:
-        s = socket.create_connection(("127.0.0.1", served.port), timeout=5.0)
-        with pytest.raises(ConnectionResetError):  # on the send or the read, as the reset comes
+        s = socket.socket()
+        s.settimeout(5.0)
+        with pytest.raises(ConnectionResetError):  # on the connect, the send or the read, as the reset comes
+            s.connect(("127.0.0.1", served.port))
             s.sendall(b"GET / HTTP/1.1\r\n\r\n")
             while s.recv(100):
                 pass
@@ -115,3 +117,35 @@ def test_a_port_in_use_is_an_os_error_and_leaves_no_socket_open():
             listening_sockets("127.0.0.1", taken.getsockname()[1], backlog=8)
     finally:
         taken.close()
+
+
+def test_failed_handshakes_are_one_line_per_interval_without_the_traceback():
+    import logging
+
+    from gaitdeck.hardware.listener import SummarisedHandshakeFailures
+
+    now = [0.0]
+    f = SummarisedHandshakeFailures(every_s=10.0, clock=lambda: now[0])
+    logger = logging.getLogger("test.listener.handshakes")
+    logger.propagate = False
+    logger.addFilter(f)
+    seen: list[logging.LogRecord] = []
+
+    class Keep(logging.Handler):
+        def emit(self, record):
+            seen.append(record)
+
+    logger.addHandler(Keep())
+    try:
+        raise ConnectionError("peer went")
+    except ConnectionError:
+        for i in range(500):  # 500 in 25 s
+            now[0] = i * 0.05
+            logger.error("opening handshake failed", exc_info=True)
+    logger.error("connection handler failed")  # anything else passes as it is
+    lines = [r.getMessage() for r in seen]
+    assert len(lines) == 4 and f.failed == 500
+    assert lines[0] == "1 opening handshakes failed (1 since the start; the last: ConnectionError: peer went)"
+    assert lines[1].startswith("200 opening handshakes failed (201 since the start")
+    assert all(r.exc_info is None and r.levelno == logging.WARNING for r in seen[:3])
+    assert lines[3] == "connection handler failed"
