@@ -166,8 +166,9 @@ def run_bridge(backend: str, device: str | None, baud: int | None, protocol: int
         _watch_parent(sys.stdin, os.getppid(), parent_gone)
         threading.Thread(target=lambda: (parent_gone.wait(), done.set()), daemon=True).start()
     where = "token from the dashboard" if child else f"token in {path}"
-    print(f"gaitdeck bridge: {backend} robot at {bridge.url} ({rate_hz:g} Hz; {where}; Ctrl-C stands "
-          "the robot and exits)", flush=True)
+    priority = getattr(bridge.engine, "priority", "in the bridge's process")
+    print(f"gaitdeck bridge: {backend} robot at {bridge.url} ({rate_hz:g} Hz, engine at {priority}; {where}; "
+          "Ctrl-C stands the robot and exits)", flush=True)
     done.wait()
     if parent_gone.is_set():  # nobody reads our output any more: a write would fail (EPIPE)
         devnull = os.open(os.devnull, os.O_WRONLY)

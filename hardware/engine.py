@@ -117,6 +117,8 @@ class EngineConfig:
     #: the final clamp allows this fraction of the servo's no-load speed per tick
     speed_limit_fraction: float = 1.0
     telemetry_buffer: int = 4096
+    #: the SCHED_FIFO priority the engine's own process asks for (0: none; see realtime)
+    rt_priority: int = 50
 
     @property
     def dt_s(self) -> float:

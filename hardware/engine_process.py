@@ -42,6 +42,7 @@ from typing import Callable
 from ..kinematics.profile import RobotProfile
 from .backends.base import Backend, BackendError
 from .engine import Engine, EngineConfig, StagedSet, TransitionOrigin
+from .realtime import raise_priority
 
 log = logging.getLogger("gaitdeck.engine")
 PUBLISH_HZ = 50.0
@@ -116,6 +117,7 @@ class EngineProcess:
         self.telemetry: deque = deque(maxlen=TELEMETRY_KEPT)
         self.telemetry_seq = 0
         self.backend: BackendInfo | None = None
+        self.priority = "starting"  # what the scheduler gave the engine's process (realtime.raise_priority)
         self._ready = threading.Event()
         self._failure: str | None = None
         self._reader: threading.Thread | None = None
@@ -256,7 +258,7 @@ class EngineProcess:
                     self._answers[msg[1]] = msg[2]
                     self._answered.notify_all()
             elif kind == "ready":
-                _, description, simulated_time, status = msg
+                _, description, simulated_time, status, self.priority = msg
                 self.backend = BackendInfo(description, simulated_time)
                 self._status = status
                 self._ready.set()
@@ -285,6 +287,7 @@ def _child_main(conn, beats, slots, backend_factory, profile, initial, config) -
         engine = holder.get("engine")
         out.put(("event", event, engine.status() if engine is not None else {"state": event.get("state")}))
 
+    priority = raise_priority(config.rt_priority if config is not None else EngineConfig().rt_priority)
     try:
         backend = backend_factory()
         engine = Engine(backend, profile, initial, config, on_event=on_event, beats=beats)
@@ -294,7 +297,7 @@ def _child_main(conn, beats, slots, backend_factory, profile, initial, config) -
         conn.send(("failed", f"{type(e).__name__}: {e}"[:500]))
         conn.close()
         return
-    conn.send(("ready", backend.describe(), bool(backend.simulated_time), engine.status()))
+    conn.send(("ready", backend.describe(), bool(backend.simulated_time), engine.status(), priority))
     sender = threading.Thread(target=_sender, args=(conn, out, engine), name="gaitdeck-engine-sender", daemon=True)
     sender.start()
     release = False

@@ -8,7 +8,10 @@ trip. Meanwhile attacker processes, all on loopback and bounded in time:
   when closed);
 * ``idle``: connections that never authenticate, kept open (reopened when closed) up to a
   target count;
-* ``observer``: a client with the token flooding ``status`` requests as fast as it can.
+* ``observer``: a client with the token flooding ``status`` requests as fast as it can, and
+  logging in again when closed for it.
+
+Each attacker connects from an address of its own (127.0.0.2-4; the operator is 127.0.0.1).
 
 Printed: watchdog trips, ticks and missed ticks (from the bridge's loop statistics),
 heartbeat round trip p50 / p99 / max, the bridge's resident memory over the run, and what the
@@ -51,13 +54,13 @@ def _rss_mb(pid: int) -> float:
 
 
 # ------------------------------------------------------------------------------ attackers
-async def _big_frames(url: str, until: float, stats: dict) -> None:
+async def _big_frames(url: str, until: float, stats: dict, **connect) -> None:
     import websockets
 
     frame = json.dumps({"v": 1, "type": "hello", "protocol": 1, "pad": "x" * 1_000_000})
     while time.monotonic() < until:
         try:
-            async with websockets.connect(url, max_size=None, open_timeout=5) as ws:
+            async with websockets.connect(url, max_size=None, open_timeout=5, **connect) as ws:
                 while time.monotonic() < until:
                     await ws.send(frame)
                     stats["big_frames"] = stats.get("big_frames", 0) + 1
@@ -66,14 +69,14 @@ async def _big_frames(url: str, until: float, stats: dict) -> None:
             await asyncio.sleep(0.01)
 
 
-async def _idle(url: str, until: float, stats: dict, target: int) -> None:
+async def _idle(url: str, until: float, stats: dict, target: int, **connect) -> None:
     import websockets
 
     open_ = set()
 
     async def hold():
         try:
-            ws = await websockets.connect(url, open_timeout=5)
+            ws = await websockets.connect(url, open_timeout=5, **connect)
         except Exception:  # noqa: BLE001
             stats["idle_refused"] = stats.get("idle_refused", 0) + 1
             return
@@ -96,14 +99,14 @@ async def _idle(url: str, until: float, stats: dict, target: int) -> None:
         await ws.close()
 
 
-async def _observer(url: str, token: str, until: float, stats: dict) -> None:
+async def _observer(url: str, token: str, until: float, stats: dict, **connect) -> None:
     """Status requests as fast as the socket takes them; when the bridge closes the
     connection for flooding, log in again and go on."""
     import websockets
 
     while time.monotonic() < until:
         try:
-            async with websockets.connect(url, max_size=None, open_timeout=5) as ws:
+            async with websockets.connect(url, max_size=None, open_timeout=5, **connect) as ws:
                 await ws.send(json.dumps({"v": 1, "type": "hello", "id": 1, "protocol": 1, "client": "flood"}))
                 await ws.send(json.dumps({"v": 1, "type": "auth", "id": 2, "token": token}))
                 n = 10
@@ -131,20 +134,27 @@ async def _observer(url: str, token: str, until: float, stats: dict) -> None:
             await asyncio.sleep(0.01)
 
 
+#: each attacker from an address of its own on loopback (all of 127/8 is this machine), as
+#: attackers on other machines would be: the bridge's per-address caps then do not lump them
+#: with each other or with the operator (127.0.0.1)
+SOURCES = {"big": "127.0.0.2", "idle": "127.0.0.3", "observer": "127.0.0.4"}
+
+
 def _attacker(kind: str, url: str, token: str, duration_s: float, out, idle_target: int = 1000,
               nice: int = 0) -> None:
     if nice:
         os.nice(nice)
     stats: dict = {}
     until = time.monotonic() + duration_s
+    connect = {"local_addr": (SOURCES[kind], 0)}
 
     async def main():
         if kind == "big":
-            await asyncio.gather(*(_big_frames(url, until, stats) for _ in range(4)))
+            await asyncio.gather(*(_big_frames(url, until, stats, **connect) for _ in range(4)))
         elif kind == "idle":
-            await _idle(url, until, stats, idle_target)
+            await _idle(url, until, stats, idle_target, **connect)
         else:
-            await _observer(url, token, until, stats)
+            await _observer(url, token, until, stats, **connect)
 
     try:
         asyncio.run(asyncio.wait_for(main(), duration_s + 15.0))
@@ -219,6 +229,8 @@ def run_flood(duration_s: float = 60.0, idle_target: int = 1000, kinds=("big", "
             time.sleep(HEARTBEAT_PERIOD_S)
         engines = _children(bridge.pid)  # the engine's own process (and nothing else of the bridge's)
 
+        loads: list[float] = []
+
         def beat_for(seconds: float) -> tuple[list, list, int]:
             rtts, rss, lost = [], [], 0
             t_end = time.monotonic() + seconds
@@ -231,11 +243,14 @@ def run_flood(duration_s: float = 60.0, idle_target: int = 1000, kinds=("big", "
                     lost += 1
                 rtts.append(time.perf_counter() - t0)
                 rss.append(_rss_mb(bridge.pid) + sum(_rss_mb(pid) for pid in engines))
+                loads.append(os.getloadavg()[0])
                 next_beat += HEARTBEAT_PERIOD_S
                 time.sleep(max(0.0, next_beat - time.monotonic()))
             return rtts, rss, lost
 
         log(f"flood: walking; {baseline_s:g} s with no attacker first")
+        ticks_b = last.get("loop", {}).get("ticks", 0)
+        missed_b = last.get("loop", {}).get("missed_ticks", 0)
         base_rtts, _, _ = beat_for(baseline_s)
         ticks0 = last.get("loop", {}).get("ticks", 0)
         missed0 = last.get("loop", {}).get("missed_ticks", 0)
@@ -274,7 +289,8 @@ def run_flood(duration_s: float = 60.0, idle_target: int = 1000, kinds=("big", "
             "duration_s": duration_s, "kinds": list(kinds), "attacker_nice": attacker_nice,
             "engine_process": bool(engines),
             "baseline_heartbeat_rtt_ms": {"p50": float(np.median(b)), "p99": float(np.percentile(b, 99)),
-                                          "n": int(b.size)},
+                                          "max": float(b.max()), "n": int(b.size)},
+            "baseline_missed_fraction": (missed0 - missed_b) / (ticks0 - ticks_b) if ticks0 > ticks_b else float("nan"),
             "watchdog_trips": sum(e.get("event") == "watchdog" for e in flood_events),
             "watchdog_silent_s": [e.get("silent_s") for e in flood_events if e.get("event") == "watchdog"],
             "events": [e.get("event") for e in flood_events],
@@ -283,7 +299,7 @@ def run_flood(duration_s: float = 60.0, idle_target: int = 1000, kinds=("big", "
             "heartbeat_rtt_ms": {"p50": float(np.median(r)), "p99": float(np.percentile(r, 99)), "max": float(r.max()),
                                  "n": int(r.size), "unanswered_10s": lost},
             "bridge_rss_mb": {"start": rss[0], "max": float(np.nanmax(rss)), "end": rss[-1]},
-            "attackers": attackers, "load_avg": os.getloadavg(),
+            "attackers": attackers, "load_avg_max": max(loads[len(base_rtts):], default=float("nan")),
             "bridge_log": {"path": str(bridge_log), "bytes": bridge_log.stat().st_size,
                            "lines": len(bridge_log.read_text().splitlines())},
         }
@@ -309,8 +325,9 @@ def format_flood(r: dict) -> str:
     nice = f", attackers at nice {r['attacker_nice']}" if r["attacker_nice"] else ", attackers sharing the cores"
     lines = [
         f"bridge under a network flood ({', '.join(r['kinds'])}{nice}), {r['duration_s']:g} s walking "
-        f"(load {r['load_avg'][0]:.1f}; engine in its own process: {'yes' if r['engine_process'] else 'no'}):",
-        f"  before the flood      heartbeat round trip p50 {b['p50']:.1f} ms, p99 {b['p99']:.1f} ms",
+        f"(load average up to {r['load_avg_max']:.1f}; engine in its own process: {'yes' if r['engine_process'] else 'no'}):",
+        f"  before the flood      heartbeat round trip p50 {b['p50']:.1f} ms, p99 {b['p99']:.1f} ms; missed ticks "
+        f"{r['baseline_missed_fraction'] * 100:.2f} %",
         f"  watchdog trips        {r['watchdog_trips']} (state at the end: {r['state_at_end']})",
         f"  missed ticks          {r['missed_ticks']} of {r['ticks']} ({r['missed_fraction'] * 100:.2f} %)",
         f"  heartbeat round trip  p50 {h['p50']:.1f} ms, p99 {h['p99']:.1f} ms, max {h['max']:.1f} ms ({h['n']} beats, "

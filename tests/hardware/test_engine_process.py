@@ -189,3 +189,40 @@ def test_when_the_bridges_process_is_killed_the_engine_stands_the_robot_and_exit
         if proc.poll() is None:
             proc.kill()
     assert "the bridge's process is gone" in rest and "standing" in rest, rest
+
+
+def _may_use_fifo() -> bool:
+    import resource
+
+    return os.geteuid() == 0 or resource.getrlimit(resource.RLIMIT_RTPRIO)[0] >= 50
+
+
+def test_the_engine_process_runs_at_real_time_priority_when_allowed_and_says_what_it_got(bridge):
+    """Every thread of the engine's process (the loop, the sender, the pipe reader) is
+    SCHED_FIFO 50 where the machine allows it; else the bridge says what it got and why."""
+    from gaitdeck.hardware.realtime import priority_of
+
+    pid = bridge.engine.pid
+    threads = [int(t) for t in os.listdir(f"/proc/{pid}/task")]
+    assert len(threads) >= 3
+    if _may_use_fifo():
+        assert bridge.engine.priority == "SCHED_FIFO 50"
+        assert {priority_of(t) for t in threads} == {"SCHED_FIFO 50"}
+    else:
+        assert bridge.engine.priority.startswith(("nice", "normal priority")) and "refused" in bridge.engine.priority
+    assert priority_of(os.getpid()).startswith("nice")  # the bridge's own process is left as it was
+
+
+def test_without_the_right_to_real_time_priority_the_engine_says_why(tmp_path):
+    """In a child without the rights (an unprivileged user's RLIMIT_RTPRIO 0 and no
+    CAP_SYS_NICE), raise_priority falls back and names the refusal."""
+    code = ("import os, resource; resource.setrlimit(resource.RLIMIT_RTPRIO, (0, 0));"
+            "os.setuid(65534) if os.geteuid() == 0 else None;"
+            "from gaitdeck.hardware.realtime import raise_priority, priority_of;"
+            "got = raise_priority(); print(got); print(priority_of(0))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60,
+                         cwd=str(tmp_path))
+    assert out.returncode == 0, out.stderr[-2000:]
+    got, now = out.stdout.splitlines()
+    assert got.startswith("nice 0 (SCHED_FIFO refused") or got.startswith("normal priority (SCHED_FIFO refused"), got
+    assert now == "nice 0"
