@@ -194,8 +194,8 @@ class CuttingConnection(ServerConnection):
     ``close_timeout`` has passed: websockets enforces that deadline only when this side sends
     or closes, so a peer that failed the protocol (a frame over the limit) and goes on sending
     was read until something else closed it. Until :meth:`trusted` (the client authenticated)
-    the deadline is ``PREAUTH_CLOSE_TIMEOUT_S`` and, once the connection has failed, nothing
-    more of it is read: only its close frame would be, and it is not worth the reading."""
+    the deadline is ``PREAUTH_CLOSE_TIMEOUT_S``, and a connection this side failed is closed
+    as soon as its close frame is sent, unread."""
 
     def __init__(self, *args, **kwargs):
         super().__init__(*args, close_timeout=PREAUTH_CLOSE_TIMEOUT_S, **kwargs)
@@ -208,10 +208,14 @@ class CuttingConnection(ServerConnection):
 
     def data_received(self, data: bytes) -> None:
         super().data_received(data)
-        if self._cut is None and self.protocol.close_expected():
-            if not self._trusted and not self.transport.is_closing():
-                self.transport.pause_reading()
-            self._cut = self.loop.call_later(self.close_timeout, self.transport.abort)
+        if self._cut is not None or not self.protocol.close_expected():
+            return
+        if not self._trusted and self.protocol.close_rcvd is None:
+            # this side failed it (a frame over the limit): flush our close frame and go,
+            # reading nothing more (its peer's close would be the only thing worth reading)
+            self.transport.close()
+            return
+        self._cut = self.loop.call_later(self.close_timeout, self.transport.abort)
 
     def connection_lost(self, exc: Exception | None) -> None:
         if self._cut is not None:

@@ -1,4 +1,5 @@
-"""The engine's process asks the kernel for priority over everything else on the machine.
+"""The engine's process (and the emulated bus's) asks the kernel for priority over everything
+else on the machine.
 
 A process of its own keeps the network's work off the engine's interpreter, but not off its
 cores: with three flooding clients on the robot's own 2 cores at the same priority, the
@@ -19,7 +20,7 @@ from __future__ import annotations
 
 import os
 
-FIFO_PRIORITY = 50  # mid-range: above normal threads, below the kernel's own RT threads (99)
+FIFO_PRIORITY = 50  # mid-range: above normal threads, below the emulated servos (60) and the kernel's own (99)
 NICE_FALLBACK = -10
 
 

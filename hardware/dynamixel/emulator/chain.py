@@ -187,7 +187,7 @@ class ServoChain:
 
     @property
     def scheduling(self) -> str:
-        """How the emulator is scheduled: ``'SCHED_FIFO 10'`` in its own process where the OS
+        """How the emulator is scheduled: ``'SCHED_FIFO 60'`` in its own process where the OS
         allows it, else ``'normal (...)'`` with the reason."""
         if self._process is not None:
             return self._process.scheduling

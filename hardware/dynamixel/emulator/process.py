@@ -26,14 +26,15 @@ import sys
 import threading
 from multiprocessing.connection import Connection
 
+from ...realtime import raise_priority
 from .config import ChainConfig
 from .errors import ChainStateError, ServoSimError
 
 __all__ = ["SERVO_RT_PRIORITY", "EmulatorProcess", "servo_scheduling", "serve"]
 
-#: real-time priority of the emulator process (SCHED_FIFO, 1..99): above every normal job, low
-#: among real-time ones
-SERVO_RT_PRIORITY = 10
+#: real-time priority of the emulator process (SCHED_FIFO, 1..99): above every normal job and
+#: above the engine's (realtime.FIFO_PRIORITY, 50): a servo answers whatever its controller does
+SERVO_RT_PRIORITY = 60
 #: how long the parent waits for the answer to one chain call [s]
 CALL_TIMEOUT_S = 10.0
 
@@ -106,17 +107,13 @@ class EmulatorProcess:
 
 
 def servo_scheduling() -> str:
-    """Put the calling thread (and the threads it starts) on SCHED_FIFO; say what it got.
+    """Put the emulator's process on SCHED_FIFO (:func:`~..realtime.raise_priority`); say what it got.
 
     At normal priority an emulated servo's reply waits behind every runnable job (under 4 CPU
     hogs on 2 cores: 207 of 1500 reads waited past a 10 ms timeout at normal priority, 4 with
-    SCHED_FIFO). Without the privilege it stays at normal priority.
+    SCHED_FIFO).
     """
-    try:
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(SERVO_RT_PRIORITY))
-    except (AttributeError, OSError) as e:
-        return f"normal (SCHED_FIFO refused: {getattr(e, 'strerror', None) or e})"
-    return f"SCHED_FIFO {SERVO_RT_PRIORITY}"
+    return raise_priority(SERVO_RT_PRIORITY)
 
 
 def serve(fd: int) -> None:

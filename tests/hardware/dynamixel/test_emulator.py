@@ -871,8 +871,10 @@ def test_the_emulator_process_runs_at_real_time_priority_where_allowed(bus1):
         os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
     except OSError:
         allowed = False
-    assert chain.scheduling == ("SCHED_FIFO 10" if allowed else chain.scheduling)
-    assert allowed or chain.scheduling.startswith("normal (SCHED_FIFO refused")
+    from gaitdeck.hardware.dynamixel.emulator.process import SERVO_RT_PRIORITY
+
+    assert chain.scheduling == (f"SCHED_FIFO {SERVO_RT_PRIORITY}" if allowed else chain.scheduling)
+    assert allowed or "SCHED_FIFO refused" in chain.scheduling
     with ServoChain({1: "EX-106+"}, isolation="thread") as local:
         assert local.scheduling.startswith("normal")  # in the caller's process: left alone
 
