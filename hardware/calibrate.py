@@ -21,7 +21,8 @@ from dataclasses import dataclass
 from ..kinematics.errors import InputError
 from ..kinematics.profile import JOINTS, LEGS, RobotProfile
 from .backends.base import BackendError
-from .backends.dynamixel import DynamixelBackend, _sdk
+from .backends.dynamixel import DynamixelBackend
+from .backends.dynamixel_port import load_sdk
 
 __all__ = ["POSITIVE_SENSE", "CalibrationResult", "calibrate_joint", "profile_line"]
 
@@ -91,7 +92,7 @@ def calibrate_joint(profile: RobotProfile, device: str, joint: str, degrees: flo
 def _run(bus, servos, joint, name, delta_rad, torque_limit, at_zero, confirm, out, settle_timeout_s, tolerance_rad):
     for s in servos:
         model_number, comm, _ = bus._txrx(bus._ph.ping, s.id, attempts=3)
-        if comm != _sdk().COMM_SUCCESS:
+        if comm != load_sdk().COMM_SUCCESS:
             raise BackendError(f"servo {s.id} ({joint}) does not answer on {bus.device} at {bus.baud} bit/s")
         if model_number != s.model.model_number:
             raise BackendError(f"servo {s.id} ({joint}) is model number {model_number}, the map says {s.model.name}")

@@ -1,5 +1,9 @@
 """The real Dynamixel bus, through the official dynamixel-sdk (Protocol 1.0 and 2.0).
 
+One class over one bus, ~680 lines: its bring-up, tick and fault tracking share the servos'
+state. The SDK's port and its timing are in :mod:`dynamixel_port`, a servo's runtime state in
+:mod:`dynamixel_servo`.
+
 Joint <-> servo: the profile's servo map (``profile.servo_map``) gives each joint's servos (ID,
 direction, offset, model) and the joint's gear ratio; the servo angle from its centre tick is
 ``offset + direction * gear_ratio * joint`` (:class:`~gaitdeck.kinematics.profile.MappedServo`),
@@ -37,11 +41,6 @@ missing faults again at once):
 - ``bad_goal``: a non-finite goal; the servo keeps its last goal.
 - ``device_lost``: the port raised (unplugged adapter, closed pty); no more bus traffic, for good.
 
-Timing: the SDK's reply timeout is 2 x its 16 ms USB latency timer + 2 ms = 34 ms for every
-missing reply. ``reply_timeout_ms`` overrides it (through a PortHandler subclass); by default it
-is computed the SDK's way from the adapter's real latency timer when sysfs has it (FTDI
-adapters: set it to 1 ms), else the SDK's 34 ms.
-
 ``open`` pings every mapped servo (missing ones: :class:`BackendError` naming the IDs and
 joints), writes the servo map's ``registers`` (compliance, Return Delay Time 0, Torque Limit...;
 an EEPROM item only when it differs, and a 2.0 servo whose torque is already on keeps its EEPROM
@@ -55,158 +54,20 @@ unless ``release=True``.
 from __future__ import annotations
 
 import math
-import os
-import select
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
 
 import numpy as np
 
 from ...kinematics.profile import JOINTS, LEGS, MappedServo, RobotProfile, ServoMap, default_profile
 from ..dynamixel.packets import HardwareErrorBit, P2_ALERT, Protocol, describe_error
-from ..dynamixel.models import Area, DynamixelModel, Field, UnknownModelError, get_model
+from ..dynamixel.models import Area, DynamixelModel, UnknownModelError, get_model
 from .base import Backend, BackendError, BackendFault, JointCommand, Measurement
+from .dynamixel_port import link_errors, load_sdk, port_class, usb_latency_timer_ms
+from .dynamixel_servo import ServoRead, ServoState
 
 __all__ = ["DynamixelBackend", "link_errors"]
-
-_SDK = None
-_PORT_CLASS = None
-
-
-def _sdk():
-    """The official SDK, imported on first use."""
-    global _SDK
-    if _SDK is None:
-        try:
-            import dynamixel_sdk
-        except ImportError as e:  # pragma: no cover - it is a dependency
-            raise BackendError("the dynamixel backend needs the official SDK: pip install dynamixel-sdk") from e
-        _SDK = dynamixel_sdk
-    return _SDK
-
-
-def link_errors() -> tuple[type[BaseException], ...]:
-    """What the SDK's port raises when the device goes away: pyserial's SerialException (an
-    OSError) on read / write, termios.error from clearPort's tcflush on a closed pty."""
-    errors: tuple[type[BaseException], ...] = (OSError,)
-    try:
-        import termios
-        errors += (termios.error,)
-    except ImportError:  # pragma: no cover - not on Linux
-        pass
-    return errors
-
-
-def _port_class():
-    """``dynamixel_sdk.PortHandler`` with a configurable reply timeout (the SDK fixes 34 ms),
-    a race-free timeout and a wait that sleeps in the kernel instead of spinning.
-
-    The SDK's receive loop reads the port, then asks ``isPacketTimeout``: a thread descheduled
-    between the two (CPU load, the GIL) wakes past the deadline with the reply waiting unread
-    and reports COMM_RX_TIMEOUT. Here the timeout holds only when a read that started after the
-    deadline found nothing. The SDK also polls the port without sleeping: on a pty that spin
-    takes the CPU the emulated servos need to answer, so ``readPort`` waits in ``select`` for
-    the first byte (at most until the deadline). ``getCurrentTime`` is monotonic (the SDK's
-    wall clock jumps with NTP).
-    """
-    global _PORT_CLASS
-    if _PORT_CLASS is None:
-        sdk = _sdk()
-
-        class _Port(sdk.PortHandler):
-            reply_timeout_ms = 34.0
-            _read_at_ms = 0.0  # when the last readPort looked at the port [ms, getCurrentTime]
-
-            def getCurrentTime(self):  # noqa: N802 - the SDK's name
-                return time.monotonic() * 1e3
-
-            def setPacketTimeout(self, packet_length):  # noqa: N802
-                self.packet_start_time = self.getCurrentTime()
-                self.packet_timeout = self.tx_time_per_byte * packet_length + self.reply_timeout_ms
-
-            def readPort(self, length):  # noqa: N802
-                if not self.ser.in_waiting:
-                    left_ms = self.packet_start_time + self.packet_timeout - self.getCurrentTime()
-                    if left_ms > 0:
-                        select.select([self.ser.fileno()], [], [], left_ms / 1e3)
-                self._read_at_ms = self.getCurrentTime()
-                return self.ser.read(length)
-
-            def isPacketTimeout(self):  # noqa: N802
-                if self._read_at_ms - self.packet_start_time > self.packet_timeout:
-                    self.packet_timeout = 0
-                    return True
-                return False
-
-        _PORT_CLASS = _Port
-    return _PORT_CLASS
-
-
-def _usb_latency_timer_ms(device: str) -> float | None:
-    """The FTDI latency timer of a USB serial adapter [ms], from sysfs; None if not found."""
-    name = os.path.basename(os.path.realpath(device))
-    try:
-        with open(f"/sys/bus/usb-serial/devices/{name}/latency_timer") as f:
-            return float(f.read().strip())
-    except (OSError, ValueError):
-        return None
-
-
-# ---------------------------------------------------------------------------------------------
-# per-servo plumbing
-
-
-@dataclass(frozen=True)
-class _Read:
-    """One READ: a block of the control table and where position / current sit in it."""
-
-    address: int
-    length: int
-    position: Field
-    current: Field | None
-
-    def value(self, data: list[int], f: Field) -> int:
-        off = f.address - self.address
-        return int.from_bytes(bytes(data[off:off + f.size]), "little", signed=f.signed)
-
-
-def _reads_of(model: DynamixelModel) -> tuple[_Read, _Read]:
-    """(position only, position + current) reads of a model (the same when it senses no current)."""
-    pos = model.field("present_position")
-    only = _Read(pos.address, pos.size, pos, None)
-    if model.current_unit_a is None or not model.has("present_current"):
-        return only, only
-    cur = model.field("present_current")
-    lo, hi = min(pos.address, cur.address), max(pos.end, cur.end)
-    return only, _Read(lo, hi - lo, pos, cur)
-
-
-class _Servo:
-    """Runtime state of one mapped servo."""
-
-    def __init__(self, cfg: MappedServo, model: DynamixelModel):
-        self.cfg = cfg
-        self.model = model
-        self.id = cfg.id
-        self.lo_tick = 0
-        self.hi_tick = model.position_max_tick
-        self.goal_tick = model.center_tick
-        self.misses = 0  # consecutive reads without a valid reply
-        self.corrupt = 0  # of those, corrupt replies
-        self.next_poll_s = 0.0
-        self.last_reply_s = 0.0  # when it last answered with valid data [s, backend clock]
-        self.error = 0  # last status error byte seen
-        self.read_pos, self.read_cur = _reads_of(model)
-
-    def joint_rad_of(self, ticks: int) -> float:
-        return self.cfg.joint_rad(self.model.ticks_to_rad(ticks))
-
-    def ticks_of(self, joint_rad: float) -> float:
-        """Unrounded, unclamped goal [tick] for a joint angle [rad]."""
-        return self.model.center_tick + self.cfg.servo_rad(joint_rad) * self.model.ticks_per_rad
-
 
 # ---------------------------------------------------------------------------------------------
 # the backend
@@ -273,11 +134,11 @@ class DynamixelBackend(Backend):
         self.open_timeout_s = open_timeout_s
         self.clock, self.sleep = clock, sleep
         if reply_timeout_ms is None:
-            latency = _usb_latency_timer_ms(device)
+            latency = usb_latency_timer_ms(device)
             reply_timeout_ms = 2 * (16.0 if latency is None else latency) + 2.0  # the SDK's formula
         self.reply_timeout_ms = float(reply_timeout_ms)
 
-        self.servos = [_Servo(s, self._model_of(s)) for s in smap.servos]
+        self.servos = [ServoState(s, self._model_of(s)) for s in smap.servos]
         self._by_id = {s.id: s for s in self.servos}
         goal_fields = {(s.model.field("goal_position").address, s.model.field("goal_position").size)
                        for s in self.servos}
@@ -346,7 +207,7 @@ class DynamixelBackend(Backend):
     def _wire_s(self, nbytes: int) -> float:
         return nbytes * 10.0 / self.baud
 
-    def _read_cost_s(self, read: _Read) -> float:
+    def _read_cost_s(self, read: ServoRead) -> float:
         if self.protocol is Protocol.V1:
             return self._wire_s(8 + 6 + read.length)
         return self._wire_s(14 + 11 + read.length)
@@ -359,7 +220,7 @@ class DynamixelBackend(Backend):
 
     def _txrx(self, fn, *args, attempts: int = 1):
         """An SDK transaction, retried on a timeout (open only); link errors propagate."""
-        sdk = _sdk()
+        sdk = load_sdk()
         for k in range(attempts):
             try:
                 result = fn(self._port, *args)
@@ -375,9 +236,9 @@ class DynamixelBackend(Backend):
                 return result
         return result
 
-    def _write(self, s: _Servo, role: str, value: int, what: str) -> None:
+    def _write(self, s: ServoState, role: str, value: int, what: str) -> None:
         """Unicast write with a reply (open / close); refusal -> BackendError."""
-        sdk = _sdk()
+        sdk = load_sdk()
         f = s.model.field(role)
         fn = {1: self._ph.write1ByteTxRx, 2: self._ph.write2ByteTxRx, 4: self._ph.write4ByteTxRx}[f.size]
         result = self._txrx(fn, s.id, f.address, int(value) & ((1 << 8 * f.size) - 1), attempts=3)
@@ -386,8 +247,8 @@ class DynamixelBackend(Backend):
             why = self._ph.getTxRxResult(comm) if comm != sdk.COMM_SUCCESS else describe_error(self.protocol, err)
             raise BackendError(f"servo {s.id} ({s.cfg.name}): writing {what} ({f.name} = {value}) failed: {why}")
 
-    def _read_value(self, s: _Servo, role: str, attempts: int = 3) -> int:
-        sdk = _sdk()
+    def _read_value(self, s: ServoState, role: str, attempts: int = 3) -> int:
+        sdk = load_sdk()
         f = s.model.field(role)
         result = self._txrx(self._ph.readTxRx, s.id, f.address, f.size, attempts=attempts)
         if result is None or result[1] != sdk.COMM_SUCCESS or len(result[0]) != f.size:
@@ -407,7 +268,7 @@ class DynamixelBackend(Backend):
             time.sleep(0.002)
 
     def _sync_write(self, role: str, values: dict[int, int]) -> int:
-        sdk = _sdk()
+        sdk = load_sdk()
         f = self.servos[0].model.field(role)
         group = sdk.GroupSyncWrite(self._port, self._ph, f.address, f.size)
         for dxl_id, v in values.items():
@@ -421,14 +282,14 @@ class DynamixelBackend(Backend):
         calibration use it."""
         if self._port is not None:  # opened again (e.g. after a fall in a simulation)
             self._close_port()
-        port = _port_class()(self.device)
+        port = port_class()(self.device)
         port.reply_timeout_ms = self.reply_timeout_ms
         try:
             if not port.openPort() or not port.setBaudRate(self.baud):
                 raise BackendError(f"cannot open {self.device} at {self.baud} bit/s (not a standard rate?)")
         except link_errors() as e:
             raise BackendError(f"cannot open {self.device}: {e}") from e
-        self._port, self._ph = port, _sdk().PacketHandler(float(self.protocol.value))
+        self._port, self._ph = port, load_sdk().PacketHandler(float(self.protocol.value))
         return port
 
     def open(self, stand_rad: np.ndarray) -> Measurement:
@@ -465,7 +326,7 @@ class DynamixelBackend(Backend):
             s.last_reply_s = now
 
     def _bring_up(self, stand: np.ndarray) -> None:
-        sdk = _sdk()
+        sdk = load_sdk()
         missing, wrong = [], []
         for s in self.servos:
             result = self._txrx(self._ph.ping, s.id, attempts=3)
@@ -534,7 +395,7 @@ class DynamixelBackend(Backend):
                     raise BackendError(f"{where}: {value} cannot be written to {f.name} ({f.address}): "
                                        + ("read-only" if not f.writable else f"allowed {lo}..{hi}"))
 
-    def _set_registers(self, s: _Servo) -> None:
+    def _set_registers(self, s: ServoState) -> None:
         """Write the servo map's registers (an EEPROM item only when it differs), then read each back."""
         torque_on = None
         for name, value in self.servo_map.registers.items():
@@ -556,14 +417,14 @@ class DynamixelBackend(Backend):
                                               if f.area is Area.EEPROM and s.model.has("lock") else ""))
 
     @staticmethod
-    def _speed_raw(s: _Servo, speed_rad_s: float) -> int:
+    def _speed_raw(s: ServoState, speed_rad_s: float) -> int:
         """Speed limit register value for a servo-shaft speed [rad/s], at least 1 (0 means no limit)."""
         f = s.model.field("speed_limit")
         hi = 1023 if s.model.protocol is Protocol.V1 else f.hi  # 1.0 joint mode: 0..1023
         return min(max(1, s.model.rad_s_to_speed_raw(speed_rad_s)), hi)
 
     def _check_comm(self, comm: int, what: str) -> None:
-        if comm != _sdk().COMM_SUCCESS:
+        if comm != load_sdk().COMM_SUCCESS:
             raise BackendError(f"sync write of {what} failed: {self._ph.getTxRxResult(comm)}")
 
     def _wait_for_stand(self, present: dict[int, int], goals: dict[int, int]) -> None:
@@ -603,7 +464,7 @@ class DynamixelBackend(Backend):
         if release and self._lost is None:
             try:
                 comm = self._sync_write("torque_enable", {s.id: 0 for s in self.servos})
-                if comm != _sdk().COMM_SUCCESS:
+                if comm != load_sdk().COMM_SUCCESS:
                     raise BackendError(f"torque off failed: {self._ph.getTxRxResult(comm)}")
             except link_errors():
                 pass  # the device is gone: nothing holds the servos anyway
@@ -642,7 +503,7 @@ class DynamixelBackend(Backend):
         # zeros) after an ID (<= 252) can never put FF FF FD on the wire, so none is needed
         return list(int(tick).to_bytes(self._goal_size, "little", signed=True))
 
-    def _clamp(self, s: _Servo, ticks: float) -> tuple[int, bool]:
+    def _clamp(self, s: ServoState, ticks: float) -> tuple[int, bool]:
         t = round(ticks)
         c = min(max(t, s.lo_tick), s.hi_tick)
         return c, c != t
@@ -666,7 +527,7 @@ class DynamixelBackend(Backend):
                 self._group.changeParam(s.id, self._goal_bytes(tick))
         comm = self._txrx(lambda _port: self._group.txPacket())
         self.stats["sync_writes"] += 1
-        if comm != _sdk().COMM_SUCCESS:  # the port took fewer bytes than the packet: the link is failing
+        if comm != load_sdk().COMM_SUCCESS:  # the port took fewer bytes than the packet: the link is failing
             raise OSError(f"sync write of the goals failed: {self._ph.getTxRxResult(comm)}")
 
     def _read_some(self, pos: np.ndarray, cur: np.ndarray, t: float) -> None:
@@ -691,7 +552,7 @@ class DynamixelBackend(Backend):
                 self._next_job = 0
                 self._round += 1
 
-    def _read_joint(self, li: int, ji: int, servos: list[_Servo], due: list[_Servo], with_current: bool,
+    def _read_joint(self, li: int, ji: int, servos: list[ServoState], due: list[ServoState], with_current: bool,
                     pos: np.ndarray, cur: np.ndarray, t: float) -> None:
         """Read the ``due`` servos of one joint (``servos``: all of them); fill ``pos`` and ``cur``."""
         angles, currents = [], []
@@ -709,9 +570,9 @@ class DynamixelBackend(Backend):
         if len(servos) == 2 and len(angles) == 2:
             self._check_pair(li, ji, servos, abs(angles[0] - angles[1]))
 
-    def _read_servo(self, s: _Servo, read: _Read, t: float) -> tuple[float, float | None] | None:
+    def _read_servo(self, s: ServoState, read: ServoRead, t: float) -> tuple[float, float | None] | None:
         """One READ of a servo -> (joint angle [rad], joint-sense current [A] or None), or None."""
-        sdk = _sdk()
+        sdk = load_sdk()
         self.stats["reads"] += 1
         result = self._txrx(self._ph.readTxRx, s.id, read.address, read.length)
         if result is None:
@@ -747,7 +608,7 @@ class DynamixelBackend(Backend):
                                  f"({s.corrupt} corrupt; last: {self._ph.getTxRxResult(comm)})")
         return None
 
-    def _on_reply(self, s: _Servo, err: int) -> None:
+    def _on_reply(self, s: ServoState, err: int) -> None:
         if not err:
             s.error = 0
             self._clear(s, "servo_error")
@@ -765,7 +626,7 @@ class DynamixelBackend(Backend):
                 pass
         self._raise(s, "servo_error", f"servo {s.id} ({s.cfg.name}) reports {why}")
 
-    def _check_pair(self, li: int, ji: int, servos: list[_Servo], diff_rad: float) -> None:
+    def _check_pair(self, li: int, ji: int, servos: list[ServoState], diff_rad: float) -> None:
         key = (li, ji)
         if diff_rad <= self.pair_tolerance_rad:
             self._pair_streak[key] = 0
@@ -781,11 +642,11 @@ class DynamixelBackend(Backend):
 
     # -- fault bookkeeping -------------------------------------------------------------------
 
-    def _raise(self, s: _Servo, code: str, message: str) -> None:
+    def _raise(self, s: ServoState, code: str, message: str) -> None:
         with self._faults_lock:
             self._faults[(s.id, code)] = BackendFault(code, message, s.id, s.cfg.name)
 
-    def _clear(self, s: _Servo, code: str) -> None:
+    def _clear(self, s: ServoState, code: str) -> None:
         if (s.id, code) in self._faults:
             with self._faults_lock:
                 self._faults.pop((s.id, code), None)

@@ -521,11 +521,11 @@ def raw_pty():
     import os
     import tty
 
-    from gaitdeck.hardware.backends.dynamixel import _port_class
+    from gaitdeck.hardware.backends.dynamixel_port import port_class
 
     master, slave = os.openpty()
     tty.setraw(master)
-    port = _port_class()(os.ttyname(slave))
+    port = port_class()(os.ttyname(slave))
     port.reply_timeout_ms = 5.0
     assert port.openPort()
     yield port, master

@@ -11,7 +11,7 @@ import time
 import pytest
 
 import dynamixel_sdk as sdk
-from gaitdeck.hardware.backends.dynamixel import _port_class
+from gaitdeck.hardware.backends.dynamixel_port import port_class
 from gaitdeck.hardware.dynamixel.emulator import (
     BusEmulator, ChainConfig, ChainConfigError, ChainStateError, Fault, ServoChain, ServoSpec, UnknownServoError,
 )
@@ -83,7 +83,7 @@ def receive_status(port, protocol, timeout_s=1.0):
 
 def open_port(chain, baud=1_000_000):
     """The SDK's port as the bridge opens it (the SDK's ~34 ms reply timeout, its race fixed)."""
-    port = _port_class()(chain.device_path)
+    port = port_class()(chain.device_path)
     assert port.openPort()
     assert port.setBaudRate(baud)
     return port
