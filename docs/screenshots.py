@@ -38,7 +38,7 @@ from pathlib import Path
 import httpx
 import numpy as np
 
-from gaitdeck.server.dashboard import browser as br
+from gaitdeck.server.bench import browser as br
 
 DOCS = Path(__file__).resolve().parent
 VIEWPORT = (1400, 860)

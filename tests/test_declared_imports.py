@@ -21,9 +21,8 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGE_DIRS = ("gait", "kinematics", "hardware", "server", "web_assets")
-#: package modules that only ``gaitdeck bench`` runs: they may import the ``bench`` extra
-BENCH_MODULES = ("server/benchmark.py", "server/dashboard/bench.py", "server/dashboard/browser.py",
-                 "hardware/bench.py", "hardware/backends/bus_bench.py", "server/load_bench.py")
+#: the folders of what only ``gaitdeck bench`` (and the browser tests) run: they may import the ``bench`` extra
+BENCH_DIRS = ("server/bench/", "hardware/bench/")
 #: modules whose distribution's metadata does not list them (cmeel wheels install under a prefix)
 KNOWN_PROVIDERS = {"pinocchio": {"pin"}}
 #: modules a test writes into its own temp folder and imports from there
@@ -113,7 +112,7 @@ def test_the_package_imports_only_its_core_dependencies_and_bench_modules_the_be
     core, bench = [], []
     for d in PACKAGE_DIRS:
         for f in sorted((ROOT / d).rglob("*.py")):
-            (bench if str(f.relative_to(ROOT)) in BENCH_MODULES else core).append(f)
+            (bench if str(f.relative_to(ROOT)).startswith(BENCH_DIRS) else core).append(f)
     assert undeclared(core, groups["core"]) == []
     assert undeclared(bench, groups["core"] | groups["bench"]) == []
 

@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 
 from gaitdeck.gait.presets import get_preset
-from gaitdeck.server.dashboard import browser as br
+from gaitdeck.server.bench import browser as br
 from tests.support.waiting import wait_until
 
 VIEWPORT = (1100, 680)

@@ -17,7 +17,7 @@ import yaml
 
 from gaitdeck.gait.params_io import parse_params_document
 from gaitdeck.gait.presets import get_preset
-from gaitdeck.server.dashboard import browser as br
+from gaitdeck.server.bench import browser as br
 
 from tests.support.waiting import wait_until
 

@@ -18,7 +18,7 @@ import pytest
 
 from gaitdeck.gait.analysis import analyze
 from gaitdeck.gait.presets import get_preset
-from gaitdeck.server.dashboard import browser as br
+from gaitdeck.server.bench import browser as br
 from gaitdeck.server.dashboard import robot_panel as rp
 from tests.support.waiting import wait_until
 

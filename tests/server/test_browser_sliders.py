@@ -9,7 +9,7 @@ import time
 import httpx
 import pytest
 
-from gaitdeck.server.dashboard import browser as br
+from gaitdeck.server.bench import browser as br
 
 from .test_browser_dashboard import _api, fresh, open_page  # noqa: F401 (fixtures)
 

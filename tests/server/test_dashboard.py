@@ -549,7 +549,7 @@ def test_page_routes_and_websocket_proxy(tmp_path):
 def test_dashboard_benchmark_report_formats():
     """The report text of ``gaitdeck bench --dashboard`` from a report of the shape
     ``run_dashboard_benchmark`` returns (running it takes minutes and a browser)."""
-    from gaitdeck.server.dashboard.bench import _stats, format_dashboard_benchmark
+    from gaitdeck.server.bench.dashboard import _stats, format_dashboard_benchmark
 
     st = _stats([80.0, 90.0, 140.0])
     rate = {"1_pages": {"frames_per_s_total": 50.0, "frames_per_s_per_page": 50.0, "machine_ms_per_frame": 20.0},

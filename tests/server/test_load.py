@@ -15,7 +15,7 @@ from __future__ import annotations
 
 
 def test_a_walk_started_from_the_page_goes_on_under_four_cpu_hogs(browser):
-    from gaitdeck.server.load_bench import format_load_benchmark, run_load_benchmark
+    from gaitdeck.server.bench.load import format_load_benchmark, run_load_benchmark
 
     r = run_load_benchmark(seconds=20.0, hogs=4, browser=browser)
     print(format_load_benchmark(r))

@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from gaitdeck.hardware.backends.base import BackendError, JointCommand
-from gaitdeck.hardware.backends.bus_bench import STAND_RAD, p2_profile
+from gaitdeck.hardware.bench.bus import STAND_RAD, p2_profile
 from gaitdeck.hardware.backends.dynamixel import DynamixelBackend
 from gaitdeck.hardware.dynamixel.instructions import parse_read, parse_sync_write
 from gaitdeck.hardware.dynamixel.packets import HardwareErrorBit, Instruction, P1ErrorBit, P2_ALERT, Protocol

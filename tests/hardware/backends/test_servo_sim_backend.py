@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from gaitdeck.hardware.backends.base import BackendError, JointCommand
-from gaitdeck.hardware.backends.bus_bench import STAND_RAD, bench_step, p2_profile
+from gaitdeck.hardware.bench.bus import STAND_RAD, bench_step, p2_profile
 from gaitdeck.hardware.backends.dynamixel import DynamixelBackend
 from gaitdeck.hardware.backends.servo_sim import ServoSimBackend
 from gaitdeck.hardware.dynamixel.models import EX_106_PLUS
@@ -143,7 +143,7 @@ def test_a_profile_without_servo_map_is_refused(profile_dict):
 
 
 def test_step_time_benchmark_runs(capsys):
-    """A short run of the benchmark (the numbers are in the report, see bus_bench)."""
+    """A short run of the benchmark (the numbers are in the report, see hardware/bench/bus.py)."""
     r = bench_step(1, ticks=60, rate_hz=100.0)
     assert r["ticks"] == 60 and 0 < r["step_median_ms"] <= r["step_p99_ms"] <= r["step_max_ms"]
     assert r["reads_per_tick"] >= 1

@@ -4,7 +4,7 @@ import math
 
 import pytest
 
-from gaitdeck.hardware.backends.bus_bench import p2_profile
+from gaitdeck.hardware.bench.bus import p2_profile
 from gaitdeck.hardware.dynamixel.models import EX_106_PLUS, MX_106_2
 
 

@@ -180,7 +180,7 @@ def run_flood(duration_s: float = 60.0, idle_target: int = 1000, kinds=("big", "
     machine's cores with the bridge."""
     from websockets.sync.client import connect
 
-    from ..gait.presets import get_preset
+    from ...gait.presets import get_preset
 
     tmp = Path(tempfile.mkdtemp(prefix="gaitdeck-flood-"))
     token_file = tmp / "token"

@@ -30,11 +30,11 @@ def _pct(values, q) -> float:
 
 def run_bridge_benchmark(seconds: float = 60.0, baseline_seconds: float = 10.0, pushes: int = 3,
                          progress=None) -> dict:
-    from ..gait.presets import get_preset
-    from ..kinematics.profile import default_profile
-    from .backends import BackendSpec
-    from .bridge import Bridge
-    from .client import BridgeClient
+    from ...gait.presets import get_preset
+    from ...kinematics.profile import default_profile
+    from ..backends import BackendSpec
+    from ..bridge import Bridge
+    from ..client import BridgeClient
 
     say = progress or (lambda msg: None)
     profile = default_profile()
@@ -124,8 +124,8 @@ def _timed_push(client, params, version: str) -> dict:
 
 def _baseline(profile, walk, seconds: float) -> dict:
     """The same engine ticks, paced by ``sleep(dt)`` after the work (no absolute deadlines)."""
-    from .backends import make_backend
-    from .engine import Engine, StagedSet
+    from ..backends import make_backend
+    from ..engine import Engine, StagedSet
 
     backend = make_backend("servo-sim", profile)
     engine = Engine(backend, profile, StagedSet.of(walk, "base"))

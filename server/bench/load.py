@@ -118,7 +118,7 @@ def free_port() -> int:
 
 def start_walk_from_page(page, timeout_s: float = 60.0) -> None:
     """The Robot tab, "Push this set to the robot" (wait for the accepted verdict), "Start"."""
-    from .dashboard import browser as br
+    from . import browser as br
 
     group = page.get_by_role("tablist").filter(has=page.get_by_role("tab", name="Gait", exact=True))
     group.get_by_role("tab", name="Robot", exact=True).click()
@@ -136,7 +136,7 @@ def run_load_benchmark(seconds: float = 60.0, hogs: int = 4, progress=None, brow
 
     from playwright.sync_api import sync_playwright
 
-    from .dashboard import browser as br
+    from . import browser as br
 
     say = progress or (lambda msg: None)
     load_before = os.getloadavg()

@@ -5,7 +5,7 @@ exactly as on the robot; the goals follow a small sine around the stand pose and
 are forwarded as servo loads. Ticks are paced at ``rate_hz`` with absolute deadlines (the
 emulated servos move on the wall clock), and the time spent inside ``step()`` is reported.
 
-    python -m gaitdeck.hardware.backends.bus_bench [--protocol 1|2] [--wire-time] [--ticks 1000]
+    python -m gaitdeck.hardware.bench.bus [--protocol 1|2] [--wire-time] [--ticks 1000]
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ import numpy as np
 
 from ...kinematics.profile import RobotProfile, default_profile, profile_from_dict
 from ..dynamixel.models import MX_106_2, profile_entry
-from .base import JointCommand
+from ..backends.base import JointCommand
 
 __all__ = ["STAND_RAD", "bench_step", "p2_profile", "main"]
 
@@ -52,7 +52,7 @@ def _percentile(sorted_values: list[float], q: float) -> float:
 def bench_step(protocol: int = 1, *, wire_time: bool = False, ticks: int = 500, rate_hz: float = 100.0,
                profile: RobotProfile | None = None, **bus_options) -> dict:
     """Run ``ticks`` steps at ``rate_hz`` against a fresh emulated chain; step() times [ms]."""
-    from .servo_sim import ServoSimBackend
+    from ..backends.servo_sim import ServoSimBackend
 
     prof = profile or (p2_profile() if protocol == 2 else default_profile())
     backend = ServoSimBackend(prof, emulate_wire_time=wire_time, **bus_options)
@@ -93,7 +93,7 @@ def bench_step(protocol: int = 1, *, wire_time: bool = False, ticks: int = 500, 
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m gaitdeck.hardware.backends.bus_bench", description=__doc__.split("\n")[0])
+    p = argparse.ArgumentParser(prog="python -m gaitdeck.hardware.bench.bus", description=__doc__.split("\n")[0])
     p.add_argument("--protocol", type=int, choices=(1, 2), default=None, help="default: both")
     p.add_argument("--wire-time", action="store_true", help="emulate 1 Mbps wire time (default: both)")
     p.add_argument("--ticks", type=int, default=1000)

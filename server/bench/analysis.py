@@ -230,9 +230,9 @@ def machine_info() -> dict:
 
 def run(repeat: int = DEFAULT_REPEAT, quick: bool = False, progress=None) -> dict:
     """Measure everything; returns the report as a JSON-ready dict."""
-    from ..gait.analysis import AnalysisOptions, analyze, robot_model
-    from ..gait.presets import get_preset
-    from ..kinematics.profile import default_profile
+    from ...gait.analysis import AnalysisOptions, analyze, robot_model
+    from ...gait.presets import get_preset
+    from ...kinematics.profile import default_profile
 
     def say(msg: str) -> None:
         if progress is not None:
@@ -427,7 +427,7 @@ def main(argv: list[str] | None = None) -> int:
                              "machines, whose CPU is not the robot's (default 0: they share the cores)")
     args = parser.parse_args(argv)
     if args.flood:
-        from ..hardware.flood_bench import format_flood, run_flood
+        from ...hardware.bench.flood import format_flood, run_flood
 
         if not 0 <= args.attacker_nice <= 19:
             parser.error("--attacker-nice must be 0-19")
@@ -437,7 +437,7 @@ def main(argv: list[str] | None = None) -> int:
         print(json.dumps(r, indent=2) if args.json else format_flood(r))
         return 0
     if args.load:
-        from .load_bench import format_load_benchmark, run_load_benchmark
+        from .load import format_load_benchmark, run_load_benchmark
 
         if args.hogs < 0:
             parser.error("--hogs must be 0 or more")
@@ -446,7 +446,7 @@ def main(argv: list[str] | None = None) -> int:
         print(json.dumps(r, indent=2) if args.json else format_load_benchmark(r))
         return 0
     if args.bridge:
-        from ..hardware.bench import format_bridge_benchmark, run_bridge_benchmark
+        from ...hardware.bench.bridge import format_bridge_benchmark, run_bridge_benchmark
 
         progress = None if args.json else (lambda msg: print(f"... {msg}", file=sys.stderr, flush=True))
         seconds = args.bridge_seconds or (10.0 if args.quick else 60.0)
@@ -461,7 +461,7 @@ def main(argv: list[str] | None = None) -> int:
     progress = None if args.json else (lambda msg: print(f"... {msg}", file=sys.stderr, flush=True))
     report = run(repeat=repeat, quick=args.quick, progress=progress)
     if args.dashboard:
-        from .dashboard.bench import format_dashboard_benchmark, run_dashboard_benchmark
+        from .dashboard import format_dashboard_benchmark, run_dashboard_benchmark
 
         if progress:
             progress("timing the dashboard in headless Chromium")

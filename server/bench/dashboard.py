@@ -32,7 +32,7 @@ report, not a test: the targets (browser p95 <= 150 ms, server p95 <= 15 ms) are
 as met or MISSED. The browser renders with software WebGL (SwiftShader) on the same cores
 as the server when the machine has no GPU; the report says so.
 
-``python -m gaitdeck.server.dashboard.bench [--quick] [--json]`` prints it.
+``python -m gaitdeck.server.bench.dashboard [--quick] [--json]`` prints it.
 """
 
 from __future__ import annotations

@@ -12,7 +12,7 @@ what is asserted is that the flood itself costs the operator nothing it would no
 
 from __future__ import annotations
 
-from gaitdeck.hardware.flood_bench import format_flood, run_flood
+from gaitdeck.hardware.bench.flood import format_flood, run_flood
 
 FLOOD_S = 60.0
 

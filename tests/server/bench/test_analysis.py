@@ -9,7 +9,7 @@ from __future__ import annotations
 import json
 import math
 
-from gaitdeck.server.benchmark import AGREEMENT_TOLERANCE_RAD, SCALES, main
+from gaitdeck.server.bench.analysis import AGREEMENT_TOLERANCE_RAD, SCALES, main
 
 
 def _positive(x) -> bool:
