@@ -96,36 +96,39 @@ def ok(result):
     return value
 
 
+def _chain_on_a_port(servos, protocol: float):
+    """A chain on a manual clock, an SDK port on its pty and a patient packet handler."""
+    with ServoChain(servos, manual_clock=True) as chain:
+        port = open_port(chain)
+        yield chain, port, Patient(sdk.PacketHandler(protocol), chain, port)
+        port.closePort()
+
+
 @pytest.fixture(scope="module")
 def p1():
-    with ServoChain(P1_SERVOS, manual_clock=True) as chain:
-        port = open_port(chain)
-        yield chain, port, Patient(sdk.PacketHandler(1.0), chain, port)
-        port.closePort()
+    yield from _chain_on_a_port(P1_SERVOS, 1.0)
 
 
 @pytest.fixture(scope="module")
 def p2():
-    with ServoChain(P2_SERVOS, manual_clock=True) as chain:
-        port = open_port(chain)
-        yield chain, port, Patient(sdk.PacketHandler(2.0), chain, port)
-        port.closePort()
+    yield from _chain_on_a_port(P2_SERVOS, 2.0)
+
+
+def _fresh(bus):
+    chain, port, _ = bus
+    chain.reset()
+    port.clearPort()
+    return bus
 
 
 @pytest.fixture
 def bus1(p1):
-    chain, port, ph = p1
-    chain.reset()
-    port.clearPort()
-    return p1
+    return _fresh(p1)
 
 
 @pytest.fixture
 def bus2(p2):
-    chain, port, ph = p2
-    chain.reset()
-    port.clearPort()
-    return p2
+    return _fresh(p2)
 
 
 # ---------------------------------------------------------------------------------------------
