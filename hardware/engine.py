@@ -71,8 +71,8 @@ from ..gait.params import GaitParams
 from ..kinematics.errors import UnreachablePoseError
 from ..kinematics.profile import RobotProfile
 from .backends.base import Backend, JointCommand, Measurement
-from ..gait.player import (GAIN_SLICE, CompiledGait, Mixture, hip_y_of, joint_goals, smoothstep, stand_params,
-                          sway_params)
+from ..gait.player import GAIN_SLICE, CompiledGait, Mixture, hip_y_of, joint_goals, stand_params, sway_params
+from .ramp_plan import ENTRY_CYCLES, RAMP_CYCLES, STAND_RAMP_CYCLES, Ramp, RampPlan
 
 STATES = ("starting", "standing", "walking", "estop", "fault", "fallen", "closed")
 #: the status' reason once a stand-down ended, by its cause (the "standing" event's ``cause``)
@@ -105,9 +105,9 @@ class EngineConfig:
     """Timing and safety settings of the engine (SI units)."""
 
     rate_hz: float = 100.0
-    ramp_cycles: float = 2.0  # a new set is blended in over this many cycles
-    stand_ramp_cycles: float = 0.5  # stand-down after stop / watchdog: one step
-    entry_cycles: float = 2.0  # starting from stand: the sway alone is blended in first, feet flat
+    ramp_cycles: float = RAMP_CYCLES  # a new set is blended in over this many cycles
+    stand_ramp_cycles: float = STAND_RAMP_CYCLES  # stand-down after stop / watchdog: one step
+    entry_cycles: float = ENTRY_CYCLES  # starting from stand: the sway alone is blended in first, feet flat
     heartbeat_timeout_s: float = 0.5
     #: a heartbeat reader (the bridge's network loop) silent this long is gone, not stalled:
     #: the watchdog trips even though it never saw the reader run past the deadline [s]
@@ -123,20 +123,6 @@ class EngineConfig:
     @property
     def dt_s(self) -> float:
         return 1.0 / self.rate_hz
-
-
-@dataclass
-class Ramp:
-    start: Mixture
-    target: CompiledGait
-    start_phase: float
-    length_cycles: float
-    kind: str  # "apply" or "stand"
-
-    def weight(self, phase: float) -> float:
-        if self.length_cycles <= 0:
-            return 1.0
-        return float(smoothstep((phase - self.start_phase) / self.length_cycles))
 
 
 @dataclass(frozen=True)
@@ -203,13 +189,6 @@ class StagedSet:
         return self.sway.torque_nm
 
 
-def _mix_at(ramp: Ramp | None, mix: Mixture, phase: float) -> Mixture:
-    """The blend walked at ``phase``: ``mix``, or the ramp's blend while one is under way."""
-    if ramp is None:
-        return mix
-    return ramp.start.blend_to(ramp.target, ramp.weight(phase))
-
-
 class Engine:
     """The gait state machine over one backend. Drive it with :meth:`run` (a real-time
     loop in its own thread, absolute deadlines) or :meth:`tick` (tests, simulated time)."""
@@ -220,6 +199,7 @@ class Engine:
         self.backend = backend
         self.profile = profile
         self.config = config or EngineConfig()
+        self._plan = RampPlan.of(self.config)
         self.on_event = on_event or (lambda event: None)
         self.clock = clock
         self._hip_y = hip_y_of(profile)
@@ -389,31 +369,27 @@ class Engine:
                 self._event("interrupted", version=self.walk.gait.version, ramp=self.ramp.kind,
                             reason="a stop came during its ramp: not applied; it is still the set that walks "
                                    "on the next start")
-            self._start_ramp(self.stand_of_current(), stand_at, self.config.stand_ramp_cycles, "stand")
+            self.ramp = self._plan.stand_down(self._effective_mix(stand_at), self.stand_of_current(), stand_at)
             return
         if self.ramp is None and self.staged is not None and self.stop_request is None \
                 and math.floor(new) > math.floor(old):
             b = float(math.floor(new))
             staged, self.staged = self.staged, None
             self.walk = staged
-            self._start_ramp(staged.gait, b, self.config.ramp_cycles, "apply")
+            self.ramp = self._plan.apply(self._effective_mix(b), staged.gait, b)
             self._event("applying", version=staged.gait.version, at_phase=b, ramp_cycles=self.config.ramp_cycles)
 
     def stand_of_current(self) -> CompiledGait:
         """The stand pose to return to: that of the set being walked."""
         return self.walk.stand if self.walk is not None else self.stand
 
-    def _start_ramp(self, target: CompiledGait, at_phase: float, cycles: float, kind: str) -> None:
-        self.ramp = Ramp(self._effective_mix(at_phase), target, at_phase, cycles, kind)
-
     def _finish_ramp(self) -> None:
         ramp, self.ramp = self.ramp, None
         self.mix = Mixture.single(ramp.target)
-        if ramp.kind == "entry":  # swaying with both feet down: now blend the steps in
-            target = self.walk.gait
-            self.ramp = Ramp(self.mix, target, ramp.start_phase + ramp.length_cycles, self.config.ramp_cycles, "apply")
-            self._event("applying", version=target.version, at_phase=self.ramp.start_phase,
-                        ramp_cycles=self.config.ramp_cycles)
+        if ramp.then is not None:  # the entry: swaying with both feet down, now blend the steps in
+            self.ramp = ramp.then
+            self._event("applying", version=ramp.then.target.version, at_phase=ramp.then.start_phase,
+                        ramp_cycles=ramp.then.length_cycles)
             return
         if ramp.kind == "apply":
             self.applied_version = ramp.target.version
@@ -429,7 +405,8 @@ class Engine:
 
     def _effective_mix(self, phase: float) -> Mixture:
         # read once: other threads call this (effective_mixture) while the engine ticks
-        return _mix_at(self.ramp, self.mix, phase)
+        ramp = self.ramp
+        return self.mix if ramp is None else ramp.mix_at(phase)
 
     def _stand_goal(self, stand: CompiledGait) -> np.ndarray:
         q, _ = joint_goals(self.profile, self._hip_y, (stand,), np.ones((1, 1)), np.zeros(1))
@@ -547,11 +524,10 @@ class Engine:
         self.phase = 0.0
         self.heartbeat()
         self.mix = Mixture.single(self.stand)
-        if self.config.entry_cycles > 0:
-            self.ramp = Ramp(self.mix, chosen.sway, 0.0, self.config.entry_cycles, "entry")
-            self._event("walking", version=target.version, entry_cycles=self.config.entry_cycles)
+        self.ramp = self._plan.start(self.stand, chosen.sway, target)
+        if self.ramp.kind == "entry":
+            self._event("walking", version=target.version, entry_cycles=self.ramp.length_cycles)
         else:
-            self.ramp = Ramp(self.mix, target, 0.0, self.config.ramp_cycles, "apply")
             self._event("walking", version=target.version)
             self._event("applying", version=target.version, at_phase=0.0, ramp_cycles=self.config.ramp_cycles)
         if reply is not None:
@@ -681,18 +657,11 @@ class Engine:
             return TransitionOrigin(mix, float(math.floor(phase) + 1), stand)
         # a staged set starts only once no ramp is under way: at the first boundary a tick
         # crosses after the tick that ends the ramp (an entry is followed by its apply ramp)
-        dt = self.config.dt_s
-        while ramp is not None and with_phase:
-            new = phase + _mix_at(ramp, mix, phase).frequency_hz * dt
-            if ramp.weight(new) >= 1.0:
-                mix = Mixture.single(ramp.target)
-                ramp = None if ramp.kind != "entry" or walk is None else \
-                    Ramp(mix, walk.gait, ramp.start_phase + ramp.length_cycles, self.config.ramp_cycles, "apply")
-            phase = new
-        if ramp is not None:  # with_phase=False: only the set it ends on
-            target = walk.gait if ramp.kind == "entry" and walk is not None else ramp.target
-            return TransitionOrigin(Mixture.single(target), float("nan"), stand)
-        return TransitionOrigin(mix, float(math.floor(phase) + 1), stand)
+        walking = Mixture.single(ramp.last.target)
+        if not with_phase:  # only the set it ends on
+            return TransitionOrigin(walking, float("nan"), stand)
+        end = ramp.end_tick_phase(phase, self.config.dt_s)
+        return TransitionOrigin(walking, float(math.floor(end) + 1), stand)
 
     # ------------------------------------------------------------------ the real-time loop
     def start_loop(self) -> None:

@@ -11,9 +11,9 @@ plays in full when it starts from stand before the steps blend in.
 The transitions the engine will play are checked as well, from where it will really start
 (:meth:`Engine.transition_origin`): while walking, the ramp from the blend at the cycle
 boundary where the set would apply; the start from the stand pose the robot holds (or a stop
-returns it to): the sway-in from that pose, then the steps blended in (exactly the engine's
-``_cmd_start``); a restart from the set's own stand pose; and the stand-down from the set.
-Any of those ramps can be cut short: a stop stands the robot down at the next cycle boundary,
+returns it to): the sway-in from that pose, then the steps blended in (the ramps of
+``ramp_plan.RampPlan.start``, which the engine plays); a restart from the set's own stand
+pose; and the stand-down from the set. Any of those ramps can be cut short: a stop stands the robot down at the next cycle boundary,
 a lost heartbeat at the next half-cycle one, from the blend walked there (``Engine._boundaries``),
 so the stand-down from every half-cycle boundary inside each ramp is checked too. Their goals
 are generated at the loop rate, with the engine's phase sequence, and must stay within reach,
@@ -35,7 +35,8 @@ from ..gait.params import GaitParams
 from ..kinematics.errors import UnreachablePoseError
 from ..kinematics.profile import JOINTS, LEGS, RobotProfile
 from .engine import StagedSet, TransitionOrigin
-from ..gait.player import CompiledGait, Mixture, hip_y_of, joint_goals, smoothstep, stand_params, sway_params
+from ..gait.player import CompiledGait, Mixture, hip_y_of, joint_goals, stand_params, sway_params
+from .ramp_plan import ENTRY_CYCLES, RAMP_CYCLES, STAND_RAMP_CYCLES, Ramp, RampPlan
 
 
 @dataclass(frozen=True)
@@ -43,9 +44,9 @@ class SafetyConfig:
     """What a set must meet to be walked (SI units)."""
 
     min_zmp_margin_m: float = 0.005  # multi-mass ZMP at least 5 mm inside the support polygon
-    ramp_cycles: float = 2.0
-    stand_ramp_cycles: float = 0.5
-    entry_cycles: float = 2.0
+    ramp_cycles: float = RAMP_CYCLES
+    stand_ramp_cycles: float = STAND_RAMP_CYCLES
+    entry_cycles: float = ENTRY_CYCLES
     rate_hz: float = 100.0
     #: transition speeds may use this fraction of the servos' no-load speed
     transition_speed_fraction: float = 0.9
@@ -130,9 +131,10 @@ def check_transition(profile: RobotProfile, current: TransitionOrigin | Mixture 
     those stand-downs is checked too, from every half-cycle boundary the ramp crosses, and
     named after it ("the stand-down after a stop 1 cycle into ...").
     """
-    checks = []  # (name, start mixture, target, cycles, start phase, may a stop cut it short)
+    plan = RampPlan.of(config)
+    checks: list[tuple[str, Ramp, bool]] = []  # (name, the ramp, may a stop cut it short)
     if isinstance(current, Mixture):
-        checks.append(("the ramp into this set", current, staged.gait, config.ramp_cycles, 0.0, True))
+        checks.append(("the ramp into this set", plan.apply(current, staged.gait, 0.0), True))
         starts = []
     else:
         starts = [("its own stand pose", staged.stand)]  # after it walked and stopped, a start is from there
@@ -140,25 +142,23 @@ def check_transition(profile: RobotProfile, current: TransitionOrigin | Mixture 
             if current.walking is not None:
                 versions = "+".join(p.version for p in current.walking.parts)
                 checks.append((f"the ramp into this set from {versions} at phase {current.phase:g}",
-                               current.walking, staged.gait, config.ramp_cycles, current.phase, True))
+                               plan.apply(current.walking, staged.gait, current.phase), True))
             if current.stand.params != staged.stand.params:
                 held = "held" if current.walking is None else "a stop returns to"
                 starts.insert(0, (f"the stand pose {held} ({current.stand.version})", current.stand))
-    # the start from stand, as Engine._cmd_start plays it: from the pose held, the sway alone
-    # (feet flat) over entry_cycles, then the steps over ramp_cycles; or the gait straight in
+    # the start from stand, as the engine plays it (RampPlan.start): from the pose held, the
+    # sway alone (feet flat), then the steps; or the gait straight in
+    steps = None
     for where, stand in starts:
-        if config.entry_cycles > 0:
-            checks.append((f"the sway-in from {where}", Mixture.single(stand), staged.sway, config.entry_cycles,
-                           0.0, True))
-        else:
-            checks.append((f"the ramp from {where} into this set", Mixture.single(stand), staged.gait,
-                           config.ramp_cycles, 0.0, True))
-    if starts and config.entry_cycles > 0:  # the same whatever the stand pose it came from
-        checks.append(("the ramp from its entry sway into its steps", Mixture.single(staged.sway), staged.gait,
-                       config.ramp_cycles, config.entry_cycles, True))
+        ramp = plan.start(stand, staged.sway, staged.gait)
+        name = f"the sway-in from {where}" if ramp.then is not None else f"the ramp from {where} into this set"
+        checks.append((name, ramp, True))
+        steps = ramp.then
+    if steps is not None:  # the same whatever the stand pose it came from
+        checks.append(("the ramp from its entry sway into its steps", steps, True))
     for at in (0.0, 0.5):  # stand-down from the end of a cycle or of a step (the set fully in)
-        checks.append((f"the stand-down from phase {at:g}", Mixture.single(staged.gait), staged.stand,
-                       config.stand_ramp_cycles, at, False))
+        checks.append((f"the stand-down from phase {at:g}", plan.stand_down(Mixture.single(staged.gait), staged.stand,
+                                                                            at), False))
     # whoever stands the robot down mid-ramp, it goes to the stand pose of the set ramped in
     # (Engine.stand_of_current: the entry and apply ramps make it the walk set)
     return _check_ramps(profile, checks, config, staged.stand)
@@ -177,46 +177,49 @@ class _Motion:
     lead: int = 0
     boundary: float | None = None  # a stand-down: the phase it starts at
 
+    @classmethod
+    def of(cls, name: str, ramp: Ramp, rate_hz: float) -> "_Motion":
+        ticks = ramp.ticks(rate_hz)
+        return cls(name, ticks.parts, ticks.weights, ticks.phases)
 
-def _check_ramps(profile: RobotProfile, checks: list, config: SafetyConfig, stand: CompiledGait) -> list[str]:
-    """Reasons for the ramps (name, start mixture, target, cycles, start phase, stoppable)
-    that fail, and for the stand-downs into ``stand`` that cut a stoppable one short."""
+
+def _check_ramps(profile: RobotProfile, checks: list[tuple[str, Ramp, bool]], config: SafetyConfig,
+                 stand: CompiledGait) -> list[str]:
+    """Reasons for the ramps (name, ramp, stoppable) that fail, and for the stand-downs into
+    ``stand`` that cut a stoppable one short."""
+    plan = RampPlan.of(config)
     motions = []
-    for name, frm, to, cycles, at, stoppable in checks:
-        ramp = _Motion(name, *_schedule(frm, to, cycles, config.rate_hz, at))
-        motions.append(ramp)
+    for name, ramp, stoppable in checks:
+        motion = _Motion.of(name, ramp, config.rate_hz)
+        motions.append(motion)
         if stoppable:
-            motions += _stand_downs(ramp, frm, to, cycles, at, stand, config.stand_ramp_cycles, config.rate_hz)
+            motions += _stand_downs(motion, ramp, plan, stand, config.rate_hz)
     return _judge(profile, motions, config)
 
 
-def _stand_downs(ramp: _Motion, frm: Mixture, to: CompiledGait, cycles: float, at: float, stand: CompiledGait,
-                 stand_cycles: float, rate_hz: float) -> list[_Motion]:
-    """The stand-downs that may cut ``ramp`` (frm -> to over ``cycles`` from phase ``at``,
-    played as ``_schedule`` plays it) short, as Engine._boundaries starts them: at each
-    half-cycle boundary b that a tick of the ramp crosses (old < b <= new; a cycle boundary
-    for a stop, any for a lost heartbeat; not the boundary the ramp starts on, where a stop
-    stands the robot down from the motion before it), from the ramp's blend at b
-    (``Engine._effective_mix(b)``) into ``stand`` over ``stand_cycles``, anchored at b and
-    played from that tick's phase ``new`` on. Each starts with the ramp's tick before b
+def _stand_downs(motion: _Motion, ramp: Ramp, plan: RampPlan, stand: CompiledGait, rate_hz: float) -> list[_Motion]:
+    """The stand-downs that may cut ``ramp`` (its ticks in ``motion``) short, as
+    Engine._boundaries starts them: at each half-cycle boundary b that a tick of the ramp
+    crosses (old < b <= new; a cycle boundary for a stop, any for a lost heartbeat; not the
+    boundary the ramp starts on, where a stop stands the robot down from the motion before
+    it), from the ramp's blend at b into ``stand`` (:meth:`RampPlan.stand_down`), anchored at
+    b and played from that tick's phase ``new`` on. Each starts with the ramp's tick before b
     (``lead``), so the step from the ramp into it is judged too."""
-    phases = ramp.phases
+    phases = motion.phases
     out = []
     for h in range(math.floor(2 * phases[0]) + 1, math.floor(2 * phases[-1]) + 1):
         b = h / 2
         k = int(np.searchsorted(phases, b, side="left"))  # the tick crossing b: phases[k - 1] < b <= phases[k]
-        a = float(smoothstep((b - at) / cycles)) if cycles > 0 else 1.0  # Ramp.weight(b)
-        blend = frm.blend_to(to, a)
-        sparts, sweights, sphases = _schedule(blend, stand, stand_cycles, rate_hz, b, first_phase=float(phases[k]))
-        parts = ramp.parts + tuple(p for p in sparts if p not in ramp.parts)
-        weights = np.zeros((1 + len(sphases), len(parts)))
-        weights[0, :len(ramp.parts)] = ramp.weights[k - 1]
-        for j, p in enumerate(sparts):
-            weights[1:, parts.index(p)] = sweights[:, j]
-        into = b - at
+        down = plan.stand_down(ramp.mix_at(b), stand, b).ticks(rate_hz, first_phase=float(phases[k]))
+        parts = motion.parts + tuple(p for p in down.parts if p not in motion.parts)
+        weights = np.zeros((1 + len(down.phases), len(parts)))
+        weights[0, :len(motion.parts)] = motion.weights[k - 1]
+        for j, p in enumerate(down.parts):
+            weights[1:, parts.index(p)] = down.weights[:, j]
+        into = b - ramp.start_phase
         why = "a stop" if h % 2 == 0 else "a lost heartbeat"
-        out.append(_Motion(f"the stand-down after {why} {into:g} cycle{'' if into == 1 else 's'} into {ramp.name}",
-                           parts, weights, np.concatenate([[phases[k - 1]], sphases]), lead=1, boundary=b))
+        out.append(_Motion(f"the stand-down after {why} {into:g} cycle{'' if into == 1 else 's'} into {motion.name}",
+                           parts, weights, np.concatenate([[phases[k - 1]], down.phases]), lead=1, boundary=b))
     return out
 
 
@@ -250,43 +253,12 @@ def _judge(profile: RobotProfile, motions: list[_Motion], config: SafetyConfig) 
     return reasons
 
 
-def _schedule(start: Mixture, target: CompiledGait, cycles: float, rate_hz: float, start_phase: float,
-              first_phase: float | None = None) -> tuple[tuple, np.ndarray, np.ndarray]:
-    """The parts, weights (N, P) and phases (N,) of a ramp anchored at ``start_phase`` (its
-    weight is smoothstep((phase - start_phase) / cycles), as Ramp.weight), tick by tick at
-    ``rate_hz`` from ``first_phase`` (default the anchor) until the weight reaches 1: the
-    phase sequence of the engine, the phase running at the blended frequency."""
-    for name, v in (("start_phase", start_phase), ("cycles", cycles), ("rate_hz", rate_hz),
-                    ("first_phase", 0.0 if first_phase is None else first_phase)):
-        if not math.isfinite(v):  # a NaN phase never reaches weight 1: the loop below would not end
-            raise ValueError(f"{name} is {v!r}: a ramp needs finite phases, length and rate")
-    if rate_hz <= 0:
-        raise ValueError(f"rate_hz is {rate_hz!r}: it must be > 0")
-    dt = 1.0 / rate_hz
-    parts = start.parts + ((target,) if target not in start.parts else ())
-    f = np.array([p.scalars[0] for p in parts])
-    w0 = np.array([dict(zip(start.parts, start.weights)).get(p, 0.0) for p in parts])
-    wt = np.array([1.0 if p is target else 0.0 for p in parts])
-    f0, ft = float(w0 @ f), float(wt @ f)  # the blend's frequency is (1 - a) f0 + a ft
-    phases, progress = [], []
-    phase = start_phase if first_phase is None else first_phase
-    while True:  # a few hundred scalar steps
-        a = float(smoothstep((phase - start_phase) / cycles)) if cycles > 0 else 1.0
-        phases.append(phase)
-        progress.append(a)
-        if a >= 1.0:
-            break
-        phase += ((1 - a) * f0 + a * ft) * dt
-    a = np.array(progress)[:, None]
-    return parts, (1 - a) * w0 + a * wt, np.array(phases)
-
-
 def ramp_goals(profile: RobotProfile, start: Mixture, target: CompiledGait, cycles: float, rate_hz: float,
                start_phase: float = 0.0) -> tuple[np.ndarray, np.ndarray, float]:
-    """Joint goals (2, N, 6) of a ramp as the engine plays it at ``rate_hz``, their limit
-    excess, and dt [s]. The phase runs at the blended frequency, as in the engine."""
-    parts, weights, phases = _schedule(start, target, cycles, rate_hz, start_phase)
-    q, excess = joint_goals(profile, hip_y_of(profile), parts, weights, phases)
+    """Joint goals (2, N, 6) of a ramp as the engine plays it at ``rate_hz`` (:meth:`Ramp.ticks`),
+    their limit excess, and dt [s]."""
+    ticks = RampPlan(ramp_cycles=cycles).apply(start, target, start_phase).ticks(rate_hz)
+    q, excess = joint_goals(profile, hip_y_of(profile), ticks.parts, ticks.weights, ticks.phases)
     return q, excess, 1.0 / rate_hz
 
 
@@ -298,10 +270,11 @@ def stand_down_goals(profile: RobotProfile, start: Mixture, target: CompiledGait
     boundary, see :func:`check_transition`): for each boundary phase b the ramp crosses, (b,
     joint goals (2, 1 + M, 6), limit excess). The goals start with the ramp's last tick before
     b, then the M ticks of the stand-down, as the engine plays them."""
-    ramp = _Motion("", *_schedule(start, target, cycles, rate_hz, start_phase))
+    plan = RampPlan(ramp_cycles=cycles, stand_ramp_cycles=stand_cycles)
+    ramp = plan.apply(start, target, start_phase)
     hip_y = hip_y_of(profile)
     out = []
-    for m in _stand_downs(ramp, start, target, cycles, start_phase, stand, stand_cycles, rate_hz):
+    for m in _stand_downs(_Motion.of("", ramp, rate_hz), ramp, plan, stand, rate_hz):
         q, excess = joint_goals(profile, hip_y, m.parts, m.weights, m.phases)
         out.append((m.boundary, q, excess))
     return out
