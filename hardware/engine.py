@@ -1,4 +1,7 @@
-"""The bridge's engine: the gait state machine, one control tick at a time, and its loop.
+"""The bridge's engine: the gait state machine, one control tick at a time.
+
+Over 500 lines: one class whose transitions read each other's state; its parts that stand
+alone are modules of their own (below).
 
 Every tick (``rate_hz``, 100 Hz by default) the engine works out the joint goals, makes them
 safe and hands them to the backend (:class:`~gaitdeck.hardware.backends.base.Backend`)::
@@ -18,12 +21,12 @@ stays inside the joint limits, so no goal ever jumps; torque is never cut (the b
 keep it on). The stabiliser of section 4.4 adds gain x the torso's angular velocity onto
 hip / ankle roll and pitch goals while the gait or the stand pose is followed.
 
-Commands arrive from other threads through :meth:`Engine.submit` and are taken at the start
-of the next tick, so "from the next control tick" is literal. A command submitted with
-``reply=`` is answered from the engine thread with what the engine did (``reply(done,
-reasons, detail)``), so the bridge can answer its client with the engine's decision; one
-submitted with a :class:`Ticket` is carried out only if the engine takes the ticket before
-its sender cancels it (the bridge gave up waiting and told its client so): never both.
+Commands (:mod:`.engine_commands`: typed, or by their wire name) arrive from other threads
+through :meth:`Engine.submit` and are taken at the start of the next tick, so "from the next
+control tick" is literal; one with a ``reply`` is answered from the engine thread with what
+the engine did, so the bridge can answer its client with the engine's decision. The ramps it
+plays are those of :mod:`.ramp_plan`; the heartbeat watchdog is :mod:`.heartbeats`, the
+telemetry ring :mod:`.telemetry_ring`.
 
 Events (applied, refused, standing, estop, fault, fallen, watchdog, interrupted, abandoned)
 go to ``on_event`` from the engine thread; "standing" carries its ``cause`` (opened, stop,
@@ -32,72 +35,43 @@ ramped in; it was not applied, but it is still the set that walks on the next st
 "abandoned": a staged set was dropped (estop, fault, fall) and will not walk unless pushed
 again.
 
-Late ticks. The loop keeps absolute deadlines; after a stall it runs one tick for the whole
-time elapsed (the ticks skipped are counted in ``missed_ticks``). On a real robot that tick
-advances engine time and the backend by the real elapsed time (the robot has moved on
-anyway), but the gait phase by at most one nominal tick (f / rate) and each goal by at most
-``max speed / rate``: through a stall the gait slows down rather than skips ahead, so no goal
-jumps and the phase sequence is the one the transition check (safety.ramp_goals) generates.
-A simulated robot (``backend.simulated_time``, the physics backend) runs in lockstep instead:
-every tick is exactly one nominal dt of simulated time, never one long step with the gait held,
-so the same push gives the same walk on a loaded machine as on an idle one. After a late
-wake-up the ticks it owes run back to back until the simulation is back on real time; only
-what lies more than ``lockstep_catchup_s`` behind is given up (the deadlines are moved on, the
-ticks counted in ``missed_ticks``). ``sim_lag_s`` is how far the simulation is behind real
-time: what was given up plus the lateness of the latest tick. Without the catch-up every
-scheduler delay of a loaded machine (10-50 ms, many a second) added up for good.
+Late ticks. The loop (:mod:`.tick_loop`) keeps absolute deadlines; after a stall it runs one
+tick for the whole time elapsed. On a real robot that tick advances engine time and the
+backend by the real elapsed time (the robot has moved on anyway), but the gait phase by at
+most one nominal tick (f / rate) and each goal by at most ``max speed / rate``: through a
+stall the gait slows down rather than skips ahead, so no goal jumps and the phase sequence is
+the one the transition check (:meth:`.ramp_plan.Ramp.ticks`) generates. A simulated robot
+(``backend.simulated_time``) runs in lockstep instead, every tick one nominal dt.
 
-What a pushed set must be checked against is :meth:`Engine.transition_origin`: the blend at
-the cycle boundary where its ramp would start (after any ramp under way), and the stand pose
-a start would begin from. A set validated against an origin carries it, and the engine
-refuses to stage it if its motion has changed since (another set started ramping in, the
-robot started walking) rather than play a ramp nobody checked.
+What a pushed set must be checked against is :meth:`Engine.transition_origin` (see
+:mod:`.staged_set`).
 """
 
 from __future__ import annotations
 
-import itertools
 import math
-import queue
 import threading
 import time
-from collections import deque
 from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
 
-from ..gait.params import GaitParams
 from ..kinematics.errors import UnreachablePoseError
 from ..kinematics.profile import RobotProfile
 from .backends.base import Backend, JointCommand, Measurement
-from ..gait.player import GAIN_SLICE, CompiledGait, Mixture, hip_y_of, joint_goals, stand_params, sway_params
+from ..gait.player import GAIN_SLICE, CompiledGait, Mixture, hip_y_of, joint_goals
+from .engine_commands import (Command, CommandQueue, Disturb, Estop, Reply, Reset, Stage, Start, Stop, Ticket,
+                              command_of)
+from .heartbeats import Heartbeats
 from .ramp_plan import ENTRY_CYCLES, RAMP_CYCLES, STAND_RAMP_CYCLES, Ramp, RampPlan
+from .staged_set import StagedSet, TransitionOrigin
+from .telemetry_ring import TelemetryRing
+from .tick_loop import TickLoop
 
 STATES = ("starting", "standing", "walking", "estop", "fault", "fallen", "closed")
 #: the status' reason once a stand-down ended, by its cause (the "standing" event's ``cause``)
 STOOD_DOWN = {"stop": "stood down after a stop", "watchdog": "stood down: heartbeat lost (watchdog)"}
-
-
-class Ticket:
-    """A submitted command's claim: taken by the engine or cancelled by its sender, whichever
-    comes first (under a lock, so a command answered "not taken" is never carried out)."""
-
-    def __init__(self):
-        self._lock = threading.Lock()
-        self.state = "pending"
-
-    def _settle(self, to: str) -> bool:
-        with self._lock:
-            if self.state == "pending":
-                self.state = to
-            return self.state == to
-
-    def take(self) -> bool:
-        return self._settle("taken")
-
-    def cancel(self) -> bool:
-        return self._settle("cancelled")
 
 
 @dataclass(frozen=True)
@@ -125,70 +99,6 @@ class EngineConfig:
         return 1.0 / self.rate_hz
 
 
-@dataclass(frozen=True)
-class TransitionOrigin:
-    """Where the ramp into a set staged now would start: what the transition check validates.
-
-    ``walking``: the blend the robot walks at ``phase`` [cycles], the first cycle boundary at
-    which a staged set would start its ramp (a staged set waits for any ramp under way to end);
-    it is always one set (Mixture.single). None if the set can only apply on start (standing,
-    stopping). ``stand``: the stand pose a start would begin from: the one held now, or, while
-    walking, the one a stop before that boundary returns to (the set then applies on start).
-    """
-
-    walking: Mixture | None
-    phase: float
-    stand: CompiledGait
-
-    def covers(self, now: "TransitionOrigin") -> bool:
-        """True if every start ``now`` allows was one of this origin's (gaits by their ``key``:
-        an origin may have crossed a process boundary as a copy)."""
-        walk_ok = now.walking is None or (self.walking is not None and
-                                          [p.key for p in now.walking.parts] == [p.key for p in self.walking.parts])
-        return walk_ok and now.stand.key == self.stand.key
-
-    def describe(self) -> str:
-        if self.walking is None:
-            return f"standing in {self.stand.version}"
-        return f"walking {'+'.join(p.version for p in self.walking.parts)}"
-
-
-@dataclass
-class StagedSet:
-    """A validated set ready to walk: the compiled gait, its stand pose and its entry sway
-    (:func:`gait.player.sway_params`, played first when starting from stand), each with the
-    torque the analysis predicts over its cycle (``CompiledGait.torque_nm``), and the origin
-    it was validated against (None: not checked against the engine's state)."""
-
-    gait: CompiledGait
-    stand: CompiledGait
-    sway: CompiledGait | None = None
-    origin: TransitionOrigin | None = None
-
-    def __post_init__(self):
-        if self.sway is None:
-            self.sway = CompiledGait.of(sway_params(self.gait.params), f"sway:{self.gait.version}")
-
-    @classmethod
-    def of(cls, params: GaitParams, version: str, torque_nm=None, stand_torque_nm=None, sway_torque_nm=None,
-           origin: TransitionOrigin | None = None) -> "StagedSet":
-        return cls(CompiledGait.of(params, version, torque_nm),
-                   CompiledGait.of(stand_params(params), f"stand:{version}", stand_torque_nm),
-                   CompiledGait.of(sway_params(params), f"sway:{version}", sway_torque_nm), origin)
-
-    @property
-    def torque_nm(self) -> np.ndarray | None:
-        return self.gait.torque_nm
-
-    @property
-    def stand_torque_nm(self) -> np.ndarray | None:
-        return self.stand.torque_nm
-
-    @property
-    def sway_torque_nm(self) -> np.ndarray | None:
-        return self.sway.torque_nm
-
-
 class Engine:
     """The gait state machine over one backend. Drive it with :meth:`run` (a real-time
     loop in its own thread, absolute deadlines) or :meth:`tick` (tests, simulated time)."""
@@ -206,7 +116,9 @@ class Engine:
         self._vmax = np.broadcast_to(profile.max_joint_speed_rad_s * self.config.speed_limit_fraction, (2, 6)).copy()
         self._qmin = np.broadcast_to(profile.joint_min_rad, (2, 6))
         self._qmax = np.broadcast_to(profile.joint_max_rad, (2, 6))
-        self._commands: queue.SimpleQueue = queue.SimpleQueue()
+        self._commands = CommandQueue()
+        self._handlers: dict[type, Callable] = {Start: self._start, Stop: self._stop, Estop: self._estop,
+                                                Reset: self._reset, Stage: self._stage, Disturb: self._disturb}
 
         self.state = "starting"
         self.reason = ""
@@ -224,66 +136,68 @@ class Engine:
         #: the last staged set dropped before it walked ({"version", "reason"}), for a start's refusal
         self.abandoned: dict | None = None
         self.faults: list[dict] = []
-        #: [last heartbeat, the reader's last run but one, its last run] on ``clock`` [s] (NaN:
-        #: not yet); a shared array when the heartbeats are read in another process
-        self._beats = beats if beats is not None else [0.0, math.nan, math.nan]
-        self._beats[0] = clock()
+        #: ``beats``: a shared array when the heartbeats are read in another process
+        self.heartbeats = Heartbeats(clock, self.config.heartbeat_timeout_s, self.config.reader_stall_limit_s, beats)
         self.goal = self._stand_goal(stand)
         self.measurement: Measurement | None = None
         self.rate_limited_ticks = 0
-        self.telemetry: deque = deque(maxlen=self.config.telemetry_buffer)
-        self.telemetry_seq = 0
-        self._telemetry_cv = threading.Condition()
-        self.lateness_s: deque = deque(maxlen=200_000)
-        self.missed_ticks = 0
-        self.sim_lag_s = 0.0  # simulated robot: how far the simulation is behind real time [s]
-        self.sim_given_up_s = 0.0  # simulated robot: the part of the lag given up for good [s]
-        self._running = threading.Event()
-        self._thread: threading.Thread | None = None
+        self._telemetry = TelemetryRing(self.config.telemetry_buffer)
+        self.loop = TickLoop(self.config.dt_s, self.config.lockstep_catchup_s)
         self._lock = threading.Lock()  # guards the state snapshot read by other threads
 
     # ------------------------------------------------------------------ commands (any thread)
-    def submit(self, kind: str, **args) -> None:
-        """Queue a command for the next tick: start, stop, estop, reset, stage, disturb. start,
-        stop, reset and stage take ``reply=`` (answered from the engine thread); any takes
-        ``ticket=`` (a :class:`Ticket`: not carried out once its sender cancelled it)."""
-        self._commands.put((kind, args))
+    def submit(self, command: Command | str, ticket: Ticket | None = None, **args) -> None:
+        """Queue a command for the next tick (:mod:`.engine_commands`): a typed one, or its
+        wire name with its fields (``submit("stage", staged=..., reply=...)``). ``ticket``: a
+        :class:`Ticket`, so it is not carried out once its sender cancelled it."""
+        if isinstance(command, str):
+            command = command_of(command, **args)
+        elif args:
+            raise TypeError(f"a typed command takes no fields beside it: {sorted(args)}")
+        self._commands.put(command, ticket)
 
     def new_ticket(self) -> Ticket:
         return Ticket()
 
     @property
     def last_heartbeat(self) -> float:
-        return self._beats[0]
+        return self.heartbeats.last
 
     def heartbeat(self) -> None:
-        self._beats[0] = self.clock()
+        self.heartbeats.beat()
 
     def reader_ran(self) -> None:
-        """Called by the thread that reads the heartbeats (the bridge's server loop) every few
-        ms. Once it has, the watchdog trips only when that reader has run twice after the
-        heartbeat was due and still saw none (a reader stalled with the heartbeats queued
-        unread is not a lost link), or when the reader itself has been silent for
-        ``reader_stall_limit_s`` (it is gone)."""
-        now = self.clock()
-        last = self._beats[2]
-        self._beats[1] = now if math.isnan(last) else last
-        self._beats[2] = now
+        """The heartbeat reader (the bridge's server loop) ran (see :meth:`Heartbeats.reader_ran`)."""
+        self.heartbeats.reader_ran()
 
     def reader_gone(self) -> None:
         """The heartbeat reader will not run again (its process ended): the watchdog trips."""
-        self._beats[1] = self._beats[2] = math.nan
-        self._beats[0] = -math.inf
+        self.heartbeats.reader_gone()
 
-    def _heartbeat_lost(self) -> bool:
-        due = self._beats[0] + self.config.heartbeat_timeout_s
-        now = self.clock()
-        if now <= due:
-            return False
-        before_last = self._beats[1]
-        if math.isnan(before_last) or before_last > due:
-            return True
-        return now > due + self.config.reader_stall_limit_s
+    # telemetry and loop statistics, read by other threads
+    @property
+    def telemetry(self):
+        return self._telemetry.samples
+
+    @property
+    def telemetry_seq(self) -> int:
+        return self._telemetry.seq
+
+    @property
+    def missed_ticks(self) -> int:
+        return self.loop.missed_ticks
+
+    @property
+    def lateness_s(self):
+        return self.loop.lateness_s
+
+    @property
+    def sim_lag_s(self) -> float:
+        return self.loop.sim_lag_s
+
+    @property
+    def sim_given_up_s(self) -> float:
+        return self.loop.sim_given_up_s
 
     # ------------------------------------------------------------------ the tick
     def open(self) -> Measurement:
@@ -302,12 +216,12 @@ class Engine:
         self.tick_index += 1
         self.time_s += elapsed
         self._take_commands()
-        if self.state == "walking" and self.stop_request is None and self._heartbeat_lost():
+        if self.state == "walking" and self.stop_request is None and self.heartbeats.lost():
             self.stop_request = "watchdog"
             self.reason = (f"watchdog: no heartbeat for {self.config.heartbeat_timeout_s:g} s: finishing the step, "
                            "then standing")
             self._event("watchdog", reason=self.reason[len("watchdog: "):],
-                        silent_s=self.clock() - self._beats[0])  # since the last heartbeat
+                        silent_s=self.heartbeats.silent_s())
 
         desired, torque = self._desired(dt)
         if desired is not None and self.state in ("walking", "standing") and self.measurement is not None \
@@ -444,31 +358,26 @@ class Engine:
 
     # ------------------------------------------------------------------ commands, taken per tick
     def _take_commands(self) -> None:
-        while True:
-            try:
-                kind, args = self._commands.get_nowait()
-            except queue.Empty:
-                return
-            ticket = args.pop("ticket", None)
-            if ticket is not None and not ticket.take():
-                continue  # its sender gave up waiting and answered it as not carried out
-            getattr(self, f"_cmd_{kind}")(**args)
+        for command in self._commands.take():
+            self._handlers[type(command)](command)
 
     def _abandon(self, version: str, reason: str) -> None:
         self.abandoned = {"version": version, "reason": reason}
         self._event("abandoned", version=version, reason=reason)
 
-    def _refuse(self, command: str, reasons: list[str], reply) -> None:
+    def _refuse(self, command: str, reasons: list[str], reply: Reply | None) -> None:
         """A command the engine does not carry out in its state: an event for every client, and
         the answer to the one that sent it."""
         self._event("refused", command=command, reasons=reasons)
         if reply is not None:
             reply(False, reasons, self.state)
 
-    def _cmd_stage(self, staged: StagedSet, reply: Callable[[bool, list[str], str], None] | None = None) -> None:
-        """Stage ``staged`` for the next cycle boundary (or the next start). ``reply(staged?,
-        reasons, applies)`` is called from the engine thread with the outcome, so the bridge
-        answers a push with what the engine did, not with what the check said before."""
+    def _stage(self, command: Stage) -> None:
+        """Stage ``command.staged`` for the next cycle boundary (or the next start).
+        ``reply(staged?, reasons, applies)`` is called from the engine thread with the outcome,
+        so the bridge answers a push with what the engine did, not with what the check said
+        before."""
+        staged, reply = command.staged, command.reply
         reasons: list[str] = []
         if self.state in ("estop", "fault", "fallen"):
             reasons = [f"the robot is in {self.state}: reset first"]
@@ -506,7 +415,8 @@ class Engine:
             return ["no parameter set pushed yet: push one first"]
         return []
 
-    def _cmd_start(self, reply=None) -> None:
+    def _start(self, command: Start) -> None:
+        reply = command.reply
         reasons = self.start_refusal()
         if reasons:
             self._refuse("start", reasons, reply)
@@ -533,7 +443,8 @@ class Engine:
         if reply is not None:
             reply(True, [], f"walking {target.version}")
 
-    def _cmd_stop(self, reply=None) -> None:
+    def _stop(self, command: Stop) -> None:
+        reply = command.reply
         if self.state == "walking" and self.stop_request is None:
             self.stop_request = "stop"
             self.reason = "stop: finishing the cycle, then standing"
@@ -546,13 +457,14 @@ class Engine:
         if reply is not None:
             reply(True, [], detail)
 
-    def _cmd_estop(self) -> None:
+    def _estop(self, command: Estop) -> None:
         if self.state == "closed":
             return
         self.faults = []
         self._safe_stop("estop", "e-stop: goals move to the stand pose at the servos' speed limit")
 
-    def _cmd_reset(self, reply=None) -> None:
+    def _reset(self, command: Reset) -> None:
+        reply = command.reply
         if self.state not in ("estop", "fault", "fallen"):
             if reply is not None:
                 reply(True, [], f"nothing to reset ({self.state})")
@@ -570,7 +482,8 @@ class Engine:
         if reply is not None:
             reply(True, [], f"standing (reset from {was})")
 
-    def _cmd_disturb(self, impulse_n_s) -> None:
+    def _disturb(self, command: Disturb) -> None:
+        impulse_n_s = command.impulse_n_s
         try:
             self.backend.push(np.asarray(impulse_n_s, dtype=float))
         except Exception as e:  # noqa: BLE001 - reported, never fatal
@@ -594,31 +507,15 @@ class Engine:
             "torso_position_m": m.torso_position_m, "cop_m": m.cop_m, "foot_force_n": m.foot_force_n,
             "fallen": bool(m.fallen), "late_ms": late_s * 1e3, "compute_ms": compute_s * 1e3,
         }
-        with self._telemetry_cv:
-            self.telemetry_seq += 1
-            sample["seq"] = self.telemetry_seq
-            self.telemetry.append(sample)
-            self._telemetry_cv.notify_all()
+        self._telemetry.add(sample)
 
     def samples_since(self, seq: int, timeout_s: float = 0.0) -> list[dict]:
         """Telemetry samples after ``seq`` (waits up to ``timeout_s`` for one)."""
-        with self._telemetry_cv:
-            if self.telemetry_seq <= seq and timeout_s > 0:
-                self._telemetry_cv.wait(timeout_s)
-            if self.telemetry_seq <= seq:
-                return []
-            n = min(self.telemetry_seq - seq, len(self.telemetry))
-            return list(self.telemetry)[-n:]
+        return self._telemetry.since(seq, timeout_s)
 
     def loop_stats(self, ticks: int = 1000) -> dict:
         """Lateness of the last ``ticks`` ticks [ms], with the counts of ticks run and missed."""
-        # from the end: the deque holds 200 000 values
-        late = np.fromiter(itertools.islice(reversed(self.lateness_s), ticks), float)
-        if late.size == 0:
-            return {"ticks": 0}
-        return {"ticks": self.tick_index, "late_p50_ms": float(np.median(late) * 1e3),
-                "late_p99_ms": float(np.percentile(late, 99) * 1e3), "late_max_ms": float(late.max() * 1e3),
-                "missed_ticks": self.missed_ticks, "sim_lag_s": self.sim_lag_s}
+        return self.loop.stats(ticks, self.tick_index)
 
     def status(self) -> dict:
         # called from other threads: each attribute the engine may set to None is read once
@@ -668,50 +565,19 @@ class Engine:
         """Open the backend and run the loop in its own thread (absolute deadlines)."""
         if self.state == "starting":
             self.open()
-        self._running.set()
-        self._thread = threading.Thread(target=self._loop, name="gaitdeck-engine", daemon=True)
-        self._thread.start()
+        self.loop.start(self.tick, self._loop_error, lockstep=bool(self.backend.simulated_time))
 
     def stop_loop(self, release: bool = False) -> None:
-        self._running.clear()
-        if self._thread is not None:
-            self._thread.join(timeout=5.0)
+        self.loop.stop()
         self.state = "closed"
         self.backend.close(release=release)
 
-    def _loop(self) -> None:
-        dt = self.config.dt_s
-        lockstep = bool(self.backend.simulated_time)  # see "Late ticks" in the module doc
-        t0 = time.perf_counter()
-        k = 0
-        while self._running.is_set():
-            deadline = t0 + k * dt
-            now = time.perf_counter()
-            if deadline > now:
-                time.sleep(deadline - now)
-                now = time.perf_counter()
-            late = now - deadline
-            if lockstep:  # every tick runs, back to back while behind; beyond the catch-up, give up
-                drop = math.ceil((late - self.config.lockstep_catchup_s) / dt - 1e-9)
-                if drop > 0:
-                    t0 += drop * dt
-                    self.missed_ticks += drop
-                    self.sim_given_up_s += drop * dt
-                    late -= drop * dt
-                self.sim_lag_s = self.sim_given_up_s + late
-                elapsed = dt
-            else:  # keep real time: whole ticks missed are skipped and counted
-                skip = int(late // dt)
-                if skip:
-                    self.missed_ticks += skip
-                    k += skip
-                    late -= skip * dt
-                elapsed = (skip + 1) * dt
-            self.lateness_s.append(late)
-            try:
-                self.tick(elapsed, late)
-            except Exception as e:  # noqa: BLE001 - the loop must never die silently
-                self.faults = [{"code": "engine", "message": repr(e), "servo_id": None, "joint": None}]
-                if self.state not in ("fault", "closed"):
-                    self._safe_stop("fault", f"engine error: {e!r}")
-            k += 1
+    def _loop_error(self, e: Exception) -> None:
+        """A tick raised: a fault, never a silent end of the loop."""
+        self.faults = [{"code": "engine", "message": repr(e), "servo_id": None, "joint": None}]
+        if self.state not in ("fault", "closed"):
+            self._safe_stop("fault", f"engine error: {e!r}")
+
+
+__all__ = ["STATES", "STOOD_DOWN", "EngineConfig", "Engine", "StagedSet", "TransitionOrigin", "Ticket", "Ramp",
+           "RampPlan"]

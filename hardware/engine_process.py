@@ -63,7 +63,7 @@ copyreg.pickle(MappingProxyType, lambda m: (_mapping_proxy, (dict(m),)))
 
 
 class SharedTicket:
-    """A :class:`~.engine.Ticket` whose claim lives in shared memory: taken in the child or
+    """A :class:`~.engine_commands.Ticket` whose claim lives in shared memory: taken in the child or
     cancelled in the bridge, whichever comes first."""
 
     def __init__(self, slots, slot: int):

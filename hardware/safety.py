@@ -34,7 +34,7 @@ from ..gait.errors import ParamsError
 from ..gait.params import GaitParams
 from ..kinematics.errors import UnreachablePoseError
 from ..kinematics.profile import JOINTS, LEGS, RobotProfile
-from .engine import StagedSet, TransitionOrigin
+from .staged_set import StagedSet, TransitionOrigin
 from ..gait.player import CompiledGait, Mixture, hip_y_of, joint_goals, stand_params, sway_params
 from .ramp_plan import ENTRY_CYCLES, RAMP_CYCLES, STAND_RAMP_CYCLES, Ramp, RampPlan
 

@@ -525,8 +525,7 @@ def test_a_push_the_engine_does_not_take_is_refused_and_never_staged(bridge, cli
     monkeypatch.setattr(bridge_module, "STAGE_TIMEOUT_S", 0.3)
     op = clients("operator")
     op.acquire_lease()
-    bridge.engine._running.clear()  # the engine loop stops taking commands
-    bridge.engine._thread.join(2.0)
+    bridge.engine.loop.stop(2.0)  # the engine loop stops taking commands
     v = op.push(doc("forward_walk"), "v1")
     assert v["type"] == "refused" and "did not take the set" in v["reasons"][0] and v["code"] == "engine_timeout"
     bridge.engine.tick()  # it comes back: the stale stage is dropped, not walked
@@ -581,8 +580,7 @@ def test_a_command_the_engine_does_not_take_is_answered_and_never_carried_out(br
     op = clients("operator")
     op.acquire_lease()
     assert op.push(doc("forward_walk"), "v1")["type"] == "accepted"
-    bridge.engine._running.clear()  # the engine loop stops taking commands
-    bridge.engine._thread.join(2.0)
+    bridge.engine.loop.stop(2.0)  # the engine loop stops taking commands
     with pytest.raises(BridgeError) as info:
         op.start()
     assert info.value.code == "engine_timeout" and "did not take the start within 0.3 s" in info.value.message
@@ -673,7 +671,7 @@ def test_loop_stats_read_only_the_last_ticks(bridge):
             raise AssertionError("walked all of lateness_s")
 
     late = NoFullWalk(np.linspace(0.0, 2e-3, 200_000), maxlen=200_000)
-    bridge.engine.lateness_s = late
+    bridge.engine.loop.lateness_s = late
     stats = bridge.loop_stats()
     last = np.linspace(0.0, 2e-3, 200_000)[-1000:]
     assert stats["late_p50_ms"] == pytest.approx(np.median(last) * 1e3)

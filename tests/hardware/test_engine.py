@@ -851,11 +851,11 @@ def test_real_time_loop_keeps_absolute_deadlines_and_survives_an_error(profile):
         ticks = engine.tick_index + engine.missed_ticks
         assert engine.state == "fault" and engine.faults[0]["code"] == "engine"
         assert "bus exploded" in engine.reason
-        assert engine._thread.is_alive()
+        assert engine.loop.alive
     finally:
         engine.stop_loop()
     assert backend.closed and engine.state == "closed"
-    assert not engine._thread.is_alive()
+    assert not engine.loop.alive
     # absolute deadlines: ticks (run + counted as missed) follow the wall clock, and engine time too
     assert abs(ticks - elapsed * 100.0) <= 3 + 0.1 * elapsed * 100.0
     assert engine.time_s == pytest.approx(engine.tick_index * 0.01 + engine.missed_ticks * 0.01, abs=1e-6)
@@ -867,7 +867,7 @@ def test_real_time_loop_keeps_absolute_deadlines_and_survives_an_error(profile):
 
 
 def test_a_late_tick_moves_the_gait_one_tick_and_the_backend_the_real_time(profile):
-    """After a stall the loop runs one tick for the whole elapsed time (Engine._loop passes
+    """After a stall the loop runs one tick for the whole elapsed time (TickLoop passes
     (skip + 1) dt): engine time and the backend advance by it, but the phase by f dt and each
     goal by at most vmax dt of one nominal tick. The gait slows through a stall; it skipped
     ahead (12 ticks of gait at once) with the clamp widened to 12 vmax dt."""

@@ -220,7 +220,7 @@ TALL, LOW = params_of("march_in_place", hip_height=0.66), params_of("march_in_pl
 
 def test_the_start_is_checked_from_the_stand_pose_the_robot_holds(profile):
     """Standing in a tall set's stand pose, a low set is pushed with a quick entry (0.2 cycle).
-    The engine starts from the pose it holds (Engine._cmd_start), not from the new set's own:
+    The engine starts from the pose it holds (ramp_plan.RampPlan.start, which Engine._start plays), not from the new set's own:
     from its own pose the sway-in is slow (the old check passed), from the tall pose the knees
     would need more than the servos give, and the played entry indeed hits the speed clamp."""
     engine_cfg, safety = EngineConfig(entry_cycles=0.2), SafetyConfig(entry_cycles=0.2)
