@@ -67,6 +67,7 @@ from .heartbeats import Heartbeats
 from .ramp_plan import ENTRY_CYCLES, RAMP_CYCLES, STAND_RAMP_CYCLES, Ramp, RampPlan
 from .staged_set import StagedSet, TransitionOrigin
 from .telemetry_ring import TelemetryRing
+from .telemetry_sample import TelemetrySample
 from .tick_loop import TickLoop
 
 STATES = ("starting", "standing", "walking", "estop", "fault", "fallen", "closed")
@@ -497,17 +498,14 @@ class Engine:
 
     def _record(self, m: Measurement, late_s: float, compute_s: float) -> None:
         ramp = self.ramp
-        sample = {
-            "t": self.time_s, "tick": self.tick_index, "state": self.state, "phase": self.phase,
-            "applied_version": self.applied_version,
-            "ramp": None if ramp is None else {"kind": ramp.kind, "version": ramp.target.version,
-                                               "progress": ramp.weight(self.phase)},
-            "goal_rad": self.goal, "measured_rad": m.position_rad, "current_a": m.current_a,
-            "gyro_rad_s": m.gyro_rad_s, "accel_m_s2": m.accel_m_s2, "torso_quat_wxyz": m.torso_quat_wxyz,
-            "torso_position_m": m.torso_position_m, "cop_m": m.cop_m, "foot_force_n": m.foot_force_n,
-            "fallen": bool(m.fallen), "late_ms": late_s * 1e3, "compute_ms": compute_s * 1e3,
-        }
-        self._telemetry.add(sample)
+        sample = TelemetrySample(
+            t=self.time_s, tick=self.tick_index, state=self.state, phase=self.phase,
+            applied_version=self.applied_version, ramp=None if ramp is None else ramp.describe(self.phase),
+            goal_rad=self.goal, measured_rad=m.position_rad, current_a=m.current_a, gyro_rad_s=m.gyro_rad_s,
+            accel_m_s2=m.accel_m_s2, torso_quat_wxyz=m.torso_quat_wxyz, torso_position_m=m.torso_position_m,
+            cop_m=m.cop_m, foot_force_n=m.foot_force_n, fallen=bool(m.fallen), late_ms=late_s * 1e3,
+            compute_ms=compute_s * 1e3)
+        self._telemetry.add(sample.to_dict())
 
     def samples_since(self, seq: int, timeout_s: float = 0.0) -> list[dict]:
         """Telemetry samples after ``seq`` (waits up to ``timeout_s`` for one)."""
@@ -526,8 +524,7 @@ class Engine:
             "applied_version": self.applied_version,
             "staged_version": None if staged is None else staged.gait.version,
             "walking_version": None if walk is None else walk.gait.version,
-            "ramp": None if ramp is None else {"kind": ramp.kind, "version": ramp.target.version,
-                                               "progress": ramp.weight(phase)},
+            "ramp": None if ramp is None else ramp.describe(phase),
             "stop_request": self.stop_request, "faults": list(self.faults),
             "rate_hz": self.config.rate_hz, "missed_ticks": self.missed_ticks,
             "rate_limited_ticks": self.rate_limited_ticks, "backend": self.backend.describe(),

@@ -62,6 +62,10 @@ class Ramp:
             return 1.0
         return float(smoothstep((phase - self.start_phase) / self.length_cycles))
 
+    def describe(self, phase: float) -> dict:
+        """What the status and the telemetry say of it at ``phase``: kind, target, progress."""
+        return {"kind": self.kind, "version": self.target.version, "progress": self.weight(phase)}
+
     def mix_at(self, phase: float) -> Mixture:
         """The blend walked at ``phase``."""
         return self.start.blend_to(self.target, self.weight(phase))

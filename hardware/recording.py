@@ -2,9 +2,10 @@
 
 Channels (JSON messages, ``jsonschema`` schemas):
 
-- ``/robot/telemetry`` (``gaitdeck.RobotTelemetry``): one message per control tick: phase,
-  state, applied version, commanded and measured joints [rad], currents [A], IMU, centre of
-  pressure, fall flag, loop lateness.
+- ``/robot/telemetry`` (``gaitdeck.RobotTelemetry``): one message per control tick (its
+  fields: :class:`~.telemetry_sample.TelemetrySample`): phase, state, applied version,
+  commanded and measured joints [rad], currents [A], IMU, centre of pressure, fall flag,
+  loop lateness.
 - ``/robot/events`` (``gaitdeck.RobotEvent``): applied, staged, standing, estop, fault, ...
 - ``/robot/pushes`` (``gaitdeck.RobotPush``): every pushed parameter set and its verdict.
 - ``/robot/torso`` (``foxglove.FrameTransform``, world -> torso) when the backend measures the
@@ -29,6 +30,7 @@ from pathlib import Path
 
 from ..gait.jsonable import to_jsonable
 from .foxglove_messages import FRAME_TRANSFORM_SCHEMA, frame_transform
+from .telemetry_sample import TELEMETRY_SCHEMA
 
 log = logging.getLogger("gaitdeck.recording")
 #: a chunk is ended (compressed, indexed, written) once its first message is this old: what a
@@ -40,20 +42,6 @@ CHUNK_BYTES = 256 * 1024
 #: (about 0.2 s of a 100 Hz bridge's telemetry), and nothing ends one when messages stop
 FALLBACK_CHUNK_BYTES = 16 * 1024
 
-_NUM_ARRAY = {"type": ["array", "null"], "items": {"type": ["number", "null", "array"]}}
-TELEMETRY_SCHEMA = {
-    "title": "gaitdeck.RobotTelemetry", "type": "object",
-    "description": "one control tick of the bridge (SI units; joints as [leg][joint], legs right, left; Table 2.1 angles)",
-    "properties": {
-        "t": {"type": "number", "description": "engine time [s]"}, "tick": {"type": "integer"},
-        "seq": {"type": "integer"}, "state": {"type": "string"}, "phase": {"type": "number", "description": "[cycles]"},
-        "applied_version": {"type": ["string", "null"]}, "ramp": {"type": ["object", "null"]},
-        "goal_rad": _NUM_ARRAY, "measured_rad": _NUM_ARRAY, "current_a": _NUM_ARRAY,
-        "gyro_rad_s": _NUM_ARRAY, "accel_m_s2": _NUM_ARRAY, "torso_quat_wxyz": _NUM_ARRAY,
-        "torso_position_m": _NUM_ARRAY, "cop_m": _NUM_ARRAY, "foot_force_n": _NUM_ARRAY,
-        "fallen": {"type": "boolean"}, "late_ms": {"type": "number"}, "compute_ms": {"type": "number"},
-    },
-}
 EVENT_SCHEMA = {"title": "gaitdeck.RobotEvent", "type": "object",
                 "properties": {"event": {"type": "string"}, "time_s": {"type": "number"}, "state": {"type": "string"}}}
 PUSH_SCHEMA = {"title": "gaitdeck.RobotPush", "type": "object",

@@ -36,6 +36,7 @@ import numpy as np
 
 from ..gait.params import GaitParams
 from ..hardware.client import BridgeClient, BridgeError, bridge_url_problem
+from ..hardware.telemetry_sample import SHAPES
 from ..kinematics.errors import GaitdeckError
 from ..kinematics.profile import JOINTS, RobotProfile
 
@@ -58,9 +59,6 @@ class RobotLinkError(GaitdeckError):
         self.kind, self.message, self.reasons, self.field, self.detail = kind, message, reasons or [], field, detail
 
 
-#: telemetry fields with a fixed shape: (legs, joints) or a vector; each value may be null
-_SHAPED = {"goal_rad": (2, 6), "measured_rad": (2, 6), "current_a": (2, 6), "gyro_rad_s": (3,), "accel_m_s2": (3,),
-           "torso_quat_wxyz": (4,), "torso_position_m": (3,), "cop_m": (2,), "foot_force_n": (2,)}
 
 
 def _number_or_null(v) -> bool:
@@ -86,7 +84,7 @@ def telemetry_sample_problem(s) -> str | None:
     t = s.get("t")
     if isinstance(t, bool) or not isinstance(t, (int, float)) or not math.isfinite(t):
         return f"t is {t!r}, not a finite time [s]"
-    for key, shape in _SHAPED.items():
+    for key, shape in SHAPES.items():  # each value may be null
         if not _shaped(s.get(key), shape):
             return f"{key} is not null or {' x '.join(map(str, shape))} numbers"
     if not _number_or_null(s.get("phase")):
