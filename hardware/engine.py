@@ -250,8 +250,8 @@ class Engine:
         if self.state != "walking":
             return None, None
         old = self.phase
-        mix = self._effective_mix(old)
-        new = old + mix.frequency_hz * dt
+        ramp = self.ramp
+        new = old + self.mix.frequency_hz * dt if ramp is None else ramp.next_phase(old, dt)
         self._boundaries(old, new)
         self.phase = new
         mix = self._effective_mix(new)

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -70,9 +71,21 @@ class Ramp:
         """The blend walked at ``phase``."""
         return self.start.blend_to(self.target, self.weight(phase))
 
+    @cached_property
+    def _frequencies_hz(self) -> tuple[float, float]:
+        return self.start.frequency_hz, Mixture.single(self.target).frequency_hz
+
+    def _frequency_of_weight(self, a: float) -> float:
+        f_start, f_target = self._frequencies_hz
+        return (1.0 - a) * f_start + a * f_target
+
+    def frequency_hz(self, phase: float) -> float:
+        """The blend's frequency at ``phase`` [Hz]: (1 - a) f(start) + a f(target)."""
+        return self._frequency_of_weight(self.weight(phase))
+
     def next_phase(self, phase: float, dt_s: float) -> float:
         """The phase one tick of ``dt_s`` [s] later: the blend's frequency at ``phase``."""
-        return phase + self.mix_at(phase).frequency_hz * dt_s
+        return phase + self.frequency_hz(phase) * dt_s
 
     @property
     def last(self) -> "Ramp":
@@ -117,7 +130,7 @@ class Ramp:
             progress.append(a)
             if a >= 1.0:
                 break
-            phase = self.next_phase(phase, dt)
+            phase += self._frequency_of_weight(a) * dt  # next_phase, the weight known
         a = np.array(progress)[:, None]
         return RampTicks(parts, (1 - a) * w0 + a * wt, np.array(phases))
 

@@ -146,3 +146,14 @@ def test_the_plan_of_a_config_and_the_defaults_agree():
     assert RampPlan() == RampPlan(ramp_cycles=2.0, stand_ramp_cycles=0.5, entry_cycles=2.0)
     assert RampPlan.of(EngineConfig(ramp_cycles=3.0, stand_ramp_cycles=1.0, entry_cycles=0.0)) == \
         RampPlan(3.0, 1.0, 0.0)
+
+
+def test_the_frequency_is_the_weighted_one_of_start_and_target():
+    """Start 1/4 at 0.5 Hz + 3/4 at 1 Hz (0.875 Hz), target 2 Hz: at weight 1/2, 1.4375 Hz;
+    the blend the feet follow there has that frequency too."""
+    a, b, c = gait("march_in_place", 0.5), gait("forward_walk", 1.0), gait("turn_left", 2.0)
+    ramp = Ramp(Mixture((a, b), (0.25, 0.75)), c, 0.0, 1.0, "apply")
+    assert ramp.frequency_hz(0.0) == pytest.approx(0.875) and ramp.frequency_hz(1.0) == pytest.approx(2.0)
+    assert ramp.frequency_hz(0.5) == pytest.approx(1.4375)
+    assert ramp.mix_at(0.5).frequency_hz == pytest.approx(1.4375)
+    assert ramp.next_phase(0.5, 0.1) == pytest.approx(0.5 + 0.14375)
