@@ -32,6 +32,7 @@ from typing import Any, Callable
 from websockets.exceptions import ConnectionClosed, InvalidURI, WebSocketException
 from websockets.sync.client import connect
 
+from ..kinematics.errors import GaitdeckError
 from . import protocol as P
 
 log = logging.getLogger("gaitdeck.bridge.client")
@@ -67,11 +68,11 @@ def bridge_url_problem(url) -> str | None:
     return None
 
 
-class _BadFrame(Exception):
+class _BadFrame(GaitdeckError):
     """A frame no bridge sends: the link is closed (what else it says cannot be trusted)."""
 
 
-class BridgeError(Exception):
+class BridgeError(GaitdeckError):
     """A refused or failed bridge call: ``code`` (protocol error code or "link") and message."""
 
     def __init__(self, code: str, message: str, field: str | None = None, reply: dict | None = None):

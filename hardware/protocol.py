@@ -46,6 +46,7 @@ from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, ValidationError
 
 from ..gait.jsonable import to_jsonable
 from ..kinematics.documents import DocumentError, Limits, parse_json, quote
+from ..kinematics.errors import GaitdeckError
 
 PROTOCOL_VERSION = 1
 MAX_MESSAGE_BYTES = 256 * 1024
@@ -144,7 +145,7 @@ REFUSAL_CODES = {
 }
 
 
-class ProtocolError(Exception):
+class ProtocolError(GaitdeckError):
     """A message the bridge cannot take: code (:data:`ERROR_CODES`), message and the field at
     fault; ``extra`` fields go into the error answer as they are (``reasons``, ``state``)."""
 

@@ -1,14 +1,21 @@
-"""Errors of the robot side of the computation.
+"""Errors of the robot side of the computation, and the root of every gaitdeck error.
 
 One base class, subclasses that carry their data (leg, time, value and bound), so the CLI,
-the API and the bridge can say exactly what is wrong and where.
+the API and the bridge can say exactly what is wrong and where. :class:`GaitdeckError` lives
+here because ``kinematics`` is the lowest layer: every layer imports down to it, and this
+module imports nothing (``gaitdeck.kinematics`` loads its other modules lazily), so the
+Dynamixel codec and the emulated chain's child process pay nothing for it.
 """
 
 from __future__ import annotations
 
 
 class GaitdeckError(Exception):
-    """Base of every error gaitdeck raises on purpose."""
+    """Base of every error gaitdeck raises on purpose, in every layer (the wire protocol's,
+    the bridge client's, the backends', the Dynamixel codec's too).
+
+    A subclass that callers also catch as a built-in kind keeps that kind as a second base
+    (``InputError`` is a ``ValueError``; ``UnknownModelError`` a ``KeyError``)."""
 
 
 class InputError(GaitdeckError, ValueError):

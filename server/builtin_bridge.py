@@ -21,6 +21,7 @@ import threading
 import time
 from collections import deque
 
+from ..kinematics.errors import GaitdeckError
 from ..kinematics.profile import RobotProfile
 
 #: MuJoCo model build and a Python start on a loaded 2-core machine [s]
@@ -29,7 +30,7 @@ START_TIMEOUT_S = 120.0
 STOP_TIMEOUT_S = 15.0
 
 
-class BuiltinBridgeError(RuntimeError):
+class BuiltinBridgeError(GaitdeckError, RuntimeError):
     """The child did not start; the message carries the end of its output."""
 
 

@@ -14,7 +14,7 @@ import sys
 from pathlib import Path
 
 from ..hardware.user_dirs import user_dir
-from ..kinematics.errors import InputError
+from ..kinematics.errors import GaitdeckError, InputError
 
 
 def port_is_free(host: str, port: int) -> tuple[bool, str]:
@@ -77,7 +77,7 @@ def attach_robot(ctx, robot: str | None, token_file: str | None) -> str:
         return f"robot not connected: the built-in robot failed to start: {e!r}"
 
 
-class _Terminated(Exception):
+class _Terminated(GaitdeckError):
     """SIGTERM, re-raised by uvicorn after its shutdown (or during start-up)."""
 
 

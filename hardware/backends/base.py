@@ -17,8 +17,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ...kinematics.errors import GaitdeckError
 
-class BackendError(Exception):
+
+class BackendError(GaitdeckError):
     """The backend cannot start or go on (device missing, model cannot be built...)."""
 
 

@@ -8,11 +8,13 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
+from ...kinematics.errors import GaitdeckError
+
 if TYPE_CHECKING:
     from .packets import Protocol
 
 
-class DynamixelError(Exception):
+class DynamixelError(GaitdeckError):
     """Base of the errors of the Dynamixel wire protocol and of the emulated servo chain."""
 
     def __reduce__(self):
