@@ -2,11 +2,19 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from ..kinematics.profile import RobotProfile
 from .session import TuningSession
+
+if TYPE_CHECKING:  # names only: the routers need none of viser, websockets or the store's files to load
+    from ..gait.params import GaitParams
+    from .dashboard import Dashboard
+    from .robot_link import RobotLink
+    from .security import Policy
+    from .store import PresetStore
 
 
 @dataclass
@@ -16,8 +24,12 @@ class AppContext:
     profile: RobotProfile
     session: TuningSession
     data_dir: Path
-    store: object = None  # server.store.PresetStore, set by main
-    dashboard: object = None  # server.dashboard.Dashboard, or None (API only, e.g. in tests)
-    robot: object = None  # server.robot_link.RobotLink (made on first use if main did not)
-    security: object = None  # server.security.Policy: who may talk to the app (set by main)
-    extras: dict = field(default_factory=dict)
+    store: PresetStore | None = None  # opened by main (``server.files.store_of`` opens it if not)
+    dashboard: Dashboard | None = None  # None: API only (e.g. in tests)
+    robot: RobotLink | None = None  # made on first use if main did not
+    security: Policy | None = None  # who may talk to the app (set by main)
+    #: what POST /api/params/reset goes back to: the session's set and its name when the
+    #: routers were installed (before anyone changed it)
+    start_params: GaitParams | None = None
+    start_name: str | None = None
+    urdf: str | None = None  # the profile's URDF, made on the first GET /api/urdf

@@ -42,12 +42,9 @@ def build(host: str, profile_path: str | None, data_dir: str | None, dashboard: 
 
     ctx = AppContext(profile=profile, session=TuningSession(profile), data_dir=ddir,
                      security=policy if policy is not None else serve_policy(host, 8080))
-    try:
-        from .store import PresetStore
+    from .store import PresetStore
 
-        ctx.store = PresetStore(ddir)
-    except ImportError:  # the store comes with the presets API
-        ctx.store = None
+    ctx.store = PresetStore(ddir)
     if dashboard:
         from .dashboard import Dashboard
 

@@ -20,8 +20,8 @@ from . import analysis, bodies, bounds, errors, files, health, params, presets, 
 
 def install_routers(app: FastAPI, ctx: AppContext) -> None:
     # What "reset" goes back to: the set the session holds before anyone changed it.
-    ctx.extras.setdefault("start_params", ctx.session.params)
-    ctx.extras.setdefault("start_name", ctx.session.name)
+    if ctx.start_params is None:
+        ctx.start_params, ctx.start_name = ctx.session.params, ctx.session.name
     errors.install(app)
     for module in (health, robot, bounds, params, analysis, presets, files, robot_control):
         app.include_router(module.router, prefix="/api")

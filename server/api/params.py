@@ -24,7 +24,7 @@ from ..files import apply_set
 from ..session import UNNAMED
 from ..store import NAME_PATTERN
 from .bodies import GAIT_PARAMS_REF, PARAMS_FILE_SCHEMA, YAML_FILE_SCHEMA, read_set_body, schema_ref
-from .deps import get_ctx, get_store, start_params
+from .deps import get_ctx, get_store
 from .errors import error_responses
 
 router = APIRouter(tags=["params"])
@@ -121,5 +121,5 @@ def reset(req: ResetRequest | None = Body(default=None), ctx: AppContext = Depen
     """Make a preset (built-in or saved) the live set, or with no body the set the session
     started with. Undoable like any change."""
     if req is None or req.preset is None:
-        return apply_params(ctx, start_params(ctx), "reset to the start set", name=ctx.extras.get("start_name"))
+        return apply_params(ctx, ctx.start_params, "reset to the start set", name=ctx.start_name)
     return apply_params(ctx, get_store(ctx).params(req.preset), f"reset to {req.preset}", name=req.preset)

@@ -25,11 +25,11 @@ def get_profile(ctx: AppContext = Depends(get_ctx)) -> dict:
                              "description": "the URDF (the model pinocchio uses)"}})
 def get_urdf(ctx: AppContext = Depends(get_ctx)) -> Response:
     """The URDF of the profile: the same model pinocchio uses for COM and inverse dynamics."""
-    urdf = ctx.extras.get("urdf")
-    if urdf is None:
+    if ctx.urdf is None:
         from ...kinematics.robot_model import urdf_from_profile
 
-        urdf = ctx.extras["urdf"] = urdf_from_profile(ctx.profile)
+        ctx.urdf = urdf_from_profile(ctx.profile)
+    urdf = ctx.urdf
     filename = safe_file_stem(ctx.profile.name, "robot") + ".urdf"
     return Response(urdf, media_type="application/xml",
                     headers={"Content-Disposition": f'inline; filename="{filename}"'})
