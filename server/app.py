@@ -15,6 +15,7 @@ from .security import install as install_security
 
 def create_app(ctx: AppContext) -> FastAPI:
     from .api import install_routers
+    from .api.errors import DEFAULT_RESPONSES
 
     @asynccontextmanager
     async def lifespan(app: FastAPI):
@@ -26,7 +27,7 @@ def create_app(ctx: AppContext) -> FastAPI:
             if ctx.dashboard is not None:
                 ctx.dashboard.stop()
 
-    app = FastAPI(title="gaitdeck", version="0.1.0", lifespan=lifespan,
+    app = FastAPI(title="gaitdeck", version="0.1.0", lifespan=lifespan, responses=DEFAULT_RESPONSES,
                   description="Tune sinusoidal humanoid gaits (J. Han's method, CHARLI-2): analysis, presets, export.")
     app.state.ctx = ctx
     app.add_middleware(BodyLimits)

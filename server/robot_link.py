@@ -59,8 +59,9 @@ class RobotLinkError(GaitdeckError):
 
 
 #: telemetry fields with a fixed shape: (legs, joints) or a vector; each value may be null
-_SHAPED = {"goal_rad": (2, 6), "measured_rad": (2, 6), "current_a": (2, 6), "gyro_rad_s": (3,), "accel_m_s2": (3,),
-           "torso_quat_wxyz": (4,), "torso_position_m": (3,), "cop_m": (2,), "foot_force_n": (2,)}
+TELEMETRY_SHAPES = {"goal_rad": (2, 6), "measured_rad": (2, 6), "current_a": (2, 6), "gyro_rad_s": (3,),
+                    "accel_m_s2": (3,), "torso_quat_wxyz": (4,), "torso_position_m": (3,), "cop_m": (2,),
+                    "foot_force_n": (2,)}
 
 
 def _number_or_null(v) -> bool:
@@ -86,7 +87,7 @@ def telemetry_sample_problem(s) -> str | None:
     t = s.get("t")
     if isinstance(t, bool) or not isinstance(t, (int, float)) or not math.isfinite(t):
         return f"t is {t!r}, not a finite time [s]"
-    for key, shape in _SHAPED.items():
+    for key, shape in TELEMETRY_SHAPES.items():
         if not _shaped(s.get(key), shape):
             return f"{key} is not null or {' x '.join(map(str, shape))} numbers"
     if not _number_or_null(s.get("phase")):

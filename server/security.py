@@ -315,10 +315,17 @@ async def _answer(send, status: int, body: bytes, extra: list | None = None) -> 
 def install(app, policy: Policy) -> None:
     """The middleware (outermost: before the body is read) and ``GET /api/csrf``."""
     from fastapi import APIRouter
+    from pydantic import BaseModel, ConfigDict, Field
+
+    class CsrfToken(BaseModel):
+        model_config = ConfigDict(extra="forbid")
+
+        header: str = Field(description="the header a multipart upload carries the token in")
+        csrf_token: str
 
     router = APIRouter(tags=["security"])
 
-    @router.get("/csrf")
+    @router.get("/csrf", response_model=CsrfToken)
     def csrf_token() -> dict:
         """The value of the ``X-Gaitdeck-CSRF`` header a multipart upload needs."""
         return {"header": CSRF_HEADER, "csrf_token": policy.csrf_token}

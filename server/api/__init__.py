@@ -6,7 +6,9 @@ robot-aware ranges of the stance fields), params (GET / PUT
 (GET /api/presets, GET / PUT / DELETE /api/presets/{name}), files (GET /api/export,
 POST /api/import), robot_control (GET /api/robot, POST /api/robot/connect, push, start,
 stop, estop, reset, disturb, record; GET /api/robot/telemetry, /api/robot/recording). Routers translate HTTP to the domain layer (session, store, export)
-and back; ``errors`` maps the domain errors to status codes in one place.
+and back; ``errors`` maps the domain errors to status codes in one place. Every answer has a
+response model (``json_models`` holds those of the domain's documents), errors the one
+``ErrorBody``, so the OpenAPI spec types them all.
 """
 
 from __future__ import annotations

@@ -8,9 +8,11 @@ from typing import Annotated, Any, Literal
 
 import numpy as np
 from fastapi import APIRouter, Body, Depends, Query
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from fastapi.responses import Response
+from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, create_model, model_validator
 
 from ...gait.analysis import analyze
+from ...gait.analysis_options import AnalysisOptions
 from ...gait.params import GaitParams
 from ...kinematics.leg_fk import foot_pose_in_hip
 from ...kinematics.leg_ik import solve_leg_ik
@@ -20,6 +22,8 @@ from ..files import analysis_options
 from .bodies import read_set_body
 from .deps import get_ctx
 from .errors import error_responses
+from .json_models import (Energy, FootprintModel, ResponseModel, SummaryModel, WarningModel,
+                          array_fields)
 
 router = APIRouter(tags=["analysis"])
 
@@ -56,17 +60,43 @@ ANALYZE_BODY = {
 }
 
 
+class _CycleDoc(ResponseModel):
+    profile: str = Field(description="the robot profile analysed with")
+    params: GaitParams
+    options: AnalysisOptions
+    summary: SummaryModel
+    warnings: list[WarningModel] = Field(description="located problems, each with its time, leg and joint")
+    footprints: list[FootprintModel] = Field(description="where each foot stood, one per contact in the cycle")
+    energy: Energy
+    legs: list[str] = Field(description="the order of the leg axis")
+    joint_names: list[str] = Field(description="the order of the joint axis (Table 2.1)")
+    session_version: int | None = Field(description="the session version analysed; null for a set from the body")
+
+
+#: what POST /api/analyze answers: ``GaitResult.to_dict`` with every array, and the version
+CycleAnalysis = create_model("CycleAnalysis", __base__=_CycleDoc, __module__=__name__,
+                             __doc__="Every array of one analysed cycle (n samples) with its summary.",
+                             **array_fields())
+
+
 def _body_to_request(body: Any) -> tuple[GaitParams | None, float | None]:
     """Dispatch the analyze body: nothing / {} / bare set / file envelope / AnalyzeRequest."""
     got = read_set_body(body, AnalyzeRequest)
     return got.params, getattr(got.wrapper, "sample_rate_hz", None)
 
 
-@router.post("/analyze", openapi_extra=ANALYZE_BODY, responses=error_responses(422))
+# Documented, not validated on the way out: at 1 kHz the answer is ~6 MB, and validating it
+# doubles the time the answer takes, so the document is written as it is, by pydantic's JSON
+# writer (the fuzz test checks the answers against the spec).
+_DOCUMENT = TypeAdapter(dict)
+
+
+@router.post("/analyze", response_model=None, openapi_extra=ANALYZE_BODY,
+             responses={200: {"model": CycleAnalysis, "description": "the analysed cycle"}, **error_responses(422)})
 def analyze_cycle(body: Any = Body(default=None),
                   sample_rate_hz: float | None = Query(default=None, ge=MIN_RATE_HZ, le=MAX_RATE_HZ,
                                                        allow_inf_nan=False, description=RATE_DESCRIPTION),
-                  ctx: AppContext = Depends(get_ctx)) -> dict:
+                  ctx: AppContext = Depends(get_ctx)) -> Response:
     """The whole analysed cycle: time, feet poses, joint angles (Table 2.1 convention, JOINTS
     order, legs right then left), COM, the LIPM / multi-mass / exact ZMPs, margins,
     footprints, torques, currents, energy, summary and located warnings (every array of
@@ -82,7 +112,7 @@ def analyze_cycle(body: Any = Body(default=None),
     result = analyze(params, ctx.profile, analysis_options(ctx, rate))
     doc = result.to_dict(arrays=True)
     doc["session_version"] = version  # the session version analysed, None for a set from the body
-    return doc
+    return Response(_DOCUMENT.dump_json(doc), media_type="application/json")
 
 
 # --- IK ----------------------------------------------------------------------------------

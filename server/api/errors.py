@@ -9,6 +9,7 @@ Every error body has the same shape: ``{"detail": "...", "errors": [{"field", "r
 from __future__ import annotations
 
 import re
+from typing import Any
 
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
@@ -37,10 +38,19 @@ class FieldError(BaseModel):
 
 
 class ErrorBody(BaseModel):
-    """The body of every 4xx / 5xx answer."""
+    """The body of every 4xx / 5xx answer; the optional fields come with the errors named."""
 
     detail: str
     errors: list[FieldError] = Field(default_factory=list)
+    unreachable: dict[str, Any] | None = Field(default=None, description="an unreachable pose: leg, time_s, "
+                                                                         "deficit_m, message (422)")
+    current_version: int | None = Field(default=None, description="a version conflict: the live set's version (409)")
+    set_version: int | None = Field(default=None, description="a version conflict: the version of the live "
+                                                              "set's last change (409)")
+    file: str | None = Field(default=None, description="an unreadable preset: its file (409)")
+    kind: str | None = Field(default=None, description="a robot error: not_connected, lease, recording, state, "
+                                                       "refused, bad_url, auth, not_recorded or link")
+    verdict: dict[str, Any] | None = Field(default=None, description="a refused or unknown push: the bridge's verdict")
 
 
 def error_responses(*codes: int) -> dict:
@@ -50,6 +60,11 @@ def error_responses(*codes: int) -> dict:
             415: "unsupported media type", 422: "invalid field (path and reason) or unreachable pose",
             503: "the analysis did not finish in time, or the link to the robot bridge failed"}
     return {c: {"model": ErrorBody, "description": what.get(c, "error")} for c in codes}
+
+
+#: every operation's other refusals, in the one body shape: the door's 401 / 403 / 415
+#: (``server.security``), 413 (``server.limits``), and FastAPI's own 4xx
+DEFAULT_RESPONSES = {"4XX": {"model": ErrorBody, "description": "refused (any other 4xx, same body)"}}
 
 
 def _fold(loc: str, msg: str) -> tuple[str, str]:

@@ -12,14 +12,17 @@ from fastapi.responses import Response
 from pydantic import BaseModel, Field
 
 from ...gait.errors import ParamsError
+from ...gait.params import GaitParams
 from ..context import AppContext
 from ..files import ParamsFile, export_set, format_of_filename, import_set, read_params_bytes
 from ..limits import MAX_BODY_BYTES as MAX_IMPORT_BYTES
 from ..store import MAX_DESCRIPTION, NAME_PATTERN
 from .analysis import MAX_RATE_HZ, MIN_RATE_HZ, RATE_DESCRIPTION
+from .bodies import PARAMS_FILE_SCHEMA
 from .deps import get_ctx
 from .errors import ErrorBody, PayloadTooLargeError, error_responses
-from .params import state_doc
+from .params import LiveSet, state_doc
+from .presets import PresetInfoModel
 
 router = APIRouter(tags=["files"])
 _JSON_TYPES = ("application/json",)
@@ -30,7 +33,7 @@ _YAML_TYPES = ("application/yaml", "application/x-yaml", "text/yaml", "text/x-ya
 
 @router.get("/export", response_class=Response, responses={
     200: {"description": "the file, as a download (Content-Disposition: attachment)",
-          "content": {"application/json": {}, "application/yaml": {"schema": {"type": "string"}},
+          "content": {"application/json": {"schema": PARAMS_FILE_SCHEMA}, "application/yaml": {"schema": PARAMS_FILE_SCHEMA},
                       "application/octet-stream": {"schema": {"type": "string", "format": "binary"}}}},
     **error_responses(404, 409, 422)})
 def export(format: Literal["json", "yaml", "mcap"] = Query(default="json", description="file format"),
@@ -52,10 +55,10 @@ def export(format: Literal["json", "yaml", "mcap"] = Query(default="json", descr
 # --- import ------------------------------------------------------------------------------
 
 class ImportResult(BaseModel):
-    params: dict = Field(description="the parameter set read from the file")
+    params: GaitParams = Field(description="the parameter set read from the file")
     format: str = Field(description="how the file was read: json, yaml or auto (JSON or YAML)")
-    applied: dict | None = Field(default=None, description="the session state after making it live (like PUT /api/params)")
-    saved: dict | None = Field(default=None, description="the saved preset's entry (like PUT /api/presets/{name})")
+    applied: LiveSet | None = Field(default=None, description="the session state after making it live (like PUT /api/params)")
+    saved: PresetInfoModel | None = Field(default=None, description="the saved preset's entry (like PUT /api/presets/{name})")
     created: bool | None = Field(default=None, description="whether the saved preset is new")
 
 
@@ -153,6 +156,6 @@ def import_file(upload: tuple[bytes, str] = Depends(raw_body),
     it live and / or save it as a preset. A malformed file is 422 naming the field."""
     file = read_params_file(*upload)
     info, created, state = import_set(ctx, file, apply=apply, save_as=save_as, description=description)
-    return ImportResult(params=file.params.model_dump(mode="json"), format=file.format,
+    return ImportResult(params=file.params, format=file.format,
                         saved=info.to_dict() if info is not None else None, created=created,
                         applied=state_doc(state) if state is not None else None)

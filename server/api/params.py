@@ -26,6 +26,7 @@ from ..store import NAME_PATTERN
 from .bodies import GAIT_PARAMS_REF, PARAMS_FILE_SCHEMA, YAML_FILE_SCHEMA, read_set_body, schema_ref
 from .deps import get_ctx, get_store
 from .errors import error_responses
+from .json_models import AnalysisError, ResponseModel, SummaryModel
 
 router = APIRouter(tags=["params"])
 
@@ -55,6 +56,19 @@ class LiveSetEnvelope(BaseModel):
     label: str | None = Field(default=None, description="read-only (ignored)")
 
 
+class LiveSet(ResponseModel):
+    """The session's live set and its analysis (the answer of every params endpoint)."""
+
+    version: int = Field(description="PUT it back to change the set only if nobody else did meanwhile")
+    params: GaitParams
+    name: str = Field(description="the preset, file or saved set it came from (export file names carry it)")
+    error: AnalysisError | None = Field(description="why the set cannot be analysed (the last good drawing is kept)")
+    summary: SummaryModel | None = Field(description="the verdict of the set, when it can be analysed")
+    can_undo: bool
+    can_redo: bool
+    label: str = Field(description="what made the last change")
+
+
 PUT_BODY = {
     "requestBody": {
         "required": True,
@@ -79,7 +93,7 @@ def apply_params(ctx: AppContext, params, label: str, name: str | None = None, i
     return state_doc(apply_set(ctx, params, label, name=name, if_version=if_version))
 
 
-@router.get("/params")
+@router.get("/params", response_model=LiveSet)
 def get_params(ctx: AppContext = Depends(get_ctx)) -> dict:
     """The session's current set: ``version`` (PUT it back to change the set only if nobody
     else did meanwhile), ``params``, ``name`` (the preset, file or saved set it came from;
@@ -88,7 +102,7 @@ def get_params(ctx: AppContext = Depends(get_ctx)) -> dict:
     return state_doc(ctx.session.state())
 
 
-@router.put("/params", openapi_extra=PUT_BODY, responses=error_responses(409, 422, 503))
+@router.put("/params", response_model=LiveSet, openapi_extra=PUT_BODY, responses=error_responses(409, 422, 503))
 def put_params(body: Any = Body(default=None), ctx: AppContext = Depends(get_ctx)) -> dict:
     """Make a set the live set; every open dashboard follows. The body is what GET returned
     (``version`` checked: 409 when the live set changed after it), a bare set, or a parameter
@@ -104,19 +118,19 @@ def put_params(body: Any = Body(default=None), ctx: AppContext = Depends(get_ctx
     return apply_params(ctx, env.params, "PUT /api/params", name=env.name, if_version=env.version)
 
 
-@router.post("/params/undo", responses=error_responses(503))
+@router.post("/params/undo", response_model=LiveSet, responses=error_responses(503))
 def undo(ctx: AppContext = Depends(get_ctx)) -> dict:
     """Step back in the session's history (a no-op at its start: ``can_undo`` is false)."""
     return state_doc(ctx.session.wait_for(ctx.session.undo()))
 
 
-@router.post("/params/redo", responses=error_responses(503))
+@router.post("/params/redo", response_model=LiveSet, responses=error_responses(503))
 def redo(ctx: AppContext = Depends(get_ctx)) -> dict:
     """Step forward again after an undo (a no-op when there is nothing to redo)."""
     return state_doc(ctx.session.wait_for(ctx.session.redo()))
 
 
-@router.post("/params/reset", responses=error_responses(404, 409, 422, 503))
+@router.post("/params/reset", response_model=LiveSet, responses=error_responses(404, 409, 422, 503))
 def reset(req: ResetRequest | None = Body(default=None), ctx: AppContext = Depends(get_ctx)) -> dict:
     """Make a preset (built-in or saved) the live set, or with no body the set the session
     started with. Undoable like any change."""

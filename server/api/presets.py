@@ -42,7 +42,7 @@ class PresetList(BaseModel):
 
 
 class PresetDoc(PresetInfoModel):
-    params: dict = Field(description="the parameter set (GaitParams)")
+    params: GaitParams = Field(description="the parameter set")
 
 
 class PresetSave(BaseModel):
@@ -65,7 +65,7 @@ def list_presets(ctx: AppContext = Depends(get_ctx)) -> PresetList:
 def get_preset(name: str = NAME, ctx: AppContext = Depends(get_ctx)) -> PresetDoc:
     """One preset with its parameter set."""
     p = get_store(ctx).get(name)
-    return PresetDoc(**p.info.to_dict(), params=p.params.model_dump(mode="json"))
+    return PresetDoc(**p.info.to_dict(), params=p.params)
 
 
 PUT_BODY = {

@@ -4,16 +4,76 @@ from __future__ import annotations
 
 from fastapi import APIRouter, Depends
 from fastapi.responses import Response
+from pydantic import Field
 
 from ...gait.jsonable import to_jsonable
 from ..context import AppContext
 from ..export import safe_file_stem
 from .deps import get_ctx
+from .json_models import JsonFloat, ResponseModel
 
 router = APIRouter(tags=["robot"])
 
 
-@router.get("/profile")
+class Links(ResponseModel):
+    l3: float = Field(description="thigh [m] (Table 2.1)")
+    l4: float = Field(description="shin [m]")
+    l6: float = Field(description="ankle to sole [m]")
+
+
+class Sole(ResponseModel):
+    length: float = Field(description="[m]")
+    width: float = Field(description="[m]")
+    center_offset: list[float] = Field(description="sole centre from the ankle axis, x and y [m]")
+    height: float = Field(description="ankle axis above the sole [m]")
+
+
+class JointInfo(ResponseModel):
+    name: str
+    min_rad: float
+    max_rad: float
+    max_speed_rad_s: float
+    max_torque_nm: float
+    servo: str = Field(description="the servo model")
+    servos: int = Field(description="servos driving the joint")
+    gear_ratio: float
+
+
+class MappedServoInfo(ResponseModel):
+    id: int
+    joint: str = Field(description="leg.joint")
+    direction: int = Field(description="+1 or -1")
+    offset_rad: float = Field(description="servo angle at joint zero, from the centre tick [rad]")
+    model: str
+    gear_ratio: float
+
+
+class ServoMapInfo(ResponseModel):
+    protocol: int = Field(description="Dynamixel protocol, 1 or 2")
+    baud_rate: int
+    stand_speed_rad_s: float
+    walk_speed_rad_s: JsonFloat
+    servos: list[MappedServoInfo]
+    registers: dict[str, int] = Field(description="control-table values written at start-up")
+    source: str = Field(description="where the map comes from")
+
+
+class ProfileSummary(ResponseModel):
+    """The robot profile (``RobotProfile.summary``), SI units, the unit in each key."""
+
+    name: str
+    description: str
+    links_m: Links
+    hip_spacing_m: float
+    sole_m: Sole
+    legs: list[str]
+    joints: list[JointInfo] = Field(description="JOINTS order (Table 2.1)")
+    masses_kg: dict[str, float] = Field(description="per body ('(x2)': one of each leg) and the total")
+    supply_voltage_v: float
+    servo_map: ServoMapInfo | None
+
+
+@router.get("/profile", response_model=ProfileSummary)
 def get_profile(ctx: AppContext = Depends(get_ctx)) -> dict:
     """Link lengths, hip spacing, sole size, joint names and limits, actuators and masses
     of the robot profile the server analyses with (SI units; the unit is in each key)."""

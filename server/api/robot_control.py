@@ -15,17 +15,19 @@ during an e-stop, fault or fall, or while it stands down). Every 409 body carrie
 from __future__ import annotations
 
 import math
+from typing import Any
 
 from fastapi import APIRouter, Body, Depends, Query
 from fastapi.responses import FileResponse
-from pydantic import BaseModel, ConfigDict, Field, field_validator
+from pydantic import BaseModel, ConfigDict, Field, create_model, field_validator
 
 from ...gait.jsonable import to_jsonable
 from ...gait.params import GaitParams
 from ..context import AppContext
-from ..robot_link import RobotLink, RobotLinkError
+from ..robot_link import TELEMETRY_SHAPES, RobotLink, RobotLinkError
 from .deps import get_ctx
 from .errors import error_responses
+from .json_models import EnergyRowModel, JsonFloat, ResponseModel, nested_list
 
 router = APIRouter(prefix="/robot", tags=["robot bridge"])
 
@@ -67,6 +69,82 @@ class RecordRequest(BaseModel):
     record: bool = Field(description="true starts recording telemetry to MCAP, false finishes the file")
 
 
+# --- answers ---------------------------------------------------------------------------
+# What the bridge sends is checked where it arrives (``robot_link``), not here: its status, loop
+# timing, verdicts and events are the bridge's documents (objects); a telemetry sample has the
+# fields ``robot_link`` checks (``TELEMETRY_SHAPES``) and may carry more.
+
+class _OpenModel(BaseModel):
+    model_config = ConfigDict(extra="allow")
+
+
+#: one control tick as the bridge sends it: time, phase, state and the shaped fields
+TelemetrySample = create_model(
+    "TelemetrySample", __base__=_OpenModel, __module__=__name__,
+    __doc__="One control tick of the robot (SI units; (2, 6): legs right, left by JOINTS). More fields may come.",
+    t=(float, Field(description="engine time [s]")),
+    phase=(JsonFloat, Field(default=None, description="where in the gait cycle, [0, 1)")),
+    state=(str | None, Field(default=None, description="the engine's state")),
+    **{key: (nested_list(len(shape)) | None, Field(default=None, description=" x ".join(map(str, shape))))
+       for key, shape in TELEMETRY_SHAPES.items()})
+
+
+class MeasuredEnergy(ResponseModel):
+    """Measured currents over the last window in the Table 7.1 layout (one leg, the mean of both)."""
+
+    window_s: JsonFloat
+    supply_voltage_v: JsonFloat
+    rows: list[EnergyRowModel]
+    total_current_a: JsonFloat
+    total_power_w: JsonFloat
+    total_energy_j: JsonFloat
+
+
+class RecordingInfo(ResponseModel):
+    path: str
+    messages: int
+
+
+class RobotState(ResponseModel):
+    """The link to the bridge and what the bridge said last (``RobotLink.status``)."""
+
+    connected: bool
+    url: str | None
+    builtin: bool = Field(description="the built-in simulated robot")
+    backend: str | None = Field(description="the bridge's backend (dynamixel, servo-sim, physics)")
+    error: str | None = Field(description="why the link is down")
+    rtt_ms: JsonFloat = Field(description="round trip to the bridge [ms]")
+    bridge: dict[str, Any] = Field(description="the bridge's status (state, applied version, lease, faults)")
+    loop: dict[str, Any] = Field(description="the engine loop's timing")
+    last_verdict: dict[str, Any] | None = Field(description="the bridge's answer to the last push")
+    recording: RecordingInfo | None = Field(description="the recording under way")
+    last_recording: str | None = Field(description="the last finished recording's file")
+    events: list[dict[str, Any]] = Field(description="the bridge's last events")
+    reconnecting: bool
+    reconnects: int = Field(description="links re-established by themselves")
+    bad_samples: int = Field(description="malformed telemetry samples dropped")
+    bad_sample_reason: str | None
+    link: dict[str, Any] = Field(description="the link process's heartbeat statistics")
+    builtin_pid: int | None
+    latest: TelemetrySample | None = Field(description="the latest telemetry sample")
+    measured_energy: MeasuredEnergy | None
+
+
+class Telemetry(ResponseModel):
+    samples: list[TelemetrySample] = Field(description="every control tick of the last seconds")
+    loop: dict[str, Any] = Field(description="the engine loop's timing")
+
+
+class PushVerdict(_OpenModel):
+    """The bridge's verdict on an accepted push (with the summary and changes it checked,
+    and when the set applies)."""
+
+    type: str | None = Field(default=None, description="'accepted'")
+    accepted: bool | None = None
+    version: str | None = Field(default=None, description="the version the bridge acknowledges when applied")
+    reasons: list[str] | None = None
+
+
 def get_robot(ctx: AppContext = Depends(get_ctx)) -> RobotLink:
     if ctx.robot is None:
         from ..robot_link import RobotLink
@@ -86,14 +164,14 @@ def _state(robot: RobotLink, seconds: float = 0.0) -> dict:
 ERRORS = error_responses(409, 422, 503)
 
 
-@router.get("", responses=ERRORS)
+@router.get("", response_model=RobotState, response_model_exclude_unset=True, responses=ERRORS)
 def robot_status(robot: RobotLink = Depends(get_robot)) -> dict:
     """Link health, the bridge's status (state, applied version, lease, faults), loop timing,
     the latest telemetry sample and the measured energy table (Table 7.1 layout)."""
     return _state(robot)
 
 
-@router.post("/connect", responses=ERRORS)
+@router.post("/connect", response_model=RobotState, response_model_exclude_unset=True, responses=ERRORS)
 def connect(req: ConnectRequest | None = Body(default=None), robot: RobotLink = Depends(get_robot)) -> dict:
     """Connect to a bridge (url + token) or, with no url, start the built-in simulated robot."""
     req = req or ConnectRequest()
@@ -106,7 +184,7 @@ def connect(req: ConnectRequest | None = Body(default=None), robot: RobotLink = 
     return _state(robot)
 
 
-@router.post("/push", responses=ERRORS)
+@router.post("/push", response_model=PushVerdict, response_model_exclude_unset=True, responses=ERRORS)
 def push(req: PushRequest | None = Body(default=None), robot: RobotLink = Depends(get_robot),
          ctx: AppContext = Depends(get_ctx)) -> dict:
     """Push a set (default: the session's). 200 with the verdict when accepted; 422 with the
@@ -118,7 +196,7 @@ def push(req: PushRequest | None = Body(default=None), robot: RobotLink = Depend
     return to_jsonable(robot.push(params, req.version))
 
 
-@router.post("/start", responses=ERRORS)
+@router.post("/start", response_model=RobotState, response_model_exclude_unset=True, responses=ERRORS)
 def start(robot: RobotLink = Depends(get_robot)) -> dict:
     """Start walking the pushed set (ramped in from the stand pose). 409 with the engine's reason
     when it does not: nothing pushed (or the pushed set was abandoned), an e-stop, fault or fall
@@ -127,14 +205,14 @@ def start(robot: RobotLink = Depends(get_robot)) -> dict:
     return _state(robot)
 
 
-@router.post("/stop", responses=ERRORS)
+@router.post("/stop", response_model=RobotState, response_model_exclude_unset=True, responses=ERRORS)
 def stop(robot: RobotLink = Depends(get_robot)) -> dict:
     """Finish the cycle, then stand (a robot that does not walk: nothing to do, 200)."""
     robot.stop()
     return _state(robot)
 
 
-@router.post("/estop", responses=ERRORS)
+@router.post("/estop", response_model=RobotState, response_model_exclude_unset=True, responses=ERRORS)
 def estop(robot: RobotLink = Depends(get_robot)) -> dict:
     """E-stop: from the next tick the goals leave the gait and go to the stand pose at the
     servos' speed limit (torque stays on). Held until reset."""
@@ -142,14 +220,14 @@ def estop(robot: RobotLink = Depends(get_robot)) -> dict:
     return _state(robot)
 
 
-@router.post("/reset", responses=ERRORS)
+@router.post("/reset", response_model=RobotState, response_model_exclude_unset=True, responses=ERRORS)
 def reset(robot: RobotLink = Depends(get_robot)) -> dict:
     """Clear an e-stop, a fault or a fall (physics: the robot is stood up again)."""
     robot.reset()
     return _state(robot)
 
 
-@router.post("/disturb", responses=ERRORS)
+@router.post("/disturb", response_model=RobotState, response_model_exclude_unset=True, responses=ERRORS)
 def disturb(req: DisturbRequest | None = Body(default=None), robot: RobotLink = Depends(get_robot)) -> dict:
     """Push the simulated robot's torso (an impulse, as in Fig. 7.15). Physics only."""
     req = req or DisturbRequest()
@@ -157,7 +235,7 @@ def disturb(req: DisturbRequest | None = Body(default=None), robot: RobotLink = 
     return _state(robot)
 
 
-@router.get("/telemetry", responses=ERRORS)
+@router.get("/telemetry", response_model=Telemetry, response_model_exclude_unset=True, responses=ERRORS)
 def telemetry(seconds: float = Query(default=5.0, ge=0.0, le=60.0, allow_inf_nan=False,
                                      description="how many seconds of samples [s]"),
               robot: RobotLink = Depends(get_robot)) -> dict:
@@ -165,7 +243,7 @@ def telemetry(seconds: float = Query(default=5.0, ge=0.0, le=60.0, allow_inf_nan
     return to_jsonable({"samples": robot.telemetry(seconds), "loop": robot.loop})
 
 
-@router.post("/record", responses=ERRORS)
+@router.post("/record", response_model=RobotState, response_model_exclude_unset=True, responses=ERRORS)
 def record(req: RecordRequest, robot: RobotLink = Depends(get_robot)) -> dict:
     """Start or finish recording telemetry, events and pushes to an MCAP file."""
     if req.record:
