@@ -14,7 +14,7 @@ import sys
 from pathlib import Path
 
 from ..hardware.user_dirs import user_dir
-from ..kinematics.errors import InputError
+from ..kinematics.errors import GaitdeckError, InputError
 
 
 def port_is_free(host: str, port: int) -> tuple[bool, str]:
@@ -42,12 +42,9 @@ def build(host: str, profile_path: str | None, data_dir: str | None, dashboard: 
 
     ctx = AppContext(profile=profile, session=TuningSession(profile), data_dir=ddir,
                      security=policy if policy is not None else serve_policy(host, 8080))
-    try:
-        from .store import PresetStore
+    from .store import PresetStore
 
-        ctx.store = PresetStore(ddir)
-    except ImportError:  # the store comes with the presets API
-        ctx.store = None
+    ctx.store = PresetStore(ddir)
     if dashboard:
         from .dashboard import Dashboard
 
@@ -77,7 +74,7 @@ def attach_robot(ctx, robot: str | None, token_file: str | None) -> str:
         return f"robot not connected: the built-in robot failed to start: {e!r}"
 
 
-class _Terminated(Exception):
+class _Terminated(GaitdeckError):
     """SIGTERM, re-raised by uvicorn after its shutdown (or during start-up)."""
 
 

@@ -6,7 +6,9 @@ robot-aware ranges of the stance fields), params (GET / PUT
 (GET /api/presets, GET / PUT / DELETE /api/presets/{name}), files (GET /api/export,
 POST /api/import), robot_control (GET /api/robot, POST /api/robot/connect, push, start,
 stop, estop, reset, disturb, record; GET /api/robot/telemetry, /api/robot/recording). Routers translate HTTP to the domain layer (session, store, export)
-and back; ``errors`` maps the domain errors to status codes in one place.
+and back; ``errors`` maps the domain errors to status codes in one place. Every answer has a
+response model (``json_models`` holds those of the domain's documents), errors the one
+``ErrorBody``, so the OpenAPI spec types them all.
 """
 
 from __future__ import annotations
@@ -20,8 +22,8 @@ from . import analysis, bodies, bounds, errors, files, health, params, presets, 
 
 def install_routers(app: FastAPI, ctx: AppContext) -> None:
     # What "reset" goes back to: the set the session holds before anyone changed it.
-    ctx.extras.setdefault("start_params", ctx.session.params)
-    ctx.extras.setdefault("start_name", ctx.session.name)
+    if ctx.start_params is None:
+        ctx.start_params, ctx.start_name = ctx.session.params, ctx.session.name
     errors.install(app)
     for module in (health, robot, bounds, params, analysis, presets, files, robot_control):
         app.include_router(module.router, prefix="/api")

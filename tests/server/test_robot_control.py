@@ -111,3 +111,15 @@ def test_the_bridge_phase_follows_the_walk_within_the_cycle(api, bridge):
     assert api.post("/api/robot/stop").status_code == 200
     stood = wait_status(api, lambda d: d["bridge"]["state"] == "standing", 20, "standing after the stop")
     assert stood["bridge"]["reason"] == "stood down after a stop"
+
+
+def test_a_verdict_from_the_bridge_that_does_not_read_is_a_503_naming_the_field(api, monkeypatch):
+    """What a remote bridge answers is checked like its telemetry: a malformed verdict is the
+    link's fault (503, the field named), never a 500."""
+    monkeypatch.setattr(api.ctx.robot, "push", lambda params, version=None: {"type": "accepted", "version": 7,
+                                                                               "reasons": "none"})
+    r = api.post("/api/robot/push", json={})
+    assert r.status_code == 503, r.text
+    body = r.json()
+    assert body["kind"] == "link" and "verdict does not read" in body["detail"], body
+    assert body["errors"][0]["field"] in ("version", "reasons"), body
