@@ -413,7 +413,11 @@ def test_each_refusal_and_each_stand_down_shows_in_the_panel_in_words(panel_serv
         _click(page, "Start")
         _click(page, "Stop (finish the cycle, stand)")
         _said(page, "stopping", "stop: finishing the cycle, then standing")
-        _said(page, "interrupted", "interrupted during its entry ramp")
+        # in the entry ramp or, when the click lands more than the entry's 2 cycles after the
+        # start (under 4 CPU hogs it did), in the apply ramp that follows it: both are the start's
+        _said(page, "interrupted", "interrupted during its")
+        said = page.locator(".gd-robot-events li[data-event=interrupted]").last.inner_text()
+        assert "entry ramp" in said or "apply ramp" in said, said
         _said(page, "standing", "stood down after a stop", cause="stop")
         _wait_panel(page, ".gd-robot-status:has-text('stood down after a stop')", "the stand-down's cause in the status")
 

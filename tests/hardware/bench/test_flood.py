@@ -10,11 +10,14 @@ engine stood the robot, as it must when the bridge cannot read the operator.
 
 What must hold whatever the machine's load: no watchdog trip, the robot still walking, every
 heartbeat answered, memory and the bridge's log bounded. The issue's targets (heartbeat p99
-50 ms, missed ticks 1 %) are asserted when the machine gives the unflooded baseline room for
-them (its p99 under half the target); a loaded machine's numbers are printed.
+50 ms, missed ticks 1 %) are asserted when the machine has no other jobs (its load average
+below its core count before the run): the bridge's network loop runs at normal priority, and
+4 CPU hogs alone take it past them. A loaded machine's numbers are printed.
 """
 
 from __future__ import annotations
+
+import os
 
 from gaitdeck.hardware.bench.flood import format_flood, run_flood
 
@@ -24,10 +27,11 @@ MISSED_TARGET = 0.01
 
 
 def test_the_bridge_walks_on_through_a_60_s_flood_of_every_kind():
+    quiet = os.getloadavg()[0] < (os.cpu_count() or 1)  # fewer runnable jobs than cores before the run
     r = run_flood(FLOOD_S, idle_target=1000, kinds=("big", "idle", "observer"), attacker_nice=19, baseline_s=5.0,
                   log=lambda *_: None)
     print("\n" + format_flood(r))
-    rtt, base = r["heartbeat_rtt_ms"], r["baseline_heartbeat_rtt_ms"]
+    rtt = r["heartbeat_rtt_ms"]
     assert r["watchdog_trips"] == 0, r["watchdog_silent_s"]
     assert r["state_at_end"] == "walking"
     assert rtt["unanswered_10s"] == 0, rtt
@@ -38,6 +42,6 @@ def test_the_bridge_walks_on_through_a_60_s_flood_of_every_kind():
     assert a["big"].get("big_closed", 0) >= 10
     assert a["idle"].get("idle_refused", 0) >= 1000
     assert a["observer"].get("status_answered", 0) > 0 and a["observer"].get("observer_closed", 0) > 0
-    if base["p99"] < RTT_P99_TARGET_MS / 2 and r["baseline_missed_fraction"] < MISSED_TARGET / 2:
+    if quiet:  # the targets, on a machine with no other jobs (under 4 CPU hogs: p99 190 ms, a 5 s baseline 9 ms)
         assert rtt["p99"] < RTT_P99_TARGET_MS, rtt
         assert r["missed_fraction"] < MISSED_TARGET, r
