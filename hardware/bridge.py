@@ -119,22 +119,19 @@ class Bridge:
         self.profile = profile
         self.token = token
         self.host, self.port = host, port
-        ec = engine_config or EngineConfig()
-        # the transition check must validate the ramps the engine will really play
-        base = safety or SafetyConfig()
-        self.safety = SafetyConfig(**{**base.__dict__, "rate_hz": ec.rate_hz, "ramp_cycles": ec.ramp_cycles,
-                                      "stand_ramp_cycles": ec.stand_ramp_cycles,
-                                      "entry_cycles": ec.entry_cycles})
-        verdict = validate_push(initial, "initial", profile, None, self.safety)
+        # the transition check validates the ramps this engine will really play
+        self.engine_config = engine_config or EngineConfig()
+        self.safety = safety or SafetyConfig()
+        verdict = validate_push(initial, "initial", profile, None, self.safety, engine=self.engine_config)
         if verdict.staged is None:
             stand = StagedSet.of(initial, "initial")  # still the stand pose; walking it will be refused
         else:
             stand = verdict.staged
         self._initial = stand
         if isinstance(backend, Backend):  # one that lives here: the engine in a thread
-            self.engine = Engine(backend, profile, stand, engine_config, on_event=self._on_engine_event)
+            self.engine = Engine(backend, profile, stand, self.engine_config, on_event=self._on_engine_event)
         else:  # a factory: the backend is built, and the engine runs, in a process of their own
-            self.engine = EngineProcess(backend, profile, stand, engine_config, on_event=self._on_engine_event)
+            self.engine = EngineProcess(backend, profile, stand, self.engine_config, on_event=self._on_engine_event)
         self.clients: set[Client] = set()
         self.operator: Client | None = None
         self.walk_params: GaitParams | None = initial  # what the robot holds: the base of "what changes"
@@ -520,7 +517,8 @@ class Bridge:
         # validator thread just before the check; Engine.transition_origin is thread-safe).
         verdict = await loop.run_in_executor(
             self._validator, lambda: validate_push(msg.params, msg.version, self.profile,
-                                                   self.engine.transition_origin(), self.safety, previous))
+                                                   self.engine.transition_origin(), self.safety, previous,
+                                                   self.engine_config))
         code = "invalid"
         if verdict.accepted and client is not self.operator:  # the lease was taken meanwhile
             verdict.accepted, verdict.staged, code = False, None, "lease"
@@ -555,8 +553,9 @@ class Bridge:
         s["profile"] = self.profile.name
         # what a push must meet here (--min-margin; the ramps are the engine's): a dashboard
         # shows these, not its own defaults
-        s["safety"] = {"min_zmp_margin_m": self.safety.min_zmp_margin_m, "ramp_cycles": self.safety.ramp_cycles,
-                       "stand_ramp_cycles": self.safety.stand_ramp_cycles, "entry_cycles": self.safety.entry_cycles}
+        ec = self.engine_config
+        s["safety"] = {"min_zmp_margin_m": self.safety.min_zmp_margin_m, "ramp_cycles": ec.ramp_cycles,
+                       "stand_ramp_cycles": ec.stand_ramp_cycles, "entry_cycles": ec.entry_cycles}
         return s
 
     def _on_engine_event(self, event: dict) -> None:  # engine thread

@@ -131,7 +131,7 @@ def run_bridge(backend: str, device: str | None, baud: int | None, protocol: int
         bk = BackendSpec(backend, profile, opts)  # built and run in the engine's own process
         if drills:
             bk = DrilledBackend(bk, tuple(drills))
-        safety = SafetyConfig(rate_hz=rate_hz, **({} if min_margin_m is None else {"min_zmp_margin_m": min_margin_m}))
+        safety = SafetyConfig(**({} if min_margin_m is None else {"min_zmp_margin_m": min_margin_m}))
         bridge = Bridge(bk, profile, token, initial, host=host, port=port, engine_config=EngineConfig(rate_hz=rate_hz),
                         safety=safety)
     except InputError as e:

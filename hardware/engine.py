@@ -50,7 +50,6 @@ What a pushed set must be checked against is :meth:`Engine.transition_origin` (s
 from __future__ import annotations
 
 import math
-import threading
 import time
 from dataclasses import dataclass
 from typing import Callable
@@ -144,7 +143,6 @@ class Engine:
         self.rate_limited_ticks = 0
         self._telemetry = TelemetryRing(self.config.telemetry_buffer)
         self.loop = TickLoop(self.config.dt_s, self.config.lockstep_catchup_s)
-        self._lock = threading.Lock()  # guards the state snapshot read by other threads
 
     # ------------------------------------------------------------------ commands (any thread)
     def submit(self, command: Command | str, ticket: Ticket | None = None, **args) -> None:

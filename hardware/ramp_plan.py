@@ -29,7 +29,7 @@ import numpy as np
 
 from ..gait.player import CompiledGait, Mixture, smoothstep
 
-#: the default lengths [cycles] of the three ramps (the engine's and the safety check's config)
+#: the default lengths [cycles] of the three ramps (``EngineConfig``'s defaults)
 RAMP_CYCLES = 2.0
 STAND_RAMP_CYCLES = 0.5
 ENTRY_CYCLES = 2.0
@@ -145,7 +145,7 @@ class RampPlan:
 
     @classmethod
     def of(cls, config) -> "RampPlan":
-        """The plan of a config with the three lengths (EngineConfig, SafetyConfig)."""
+        """The plan of a config with the three lengths (an ``EngineConfig``)."""
         return cls(config.ramp_cycles, config.stand_ramp_cycles, config.entry_cycles)
 
     def start(self, stand: CompiledGait, sway: CompiledGait, gait: CompiledGait) -> Ramp:

@@ -36,18 +36,16 @@ from ..kinematics.errors import UnreachablePoseError
 from ..kinematics.profile import JOINTS, LEGS, RobotProfile
 from .staged_set import StagedSet, TransitionOrigin
 from ..gait.player import CompiledGait, Mixture, hip_y_of, joint_goals, stand_params, sway_params
-from .ramp_plan import ENTRY_CYCLES, RAMP_CYCLES, STAND_RAMP_CYCLES, Ramp, RampPlan
+from .engine import EngineConfig
+from .ramp_plan import Ramp, RampPlan
 
 
 @dataclass(frozen=True)
 class SafetyConfig:
-    """What a set must meet to be walked (SI units)."""
+    """What a set must meet to be walked (SI units). How the engine moves into it (its rate
+    and ramp lengths) is the engine's own config, passed beside this one."""
 
     min_zmp_margin_m: float = 0.005  # multi-mass ZMP at least 5 mm inside the support polygon
-    ramp_cycles: float = RAMP_CYCLES
-    stand_ramp_cycles: float = STAND_RAMP_CYCLES
-    entry_cycles: float = ENTRY_CYCLES
-    rate_hz: float = 100.0
     #: transition speeds may use this fraction of the servos' no-load speed
     transition_speed_fraction: float = 0.9
 
@@ -70,13 +68,16 @@ class Verdict:
 
 
 def validate_push(params, version: str, profile: RobotProfile, current: TransitionOrigin | Mixture | None = None,
-                  config: SafetyConfig | None = None, previous: GaitParams | None = None) -> Verdict:
+                  config: SafetyConfig | None = None, previous: GaitParams | None = None,
+                  engine: EngineConfig | None = None) -> Verdict:
     """Validate ``params`` (a GaitParams or a document) for the robot; never raises for bad input.
 
     ``current``: where its ramp will start, :meth:`Engine.transition_origin` (see
     :func:`check_transition` for the older forms). An accepted set carries that origin, so
-    the engine can refuse it if its motion changed before the set arrived."""
+    the engine can refuse it if its motion changed before the set arrived. ``engine``: the
+    config of the engine that will play it (its rate and ramps; the defaults if None)."""
     config = config or SafetyConfig()
+    engine = engine or EngineConfig()
     try:
         p = coerce_params(params)
     except ParamsError as e:
@@ -95,7 +96,7 @@ def validate_push(params, version: str, profile: RobotProfile, current: Transiti
     if not stand_result.summary.ok:
         reasons += [f"its stand pose: {r}" for r in stand_result.summary.reasons]
     sway_torque = None
-    if config.entry_cycles > 0:  # the engine plays the sway alone when it starts from stand
+    if engine.entry_cycles > 0:  # the engine plays the sway alone when it starts from stand
         try:
             sway_result = analyze(sway_params(p), profile, options)
         except UnreachablePoseError as e:
@@ -106,14 +107,14 @@ def validate_push(params, version: str, profile: RobotProfile, current: Transiti
     origin = current if isinstance(current, TransitionOrigin) else None
     staged = StagedSet.of(p, version, result.joint_torques, stand_result.joint_torques, sway_torque, origin)
     if not reasons:
-        reasons += check_transition(profile, current, staged, config)
+        reasons += check_transition(profile, current, staged, config, engine)
     if reasons:
         return Verdict(False, version, reasons, summary=summary, changes=changes)
     return Verdict(True, version, [], summary=summary, staged=staged, changes=changes)
 
 
 def check_transition(profile: RobotProfile, current: TransitionOrigin | Mixture | None, staged: StagedSet,
-                     config: SafetyConfig) -> list[str]:
+                     config: SafetyConfig, engine: EngineConfig | None = None) -> list[str]:
     """Reasons the motion into ``staged`` or its stand-down would be unsafe, each naming the
     transition that fails.
 
@@ -129,9 +130,11 @@ def check_transition(profile: RobotProfile, current: TransitionOrigin | Mixture 
     lost heartbeat at the next half-cycle boundary, from the blend walked there
     (``Engine._boundaries``), into the set's stand pose over ``stand_ramp_cycles``. Each of
     those stand-downs is checked too, from every half-cycle boundary the ramp crosses, and
-    named after it ("the stand-down after a stop 1 cycle into ...").
+    named after it ("the stand-down after a stop 1 cycle into ..."). The ramps are those
+    ``engine`` plays (:meth:`RampPlan.of`), their ticks at its rate.
     """
-    plan = RampPlan.of(config)
+    engine = engine or EngineConfig()
+    plan = RampPlan.of(engine)
     checks: list[tuple[str, Ramp, bool]] = []  # (name, the ramp, may a stop cut it short)
     if isinstance(current, Mixture):
         checks.append(("the ramp into this set", plan.apply(current, staged.gait, 0.0), True))
@@ -161,7 +164,7 @@ def check_transition(profile: RobotProfile, current: TransitionOrigin | Mixture 
                                                                             at), False))
     # whoever stands the robot down mid-ramp, it goes to the stand pose of the set ramped in
     # (Engine.stand_of_current: the entry and apply ramps make it the walk set)
-    return _check_ramps(profile, checks, config, staged.stand)
+    return _check_ramps(profile, checks, config, engine, staged.stand)
 
 
 @dataclass
@@ -184,17 +187,17 @@ class _Motion:
 
 
 def _check_ramps(profile: RobotProfile, checks: list[tuple[str, Ramp, bool]], config: SafetyConfig,
-                 stand: CompiledGait) -> list[str]:
+                 engine: EngineConfig, stand: CompiledGait) -> list[str]:
     """Reasons for the ramps (name, ramp, stoppable) that fail, and for the stand-downs into
     ``stand`` that cut a stoppable one short."""
-    plan = RampPlan.of(config)
+    plan = RampPlan.of(engine)
     motions = []
     for name, ramp, stoppable in checks:
-        motion = _Motion.of(name, ramp, config.rate_hz)
+        motion = _Motion.of(name, ramp, engine.rate_hz)
         motions.append(motion)
         if stoppable:
-            motions += _stand_downs(motion, ramp, plan, stand, config.rate_hz)
-    return _judge(profile, motions, config)
+            motions += _stand_downs(motion, ramp, plan, stand, engine.rate_hz)
+    return _judge(profile, motions, config.transition_speed_fraction, engine.dt_s)
 
 
 def _stand_downs(motion: _Motion, ramp: Ramp, plan: RampPlan, stand: CompiledGait, rate_hz: float) -> list[_Motion]:
@@ -223,15 +226,14 @@ def _stand_downs(motion: _Motion, ramp: Ramp, plan: RampPlan, stand: CompiledGai
     return out
 
 
-def _judge(profile: RobotProfile, motions: list[_Motion], config: SafetyConfig) -> list[str]:
+def _judge(profile: RobotProfile, motions: list[_Motion], speed_fraction: float, dt: float) -> list[str]:
     """Reach, joint limits and servo speed of each motion.
 
     One joint_goals call per motion: concatenating them all into one call was slower (it
     builds the hip-frame poses once per distinct hip height and pitch, with a mask over all
     the samples, and a ramp between two heights has a distinct one at every tick)."""
-    dt = 1.0 / config.rate_hz
     hip_y = hip_y_of(profile)
-    vmax = profile.max_joint_speed_rad_s * config.transition_speed_fraction
+    vmax = profile.max_joint_speed_rad_s * speed_fraction
     reasons = []
     for m in motions:
         try:

@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import threading
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -26,10 +27,22 @@ class AppContext:
     data_dir: Path
     store: PresetStore | None = None  # opened by main (``server.files.store_of`` opens it if not)
     dashboard: Dashboard | None = None  # None: API only (e.g. in tests)
-    robot: RobotLink | None = None  # made on first use if main did not
+    robot: RobotLink | None = None  # made by :meth:`robot_link`, on first use
     security: Policy | None = None  # who may talk to the app (set by main)
     #: what POST /api/params/reset goes back to: the session's set and its name when the
     #: routers were installed (before anyone changed it)
     start_params: GaitParams | None = None
     start_name: str | None = None
     urdf: str | None = None  # the profile's URDF, made on the first GET /api/urdf
+    _robot_lock: threading.Lock = field(default_factory=threading.Lock, repr=False, compare=False)
+
+    def robot_link(self) -> RobotLink:
+        """The one robot link, made on first use (by main, a route or the robot panel, whichever
+        comes first; the API and viser call from threads of their own)."""
+        with self._robot_lock:
+            if self.robot is None:
+                from .robot_link import RobotLink
+
+                self.robot = RobotLink(self.profile, self.data_dir,
+                                       on_change=getattr(self.dashboard, "robot_changed", None))
+            return self.robot

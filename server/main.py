@@ -55,9 +55,9 @@ def build(host: str, profile_path: str | None, data_dir: str | None, dashboard: 
 def attach_robot(ctx, robot: str | None, token_file: str | None) -> str:
     """Give the context its robot link: ``builtin`` (in-process MuJoCo bridge), ``none``, or a
     ws:// URL. Returns a line for the user; a robot that cannot start leaves the dashboard up."""
-    from .robot_link import RobotLink, RobotLinkError
+    from .robot_link import RobotLinkError
 
-    ctx.robot = RobotLink(ctx.profile, ctx.data_dir, on_change=getattr(ctx.dashboard, "robot_changed", None))
+    ctx.robot_link()
     if robot in (None, "none"):
         return "no robot connected (connect one from the robot panel or POST /api/robot/connect)"
     try:

@@ -147,11 +147,7 @@ class PushVerdict(_OpenModel):
 
 
 def get_robot(ctx: AppContext = Depends(get_ctx)) -> RobotLink:
-    if ctx.robot is None:
-        from ..robot_link import RobotLink
-
-        ctx.robot = RobotLink(ctx.profile, ctx.data_dir)
-    return ctx.robot
+    return ctx.robot_link()
 
 
 def _state(robot: RobotLink, seconds: float = 0.0) -> dict:

@@ -118,11 +118,7 @@ class RobotPanel:
 
     # ------------------------------------------------------------------ actions (viser's pool)
     def _robot(self):
-        if self.ctx.robot is None:
-            from ..robot_link import RobotLink
-
-            self.ctx.robot = RobotLink(self.ctx.profile, self.ctx.data_dir)
-        return self.ctx.robot
+        return self.ctx.robot_link()
 
     def _do(self, fn) -> None:
         """Run a button's action; the HTML it returns (or its error) goes to the message."""

@@ -69,8 +69,7 @@ def bridge(profile):
     backend = IdealBackend()
     backend.simulated_time = False  # a real-time robot as far as the bridge knows
     b = Bridge(backend, profile, TOKEN, get_preset("march_in_place"), port=0,
-               engine_config=EngineConfig(ramp_cycles=RAMP, stand_ramp_cycles=0.5, entry_cycles=0.0),
-               safety=SafetyConfig(ramp_cycles=RAMP, stand_ramp_cycles=0.5))
+               engine_config=EngineConfig(ramp_cycles=RAMP, stand_ramp_cycles=0.5, entry_cycles=0.0))
     b.start()
     yield b
     b.engine.submit("estop")  # no need to wait for a stand-down at teardown
@@ -685,7 +684,7 @@ def test_loop_stats_read_only_the_last_ticks(bridge):
 def test_stopping_the_bridge_stands_the_robot_first(profile):
     backend = IdealBackend()
     b = Bridge(backend, profile, TOKEN, get_preset("march_in_place"), port=0,
-               engine_config=EngineConfig(ramp_cycles=RAMP, entry_cycles=0.0), safety=SafetyConfig(ramp_cycles=RAMP))
+               engine_config=EngineConfig(ramp_cycles=RAMP, entry_cycles=0.0))
     b.start()
     with BridgeClient(b.url, TOKEN) as c:
         c.acquire_lease()
@@ -768,7 +767,7 @@ def test_the_status_carries_the_bridges_safety_thresholds(bridge, clients):
 def test_the_status_reports_the_configured_minimum_margin(profile):
     b = Bridge(IdealBackend(), profile, TOKEN, get_preset("march_in_place"), port=0,
                engine_config=EngineConfig(ramp_cycles=1.0, stand_ramp_cycles=0.5, entry_cycles=1.5),
-               safety=SafetyConfig(min_zmp_margin_m=0.003, ramp_cycles=7.0))
+               safety=SafetyConfig(min_zmp_margin_m=0.003))
     safety = b.status()["safety"]
     assert safety == {"min_zmp_margin_m": 0.003, "ramp_cycles": 1.0, "stand_ramp_cycles": 0.5, "entry_cycles": 1.5}
     assert P.dumps({"safety": safety})  # plain numbers on the wire

@@ -17,7 +17,6 @@ from gaitdeck.hardware.bridge_main import (EXIT_BAD_INPUT, EXIT_LINK, EXIT_OK, E
                                            run_push)
 from gaitdeck.hardware.client import BridgeClient
 from gaitdeck.hardware.engine import EngineConfig
-from gaitdeck.hardware.safety import SafetyConfig
 from gaitdeck.kinematics.errors import InputError
 
 from tests.support.ideal_backend import IdealBackend
@@ -31,8 +30,7 @@ def started_bridge(profile, stand_ramp_cycles: float = 0.5) -> Bridge:
     backend = IdealBackend()
     backend.simulated_time = False
     b = Bridge(backend, profile, TOKEN, get_preset("march_in_place"), port=0,
-               engine_config=EngineConfig(ramp_cycles=RAMP, stand_ramp_cycles=stand_ramp_cycles, entry_cycles=0.0),
-               safety=SafetyConfig(ramp_cycles=RAMP, stand_ramp_cycles=stand_ramp_cycles, entry_cycles=0.0))
+               engine_config=EngineConfig(ramp_cycles=RAMP, stand_ramp_cycles=stand_ramp_cycles, entry_cycles=0.0))
     b.start()
     return b
 

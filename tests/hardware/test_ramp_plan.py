@@ -12,7 +12,6 @@ from gaitdeck.gait.player import CompiledGait, Mixture
 from gaitdeck.gait.presets import get_preset
 from gaitdeck.hardware.engine import EngineConfig
 from gaitdeck.hardware.ramp_plan import Ramp, RampPlan
-from gaitdeck.hardware.safety import SafetyConfig
 
 
 def gait(name: str, frequency_hz: float) -> CompiledGait:
@@ -142,7 +141,7 @@ def test_the_end_at_differing_frequencies_by_hand():
 
 
 def test_the_plan_of_a_config_and_the_defaults_agree():
-    assert RampPlan.of(EngineConfig()) == RampPlan() == RampPlan.of(SafetyConfig())
+    assert RampPlan.of(EngineConfig()) == RampPlan()
     assert RampPlan() == RampPlan(ramp_cycles=2.0, stand_ramp_cycles=0.5, entry_cycles=2.0)
     assert RampPlan.of(EngineConfig(ramp_cycles=3.0, stand_ramp_cycles=1.0, entry_cycles=0.0)) == \
         RampPlan(3.0, 1.0, 0.0)

@@ -105,7 +105,7 @@ def test_a_transition_too_fast_for_the_servos_is_refused(profile):
     target = get_preset("side_step_left")
     slow = validate_push(target, "s", profile, current=current)
     assert slow.accepted, slow.reasons
-    fast = validate_push(target, "s", profile, current=current, config=SafetyConfig(ramp_cycles=0.02))
+    fast = validate_push(target, "s", profile, current=current, engine=EngineConfig(ramp_cycles=0.02))
     assert not fast.accepted
     assert fast.reasons and all(r.startswith("the ramp into this set needs") for r in fast.reasons)
     assert "rad/s" in fast.reasons[0] and "its servos give" in fast.reasons[0]
@@ -114,8 +114,7 @@ def test_a_transition_too_fast_for_the_servos_is_refused(profile):
 
 def test_check_transition_names_the_stand_down(profile):
     staged = StagedSet.of(get_preset("forward_walk"), "v")
-    quick = SafetyConfig(stand_ramp_cycles=0.01)
-    reasons = check_transition(profile, None, staged, quick)
+    reasons = check_transition(profile, None, staged, SafetyConfig(), EngineConfig(stand_ramp_cycles=0.01))
     assert reasons and any(r.startswith("the stand-down from phase") for r in reasons)
     assert check_transition(profile, None, staged, SafetyConfig()) == []
 
@@ -223,19 +222,20 @@ def test_the_start_is_checked_from_the_stand_pose_the_robot_holds(profile):
     The engine starts from the pose it holds (ramp_plan.RampPlan.start, which Engine._start plays), not from the new set's own:
     from its own pose the sway-in is slow (the old check passed), from the tall pose the knees
     would need more than the servos give, and the played entry indeed hits the speed clamp."""
-    engine_cfg, safety = EngineConfig(entry_cycles=0.2), SafetyConfig(entry_cycles=0.2)
+    engine_cfg, safety = EngineConfig(entry_cycles=0.2), SafetyConfig()
     rig = Tick(profile, StagedSet.of(TALL, "tall"), engine_cfg)
     e = rig.engine
-    old = validate_push(LOW, "low", profile, None, safety)  # what the bridge checked while standing
+    old = validate_push(LOW, "low", profile, None, safety, engine=engine_cfg)  # what the bridge checked while standing
     assert old.accepted, old.reasons
     origin = e.transition_origin()
     assert origin.walking is None and origin.stand is e.stand and origin.stand.version == "stand:tall"
-    new = validate_push(LOW, "low", profile, origin, safety)
+    new = validate_push(LOW, "low", profile, origin, safety, engine=engine_cfg)
     assert not new.accepted and new.summary["ok"]
     assert new.reasons and all(r.startswith("the sway-in from the stand pose held (stand:tall) needs")
                                for r in new.reasons), new.reasons
     # the reverse: standing in the low set's own pose, the same push is fine
-    assert validate_push(LOW, "low", profile, origin_standing_in(profile, LOW, engine_cfg), safety).accepted
+    assert validate_push(LOW, "low", profile, origin_standing_in(profile, LOW, engine_cfg), safety,
+                         engine=engine_cfg).accepted
     # what the check refused is what the engine plays: its entry starts from the held pose
     e.submit("stage", staged=old.staged)
     e.submit("start")
@@ -256,20 +256,20 @@ def test_a_push_during_a_ramp_is_checked_from_where_that_ramp_ends(profile):
     checked the ramp from the blend at push time (still nearly the tall stand pose: fine), but
     the engine starts it only once the low set is fully in, at the next boundary after that
     ramp, from the low set: with quick apply ramps (0.3 cycle) too fast for the knees."""
-    engine_cfg, safety = EngineConfig(ramp_cycles=0.3, entry_cycles=2.0), SafetyConfig(ramp_cycles=0.3, entry_cycles=2.0)
+    engine_cfg, safety = EngineConfig(ramp_cycles=0.3, entry_cycles=2.0), SafetyConfig()
     rig = Tick(profile, StagedSet.of(TALL, "tall"), engine_cfg)
     e = rig.engine
-    low = validate_push(LOW, "low", profile, e.transition_origin(), safety)
+    low = validate_push(LOW, "low", profile, e.transition_origin(), safety, engine=engine_cfg)
     assert low.accepted, low.reasons
     e.submit("stage", staged=low.staged)
     e.submit("start")
     rig.until(lambda: e.phase > 0.2)
     assert e.ramp.kind == "entry"
-    old = validate_push(TALL, "tall2", profile, e.effective_mixture(), safety)  # the bridge's check today
+    old = validate_push(TALL, "tall2", profile, e.effective_mixture(), safety, engine=engine_cfg)  # the bridge's check before transition_origin
     assert old.accepted, old.reasons
     origin = e.transition_origin()
     assert origin.walking.parts == (low.staged.gait,) and origin.stand is low.staged.stand
-    new = validate_push(TALL, "tall2", profile, origin, safety)
+    new = validate_push(TALL, "tall2", profile, origin, safety, engine=engine_cfg)
     assert not new.accepted
     assert new.reasons and all(r.startswith(f"the ramp into this set from low at phase {origin.phase:g} needs")
                                for r in new.reasons), new.reasons
@@ -287,7 +287,7 @@ def test_a_push_during_a_ramp_is_checked_from_where_that_ramp_ends(profile):
 def test_a_stop_before_the_boundary_is_checked_too(profile):
     """Pushed while walking, a set applies on start if a stop comes first: from the stand pose
     the stop returns to. That start is checked and named."""
-    engine_cfg, safety = EngineConfig(entry_cycles=0.2), SafetyConfig(entry_cycles=0.2)
+    engine_cfg, safety = EngineConfig(entry_cycles=0.2), SafetyConfig()
     rig = Tick(profile, StagedSet.of(LOW, "low"), engine_cfg)
     e = rig.engine
     e.submit("stage", staged=StagedSet.of(LOW, "low"))
@@ -295,7 +295,7 @@ def test_a_stop_before_the_boundary_is_checked_too(profile):
     rig.until(lambda: e.state == "walking" and e.ramp is None)
     origin = e.transition_origin()
     assert origin.walking is not None and origin.stand.version == "stand:low"
-    v = validate_push(TALL, "tall", profile, origin, safety)
+    v = validate_push(TALL, "tall", profile, origin, safety, engine=engine_cfg)
     assert not v.accepted
     assert any(r.startswith("the sway-in from the stand pose a stop returns to (stand:low) needs") for r in v.reasons)
     assert not any(r.startswith("the ramp into this set") for r in v.reasons)  # walking into it is fine
@@ -314,7 +314,7 @@ def test_an_unstable_entry_sway_is_refused(profile):
     sway = analyze(sway_params(GaitParams.model_validate(doc)), profile)
     assert sway.contact.all()  # the sway is analysed as what it is: both feet down all cycle
     # an engine that never plays the sway (no entry) does not need it
-    assert validate_push(doc, "quick", profile, config=SafetyConfig(entry_cycles=0.0)).accepted
+    assert validate_push(doc, "quick", profile, engine=EngineConfig(entry_cycles=0.0)).accepted
 
 
 def test_the_entry_sway_is_staged_with_its_torque(profile):
@@ -332,7 +332,7 @@ def test_a_set_checked_against_a_stale_origin_is_refused_by_the_engine(profile):
     its ramp would start from that walk, which nobody checked; the engine refuses it."""
     rig = Tick(profile, StagedSet.of(get_preset("march_in_place"), "init"), EngineConfig(entry_cycles=0.0))
     e = rig.engine
-    v = validate_push(get_preset("turn_left"), "v2", profile, e.transition_origin(), SafetyConfig(entry_cycles=0.0))
+    v = validate_push(get_preset("turn_left"), "v2", profile, e.transition_origin(), engine=e.config)
     assert v.accepted and v.staged.origin is not None
     e.submit("stage", staged=StagedSet.of(get_preset("forward_walk"), "v1"))
     e.submit("start")
@@ -343,7 +343,7 @@ def test_a_set_checked_against_a_stale_origin_is_refused_by_the_engine(profile):
     assert refused and refused[-1]["version"] == "v2" and "changed while the set was validated" in refused[-1]["reasons"][0]
     assert e.staged is None
     # validated against the walk it meets, the same set is staged
-    v = validate_push(get_preset("turn_left"), "v2", profile, e.transition_origin(), SafetyConfig(entry_cycles=0.0))
+    v = validate_push(get_preset("turn_left"), "v2", profile, e.transition_origin(), engine=e.config)
     e.submit("stage", staged=v.staged)
     rig.until(lambda: True)
     assert e.staged is v.staged and rig.events[-1]["event"] == "staged"
@@ -423,7 +423,7 @@ def test_a_stand_down_that_cuts_a_ramp_short_is_checked(profile):
 def test_every_boundary_a_ramp_crosses_is_a_stand_down_checked(profile):
     """The boundaries: each half cycle a tick of the ramp crosses, not the one it starts on."""
     a, b = StagedSet.of(get_preset("march_in_place"), "a"), StagedSet.of(get_preset("forward_walk"), "b")
-    rate = SafetyConfig().rate_hz
+    rate = EngineConfig().rate_hz
 
     def boundaries(start, target, cycles, at):
         return [x for x, _, _ in stand_down_goals(profile, start, target, cycles, rate, b.stand, 0.5, at)]
@@ -435,7 +435,7 @@ def test_every_boundary_a_ramp_crosses_is_a_stand_down_checked(profile):
     assert boundaries(Mixture.single(a.gait), b.gait, 0.3, 5.0) == []  # over before the next half cycle
     # one reason per boundary, named: with no time to stand down, every one fails
     reasons = check_transition(profile, TransitionOrigin(Mixture.single(a.gait), 5.0, a.stand), b,
-                               SafetyConfig(stand_ramp_cycles=0.02))
+                               SafetyConfig(), EngineConfig(stand_ramp_cycles=0.02))
     named = {r.split(" into ")[0] for r in reasons if r.startswith("the stand-down after")
              and "into the ramp into this set from a at phase 5" in r}
     assert named == {"the stand-down after a lost heartbeat 0.5 cycles", "the stand-down after a stop 1 cycle",

@@ -15,7 +15,6 @@ from gaitdeck.gait.presets import get_preset
 from gaitdeck.hardware.bridge import Bridge
 from gaitdeck.hardware.client import BridgeClient, BridgeError
 from gaitdeck.hardware.engine import EngineConfig
-from gaitdeck.hardware.safety import SafetyConfig
 from gaitdeck.server import robot_link as rl
 from gaitdeck.server.robot_link import RobotLink, RobotLinkError
 from tests.support.ideal_backend import IdealBackend
@@ -28,8 +27,7 @@ def make_bridge(profile, port=0, token=TOKEN):
     backend = IdealBackend()
     backend.simulated_time = False
     b = Bridge(backend, profile, token, get_preset("march_in_place"), port=port,
-               engine_config=EngineConfig(ramp_cycles=0.5, stand_ramp_cycles=0.5, entry_cycles=0.0),
-               safety=SafetyConfig(ramp_cycles=0.5, stand_ramp_cycles=0.5))
+               engine_config=EngineConfig(ramp_cycles=0.5, stand_ramp_cycles=0.5, entry_cycles=0.0))
     b.start()
     return b
 
@@ -306,8 +304,7 @@ def test_a_start_an_older_bridge_refuses_is_still_a_refusal(profile, link):
     backend = IdealBackend()
     backend.simulated_time = False
     old = BridgeOf04(backend, profile, TOKEN, get_preset("march_in_place"), port=0,
-                     engine_config=EngineConfig(ramp_cycles=0.5, stand_ramp_cycles=0.5, entry_cycles=0.0),
-                     safety=SafetyConfig(ramp_cycles=0.5, stand_ramp_cycles=0.5))
+                     engine_config=EngineConfig(ramp_cycles=0.5, stand_ramp_cycles=0.5, entry_cycles=0.0))
     old.start()
     try:
         link.connect(old.url, TOKEN)
