@@ -19,7 +19,7 @@ from ...kinematics.leg_ik import solve_leg_ik
 from ...kinematics.profile import JOINTS
 from ..context import AppContext
 from ..files import analysis_options
-from .bodies import read_set_body
+from .bodies import YAML_FILE_SCHEMA, read_set_body
 from .deps import get_ctx
 from .errors import error_responses
 from .json_models import (Energy, FootprintModel, ResponseModel, SummaryModel, WarningModel,
@@ -49,7 +49,7 @@ ANALYZE_BODY = {
         "description": "a parameter set (bare, or the parameter file envelope), or {params, sample_rate_hz}, "
                        "or nothing for the session's current set; a YAML parameter file as application/yaml "
                        "(text/plain is refused, 415)",
-        "content": {"application/yaml": {"schema": {"type": "string"}}, "application/json": {"schema": {"anyOf": [
+        "content": {"application/yaml": {"schema": YAML_FILE_SCHEMA}, "application/json": {"schema": {"anyOf": [
             {"$ref": "#/components/schemas/GaitParams"},
             {"type": "object", "additionalProperties": False, "properties": {
                 "params": {"$ref": "#/components/schemas/GaitParams"},

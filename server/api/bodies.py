@@ -59,7 +59,10 @@ PARAMS_FILE_SCHEMA = {
                    "units": {"type": "object", "additionalProperties": {"type": "string"}},
                    "params": GAIT_PARAMS_REF},
 }
-YAML_FILE_SCHEMA = {"type": "string", "description": "a parameter file as GET /api/export?format=yaml writes it"}
+#: A YAML body: a parameter file (the envelope or a bare set), as GET /api/export?format=yaml writes it.
+#: The schema is the document's, as OpenAPI has it for every media type; the wire is YAML text.
+YAML_FILE_SCHEMA = {"anyOf": [PARAMS_FILE_SCHEMA, GAIT_PARAMS_REF],
+                    "description": "a parameter file as GET /api/export?format=yaml writes it (or a bare set)"}
 
 
 @dataclass(frozen=True)

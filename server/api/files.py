@@ -18,7 +18,7 @@ from ..files import ParamsFile, export_set, format_of_filename, import_set, read
 from ..limits import MAX_BODY_BYTES as MAX_IMPORT_BYTES
 from ..store import MAX_DESCRIPTION, NAME_PATTERN
 from .analysis import MAX_RATE_HZ, MIN_RATE_HZ, RATE_DESCRIPTION
-from .bodies import PARAMS_FILE_SCHEMA
+from .bodies import GAIT_PARAMS_REF, PARAMS_FILE_SCHEMA, YAML_FILE_SCHEMA
 from .deps import get_ctx
 from .errors import ErrorBody, PayloadTooLargeError, error_responses
 from .params import LiveSet, state_doc
@@ -70,8 +70,8 @@ IMPORT_BODY = {
                        f"X-Gaitdeck-CSRF header (GET /api/csrf); at most {MAX_IMPORT_BYTES} bytes. text/plain and "
                        "forms are refused (415): a browser sends them cross-site without asking",
         "content": {
-            "application/json": {"schema": {"type": "object"}},
-            "application/yaml": {"schema": {"type": "string"}},
+            "application/json": {"schema": {"anyOf": [PARAMS_FILE_SCHEMA, GAIT_PARAMS_REF]}},
+            "application/yaml": {"schema": YAML_FILE_SCHEMA},
             "multipart/form-data": {"schema": {"type": "object", "required": ["file"],
                                                "properties": {"file": {"type": "string", "format": "binary"}}}},
         },

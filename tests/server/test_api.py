@@ -790,3 +790,31 @@ def test_bounds_of_a_posted_set_follow_its_stance_and_leave_the_session_alone(cl
     assert ctx.session.state().version == version
     bad = client.post("/api/bounds", json=doc("forward_walk") | {"stance_width": "wide"})
     assert bad.status_code == 422 and "stance_width" in fields(bad)
+
+
+def test_every_yaml_request_body_is_described_by_the_document_it_carries(client):
+    """A YAML body's schema is that of the parsed document (OpenAPI's rule for any media type),
+    so a generated client knows its fields: the file GET /api/export?format=yaml writes fits it
+    and a list does not."""
+    spec = client.get("/openapi.json").json()
+    yaml_bodies = {(path, method): op["requestBody"]["content"]["application/yaml"]["schema"]
+                   for path, ops in spec["paths"].items() for method, op in ops.items()
+                   if "application/yaml" in op.get("requestBody", {}).get("content", {})}
+    assert {("/api/params", "put"), ("/api/presets/{name}", "put"), ("/api/import", "post"),
+            ("/api/analyze", "post")} <= set(yaml_bodies)
+    exported = yaml.safe_load(client.get("/api/export?format=yaml").content)
+    validator_of = jsonschema_validator(spec)
+    for where, schema in yaml_bodies.items():
+        assert schema.get("type") != "string", where
+        assert validator_of(schema).is_valid(exported), where
+        assert validator_of(schema).is_valid(exported["params"]), where  # a bare set
+        assert not validator_of(schema).is_valid([exported]), where
+
+
+def jsonschema_validator(spec: dict):
+    """A validator of a schema inside ``spec`` (its #/components references resolved there)."""
+    import jsonschema
+
+    def of(schema: dict):
+        return jsonschema.Draft202012Validator({**schema, "components": spec["components"]})
+    return of
