@@ -34,6 +34,9 @@ class TickLoop:
         self.dt_s = dt_s
         self.lockstep_catchup_s = lockstep_catchup_s
         self.lateness_s: deque = deque(maxlen=200_000)
+        # appends (the loop) against copies (stats, other threads): numpy's fromiter over the
+        # deque's iterator let the loop append mid-copy ("deque mutated during iteration")
+        self._lateness_lock = threading.Lock()
         self.missed_ticks = 0
         self.sim_lag_s = 0.0  # lockstep: how far the simulation is behind real time [s]
         self.sim_given_up_s = 0.0  # lockstep: the part of the lag given up for good [s]
@@ -84,7 +87,8 @@ class TickLoop:
                     k += skip
                     late -= skip * dt
                 elapsed = (skip + 1) * dt
-            self.lateness_s.append(late)
+            with self._lateness_lock:
+                self.lateness_s.append(late)
             try:
                 tick(elapsed, late)
             except Exception as e:  # noqa: BLE001 - the loop must never die silently
@@ -93,8 +97,9 @@ class TickLoop:
 
     def stats(self, ticks: int, tick_index: int) -> dict:
         """Lateness of the last ``ticks`` ticks [ms], with the counts of ticks run and missed."""
-        # from the end: the deque holds 200 000 values
-        late = np.fromiter(itertools.islice(reversed(self.lateness_s), ticks), float)
+        with self._lateness_lock:  # from the end: the deque holds 200 000 values
+            recent = list(itertools.islice(reversed(self.lateness_s), ticks))
+        late = np.asarray(recent, dtype=float)
         if late.size == 0:
             return {"ticks": 0}
         return {"ticks": tick_index, "late_p50_ms": float(np.median(late) * 1e3),
