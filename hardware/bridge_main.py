@@ -225,6 +225,7 @@ def run_push(params: str, bridge_url: str, token_file: str | None, version: str 
             print(f"gaitdeck push: {version} accepted ({verdict.get('applies')}); min ZMP margin "
                   f"{s.get('min_zmp_margin_m', float('nan')) * 1000:.1f} mm; {len(verdict.get('changes', []))} fields change",
                   flush=True)
+            moving = client.mark()  # the hold counts what happens from the start on, not from its own first wait
             if start:
                 client.start()
             if wait_applied_s > 0:
@@ -236,7 +237,7 @@ def run_push(params: str, bridge_url: str, token_file: str | None, version: str 
                     return EXIT_LINK
                 print(f"gaitdeck push: {version} applied", flush=True)
             if hold_s > 0:
-                code = _hold(client, hold_s, client.mark())
+                code = _hold(client, hold_s, moving)
                 if code != EXIT_OK:
                     return code
                 if stop_at_end and client.status().get("state") == "walking":

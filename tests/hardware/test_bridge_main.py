@@ -146,6 +146,29 @@ def test_an_estop_during_hold_exits_4(bridge, token_file, capsys):
     assert "estop" in capsys.readouterr().err
 
 
+def test_an_estop_between_the_start_and_the_hold_still_ends_it(bridge, token_file, monkeypatch):
+    """The e-stop's event arrives after the start was answered but before the hold began to
+    wait: the hold counts from the start (it took its mark at its first wait, missed the event
+    and held 20 s, exiting 0 as if the robot had walked)."""
+    start = BridgeClient.start
+
+    def start_then_estop(self):
+        out = start(self)
+        if self.name == "gaitdeck-push":
+            with BridgeClient(bridge.url, TOKEN, name="safety officer") as officer:
+                officer.estop()
+            self.wait_for(lambda m: m.get("event") == "estop", 5.0)  # here before the hold
+        return out
+
+    monkeypatch.setattr(BridgeClient, "start", start_then_estop)
+    result = {}
+    t = threading.Thread(target=lambda: result.setdefault("code", push(bridge, token_file, start=True, hold=20.0)))
+    t.start()
+    t.join(10.0)
+    assert not t.is_alive(), "the hold did not end on the e-stop"
+    assert result["code"] == EXIT_ROBOT
+
+
 def test_parse_inject_names_the_field():
     assert parse_inject("drop_reply:5@3") == ("drop_reply", 5, 3.0)
     for bad in ("drop_reply:5", "nosuch:5@3", "drop_reply:x@3", "drop_reply:5@soon"):
