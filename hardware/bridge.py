@@ -38,6 +38,7 @@ from websockets.server import ServerProtocol
 from ..gait.params import GaitParams
 from ..kinematics.profile import RobotProfile
 from . import protocol as P
+from . import replies as R
 from .admission import CLOSE_TRY_LATER, PREAUTH_MAX_BYTES, Admission, PeerFailures, RateLimit, set_frame_limit
 from .auth import token_matches
 from .backends.base import Backend
@@ -399,15 +400,15 @@ class Bridge:
 
     async def _dispatch(self, client: Client, msg) -> dict | None:
         t = msg.type
-        ok = {"v": P.PROTOCOL_VERSION, "type": "ok", "re": msg.id}
+        re = msg.id
         if t == "hello":
             if msg.protocol != P.PROTOCOL_VERSION:
                 raise P.ProtocolError("version", f"protocol {msg.protocol} is not supported; this bridge speaks "
                                                  f"{P.PROTOCOL_VERSION}", "protocol", msg.id)
             client.hello, client.name = True, msg.client
-            return {**ok, "type": "hello", "protocol": P.PROTOCOL_VERSION, "bridge": BRIDGE_VERSION,
-                    "backend": self.engine.backend.describe(), "profile": self.profile.name,
-                    "rate_hz": self.engine.config.rate_hz, "auth_required": True}
+            return R.wire(R.HelloReply(re=re, protocol=P.PROTOCOL_VERSION, bridge=BRIDGE_VERSION,
+                                       backend=self.engine.backend.describe(), profile=self.profile.name,
+                                       rate_hz=float(self.engine.config.rate_hz), auth_required=True))
         if not client.hello:
             raise P.ProtocolError("hello_first", "say hello first (protocol version check)", "type", msg.id)
         if t == "auth":
@@ -419,7 +420,7 @@ class Bridge:
             if token_matches(self.token, msg.token):
                 client.authed = True
                 client.auth_failures = 0
-                return {**ok, "authenticated": True, "status": self.status()}
+                return R.wire(R.Ok(re=re, authenticated=True, status=R.BridgeStatus.model_construct(**self.status())))
             client.auth_failures += 1
             self.peer_failures.failed(client.peer)
             raise P.ProtocolError("auth", "wrong token", "token", msg.id)
@@ -427,23 +428,23 @@ class Bridge:
             raise P.ProtocolError("auth_required", "authenticate first (auth with the bridge's token)", "type", msg.id)
         if t == "estop":  # any authenticated client: safety first
             self.engine.submit("estop")
-            return {**ok, "state": "estop"}
+            return R.wire(R.Ok(re=re, state="estop"))
         if t == "heartbeat":
             if client is self.operator:
                 self.engine.heartbeat()
-            return {**ok, "operator": client is self.operator}
+            return R.wire(R.Ok(re=re, operator=client is self.operator))
         if t == "status":
-            return {**ok, "type": "status", "status": self.status()}
+            return self._status_message(re)
         if t == "subscribe":
             client.telemetry = msg.telemetry
-            return {**ok, "telemetry": client.telemetry}
+            return R.wire(R.Ok(re=re, telemetry=client.telemetry))
         if t == "lease":
-            return self._lease(client, msg, ok)
+            return self._lease(client, msg)
         if client is not self.operator:
             holder = self.operator.label if self.operator else "nobody"
             raise P.ProtocolError("lease_required", f"{t} needs the operator lease (held by {holder})", "type", msg.id)
         if t == "push":
-            return await self._push(client, msg, ok)
+            return await self._push(client, msg)
         if t in ("start", "stop", "reset"):
             # answered with what the engine did on its next tick (10 ms at 100 Hz), awaited here:
             # what this client sends next waits for it, so an estop after a reset is taken after it
@@ -453,12 +454,12 @@ class Bridge:
             if not done:
                 raise P.ProtocolError("refused", f"{t} refused: {'; '.join(reasons)}", "type", msg.id,
                                       reasons=reasons, state=detail)
-            return {**ok, "state": self.engine.state, "detail": detail}
+            return R.wire(R.Ok(re=re, state=self.engine.state, detail=detail))
         if t == "disturb":
             if not self.engine.backend.simulated_time:
                 raise P.ProtocolError("not_supported", "disturb is for the physics backend only", "type", msg.id)
             self.engine.submit("disturb", impulse_n_s=np.array(msg.impulse_n_s))
-            return ok
+            return R.wire(R.Ok(re=re))
         raise P.ProtocolError("unknown_type", f"unhandled message type {t!r}", "type", msg.id)
 
     async def _engine_command(self, kind: str, re, **args) -> tuple[bool, list[str], str]:
@@ -483,25 +484,24 @@ class Bridge:
                                                     f"(its loop is not running); it was not {undone}", "type",
                                   re) from None
 
-    def _lease(self, client: Client, msg, ok: dict) -> dict:
+    def _lease(self, client: Client, msg) -> dict:
         if msg.action == "release":
             if self.operator is client:
                 self.operator = None
                 self._broadcast_status()
-            return {**ok, "operator": False}
+            return R.wire(R.Ok(re=msg.id, operator=False))
         if self.operator is not None and self.operator is not client:
             if not msg.force:
                 raise P.ProtocolError("lease_held", f"the operator lease is held by {self.operator.label}; "
                                                     "ask them, or take it with force", "action", msg.id)
             old = self.operator
-            asyncio.ensure_future(self._send(old, {"v": P.PROTOCOL_VERSION, "type": "event", "event": "lease_lost",
-                                                   "by": client.label}))
+            asyncio.ensure_future(self._send(old, R.wire(R.EventMessage(event="lease_lost", by=client.label))))
         self.operator = client
         self.engine.heartbeat()
         self._broadcast_status()
-        return {**ok, "operator": True}
+        return R.wire(R.Ok(re=msg.id, operator=True))
 
-    async def _push(self, client: Client, msg, ok: dict) -> dict:
+    async def _push(self, client: Client, msg) -> dict:
         """The verdict on a push. A refused one carries ``code`` (see :data:`protocol.REFUSAL_CODES`):
         ``invalid`` (the set fails its checks), ``robot_state`` (the engine will not stage it now:
         e-stop, fault, fall, or its starting motion changed during the check), ``lease`` (the
@@ -510,8 +510,8 @@ class Bridge:
         if self.engine.state in ("estop", "fault", "fallen"):
             reason = f"the robot is in {self.engine.state}: reset first"
             self.push_log.append({"version": msg.version, "accepted": False, "reasons": [reason], "time": time.time()})
-            return {**ok, "type": "refused", "code": "robot_state", "accepted": False, "version": msg.version,
-                    "reasons": [reason], "errors": [], "summary": None, "changes": []}
+            return R.wire(R.PushVerdict(re=msg.id, type="refused", code="robot_state", accepted=False,
+                                        version=msg.version, reasons=[reason], errors=[], summary=None, changes=[]))
         previous = self.walk_params
         # Checked from where the engine will really start the ramp into it (taken in the
         # validator thread just before the check; Engine.transition_origin is thread-safe).
@@ -538,9 +538,9 @@ class Bridge:
         self.push_log.append({"version": msg.version, "accepted": verdict.accepted, "reasons": verdict.reasons,
                               "time": time.time()})
         if not verdict.accepted:
-            return {**ok, "type": "refused", "code": code, **verdict.to_dict()}
+            return R.wire(R.PushVerdict.model_construct(re=msg.id, type="refused", code=code, **verdict.to_dict()))
         self.walk_params = verdict.staged.gait.params
-        return {**ok, "type": "accepted", **verdict.to_dict(), "applies": applies}
+        return R.wire(R.PushVerdict.model_construct(re=msg.id, type="accepted", **verdict.to_dict(), applies=applies))
 
     # ------------------------------------------------------------------ outgoing
     def status(self) -> dict:
@@ -562,7 +562,7 @@ class Bridge:
         log.info("engine event %s", event)
         if self._loop is None:
             return
-        msg = {"v": P.PROTOCOL_VERSION, "type": "event", **event}
+        msg = R.wire(R.EventMessage.model_construct(**event))  # the engine's own values: typed where made
         try:
             self._loop.call_soon_threadsafe(self._broadcast, msg, True)
         except RuntimeError:
@@ -577,7 +577,12 @@ class Bridge:
             self._broadcast_status()
 
     def _broadcast_status(self) -> None:
-        self._broadcast({"v": P.PROTOCOL_VERSION, "type": "status", "status": self.status()})
+        self._broadcast(self._status_message())
+
+    def _status_message(self, re=None) -> dict:
+        status = R.BridgeStatus.model_construct(**self.status())  # the engine's values (numpy ones too)
+        return R.wire(R.StatusMessage.model_construct(re=re, status=status) if re is not None
+                      else R.StatusMessage.model_construct(status=status))
 
     async def _send_text(self, client: Client, text: str) -> None:
         try:
@@ -618,8 +623,7 @@ class Bridge:
         subs = [c for c in self.clients if c.authed and c.telemetry]
         if not subs:
             return
-        text = P.dumps({"v": P.PROTOCOL_VERSION, "type": "telemetry", "samples": samples,
-                        "loop": self.loop_stats()})
+        text = P.dumps(R.wire(R.TelemetryMessage.model_construct(samples=samples, loop=self.loop_stats())))
         for c in subs:
             transport = c.ws.transport
             if transport is not None and transport.get_write_buffer_size() > SLOW_CLIENT_BYTES:

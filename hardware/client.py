@@ -33,7 +33,10 @@ from websockets.exceptions import ConnectionClosed, InvalidURI, WebSocketExcepti
 from websockets.sync.client import connect
 
 from ..kinematics.errors import GaitdeckError
+from ..kinematics.documents import quote
 from . import protocol as P
+from .replies import ReplyError
+from .replies import read as read_reply
 
 log = logging.getLogger("gaitdeck.bridge.client")
 
@@ -49,8 +52,6 @@ def bridge_url_problem(url) -> str | None:
     before anything is torn down: ``ws://127.0.0.1:99999`` or ``ws://[::1`` raised ValueError
     deep in the websocket library, after the old link was closed."""
     from urllib.parse import urlsplit
-
-    from ..kinematics.documents import quote
 
     if not isinstance(url, str) or len(url) > 300:
         return f"{quote(url, 60)} is not a ws:// or wss:// URL of at most 300 characters"
@@ -103,6 +104,7 @@ class BridgeClient:
         self.rtt_s: float | None = None
         self.connected = False
         self.close_reason = ""
+        self.bad_messages = 0  # messages from the bridge off their model (see _off_model)
 
     # ------------------------------------------------------------------ life cycle
     def connect(self) -> "BridgeClient":
@@ -271,6 +273,12 @@ class BridgeClient:
             for raw in self._ws:
                 msg = self._decode(raw)
                 re = msg.get("re")
+                try:
+                    read_reply(msg)
+                except ReplyError as e:  # an answer says so to its caller; anything else is dropped
+                    msg = self._off_model(msg, e)
+                    if msg is None:
+                        continue
                 if isinstance(re, str) and re.startswith(ALIVE_ID) and self.link:
                     self._link_answer(msg)
                     continue
@@ -281,7 +289,7 @@ class BridgeClient:
                         waiter[1].append(msg)
                         waiter[0].set()
                         continue
-                if msg.get("type") == "status" and isinstance(msg.get("status"), dict):
+                if msg.get("type") == "status":  # its status an object: replies.read
                     self.last_status = msg["status"]
                 self._deliver(msg)
         except (ConnectionClosed, OSError) as e:
@@ -321,6 +329,19 @@ class BridgeClient:
         preview = raw[:120]
         more = f" ({len(raw)} {'bytes' if isinstance(raw, bytes) else 'characters'})" if len(raw) > 120 else ""
         raise _BadFrame(f"the bridge sent a frame that is not a JSON object: {why}: {preview!r}{more}")
+
+    def _off_model(self, msg: dict, e: ReplyError) -> dict | None:
+        """A message off its model (:mod:`.replies`): an answer becomes an ``error`` for the
+        call waiting on it (``bad_reply``, naming the field); anything else is dropped, counted
+        and logged (the first, then every 100th)."""
+        self.bad_messages += 1
+        if self.bad_messages == 1 or self.bad_messages % 100 == 0:
+            log.warning("%d message(s) from %s off the protocol; latest: %s %s", self.bad_messages, self.url,
+                        quote(msg.get("type"), 20), e)
+        if msg.get("re") is None:
+            return None
+        return {"v": P.PROTOCOL_VERSION, "type": "error", "re": msg.get("re"), "code": "bad_reply",
+                "message": f"the bridge's answer is off the protocol: {e}", "field": e.field}
 
     def _deliver(self, msg: dict) -> None:
         """To the history (numbered) and the listeners; one lock, so a waiter registering at the

@@ -1,4 +1,5 @@
-"""The bridge's wire protocol: versioned JSON messages over one WebSocket.
+"""The bridge's wire protocol: versioned JSON messages over one WebSocket. This module holds
+the requests (client -> bridge); :mod:`.replies` holds everything the bridge sends.
 
 Every message is a JSON object ``{"v": 1, "type": ..., "id": ...}``; ``id`` (a string or an
 integer of the client's choosing) is echoed in the answer as ``re`` so a client can match
@@ -158,7 +159,10 @@ class ProtocolError(GaitdeckError):
 
 
 def error(code: str, message: str, field: str | None = None, re: Any = None) -> dict:
-    return {"v": PROTOCOL_VERSION, "type": "error", "re": re, "code": code, "message": message, "field": field}
+    """An ``error`` answer (:class:`.replies.ErrorReply`)."""
+    from .replies import ErrorReply, wire  # replies builds on this module
+
+    return wire(ErrorReply(re=re, code=code, message=message, field=field))
 
 
 def _not_json(constant: str):

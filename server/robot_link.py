@@ -36,7 +36,7 @@ import numpy as np
 
 from ..gait.params import GaitParams
 from ..hardware.client import BridgeClient, BridgeError, bridge_url_problem
-from ..hardware.telemetry_sample import SHAPES
+from ..hardware.replies import sample_problem
 from ..kinematics.errors import GaitdeckError
 from ..kinematics.profile import JOINTS, RobotProfile
 
@@ -59,39 +59,6 @@ class RobotLinkError(GaitdeckError):
         self.kind, self.message, self.reasons, self.field, self.detail = kind, message, reasons or [], field, detail
 
 
-
-
-def _number_or_null(v) -> bool:
-    return v is None or (isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v))
-
-
-def _shaped(v, shape: tuple[int, ...]) -> bool:
-    if v is None:
-        return True
-    if not isinstance(v, list) or len(v) != shape[0]:
-        return False
-    if len(shape) == 1:
-        return all(_number_or_null(x) for x in v)
-    return all(_shaped(x, shape[1:]) for x in v)
-
-
-def telemetry_sample_problem(s) -> str | None:
-    """Why a bridge's telemetry sample cannot be used, or None. A remote bridge is not trusted
-    to send what the protocol says: a malformed sample is dropped (and counted), never kept
-    to break the plots, the energy table or ``GET /api/robot`` later."""
-    if not isinstance(s, dict):
-        return f"a sample is a {type(s).__name__}, not an object"
-    t = s.get("t")
-    if isinstance(t, bool) or not isinstance(t, (int, float)) or not math.isfinite(t):
-        return f"t is {t!r}, not a finite time [s]"
-    for key, shape in SHAPES.items():  # each value may be null
-        if not _shaped(s.get(key), shape):
-            return f"{key} is not null or {' x '.join(map(str, shape))} numbers"
-    if not _number_or_null(s.get("phase")):
-        return "phase is not a finite number"
-    if not isinstance(s.get("state", ""), str):
-        return "state is not a string"
-    return None
 
 
 def live_bridge_status(bridge: dict, sample: dict | None) -> dict:
@@ -140,7 +107,7 @@ class RobotLink:
         self._token: str | None = None  # of the current link, for reconnecting
         self._reconnect_stop: threading.Event | None = None
         self.reconnecting = False
-        self.bad_samples = 0  # malformed telemetry samples dropped (see telemetry_sample_problem)
+        self.bad_samples = 0  # malformed telemetry samples dropped (see replies.sample_problem)
         self._boot_id: str | None = None  # of the bridge the link is to (its status' boot_id)
         self.bad_sample_reason: str | None = None
         self.reconnects = 0  # links re-established by themselves
@@ -318,7 +285,7 @@ class RobotLink:
     def _error(e: BridgeError) -> RobotLinkError:
         kind = {"lease_required": "lease", "lease_held": "lease", "link": "link", "timeout": "link",
                 "engine_timeout": "link", "refused": "state"}.get(e.code, "refused")
-        reasons = e.reply.get("reasons") if isinstance(e.reply.get("reasons"), list) else None
+        reasons = e.reply.get("reasons")  # a list of strings or None (replies.ErrorReply)
         return RobotLinkError(kind, e.message, [str(r) for r in reasons] if reasons else [e.message],
                               field="state" if kind == "state" else e.field or "")
 
@@ -435,10 +402,9 @@ class RobotLink:
             return  # a replaced or closed link's late message
         kind = msg.get("type")
         if kind == "telemetry":
-            raw = msg.get("samples")
-            good = []
-            for s in raw if isinstance(raw, list) else [None]:
-                problem = telemetry_sample_problem(s) if isinstance(raw, list) else "samples is not a list"
+            good = []  # the batch read with its model (BridgeClient); each sample is checked here
+            for s in msg["samples"]:
+                problem = sample_problem(s)
                 if problem is None:
                     good.append(s)
                 else:
@@ -448,8 +414,7 @@ class RobotLink:
                                     self.bad_samples, self.url, problem)
                     self.bad_sample_reason = problem
             self.samples.extend(good)
-            loop = msg.get("loop", {})
-            self.loop = loop if isinstance(loop, dict) else {}
+            self.loop = msg.get("loop") or {}
             rec = self._recorder
             if rec is not None:
                 for s in good:

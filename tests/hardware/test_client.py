@@ -16,6 +16,7 @@ from websockets.exceptions import ConnectionClosed, ConnectionClosedOK
 from websockets.sync.server import serve
 
 from gaitdeck.hardware.client import HISTORY, BridgeClient, BridgeError
+from tests.support.waiting import wait_until
 
 
 class ScriptedLink:
@@ -210,7 +211,7 @@ def garbage_bridge():
                     continue
                 reply = {"v": 1, "type": "ok", "re": m["id"]}
                 if m["type"] == "hello":
-                    reply.update(type="hello", protocol=1, bridge="fake", rate_hz=100.0)
+                    reply.update(type="hello", protocol=1, bridge="fake", profile="fake", rate_hz=100.0)
                 elif m["type"] == "auth":
                     reply.update(authenticated=True, status={"state": "standing"})
                 ws.send(json.dumps(reply))
@@ -272,14 +273,38 @@ def _raised(fn, *args):
 def test_odd_but_json_object_messages_do_not_end_the_receiver(client, link):
     """A reply id that is a list (unhashable: the receiver died on it) or true (equal to the id 1),
     and a status that is not an object (it became last_status, which the dashboard reads as a
-    dict), are delivered as unsolicited messages and the link goes on."""
+    dict), are off the protocol's replies: counted, never taken for an answer, and the link
+    goes on."""
     mid = 1  # the first call's id
     waiter = threading.Thread(target=lambda: client.call("status", timeout_s=2.0))
     waiter.start()
-    feed(client, link, {"v": 1, "type": "ok", "re": [1]}, {"v": 1, "type": "ok", "re": True},
-         {"v": 1, "type": "status", "status": "walking"})
+    for m in ({"v": 1, "type": "ok", "re": [1]}, {"v": 1, "type": "ok", "re": True},
+              {"v": 1, "type": "status", "status": "walking"}):
+        link.inbox.put(m)
+    wait_until(lambda: client.bad_messages == 3, 2.0, "the receiver to take the three")
     assert client.connected and waiter.is_alive() and mid in client._pending  # neither was taken for its answer
     assert client.last_status == {}
     link.inbox.put({"v": 1, "type": "status", "re": mid, "status": {"state": "standing"}})
     waiter.join(2.0)
     assert not waiter.is_alive() and client.connected
+
+
+def test_an_answer_off_the_protocol_fails_its_call_naming_the_field(client, link):
+    """A bridge's answer whose known field has the wrong type (``operator`` as a string) is
+    not handed to the caller as if it were fine: the call fails with ``bad_reply`` naming it."""
+    waiter = {}
+
+    def call():
+        try:
+            client.call("heartbeat", timeout_s=2.0)
+        except BridgeError as e:
+            waiter["error"] = e
+
+    t = threading.Thread(target=call)
+    t.start()
+    wait_until(lambda: 1 in client._pending, 2.0, "the call")
+    link.inbox.put({"v": 1, "type": "ok", "re": 1, "operator": "yes"})
+    t.join(2.0)
+    e = waiter["error"]
+    assert e.code == "bad_reply" and e.field == "operator" and "'yes'" in e.message
+    assert client.connected and client.bad_messages == 1

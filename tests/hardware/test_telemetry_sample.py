@@ -12,7 +12,7 @@ from gaitdeck.gait.jsonable import to_jsonable
 from gaitdeck.gait.presets import get_preset
 from gaitdeck.hardware.engine import Engine, EngineConfig, StagedSet
 from gaitdeck.hardware.telemetry_sample import FIELDS, SHAPES, TELEMETRY_SCHEMA
-from gaitdeck.server.robot_link import telemetry_sample_problem
+from gaitdeck.hardware.replies import sample_problem
 from tests.support.ideal_backend import IdealBackend
 
 _ARRAY = {"type": ["array", "null"], "items": {"type": ["number", "null", "array"]}}
@@ -64,11 +64,13 @@ def test_what_the_engine_sends_meets_the_schema_and_the_dashboards_check(profile
     for s in engine_samples(profile, 20):
         wire = json.loads(json.dumps(to_jsonable(s)))
         jsonschema.validate(wire, TELEMETRY_SCHEMA)
-        assert telemetry_sample_problem(wire) is None
+        assert sample_problem(wire) is None
 
 
-def test_the_dashboard_refuses_a_sample_off_the_shape(profile):
+def test_a_client_refuses_a_sample_off_the_shape_naming_the_field(profile):
     wire = json.loads(json.dumps(to_jsonable(engine_samples(profile, 2)[-1])))
     for key, shape in SHAPES.items():
         bad = {**wire, key: [0.0] * (shape[0] + 1)}
-        assert telemetry_sample_problem(bad) == f"{key} is not null or {' x '.join(map(str, shape))} numbers"
+        assert sample_problem(bad).startswith(f"{key}: List should have at most {shape[0]} items"), key
+        assert sample_problem({**wire, key: "none"}).startswith(f"{key}: "), key
+        assert sample_problem({**wire, key: None}) is None  # not measured

@@ -15,6 +15,7 @@ from gaitdeck.gait.presets import get_preset
 from gaitdeck.hardware.bridge import Bridge
 from gaitdeck.hardware.client import BridgeClient, BridgeError
 from gaitdeck.hardware.engine import EngineConfig
+from gaitdeck.hardware.replies import sample_problem
 from gaitdeck.server import robot_link as rl
 from gaitdeck.server.robot_link import RobotLink, RobotLinkError
 from tests.support.ideal_backend import IdealBackend
@@ -267,21 +268,14 @@ def test_a_malformed_telemetry_sample_from_a_bridge_is_dropped_and_counted(profi
     measured_energy() raise, and GET /api/robot answered 500 until the window rotated."""
     link = RobotLink(profile, tmp_path)
     link.client = source = object()  # messages from the current link count
-    assert rl.telemetry_sample_problem(bad) is not None
+    assert sample_problem(bad) is not None
     link._on_message({"type": "telemetry", "samples": [_good_sample(0.0), bad, _good_sample(0.01)],
-                      "loop": "not an object"}, source)
+                      "loop": {"ticks": 3}}, source)
     assert [s["t"] for s in link.telemetry()] == [0.0, 0.01]
     assert link.bad_samples == 1 and link.bad_sample_reason
-    assert link.measured_energy() is not None and link.loop == {}
+    assert link.measured_energy() is not None and link.loop == {"ticks": 3}
     link.client = None
     assert link.status()["bad_samples"] == 1
-
-
-def test_a_telemetry_message_whose_samples_are_not_a_list_is_dropped(profile, tmp_path):
-    link = RobotLink(profile, tmp_path)
-    link.client = source = object()
-    link._on_message({"type": "telemetry", "samples": {"t": 1}}, source)
-    assert link.telemetry() == [] and link.bad_samples == 1
 
 
 # ---------------------------------------------------------------------------- an older bridge
