@@ -27,7 +27,8 @@ from ...gait.analysis import GaitResult
 from .. import security
 from ..security import guard_viser
 from . import page
-from .controls import EDIT_GRACE_S, ParamControls, PlaybackControls, SessionControls, ViewControls
+from .controls import EDIT_GRACE_S, ParamControls
+from .session_controls import PlaybackControls, SessionControls, ViewControls
 from .files_panel import FilesPanel
 from .panels import PlotsPanel, ReadoutPanels
 from .robot_panel import RobotPanel

@@ -17,8 +17,8 @@ from gaitdeck.gait.params import AMPLITUDE_BOUND, GaitParams
 from gaitdeck.gait.presets import get_preset
 from gaitdeck.kinematics.robot_model import quaternion_wxyz
 from gaitdeck.server.dashboard import geometry as geo
-from gaitdeck.server.dashboard.controls import (get_path, needs_recentre, scalar_specs, set_path, slider_window,
-                                                 term_specs)
+from gaitdeck.server.dashboard.param_fields import (get_path, needs_recentre, scalar_specs, set_path, slider_window,
+                                                     term_specs)
 from gaitdeck.server.dashboard.panels import energy_html, status_html, summary_rows, top_view_svg, verdict_line
 from tests.support.waiting import wait_until
 
@@ -582,7 +582,7 @@ def test_a_scrub_while_playing_is_not_overwritten_by_the_animation():
     wrong time (typed 0.97, paused at 1.27)."""
     import viser
 
-    from gaitdeck.server.dashboard.controls import PlaybackControls
+    from gaitdeck.server.dashboard.session_controls import PlaybackControls
 
     server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
     try:
