@@ -1,13 +1,16 @@
 """The robot bridge: the engine loop over a backend, served over the WebSocket protocol.
 
+Over 500 lines: one server whose connections, dispatch, lease and broadcasts share its clients;
+the parts that stand alone are modules (listener, admission, protocol, replies, safety).
+
 Processes and threads: given a backend factory (what ``gaitdeck bridge`` does), the engine
 runs its real-time loop in a process of its own (:mod:`engine_process`), where nothing on the
 network can take its CPU or its GIL; given a backend instance (tests that step the engine by
 hand), in a thread of this process. The WebSocket server runs an asyncio loop in a thread,
-accepting connections at a bounded rate (:mod:`listener`);
-validation of pushes (two analyses and the transition check, ~15 ms) runs on a worker thread
-so neither the network loop nor the other clients wait for it. The engine's events are broadcast to every authenticated client,
-its telemetry in batches at ``TELEMETRY_HZ`` to subscribers.
+accepting connections at a bounded rate (:mod:`listener`); validation of pushes (two analyses
+and the transition check, ~15 ms) runs on a worker thread so neither the network loop nor the
+other clients wait for it. The engine's events are broadcast to every authenticated client, its
+telemetry in batches at ``TELEMETRY_HZ`` to subscribers.
 
 Who may do what (see :mod:`protocol`): hello, then auth with the token (within
 ``AUTH_TIMEOUT_S`` of connecting, or the connection is closed); e-stop, status,

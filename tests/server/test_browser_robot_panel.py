@@ -19,6 +19,7 @@ import pytest
 from gaitdeck.gait.analysis import analyze
 from gaitdeck.gait.presets import get_preset
 from gaitdeck.server.bench import browser as br
+from gaitdeck.server.dashboard import robot_html as rh
 from gaitdeck.server.dashboard import robot_panel as rp
 from tests.support.waiting import wait_until
 
@@ -42,24 +43,24 @@ def test_bridge_text_is_escaped_in_every_panel(profile):
                     faults=[{"code": "<u>hw</u>", "message": INJECTION}],
                     ramp={"kind": "<s>apply</s>", "progress": 0.5})
     st["url"] = 'ws://x"><script>alert(1)</script>'
-    out = rp.status_html(st)
+    out = rh.status_html(st)
     assert "<img" not in out and "<script" not in out and "<b>v2" not in out and "<i>op" not in out
     assert "&lt;img src=x onerror=&quot;window.__gdInjected=1&quot;&gt;" in out
     assert "&lt;b&gt;v2&lt;/b&gt;" in out and "&lt;u&gt;hw&lt;/u&gt;" in out
     assert "ramp &lt;s&gt;apply&lt;/s&gt; 50 %" in out
     assert 'data-state="fault"' in out
     # a state that is itself markup cannot break out of its attribute
-    odd = rp.status_html(_connected(state='"><img src=x>'))
+    odd = rh.status_html(_connected(state='"><img src=x>'))
     assert 'data-state="&quot;&gt;&lt;img src=x&gt;">' in odd and "<img" not in odd
-    assert "&lt;img" in rp.status_html({"connected": False, "error": f"link lost: {INJECTION}"})
-    for html_ in (rp.message_html(f"the bridge refused {INJECTION}", [INJECTION, "ok reason"]),
-                  rp.verdict_html({"type": "refused", "version": "<b>v</b>", "reasons": [INJECTION]}),
-                  rp.verdict_html({"type": "accepted", "version": "v3", "applies": INJECTION})):
+    assert "&lt;img" in rh.status_html({"connected": False, "error": f"link lost: {INJECTION}"})
+    for html_ in (rh.message_html(f"the bridge refused {INJECTION}", [INJECTION, "ok reason"]),
+                  rh.verdict_html({"type": "refused", "version": "<b>v</b>", "reasons": [INJECTION]}),
+                  rh.verdict_html({"type": "accepted", "version": "v3", "applies": INJECTION})):
         assert "<img" not in html_ and "<b>v</b>" not in html_ and "&lt;img" in html_, html_
     # the pre-flight shows the last verdict with its (escaped) reasons
     state = type("S", (), {"result": analyze(get_preset("forward_walk"), profile), "error": None,
                            "params": get_preset("forward_walk")})()
-    pre = rp.preflight_html(state, None, {"applied_version": "<b>x</b>"},
+    pre = rh.preflight_html(state, None, {"applied_version": "<b>x</b>"},
                             {"type": "refused", "version": "v4", "reasons": [INJECTION]})
     assert "<img" not in pre and "<b>x</b>" not in pre and "&lt;img" in pre and "refused" in pre
     assert "13.8 mm" in pre and "**" not in pre
@@ -68,18 +69,18 @@ def test_bridge_text_is_escaped_in_every_panel(profile):
 def test_malformed_numbers_from_a_bridge_do_not_break_the_status():
     st = _connected(ramp={"kind": "apply", "progress": "half"}, rate_hz=None)
     st["rtt_ms"], st["loop"] = float("nan"), {"ticks": 3, "late_p99_ms": "x"}
-    out = rp.status_html(st)
+    out = rh.status_html(st)
     assert "ramp apply ? %" in out and "link ? ms" in out and "late p99 ? ms" in out
 
 
 def test_energy_comparison_is_an_html_table(profile):
     r = analyze(get_preset("forward_walk"), profile)
-    assert rp.energy_comparison_html(None, None) == ""
-    empty = rp.energy_comparison_html(r, None)
+    assert rh.energy_comparison_html(None, None) == ""
+    empty = rh.energy_comparison_html(r, None)
     assert empty.count("<tr>") == 1 + 6 + 1 and empty.count("—") == 2 * 7 and "|" not in empty
     measured = {"rows": [{"joint": j, "current_a": 0.5, "energy_j": 66.6} for j in ("knee", "hip_yaw")],
                 "total_current_a": 1.0, "total_energy_j": 133.2}
-    out = rp.energy_comparison_html(r, measured)
+    out = rh.energy_comparison_html(r, measured)
     assert "0.500" in out and "66.6" in out and "<b>133.2</b>" in out and out.count("—") == 2 * 4
 
 
@@ -97,16 +98,16 @@ def _margin_note(pre: str) -> str:
 def test_the_preflight_shows_the_bridges_minimum_margin(profile):
     """The bridge takes --min-margin; the panel said "the bridge needs ≥ 5 mm" whatever it was."""
     state = _state(profile)  # forward_walk: 13.8 mm
-    pre = rp.preflight_html(state, None, {"applied_version": "v1", "safety": {"min_zmp_margin_m": 0.008}})
+    pre = rh.preflight_html(state, None, {"applied_version": "v1", "safety": {"min_zmp_margin_m": 0.008}})
     assert _margin_note(pre) == " (the bridge needs ≥ 8 mm)" and 'data-ok="true"' in pre
-    pre = rp.preflight_html(state, None, {"safety": {"min_zmp_margin_m": 0.0125}})
+    pre = rh.preflight_html(state, None, {"safety": {"min_zmp_margin_m": 0.0125}})
     assert "the bridge needs ≥ 12.5 mm" in pre
 
 
 def test_a_margin_below_the_bridges_minimum_is_a_refusal(profile):
     state = _state(profile)  # 13.8 mm, ok for the session's 5 mm: not for a bridge that needs 20
     assert state.result.summary.ok
-    pre = rp.preflight_html(state, None, {"safety": {"min_zmp_margin_m": 0.02}})
+    pre = rh.preflight_html(state, None, {"safety": {"min_zmp_margin_m": 0.02}})
     assert "the bridge needs ≥ 20 mm" in pre and "below the bridge's minimum" in pre
     assert 'data-ok="false"' in pre and "the bridge will refuse it" in pre
 
@@ -117,7 +118,7 @@ def test_a_margin_below_the_bridges_minimum_is_a_refusal(profile):
                                     {"safety": {"min_zmp_margin_m": INJECTION}}])
 def test_without_a_usable_minimum_from_the_bridge_no_number_is_shown(profile, bridge):
     """Not connected, an older bridge that does not send it, or a value that is not a number."""
-    pre = rp.preflight_html(_state(profile), None, bridge)
+    pre = rh.preflight_html(_state(profile), None, bridge)
     assert _margin_note(pre) == " (needs at least the bridge's minimum)", pre
     assert "<img" not in pre and 'data-ok="true"' in pre
 
@@ -127,10 +128,10 @@ def test_a_push_without_a_verdict_is_not_shown_as_refused(profile):
     the bridge, so "refused" would tell the operator the wrong thing."""
     unknown = {"type": "unknown", "accepted": None, "version": "<b>v9</b>",
                "reasons": [f"no verdict on v9 ({INJECTION})"]}
-    pre = rp.preflight_html(_state(profile), None, {"applied_version": "v1"}, unknown)
+    pre = rh.preflight_html(_state(profile), None, {"applied_version": "v1"}, unknown)
     assert "refused" not in pre and "no verdict" in pre and "may be staged" in pre
     assert "&lt;b&gt;v9&lt;/b&gt;" in pre and "<img" not in pre
-    out = rp.verdict_html(unknown)
+    out = rh.verdict_html(unknown)
     assert 'data-verdict="unknown"' in out and "refused" not in out and "may be staged" in out
     assert "&lt;img" in out and "<img" not in out and "<b>v9" not in out
 
