@@ -83,13 +83,30 @@ def calibrate_joint(profile: RobotProfile, device: str, joint: str, degrees: flo
     port = bus.open_port()
     port.reply_timeout_ms = max(bus.reply_timeout_ms, bus.OPEN_REPLY_TIMEOUT_MS)
     try:
-        return _run(bus, servos, joint, name, math.radians(degrees), torque_limit, at_zero, confirm, out,
-                    settle_timeout_s, math.radians(servo_tolerance_deg))
+        move = _Move(joint, name, math.radians(degrees), torque_limit, at_zero, settle_timeout_s,
+                     math.radians(servo_tolerance_deg))
+        return _run(bus, servos, move, confirm, out)
     finally:
         bus._close_port()
 
 
-def _run(bus, servos, joint, name, delta_rad, torque_limit, at_zero, confirm, out, settle_timeout_s, tolerance_rad):
+@dataclass(frozen=True)
+class _Move:
+    """One calibration move: ``joint`` ("right.knee", ``name`` its joint) by ``delta_rad`` at
+    ``torque_limit`` (fraction of stall); settled within ``tolerance_rad`` of each servo's goal."""
+
+    joint: str
+    name: str
+    delta_rad: float
+    torque_limit: float
+    at_zero: bool
+    settle_timeout_s: float
+    tolerance_rad: float
+
+
+def _run(bus, servos, move: _Move, confirm, out):
+    joint, name, delta_rad, torque_limit, at_zero = move.joint, move.name, move.delta_rad, move.torque_limit, move.at_zero
+    settle_timeout_s, tolerance_rad = move.settle_timeout_s, move.tolerance_rad
     for s in servos:
         model_number, comm, _ = bus._txrx(bus._ph.ping, s.id, attempts=3)
         if comm != load_sdk().COMM_SUCCESS:
