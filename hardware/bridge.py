@@ -600,7 +600,7 @@ class Bridge:
             await asyncio.sleep(READER_CLOCK_S)
 
     async def _telemetry_pump(self) -> None:
-        # absolute deadlines on the loop's clock: sleep(period) after the work ran at 23-24 Hz
+        # absolute deadlines on the loop's clock: a sleep(period) after the work would run slow
         loop = asyncio.get_running_loop()
         seq = self.engine.telemetry_seq
         period = 1.0 / P.TELEMETRY_HZ
@@ -616,7 +616,7 @@ class Bridge:
             seq = samples[-1]["seq"]  # a batch that fails is dropped, not retried: a bad sample would fail each time
             try:
                 self._send_telemetry(samples)
-            except Exception:  # noqa: BLE001 - one bad batch must not end telemetry (it did, silently)
+            except Exception:  # noqa: BLE001 - one bad batch must not end telemetry
                 failures += 1
                 if loop.time() >= quiet_until:  # a lasting fault: once per 10 s, with the count
                     log.exception("telemetry batch of %d samples dropped (%d so far)", len(samples), failures)

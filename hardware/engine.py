@@ -21,27 +21,19 @@ stays inside the joint limits, so no goal ever jumps; torque is never cut (the b
 keep it on). The stabiliser of section 4.4 adds gain x the torso's angular velocity onto
 hip / ankle roll and pitch goals while the gait or the stand pose is followed.
 
-Commands (:mod:`.engine_commands`: typed, or by their wire name) arrive from other threads
-through :meth:`Engine.submit` and are taken at the start of the next tick, so "from the next
-control tick" is literal; one with a ``reply`` is answered from the engine thread with what
-the engine did, so the bridge can answer its client with the engine's decision. The ramps it
-plays are those of :mod:`.ramp_plan`; the heartbeat watchdog is :mod:`.heartbeats`, the
-telemetry ring :mod:`.telemetry_ring`.
+Commands (:mod:`.engine_commands`) arrive from other threads through :meth:`Engine.submit`,
+are taken at the start of the next tick and, with a ``reply``, answered with what the engine
+did. Its ramps are :mod:`.ramp_plan`'s, its watchdog :mod:`.heartbeats`.
 
-Events (applied, refused, standing, estop, fault, fallen, watchdog, interrupted, abandoned)
-go to ``on_event`` from the engine thread; "standing" carries its ``cause`` (opened, stop,
-watchdog, reset). "interrupted": a stop (or estop, fault, fall) came while a set was being
-ramped in; it was not applied, but it is still the set that walks on the next start.
-"abandoned": a staged set was dropped (estop, fault, fall) and will not walk unless pushed
-again.
+Events go to ``on_event`` from the engine thread (applied, refused, standing with its
+``cause``, estop, fault, fallen, watchdog; "interrupted": a set being ramped in when a stop came,
+not applied but still walked on the next start; "abandoned": a staged set dropped by an estop,
+fault or fall).
 
-Late ticks. The loop (:mod:`.tick_loop`) keeps absolute deadlines; after a stall it runs one
-tick for the whole time elapsed. On a real robot that tick advances engine time and the
-backend by the real elapsed time (the robot has moved on anyway), but the gait phase by at
-most one nominal tick (f / rate) and each goal by at most ``max speed / rate``: through a
-stall the gait slows down rather than skips ahead, so no goal jumps and the phase sequence is
-the one the transition check (:meth:`.ramp_plan.Ramp.ticks`) generates. A simulated robot
-(``backend.simulated_time``) runs in lockstep instead, every tick one nominal dt.
+Late ticks (:mod:`.tick_loop`): after a stall one tick covers the time elapsed; engine time
+and a real backend advance by it, the gait phase by at most one nominal tick and each goal by
+at most ``max speed / rate``, so no goal jumps and the phases are those the transition check
+generates. A simulated robot runs in lockstep instead.
 
 What a pushed set must be checked against is :meth:`Engine.transition_origin` (see
 :mod:`.staged_set`).
