@@ -10,10 +10,8 @@ import pytest
 
 from gaitdeck.gait.presets import get_preset
 from gaitdeck.hardware import replies as R
-from gaitdeck.hardware.bridge import Bridge
 from gaitdeck.hardware.client import BridgeClient, BridgeError
-from gaitdeck.hardware.engine import EngineConfig
-from tests.support.ideal_backend import IdealBackend
+from tests.support.quick_bridge import quick_bridge
 from tests.support.waiting import wait_until
 
 TOKEN = "T0ken-for-the-replies-tests-0123456789abc"
@@ -33,10 +31,7 @@ class Recording(BridgeClient):
 
 
 def test_every_message_of_a_bridge_session_reads_with_its_model(profile):
-    backend = IdealBackend()
-    backend.simulated_time = False
-    b = Bridge(backend, profile, TOKEN, get_preset("march_in_place"), port=0,
-               engine_config=EngineConfig(ramp_cycles=0.5, stand_ramp_cycles=0.5, entry_cycles=0.0))
+    b = quick_bridge(profile, TOKEN)
     b.start()
     try:
         with Recording(b.url, TOKEN, name="operator") as op, BridgeClient(b.url, TOKEN, name="other") as other:

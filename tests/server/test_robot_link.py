@@ -14,21 +14,17 @@ import pytest
 from gaitdeck.gait.presets import get_preset
 from gaitdeck.hardware.bridge import Bridge
 from gaitdeck.hardware.client import BridgeClient, BridgeError
-from gaitdeck.hardware.engine import EngineConfig
 from gaitdeck.hardware.replies import sample_problem
 from gaitdeck.server import robot_link as rl
 from gaitdeck.server.robot_link import RobotLink, RobotLinkError
-from tests.support.ideal_backend import IdealBackend
+from tests.support.quick_bridge import quick_bridge
 from tests.support.waiting import wait_until
 
 TOKEN = "T0ken-for-the-robot-link-tests-0123456789"
 
 
 def make_bridge(profile, port=0, token=TOKEN):
-    backend = IdealBackend()
-    backend.simulated_time = False
-    b = Bridge(backend, profile, token, get_preset("march_in_place"), port=port,
-               engine_config=EngineConfig(ramp_cycles=0.5, stand_ramp_cycles=0.5, entry_cycles=0.0))
+    b = quick_bridge(profile, token, port=port)
     b.start()
     return b
 
@@ -295,10 +291,7 @@ class BridgeOf04(Bridge):
 
 
 def test_a_start_an_older_bridge_refuses_is_still_a_refusal(profile, link):
-    backend = IdealBackend()
-    backend.simulated_time = False
-    old = BridgeOf04(backend, profile, TOKEN, get_preset("march_in_place"), port=0,
-                     engine_config=EngineConfig(ramp_cycles=0.5, stand_ramp_cycles=0.5, entry_cycles=0.0))
+    old = quick_bridge(profile, TOKEN, BridgeOf04)
     old.start()
     try:
         link.connect(old.url, TOKEN)
