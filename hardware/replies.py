@@ -17,6 +17,7 @@ from typing import Annotated, Any, Literal, Optional, Union
 from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, ValidationError, create_model
 
 from ..kinematics.documents import quote
+from ..kinematics.errors import GaitdeckError
 from .protocol import PROTOCOL_VERSION, MessageId
 from .telemetry_sample import TelemetrySample
 
@@ -179,7 +180,7 @@ _REPLY = TypeAdapter(Reply)
 REPLY_TYPES = ("hello", "ok", "error", "accepted", "refused", "status", "event", "telemetry")
 
 
-class ReplyError(ValueError):
+class ReplyError(GaitdeckError):
     """A message from the bridge off its model: ``field`` and ``reason``."""
 
     def __init__(self, field: str, reason: str):
