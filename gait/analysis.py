@@ -23,7 +23,7 @@ from pydantic import ValidationError
 
 from ..kinematics import _kernels
 from ..kinematics.actuators import EnergyTable, available_torque, energy_table, joint_current
-from ..kinematics.dynamics import cross, ground_wrench
+from ..kinematics.dynamics import cross, ground_wrench, sole_box
 from ..kinematics.leg_ik import solve_legs_ik
 from ..kinematics.profile import JOINTS, RobotProfile, default_profile
 from ..kinematics.robot_model import RobotModel, leg_frames_in_world
@@ -78,7 +78,8 @@ class GaitResult:
     margin_multimass: np.ndarray
     margin_exact: np.ndarray
     ground_force: np.ndarray  # (n, 3) [N]
-    contact_share: np.ndarray  # (2, n)
+    contact_share: np.ndarray  # (2, n) of the ground force each foot carries
+    contact_cop: np.ndarray  # (2, n, 2) [m] each foot's centre of pressure (world x-y), NaN off the ground
     joint_torques: np.ndarray  # (2, n, 6) [N m]
     available_torque: np.ndarray  # (2, n, 6) [N m] at the joint's speed
     joint_current: np.ndarray  # (2, n, 6) [A]
@@ -125,7 +126,7 @@ ARRAY_FIELDS = (
     "time_s", "contact", "stance", "feet_in_walk", "feet_in_world", "walk_in_world", "pelvis_in_world",
     "foot_pose_in_hip", "joint_angles", "joint_velocities", "joint_accelerations", "joint_limit_excess",
     "body_positions", "body_accelerations", "com", "com_acceleration", "zmp_lipm", "zmp_multimass", "zmp_exact", "support_hull", "margin_lipm",
-    "margin_multimass", "margin_exact", "ground_force", "contact_share", "joint_torques", "available_torque",
+    "margin_multimass", "margin_exact", "ground_force", "contact_share", "contact_cop", "joint_torques", "available_torque",
     "joint_current",
 )
 
@@ -195,26 +196,27 @@ def analyze(params, profile: RobotProfile | None = None, options: AnalysisOption
     _kernels.zmp_multimass(bodies, body_acc, masses, GRAVITY, k, zmp_m)
     tau = model.inverse_dynamics(qpin, vpin, apin)
     force, moment_p = ground_wrench(tau[:, :6], pelvis[inner])
-    zmp_x = zmp_from_wrench(force, moment_p + cross(pelvis[inner, :3, 3], force))  # Eq. 4.1
+    moment_o = np.ascontiguousarray(moment_p + cross(pelvis[inner, :3, 3], force))  # about the world origin
+    zmp_x = zmp_from_wrench(force, moment_o)  # Eq. 4.1
 
     feet_world = feet_world_all[:, inner]
     contact = contact_w[:, inner]
     corners_local = profile.sole_corners_in_foot()  # (4, 2)
     corners, sole_center, (margin_m, margin_l, margin_x), hull = _support(
         feet_world, corners_local, contact, np.stack([zmp_m, zmp_l, zmp_x]))
-    share = np.empty((2, n))  # the share rule of kinematics/dynamics.py
-    _kernels.contact_shares(np.ascontiguousarray(zmp_x), sole_center, np.ascontiguousarray(contact).view(np.uint8),
-                            share)
-    torques = _kernels.leg_torques(pelvis, model._hip_y, frames, np.ascontiguousarray(tau),  # with each foot's share
-                                   model.leg_v_index_c, np.ascontiguousarray(force), np.ascontiguousarray(moment_p),
-                                   share, k)
+    share, cop = np.empty((2, n)), np.empty((2, n, 2))  # the split of kinematics/dynamics.py
+    _kernels.contact_split(np.ascontiguousarray(zmp_x), np.ascontiguousarray(feet_world), sole_box(corners_local),
+                           sole_center, np.ascontiguousarray(contact).view(np.uint8), share, cop)
+    torques = _kernels.leg_torques(pelvis, model._hip_y, frames, np.ascontiguousarray(tau),  # with each foot's part
+                                   model.leg_v_index_c, np.ascontiguousarray(force), moment_o, share, cop, k)
     avail = available_torque(profile, dq)
     current = joint_current(profile, torques)
     energy = energy_table(profile, current, torques, dq, options.energy_window_s)
 
     feet_walk = np.concatenate([pos_w[:, inner], yaw_w[:, inner, None]], axis=2)
     warnings, summary = judge(Cycle(
-        params=params, profile=profile, options=options, time_s=time, dt_s=dt, contact=contact,
+        params=params, profile=profile, options=options, time_s=time, dt_s=dt, derivative_step_s=k * dt,
+        contact=contact,
         margin_multimass=margin_m, margin_lipm=margin_l, margin_exact=margin_x, joint_angles=q[:, inner],
         joint_velocities=dq, joint_limit_excess=excess[:, inner], joint_torques=torques, available_torque=avail,
         double_support_slip_m=ds_slip, double_support_slip_index=ds_slip_i, sole_corners=corners,
@@ -230,7 +232,7 @@ def analyze(params, profile: RobotProfile | None = None, options: AnalysisOption
         body_masses=masses, com=com,
         com_acceleration=com_acc, zmp_lipm=zmp_l, zmp_multimass=zmp_m, zmp_exact=zmp_x, support_hull=hull,
         margin_lipm=margin_l, margin_multimass=margin_m, margin_exact=margin_x, ground_force=force,
-        contact_share=share, joint_torques=torques, available_torque=avail, joint_current=current,
+        contact_share=share, contact_cop=cop, joint_torques=torques, available_torque=avail, joint_current=current,
         energy=energy, summary=summary, warnings=warnings, _hip_y=tuple(model._hip_y),
         _footprint_args=(feet_world_all[:, one], contact_w[:, one], corners_local, dt, period, n),
     )

@@ -23,7 +23,8 @@ class AnalysisOptions(BaseModel):
     derivative_step_s: float = Field(default=0.01, ge=0.0, le=0.05, allow_inf_nan=False,
                                      description="time step of the central differences for speeds and accelerations [s]; "
                                                  "an impact at touchdown is spread over it (sole and servo compliance), "
-                                                 "so results converge as the sample rate rises")
+                                                 "so results converge as the sample rate rises; a whole number of samples, so the "
+                                                 "summary's derivative_step_s gives the step used")
     recommended_torque_fraction: float = Field(default=0.2, gt=0.0, le=1.0, allow_inf_nan=False,
                                                description="a joint whose torque peaks above this fraction of its stall "
                                                            "torque is flagged; ROBOTIS recommends under 1/5 for sustained motion")

@@ -48,6 +48,7 @@ class Summary:
     reasons: tuple[str, ...]
     period_s: float
     samples: int
+    derivative_step_s: float  # the step of the speeds and accelerations really used [s]
     min_zmp_margin_m: float  # multi-mass ZMP (Eq. 4.3): the stability criterion
     min_zmp_margin_time_s: float
     min_zmp_margin_lipm_m: float
@@ -93,6 +94,7 @@ class Cycle:
     options: AnalysisOptions
     time_s: np.ndarray  # (n,)
     dt_s: float
+    derivative_step_s: float  # the central differences' half-width used: a whole number of samples
     contact: np.ndarray  # (2, n) bool
     margin_multimass: np.ndarray  # (n,) [m], inside positive
     margin_lipm: np.ndarray
@@ -354,5 +356,6 @@ def judge(cycle: Cycle, checks=CHECKS) -> tuple[tuple[GaitWarning, ...], Summary
         feasible = feasible and verdict.feasible
     reasons = tuple(w.message for w in warnings if w.severity == "error")
     summary = Summary(stable=stable, feasible=feasible, ok=stable and feasible, reasons=reasons,
-                      period_s=cycle.params.period_s, samples=cycle.samples, **fields)
+                      period_s=cycle.params.period_s, samples=cycle.samples,
+                      derivative_step_s=cycle.derivative_step_s, **fields)
     return tuple(warnings), summary

@@ -3,7 +3,8 @@
 The walking frame W sits on the ground under the pelvis origin (the midpoint between the
 hips), x forward, z up, with the pelvis yaw. Each foot's pose in W is (x, y, z, yaw) from
 the sums of sinusoids of :mod:`gaitdeck.gait.params` (Eq. 4.7 with harmonics); z is the
-lift above the ground, clipped at zero, and a foot is in contact while it is clipped.
+lift above the ground, clipped at zero, and a foot is in contact while its lift is within
+``CONTACT_TOLERANCE_M`` of the ground.
 """
 
 from __future__ import annotations
@@ -18,6 +19,9 @@ from .params import AXES, GaitParams
 LEGS: tuple[str, str] = ("right", "left")
 #: Lateral sign of each foot's rest position (right foot at -stance_width/2).
 FOOT_SIDE = np.array([-1.0, 1.0])
+#: A foot this close to the ground is on it [m]: a z term at phase +pi or -pi is the same gait,
+#: yet sin(+-pi) is +-1.2e-16, not 0; without a tolerance one foot or the other is down at t = 0.
+CONTACT_TOLERANCE_M = 1e-9
 
 
 @dataclass(frozen=True)
@@ -69,7 +73,7 @@ def feet_from_sums(sums: np.ndarray, x_offset, stance_width, z_ground_offset) ->
     pos = np.empty((2, sums.shape[2], 3))
     pos[..., 0] = sums[0] + x_offset
     pos[..., 1] = sums[1] + FOOT_SIDE[:, None] * stance_width / 2
-    pos[..., 2] = np.maximum(raw_lift, 0.0)  # z clipped at the ground
+    pos[..., 2] = np.where(raw_lift <= CONTACT_TOLERANCE_M, 0.0, raw_lift)  # z clipped at the ground
     return pos, sums[3], raw_lift
 
 
@@ -80,7 +84,7 @@ def feet_trajectory(params: GaitParams, times_s: np.ndarray) -> FeetTrajectory:
     omega = 2 * np.pi * params.frequency * mult  # (K,) [rad/s]
     s = (np.sin(times_s[:, None] * omega + phase) @ weights).T.reshape(4, 2, -1)  # (axis, leg, N)
     pos, yaw, raw_lift = feet_from_sums(s, params.x_offset, params.stance_width, params.z_ground_offset)
-    return FeetTrajectory(times_s, pos, yaw, raw_lift, raw_lift <= 0.0)
+    return FeetTrajectory(times_s, pos, yaw, raw_lift, raw_lift <= CONTACT_TOLERANCE_M)
 
 
 def samples_per_cycle(period_s: float, sample_rate_hz: float) -> int:

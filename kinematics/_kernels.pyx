@@ -7,7 +7,7 @@ with no flips), ``dh_frames`` (Eq. 2.1-2.9, ``leg_fk.leg_frames_in_hip``), ``bod
 Gait: ``walk_cycle`` (world integration, gait/world.py), ``pelvis_and_foot_poses``
 (``gait.world.pelvis_and_foot_poses``), ``feet_stats`` and ``joint_load_stats`` (one pass each
 for the checks of gait/checks.py). Support and dynamics: ``sole_corners``, ``support_margins``,
-``quad_distance``, ``zmp_multimass`` (Eq. 4.3), ``contact_shares`` and ``leg_torques`` (the
+``quad_distance``, ``zmp_multimass`` (Eq. 4.3), ``contact_split`` and ``leg_torques`` (the
 rule of kinematics/dynamics.py). The tests compare each with a numpy form (in the package
 where the product uses it, else in tests/gait/references.py or tests/kinematics/references.py).
 
@@ -585,27 +585,42 @@ def pelvis_and_foot_poses(const double[:, ::1] walk, const double[:, :, ::1] fee
 
 def leg_torques(const double[:, :, ::1] pelvis, const double[::1] hip_y, const double[:, :, :, :, ::1] frames,
                 const double[:, ::1] tau, const long[:, ::1] leg_v_index, const double[:, ::1] force,
-                const double[:, ::1] moment_p, const double[:, ::1] share, Py_ssize_t offset=0):
-    """Leg joint torques with each foot's share of the ground wrench (references.leg_joint_torques).
+                const double[:, ::1] moment_o, const double[:, ::1] share, const double[:, :, ::1] cop,
+                Py_ssize_t offset=0):
+    """Leg joint torques with each foot's part of the ground wrench (references.leg_joint_torques).
 
     pelvis: (N, 4, 4); frames: (2, N, 8, 4, 4); tau: (N, nv) RNEA; leg_v_index: (2, 6);
-    force, moment_p: (N, 3) ground wrench about the pelvis origin; share: (2, N). Returns
-    (2, N, 6) [N m]: tau_j = tau_rnea_j - u_j . (share M_p + (p - o_j) x share F). Sample s of
-    tau, force, share and the result is sample s + offset of pelvis and frames (no copy of a
-    padded window).
+    force, moment_o: (N, 3) ground wrench, its moment about the world origin; share (2, N) and
+    cop (2, N, 2) from :func:`contact_split`. Foot i carries F_i = a_i F at p_i = (cop_i, 0)
+    with the moment M_i = a_i (M_o - pbar x F) about p_i, pbar = sum a_k p_k, so the feet
+    together give the whole wrench exactly; tau_j = tau_rnea_j - u_j . (M_i + (p_i - o_j) x F_i).
+    Returns (2, N, 6) [N m]. Sample s of tau, force, share, cop and the result is sample
+    s + offset of pelvis and frames (no copy of a padded window).
     """
     cdef Py_ssize_t s, t, leg, j, r, n = share.shape[1]
     import numpy as np
     out_a = np.empty((2, n, 6))
     cdef double[:, :, ::1] out = out_a
-    cdef double u[3], o[3], lx, ly, lz, fx, fy, fz, mx, my, mz, x, y, z, w
+    cdef double u[3], o[3], lx, ly, lz, fx, fy, fz, mx, my, mz, x, y, z, w, bx, by, px, py
     with nogil:
         for leg in range(2):
             for s in range(n):
                 w = share[leg, s]
-                fx = w * force[s, 0]; fy = w * force[s, 1]; fz = w * force[s, 2]
-                mx = w * moment_p[s, 0]; my = w * moment_p[s, 1]; mz = w * moment_p[s, 2]
                 t = s + offset
+                if w == 0.0:  # off the ground, or carrying nothing: the RNEA torques
+                    for j in range(6):
+                        out[leg, s, j] = tau[s, leg_v_index[leg, j]]
+                    continue
+                bx = 0.0; by = 0.0
+                for r in range(2):
+                    if share[r, s] != 0.0:
+                        bx += share[r, s] * cop[r, s, 0]; by += share[r, s] * cop[r, s, 1]
+                px = cop[leg, s, 0]; py = cop[leg, s, 1]
+                fx = w * force[s, 0]; fy = w * force[s, 1]; fz = w * force[s, 2]
+                # M_i = w (M_o - pbar x F), pbar = (bx, by, 0)
+                mx = w * (moment_o[s, 0] - by * force[s, 2])
+                my = w * (moment_o[s, 1] + bx * force[s, 2])
+                mz = w * (moment_o[s, 2] - (bx * force[s, 1] - by * force[s, 0]))
                 for j in range(6):
                     x = frames[leg, t, j, 0, 2]; y = frames[leg, t, j, 1, 2]; z = frames[leg, t, j, 2, 2]
                     for r in range(3):
@@ -613,7 +628,7 @@ def leg_torques(const double[:, :, ::1] pelvis, const double[::1] hip_y, const d
                     x = frames[leg, t, j, 0, 3]; y = frames[leg, t, j, 1, 3] + hip_y[leg]; z = frames[leg, t, j, 2, 3]
                     for r in range(3):
                         o[r] = pelvis[t, r, 0] * x + pelvis[t, r, 1] * y + pelvis[t, r, 2] * z + pelvis[t, r, 3]
-                    lx = pelvis[t, 0, 3] - o[0]; ly = pelvis[t, 1, 3] - o[1]; lz = pelvis[t, 2, 3] - o[2]
+                    lx = px - o[0]; ly = py - o[1]; lz = -o[2]
                     out[leg, s, j] = tau[s, leg_v_index[leg, j]] - (
                         u[0] * (mx + ly * fz - lz * fy) + u[1] * (my + lz * fx - lx * fz) + u[2] * (mz + lx * fy - ly * fx))
     return out_a
@@ -744,26 +759,63 @@ def rnea_inputs(const double[:, :, ::1] pelvis, const double[::1] yaw, double to
     return qpin_a, vpin_a, apin_a, dq_a, ddq_a
 
 
-def contact_shares(const double[:, ::1] zmp, const double[:, :, ::1] centers, const unsigned char[:, ::1] contact,
-                   double[:, ::1] share):
-    """Loop form of references.contact_shares: (2, N) share of the ground wrench per foot."""
-    cdef Py_ssize_t s, n = zmp.shape[0]
-    cdef double dx, dy, dd, lam, zx, zy
+cdef inline void _clip_to_sole(const double[:, :, ::1] feet, const double[::1] box, Py_ssize_t leg, Py_ssize_t s,
+                               double px, double py, double* out) nogil:
+    """The point of the sole rectangle ``box`` (x min, x max, y min, y max, foot frame) of foot
+    ``leg`` at sample ``s`` nearest to (px, py) (world)."""
+    cdef double c = cos(feet[leg, s, 3]), sn = sin(feet[leg, s, 3])
+    cdef double dx = px - feet[leg, s, 0], dy = py - feet[leg, s, 1]
+    cdef double lx = _clip(c * dx + sn * dy, box[0], box[1]), ly = _clip(-sn * dx + c * dy, box[2], box[3])
+    out[0] = feet[leg, s, 0] + c * lx - sn * ly
+    out[1] = feet[leg, s, 1] + sn * lx + c * ly
+
+
+def contact_split(const double[:, ::1] zmp, const double[:, :, ::1] feet, const double[::1] box,
+                  const double[:, :, ::1] centers, const unsigned char[:, ::1] contact, double[:, ::1] share,
+                  double[:, :, ::1] cop):
+    """The ground wrench split between the feet (the rule of kinematics/dynamics.py; loop form
+    of references.contact_split): ``share`` (2, N) of the force each foot carries and ``cop``
+    (2, N, 2) where [m, world x-y]; NaN for a foot off the ground.
+
+    zmp: (N, 2) of the whole wrench; feet: (2, N, 4) x, y, z, yaw; box: the sole rectangle in
+    the foot frame (x min, x max, y min, y max); centers: (2, N, 2) sole centres."""
+    cdef Py_ssize_t s, leg, n = zmp.shape[0]
+    cdef double dx, dy, dd, lam, zx, zy, ex, ey, p0[2], p1[2]
+    cdef bint moved
     with nogil:
         for s in range(n):
+            zx = zmp[s, 0]; zy = zmp[s, 1]
             if contact[0, s] and contact[1, s]:
+                if zx != zx or zy != zy:  # no vertical force: between the sole centres
+                    zx = 0.5 * (centers[0, s, 0] + centers[1, s, 0]); zy = 0.5 * (centers[0, s, 1] + centers[1, s, 1])
                 dx = centers[0, s, 0] - centers[1, s, 0]
                 dy = centers[0, s, 1] - centers[1, s, 1]
                 dd = dx * dx + dy * dy
-                zx = zmp[s, 0]; zy = zmp[s, 1]
-                if zx != zx or zy != zy:
-                    zx = 0.0; zy = 0.0
-                if dd > 0:
-                    lam = _clip(((zx - centers[1, s, 0]) * dx + (zy - centers[1, s, 1]) * dy) / dd, 0.0, 1.0)
-                else:
-                    lam = 0.5
+                lam = _clip(((zx - centers[1, s, 0]) * dx + (zy - centers[1, s, 1]) * dy) / dd, 0.0, 1.0) if dd > 0 else 0.5
+                # both pressure centres move from their sole centres by the ZMP's offset from the
+                # point of the centre line it splits at, inside their soles
+                ex = zx - (lam * centers[0, s, 0] + (1.0 - lam) * centers[1, s, 0])
+                ey = zy - (lam * centers[0, s, 1] + (1.0 - lam) * centers[1, s, 1])
+                _clip_to_sole(feet, box, 0, s, centers[0, s, 0] + ex, centers[0, s, 1] + ey, p0)
+                _clip_to_sole(feet, box, 1, s, centers[1, s, 0] + ex, centers[1, s, 1] + ey, p1)
+                moved = (fabs(p0[0] - centers[0, s, 0] - ex) > 1e-12 or fabs(p0[1] - centers[0, s, 1] - ey) > 1e-12
+                         or fabs(p1[0] - centers[1, s, 0] - ex) > 1e-12 or fabs(p1[1] - centers[1, s, 1] - ey) > 1e-12)
+                if moved:  # a sole edge held one back: the split that comes nearest the ZMP between them
+                    dx = p0[0] - p1[0]; dy = p0[1] - p1[1]
+                    dd = dx * dx + dy * dy
+                    if dd > 0:
+                        lam = _clip(((zx - p1[0]) * dx + (zy - p1[1]) * dy) / dd, 0.0, 1.0)
                 share[0, s] = lam
                 share[1, s] = 1.0 - lam
+                cop[0, s, 0] = p0[0]; cop[0, s, 1] = p0[1]
+                cop[1, s, 0] = p1[0]; cop[1, s, 1] = p1[1]
             else:
-                share[0, s] = 1.0 if contact[0, s] else 0.0
-                share[1, s] = 1.0 if contact[1, s] else 0.0
+                for leg in range(2):
+                    if contact[leg, s]:  # the one foot down carries it all, at the ZMP
+                        share[leg, s] = 1.0
+                        if zx != zx or zy != zy:
+                            zx = centers[leg, s, 0]; zy = centers[leg, s, 1]
+                        cop[leg, s, 0] = zx; cop[leg, s, 1] = zy
+                    else:
+                        share[leg, s] = 0.0
+                        cop[leg, s, 0] = NAN; cop[leg, s, 1] = NAN

@@ -1,12 +1,19 @@
-"""The ground wrench that carries the robot, and the rule that shares it between the feet.
+"""The ground wrench that carries the robot, and the rule that splits it between the feet.
 
 Pinocchio's RNEA on the free-flyer model gives, in its first six entries, the wrench the
 pelvis would need; the ground supplies it through the feet in contact (the role of Eq. 3.23).
-Single support: the stance foot carries all of it. Double support: it is split linearly by
-where the ZMP lies along the line between the sole centres. Each leg joint then loses the
-moment of its foot's share about its axis, tau_j = tau_rnea_j - u_j . (M_p + (p - o_j) x F).
-The share and torque loops run compiled (``_kernels.contact_shares``, ``_kernels.leg_torques``);
-their numpy forms are in tests/kinematics/references.py.
+Single support: the stance foot carries all of it, at the ZMP (Eq. 4.1). Double support
+(``_kernels.contact_split``, the "centre-line split": the dissertation's Eq. 3.23 does not say
+how the feet share the wrench, so this is gaitdeck's rule): foot i carries the share a_i of the
+force, a_i from where the ZMP lies along the line between the sole centres (a linear
+distribution), at its own centre of pressure p_i: its
+sole centre moved by the ZMP's offset from that line, inside its sole (a sole edge that holds
+one back re-splits along p_1 p_2). Its moment about p_i is a_i (M_o - pbar x F), pbar =
+sum a_k p_k, so the feet together give the whole wrench exactly, and a foot's pressure never
+leaves its sole: standing symmetric, each foot's load is under its own ankle, not between the
+feet. Each leg joint then loses the moment of its foot's part about its axis,
+tau_j = tau_rnea_j - u_j . (M_i + (p_i - o_j) x F_i) (``_kernels.leg_torques``). Their numpy
+forms are in tests/kinematics/references.py.
 """
 
 from __future__ import annotations
@@ -33,3 +40,10 @@ def ground_wrench(tau_base: np.ndarray, pelvis_in_world: np.ndarray) -> tuple[np
     force = (R @ tau_base[:, :3, None])[..., 0]
     moment = (R @ tau_base[:, 3:, None])[..., 0]
     return force, moment
+
+
+def sole_box(corners_in_foot: np.ndarray) -> np.ndarray:
+    """The sole rectangle of ``profile.sole_corners_in_foot()`` (4, 2) as (x min, x max, y min,
+    y max) in the foot frame [m], the form the split kernel clips to."""
+    return np.array([corners_in_foot[:, 0].min(), corners_in_foot[:, 0].max(),
+                     corners_in_foot[:, 1].min(), corners_in_foot[:, 1].max()])

@@ -167,14 +167,17 @@ def _plain_schemas() -> dict[str, dict]:
             "description": "COM (Eq. 5.1), ZMP three ways (Eq. 4.5, 4.3, 4.1) and their margins to the support polygon",
             "properties": {
                 "time_s": NUM, "stance": {"type": "string", "enum": ["right", "left", "none"]},
-                "contact": per_leg_bool, "contact_share": per_leg_num, "com_m": xyz,
+                "contact": per_leg_bool, "contact_share": per_leg_num,
+                "contact_cop_m": {"type": "object", "description": "each foot's centre of pressure (world x-y), "
+                                  "null off the ground", "properties": {lg: xy for lg in LEGS}, "required": list(LEGS)},
+                "com_m": xyz,
                 "zmp_lipm_m": xy, "zmp_multimass_m": xy, "zmp_exact_m": xy,
                 "margin_m": {"type": "object", "properties": {"lipm": _NUM_OR_NULL, "multimass": _NUM_OR_NULL,
                                                               "exact": _NUM_OR_NULL},
                              "required": ["lipm", "multimass", "exact"]},
                 "ground_force_n": xyz,
             },
-            "required": ["time_s", "stance", "contact", "contact_share", "com_m", "zmp_lipm_m", "zmp_multimass_m",
+            "required": ["time_s", "stance", "contact", "contact_share", "contact_cop_m", "com_m", "zmp_lipm_m", "zmp_multimass_m",
                          "zmp_exact_m", "margin_m", "ground_force_n"],
         },
     }
@@ -329,6 +332,8 @@ def mcap_bytes(result: GaitResult, name: str | None = None) -> bytes:
             "time_s": ts, "stance": stance_name.get(int(r.stance[i]), "none"),
             "contact": {lg: bool(r.contact[li, i]) for li, lg in enumerate(legs)},
             "contact_share": {lg: _f(r.contact_share[li, i]) for li, lg in enumerate(legs)},
+            "contact_cop_m": {lg: {"x": _f(r.contact_cop[li, i, 0]), "y": _f(r.contact_cop[li, i, 1])}
+                              for li, lg in enumerate(legs)},
             "com_m": {"x": _f(r.com[i, 0]), "y": _f(r.com[i, 1]), "z": _f(r.com[i, 2])},
             "zmp_lipm_m": {"x": _f(r.zmp_lipm[i, 0]), "y": _f(r.zmp_lipm[i, 1])},
             "zmp_multimass_m": {"x": _f(r.zmp_multimass[i, 0]), "y": _f(r.zmp_multimass[i, 1])},

@@ -112,7 +112,8 @@ ARRAY_SHAPES: dict[str, tuple[str, Any]] = {
     "support_hull": ("(n, 8, 2) [m] counter-clockwise, null padded", JsonFloat),
     "margin_lipm": ("(n,) [m], inside positive", JsonFloat), "margin_multimass": ("(n,) [m]", JsonFloat),
     "margin_exact": ("(n,) [m]", JsonFloat), "ground_force": ("(n, 3) [N]", JsonFloat),
-    "contact_share": ("(2, n)", JsonFloat), "joint_torques": ("(2, n, 6) [N m]", JsonFloat),
+    "contact_share": ("(2, n)", JsonFloat),
+    "contact_cop": ("(2, n, 2) [m] each foot's centre of pressure, null off the ground", JsonFloat), "joint_torques": ("(2, n, 6) [N m]", JsonFloat),
     "available_torque": ("(2, n, 6) [N m] at the joint's speed", JsonFloat),
     "joint_current": ("(2, n, 6) [A]", JsonFloat),
 }

@@ -364,8 +364,8 @@ def _expected_shapes(n, b):
         "joint_limit_excess": (2, n, 6), "leg_frames_in_hip": (2, n, 8, 4, 4), "body_positions": (n, b, 3), "body_accelerations": (n, b, 3),
         "body_masses": (b,), "com": (n, 3), "com_acceleration": (n, 3), "zmp_lipm": (n, 2), "zmp_multimass": (n, 2),
         "zmp_exact": (n, 2), "support_hull": (n, 8, 2), "margin_lipm": (n,), "margin_multimass": (n,),
-        "margin_exact": (n,), "ground_force": (n, 3), "contact_share": (2, n), "joint_torques": (2, n, 6),
-        "available_torque": (2, n, 6), "joint_current": (2, n, 6),
+        "margin_exact": (n,), "ground_force": (n, 3), "contact_share": (2, n), "contact_cop": (2, n, 2),
+        "joint_torques": (2, n, 6), "available_torque": (2, n, 6), "joint_current": (2, n, 6),
     }
 
 
@@ -378,6 +378,9 @@ def test_result_shapes_and_finiteness(name):
         a = getattr(r, field)
         assert isinstance(a, np.ndarray) and a.shape == shape, field
         if field == "support_hull":
+            continue
+        if field == "contact_cop":  # NaN exactly where a foot is off the ground
+            np.testing.assert_array_equal(np.isnan(a).any(axis=-1), ~r.contact)
             continue
         if a.dtype.kind == "f":
             assert np.all(np.isfinite(a)), field
@@ -548,3 +551,89 @@ def test_footprints_straddling_the_cycle_ends_have_their_real_times(name):
     assert last.t_off_s - first.t_off_s == pytest.approx(period, abs=1e-9)
     # the contact duration equals what the contact schedule says: samples in contact per cycle
     assert first.t_off_s - first.t_on_s == pytest.approx(r.contact[0].sum() * r.dt_s, abs=1e-9)
+
+
+@pytest.mark.parametrize("rate_hz, step_s", [(50.0, 0.02), (100.0, 0.01), (300.0, 0.01), (1000.0, 0.01)])
+def test_the_result_gives_the_derivative_step_it_used(rate_hz, step_s):
+    """A whole number of samples: at 50 Hz one sample, 20 ms, not the 10 ms asked for (the
+    summary says so; the options say what was asked)."""
+    p = get_preset("forward_walk")
+    r = analyze(p, options=AnalysisOptions(sample_rate_hz=rate_hz))
+    assert r.summary.derivative_step_s == pytest.approx(step_s, rel=0.02)
+    assert r.to_dict(arrays=False)["summary"]["derivative_step_s"] == pytest.approx(step_s, rel=0.02)
+    assert r.options.derivative_step_s == 0.01  # what was asked
+
+
+def test_a_z_phase_of_plus_or_minus_pi_gives_one_analysis():
+    """The same gait: one contact schedule, the same numbers (one z term, no ground offset,
+    so both lifts are 0 at t = 0, to 1e-16; an in-phase x term makes the legs differ, so no
+    worst value ties between them)."""
+    def with_z_phase(phase):
+        doc = get_preset("march_in_place").model_dump(mode="json")
+        doc["z"]["terms"] = [{"amplitude": 0.02, "multiple": 1, "phase": phase}]
+        doc["z_ground_offset"] = 0.0
+        doc["x"] = {"legs": "in_phase", "terms": [{"amplitude": 0.01, "multiple": 1, "phase": 0.3}]}
+        return doc
+
+    plus, minus = analyze(with_z_phase(math.pi)), analyze(with_z_phase(-math.pi))
+    a, b = plus.summary.to_dict(), minus.summary.to_dict()
+    assert a.keys() == b.keys()
+    for key in a:
+        if isinstance(a[key], float):
+            assert a[key] == pytest.approx(b[key], abs=1e-9), key
+        else:
+            assert a[key] == b[key], key
+    for name in ("contact", "stance"):
+        assert np.array_equal(getattr(plus, name), getattr(minus, name)), name
+    for name in ("margin_multimass", "margin_lipm", "joint_torques", "zmp_multimass"):
+        np.testing.assert_allclose(getattr(plus, name), getattr(minus, name), rtol=0, atol=1e-9, err_msg=name)
+    assert plus.summary.ok == minus.summary.ok and plus.summary.reasons == minus.summary.reasons
+
+
+def test_standing_symmetric_each_foot_carries_its_half_under_its_own_sole():
+    """The stand pose: the load of each foot is under it, not at the ZMP between the feet
+    (there each ankle rolled the half weight 9 cm: 5.36 N m, and the hip roll 4.94)."""
+    from gaitdeck.gait.player import stand_params
+
+    r = analyze(stand_params(get_preset("march_in_place")))
+    assert r.contact.all()
+    np.testing.assert_allclose(r.contact_share, 0.5, atol=1e-6)
+    ankle_roll, hip_roll = JOINTS.index("ankle_roll"), JOINTS.index("hip_roll")
+    assert np.abs(r.joint_torques[:, :, ankle_roll]).max() <= 0.05
+    assert np.abs(r.joint_torques[:, :, hip_roll]).max() < 1.0
+
+
+def _cop_outside_own_sole_m(r, profile) -> float:
+    """How far the worst centre of pressure lies outside its own sole over the double support [m]."""
+    local = profile.sole_corners_in_foot()
+    lo, hi = local.min(axis=0), local.max(axis=0)
+    both = r.contact[0] & r.contact[1]
+    worst = 0.0
+    for leg in range(2):
+        feet = r.feet_in_world[leg, both]
+        c, s = np.cos(feet[:, 3]), np.sin(feet[:, 3])
+        d = r.contact_cop[leg, both] - feet[:, :2]
+        x, y = c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1]
+        out = np.maximum.reduce([lo[0] - x, x - hi[0], lo[1] - y, y - hi[1], np.zeros_like(x)])
+        worst = max(worst, float(out.max(initial=0.0)))
+    return worst
+
+
+@pytest.mark.parametrize("name", preset_names())
+def test_each_foot_s_pressure_stays_in_its_own_sole_and_together_they_make_the_zmp(name):
+    """Over every preset's double support each foot's centre of pressure lies within 1 mm of
+    its own sole, the shares add up to 1, and the share-weighted centres of pressure are the
+    ZMP of the whole wrench (Eq. 4.1). That the feet's wrenches add up to the floating base's
+    is checked against pinocchio in tests/kinematics/test_dynamics.py."""
+    profile = default_profile()
+    r = analyze(get_preset(name), profile)
+    both = r.contact[0] & r.contact[1]
+    assert _cop_outside_own_sole_m(r, profile) <= 1e-3
+    F = r.ground_force[both]
+    share, cop = r.contact_share[:, both], r.contact_cop[:, both]
+    np.testing.assert_allclose(share.sum(axis=0), 1.0, atol=1e-12)
+    pbar = (share[..., None] * cop).sum(axis=0)
+    zmp = r.zmp_exact[both]
+    inside = np.isfinite(zmp).all(axis=1)
+    assert np.abs(pbar[inside] - zmp[inside]).max() <= 1e-3 or not inside.any()
+    assert np.isfinite(F).all()

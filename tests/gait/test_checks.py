@@ -10,7 +10,7 @@ from gaitdeck.gait.checks import CHECKS, Summary, Verdict, judge
 from gaitdeck.gait.params import GaitParams
 from gaitdeck.gait.presets import get_preset
 
-JUDGE_FIELDS = {"stable", "feasible", "ok", "reasons", "period_s", "samples"}
+JUDGE_FIELDS = {"stable", "feasible", "ok", "reasons", "period_s", "samples", "derivative_step_s"}
 
 
 def with_changes(name: str, **changes) -> GaitParams:

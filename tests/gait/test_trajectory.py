@@ -213,3 +213,19 @@ def test_cycle_times_minimum_samples():
     p = get_preset("forward_walk").model_copy(update={"frequency": 2.0})
     times, dt = cycle_times(p, 10.0)
     assert len(times) == 8 and dt == pytest.approx(0.5 / 8)
+
+
+def test_a_z_phase_of_plus_or_minus_pi_is_one_contact_schedule():
+    """sin(+pi) and sin(-pi) are +-1.2e-16, not 0: without a tolerance one foot or the other
+    is down at t = 0 for the same gait."""
+    def with_z_phase(phase):  # one z term, no ground offset: the lift is 0 at t = 0 on both sides
+        doc = get_preset("march_in_place").model_dump(mode="json")
+        doc["z"]["terms"] = [{"amplitude": 0.02, "multiple": 1, "phase": phase}]
+        doc["z_ground_offset"] = 0.0
+        return GaitParams.model_validate(doc)
+
+    t = cycle_times(with_z_phase(math.pi), 100.0)[0]
+    plus, minus = feet_trajectory(with_z_phase(math.pi), t), feet_trajectory(with_z_phase(-math.pi), t)
+    assert np.array_equal(plus.contact, minus.contact)
+    np.testing.assert_allclose(plus.position_in_walk, minus.position_in_walk, rtol=0, atol=1e-12)
+    assert plus.contact[:, 0].all()  # at t = 0 the lift is 0 (to 1e-16) on both sides

@@ -127,21 +127,46 @@ def polygon_signed_distance(polygon: np.ndarray, query: np.ndarray) -> np.ndarra
     return np.where(inside, line.min(axis=1), -seg.min(axis=1))
 
 
-def contact_shares(zmp: np.ndarray, sole_centers: np.ndarray, contact: np.ndarray) -> np.ndarray:
-    """(2, N) share of the ground wrench each foot carries (sums to 1 where any foot is down).
+def contact_split(zmp: np.ndarray, feet_world: np.ndarray, corners_in_foot: np.ndarray,
+                  contact: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """numpy form of the centre-line split (kinematics/dynamics.py): (share (2, N), cop (2, N, 2)).
 
-    zmp: (N, 2); sole_centers: (2, N, 2) world x-y of each sole centre; contact: (2, N).
+    zmp: (N, 2); feet_world: (2, N, 4) x, y, z, yaw; corners_in_foot: (4, 2) the sole;
+    contact: (2, N). A foot off the ground has share 0 and a NaN centre of pressure.
     """
-    d = sole_centers[0] - sole_centers[1]  # left -> right
-    dd = d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1]
-    rel = np.nan_to_num(zmp) - sole_centers[1]
+    n = zmp.shape[0]
+    yaw = feet_world[..., 3]
+    rot = np.stack([np.stack([np.cos(yaw), -np.sin(yaw)], -1), np.stack([np.sin(yaw), np.cos(yaw)], -1)], -2)
+    origin = feet_world[..., :2]
+    centre = origin + np.einsum("lnij,j->lni", rot, corners_in_foot.mean(axis=0))
+    lo, hi = corners_in_foot.min(axis=0), corners_in_foot.max(axis=0)
+
+    def into_sole(points):  # (2, N, 2) world -> the nearest point of each sole
+        local = np.einsum("lnji,lnj->lni", rot, points - origin)  # R^T (p - o)
+        return origin + np.einsum("lnij,lnj->lni", rot, np.clip(local, lo, hi))
+
     both = contact[0] & contact[1]
-    # coincident sole centres give no line to project on: split evenly
-    lam = np.where(dd > 0, np.clip((rel[:, 0] * d[:, 0] + rel[:, 1] * d[:, 1]) / np.where(dd > 0, dd, 1.0), 0.0, 1.0), 0.5)
-    share = np.ascontiguousarray(contact, dtype=float)
-    share[0, both] = lam[both]
-    share[1, both] = 1.0 - lam[both]
-    return share
+    z = np.where(np.isnan(zmp), centre.mean(axis=0), zmp)
+    d = centre[0] - centre[1]
+    dd = (d * d).sum(-1)
+    lam = np.where(dd > 0, np.clip(((z - centre[1]) * d).sum(-1) / np.where(dd > 0, dd, 1.0), 0.0, 1.0), 0.5)
+    e = z - (lam[:, None] * centre[0] + (1 - lam[:, None]) * centre[1])
+    wanted = centre + e[None]
+    cop = into_sole(wanted)
+    held = np.abs(cop - wanted).max(axis=(0, 2)) > 1e-12
+    d2 = cop[0] - cop[1]
+    dd2 = (d2 * d2).sum(-1)
+    relam = np.clip(((z - cop[1]) * d2).sum(-1) / np.where(dd2 > 0, dd2, 1.0), 0.0, 1.0)
+    lam = np.where(held & (dd2 > 0), relam, lam)
+    share = np.zeros((2, n))
+    share[0, both], share[1, both] = lam[both], 1 - lam[both]
+    out = np.full((2, n, 2), np.nan)
+    out[:, both] = cop[:, both]
+    for leg in range(2):
+        alone = contact[leg] & ~both
+        share[leg, alone] = 1.0
+        out[leg, alone] = np.where(np.isnan(zmp[alone]), centre[leg, alone], zmp[alone])
+    return share, out
 
 
 def leg_joint_torques(
@@ -149,18 +174,23 @@ def leg_joint_torques(
     joint_axes_world: np.ndarray,
     joint_origins_world: np.ndarray,
     force: np.ndarray,
-    moment_about_pelvis: np.ndarray,
-    pelvis_position: np.ndarray,
+    moment_about_origin: np.ndarray,
     share: np.ndarray,
+    cop: np.ndarray,
 ) -> np.ndarray:
-    """(2, N, 6) joint torques with the ground wrench applied at the feet [N m].
+    """(2, N, 6) joint torques with each foot's part of the ground wrench applied at its
+    centre of pressure [N m].
 
     tau_legs: (2, N, 6) RNEA leg torques; joint_axes_world, joint_origins_world: (2, N, 6, 3);
-    force, moment_about_pelvis: (N, 3); pelvis_position: (N, 3); share: (2, N).
+    force, moment_about_origin: (N, 3); share (2, N), cop (2, N, 2) from :func:`contact_split`.
+    Foot i: F_i = a_i F at p_i = (cop_i, 0), moment a_i (M_o - pbar x F) about p_i.
     """
-    lever = pelvis_position[None, :, None, :] - joint_origins_world  # (2, N, 6, 3): p - o_j
+    p = np.zeros(share.shape + (3,))
+    p[..., :2] = np.where(share[..., None] > 0, np.nan_to_num(cop), 0.0)
+    pbar = (share[..., None] * p).sum(axis=0)  # (N, 3)
     f = share[..., None] * force[None]  # (2, N, 3)
-    m = share[..., None] * moment_about_pelvis[None]
+    m = share[..., None] * (moment_about_origin - cross(pbar, force))[None]
+    lever = p[:, :, None, :] - joint_origins_world  # (2, N, 6, 3): p_i - o_j
     moment_about_joint = m[:, :, None, :] + cross(lever, f[:, :, None, :])
     return tau_legs - (joint_axes_world * moment_about_joint).sum(axis=-1)
 

@@ -18,7 +18,7 @@ from gaitdeck.kinematics.profile import JOINTS, LEGS
 from gaitdeck.kinematics.zmp import zmp_from_wrench
 
 from .pinocchio_ref import pin_configuration
-from .references import body_positions_reference, contact_shares, leg_joint_torques
+from .references import body_positions_reference, contact_split, leg_joint_torques
 
 G = 9.81
 
@@ -29,12 +29,16 @@ def random_rotations(rng, n):
     return np.stack([pin.Quaternion(w, x, y, z).toRotationMatrix() for w, x, y, z in q])
 
 
-def gaitdeck_static_torques(profile, robot, pelvis, q_legs, share):
-    """The package's pipeline: RNEA (v = a = 0) -> ground wrench -> leg torques with the shares."""
+def gaitdeck_static_torques(profile, robot, pelvis, q_legs, share, cop=None):
+    """The package's pipeline: RNEA (v = a = 0) -> ground wrench -> leg torques with each foot's
+    share at its centre of pressure (``cop``; None: single support, at the ZMP)."""
     n = pelvis.shape[0]
     q = robot.configuration(pelvis, q_legs)
     tau = robot.inverse_dynamics(q, np.zeros((n, 18)), np.zeros((n, 18)))
     force, moment = ground_wrench(tau[:, :6], pelvis)
+    moment_o = moment + np.cross(pelvis[:, :3, 3], force)
+    if cop is None:
+        cop = np.where(share[..., None] > 0, zmp_from_wrench(force, moment_o)[None], np.nan)
     tau_legs = np.stack([tau[:, robot.leg_v_index[leg]] for leg in range(2)])
     axes = np.empty((2, n, 6, 3))
     origins = np.empty((2, n, 6, 3))
@@ -44,7 +48,7 @@ def gaitdeck_static_torques(profile, robot, pelvis, q_legs, share):
         world = pelvis[:, None] @ hip @ leg_frames_in_hip(profile, q_legs[li])  # (N, 8, 4, 4)
         axes[li] = world[:, :6, :3, 2]  # joint i + 1 turns about z of D-H frame i
         origins[li] = world[:, :6, :3, 3]
-    torques = leg_joint_torques(tau_legs, axes, origins, force, moment, pelvis[:, :3, 3], share)
+    torques = leg_joint_torques(tau_legs, axes, origins, force, moment_o, share, cop)
     return torques, force, moment
 
 
@@ -172,57 +176,56 @@ def test_left_single_support(profile, robot, rng):
 # --------------------------------------------------------------------------- double support
 
 
-def _sole_centres(profile, pelvis, q_legs):
+def _feet(profile, pelvis, q_legs):
+    """(2, N, 4) x, y, z, yaw of each foot in the world (its frame's origin and heading)."""
     n = pelvis.shape[0]
-    out = np.empty((2, n, 2))
-    c = np.array([*profile.sole_center_offset_m, 0.0, 1.0])
+    out = np.empty((2, n, 4))
     for li, leg in enumerate(LEGS):
         for k in range(n):
-            out[li, k] = (foot_world(profile, pelvis[k], q_legs[li, k], leg) @ c)[:2]
+            f = foot_world(profile, pelvis[k], q_legs[li, k], leg)
+            out[li, k] = [*f[:3, 3], np.arctan2(f[1, 0], f[0, 0])]
     return out
 
 
 def test_double_support_static_balance(profile, robot, rng):
-    """Both feet down: shares sum to 1, the two feet's wrenches together balance gravity on the
-    free flyer (J_R,base^T f_R + J_L,base^T f_L = G_base), and the joint torques equal
-    G_joints - J_R^T f_R - J_L^T f_L with each foot's share expressed in its LOCAL frame."""
+    """Both feet down: shares sum to 1, each foot's wrench is applied at its own centre of
+    pressure, the two together balance gravity on the free flyer (J_R,base^T f_R + J_L,base^T f_L
+    = G_base), and the joint torques equal G_joints - J_R^T f_R - J_L^T f_L with each foot's
+    wrench expressed in its LOCAL frame (pinocchio), and the hand statics of each leg."""
     model, data = robot.model, robot.model.createData()
     n = 30
     pelvis, q_legs = random_static(profile, rng, n)
     pelvis[:, :3, :3] = np.eye(3)  # upright pelvis, feet roughly below
     q_legs[..., 1] *= 0.3
     com = robot.center_of_mass(body_positions_reference(robot, pelvis, robot.leg_frames(q_legs)))
-    centres = _sole_centres(profile, pelvis, q_legs)
     contact = np.ones((2, n), dtype=bool)
-    share = contact_shares(com[:, :2], centres, contact)
+    share, cop = contact_split(com[:, :2], _feet(profile, pelvis, q_legs), profile.sole_corners_in_foot(), contact)
     np.testing.assert_allclose(share.sum(axis=0), 1.0, atol=1e-15)
     assert np.all((share >= 0) & (share <= 1))
-    torques, force, moment = gaitdeck_static_torques(profile, robot, pelvis, q_legs, share)
+    torques, force, moment = gaitdeck_static_torques(profile, robot, pelvis, q_legs, share, cop)
+    moment_o = moment + np.cross(pelvis[:, :3, 3], force)
     for k in range(n):
         q = pin_configuration(model, pelvis[k], q_legs[:, k])
         Gq = pin.computeGeneralizedGravity(model, data, q)
         pin.framesForwardKinematics(model, data, q)
         base = np.zeros(6)
         tau_ref = Gq[6:].copy()
-        total_force = np.zeros(3)
+        pbar = np.array([*(share[:, k, None] * cop[:, k]).sum(axis=0), 0.0])
         for li in range(2):
             fid = robot.foot_frame_ids[li]
             J = pin.computeFrameJacobian(model, data, q, fid, pin.LOCAL)
             foot = data.oMf[fid]
             F = share[li, k] * force[k]
-            M_pelvis = share[li, k] * moment[k]
-            f_local = np.concatenate([foot.rotation.T @ F,
-                                      foot.rotation.T @ (M_pelvis + np.cross(pelvis[k, :3, 3] - foot.translation, F))])
+            p = np.array([*cop[li, k], 0.0])
+            M_p = share[li, k] * (moment_o[k] - np.cross(pbar, force[k]))  # about its centre of pressure
+            f_local = np.concatenate([foot.rotation.T @ F, foot.rotation.T @ (M_p + np.cross(p - foot.translation, F))])
             base += J[:, :6].T @ f_local
             tau_ref -= J[:, 6:].T @ f_local
-            total_force += F
+            hand = hand_statics(model, data, q, LEGS[li], F, M_p, p)
+            np.testing.assert_allclose(torques[li, k], hand, atol=1e-9)
         np.testing.assert_allclose(base, Gq[:6], atol=1e-9)  # the two feet together hold the robot
-        np.testing.assert_allclose(total_force, [0, 0, 12.139 * G], atol=1e-9)
         for li in range(2):
             np.testing.assert_allclose(torques[li, k], tau_ref[robot.leg_v_index[li] - 6], atol=1e-9)
-            hand = hand_statics(model, data, q, LEGS[li], share[li, k] * force[k], share[li, k] * moment[k],
-                                pelvis[k, :3, 3])
-            np.testing.assert_allclose(torques[li, k], hand, atol=1e-9)
 
 
 def test_symmetric_standing_pose(profile, robot):
@@ -234,98 +237,65 @@ def test_symmetric_standing_pose(profile, robot):
     pelvis = np.eye(4)[None].copy()
     pelvis[0, 2, 3] = 0.6
     com = robot.center_of_mass(body_positions_reference(robot, pelvis, robot.leg_frames(q_legs)))
-    centres = _sole_centres(profile, pelvis, q_legs)
-    share = contact_shares(com[:, :2], centres, np.ones((2, 1), dtype=bool))
+    share, cop = contact_split(com[:, :2], _feet(profile, pelvis, q_legs), profile.sole_corners_in_foot(),
+                               np.ones((2, 1), dtype=bool))
     np.testing.assert_allclose(share[:, 0], [0.5, 0.5], atol=1e-12)
-    torques, force, _ = gaitdeck_static_torques(profile, robot, pelvis, q_legs, share)
+    torques, force, _ = gaitdeck_static_torques(profile, robot, pelvis, q_legs, share, cop)
     R, L = torques[0, 0], torques[1, 0]
     np.testing.assert_allclose(R[[2, 3, 4]], L[[2, 3, 4]], atol=1e-9)
     np.testing.assert_allclose(R[[0, 1, 5]], -L[[0, 1, 5]], atol=1e-9)
+    # each foot's load under its own sole (the legs vertical: under its ankle): no roll torque;
+    # at the ZMP between the feet, each ankle rolled the body's half weight 9 cm (5 N m)
+    np.testing.assert_allclose(R[[1, 5]], 0.0, atol=0.05)
     # the flexed knee holds the body: non-zero, and the feet are flat (foot z axis vertical)
     assert abs(R[3]) > 1.0
     F = foot_world(profile, pelvis[0], q_leg, "right")
     np.testing.assert_allclose(F[:3, 2], [0, 0, 1], atol=1e-12)
 
 
-# --------------------------------------------------------------------------- contact shares
+# --------------------------------------------------------------------------- contact split
+
+BOX = np.array([[0.1, 0.05], [-0.1, 0.05], [-0.1, -0.05], [0.1, -0.05]])  # a 0.2 x 0.1 m sole, centred
+FEET = np.array([[[0.0, -0.1, 0.0, 0.0]], [[0.0, 0.1, 0.0, 0.0]]])  # side by side, 0.2 m apart
 
 
-@pytest.mark.parametrize("zmp, expected", [
-    ((0.0, -0.1), (1.0, 0.0)),  # under the right sole centre
-    ((0.0, 0.1), (0.0, 1.0)),  # under the left
-    ((0.0, 0.0), (0.5, 0.5)),  # halfway
-    ((0.3, -0.05), (0.75, 0.25)),  # off the line: its projection counts
-    ((0.0, -0.5), (1.0, 0.0)),  # beyond the right foot: clipped
-    ((0.0, 0.9), (0.0, 1.0)),
+@pytest.mark.parametrize("zmp, expected, right, left", [
+    ((0.0, -0.1), (1.0, 0.0), (0.0, -0.1), (0.0, 0.1)),  # under the right sole centre
+    ((0.0, 0.1), (0.0, 1.0), (0.0, -0.1), (0.0, 0.1)),  # under the left
+    ((0.0, 0.0), (0.5, 0.5), (0.0, -0.1), (0.0, 0.1)),  # halfway: each at its own centre
+    ((0.05, -0.05), (0.75, 0.25), (0.05, -0.1), (0.05, 0.1)),  # off the line: both move forward
+    ((0.3, -0.05), (0.75, 0.25), (0.1, -0.1), (0.1, 0.1)),  # beyond the toes: held at the edge
+    ((0.0, -0.5), (1.0, 0.0), (0.0, -0.15), (0.0, 0.05)),  # beyond the right foot: all on it, at its edge
 ])
-def test_contact_shares_linear_rule(zmp, expected):
-    """Double support: share = projection of the ZMP on the centre line, clipped to [0, 1] (hand values)."""
-    centres = np.array([[[0.0, -0.1]], [[0.0, 0.1]]])
-    share = contact_shares(np.array([zmp]), centres, np.ones((2, 1), dtype=bool))
+def test_contact_split_by_hand(zmp, expected, right, left):
+    """Double support: shares by the ZMP's projection on the centre line, each centre of
+    pressure its sole centre moved by the ZMP's offset from that line, inside its sole."""
+    share, cop = contact_split(np.array([zmp]), FEET, BOX, np.ones((2, 1), dtype=bool))
     np.testing.assert_allclose(share[:, 0], expected, atol=1e-12)
+    np.testing.assert_allclose(cop[:, 0], [right, left], atol=1e-12)
 
 
-def test_contact_shares_single_and_no_support(rng):
-    """One foot down carries everything wherever the ZMP is; no foot down carries nothing."""
+def test_the_split_keeps_the_zmp_where_it_can():
+    """Inside the feet's reach the shares and centres of pressure put the ZMP where it is."""
+    rng = np.random.default_rng(3)
+    zmp = np.stack([rng.uniform(-0.08, 0.08, 200), rng.uniform(-0.14, 0.14, 200)], axis=1)
+    feet = np.repeat(FEET, 200, axis=1)
+    share, cop = contact_split(zmp, feet, BOX, np.ones((2, 200), dtype=bool))
+    np.testing.assert_allclose((share[..., None] * cop).sum(axis=0), zmp, atol=1e-12)
+
+
+def test_contact_split_single_and_no_support(rng):
+    """One foot down carries everything at the ZMP; no foot down carries nothing."""
     n = 50
-    centres = rng.normal(size=(2, n, 2))
+    feet = np.concatenate([rng.normal(size=(2, n, 2)), np.zeros((2, n, 1)), rng.normal(size=(2, n, 1))], axis=2)
     zmp = rng.normal(size=(n, 2))
     contact = np.zeros((2, n), dtype=bool)
     contact[0, :20] = True
     contact[1, 20:40] = True
-    share = contact_shares(zmp, centres, contact)
+    share, cop = contact_split(zmp, feet, BOX, contact)
     np.testing.assert_array_equal(share[:, :20], [[1.0] * 20, [0.0] * 20])
     np.testing.assert_array_equal(share[:, 20:40], [[0.0] * 20, [1.0] * 20])
     np.testing.assert_array_equal(share[:, 40:], 0.0)
+    np.testing.assert_array_equal(cop[0, :20], zmp[:20])
+    assert np.isnan(cop[1, :20]).all() and np.isnan(cop[:, 40:]).all()
     assert contact.dtype == bool and contact.sum() == 40  # input untouched
-
-
-def test_contact_shares_random_double_support(rng):
-    """Random double support: shares sum to 1 and equal the clipped projection computed here."""
-    n = 500
-    centres = rng.normal(size=(2, n, 2))
-    zmp = rng.normal(size=(n, 2))
-    share = contact_shares(zmp, centres, np.ones((2, n), dtype=bool))
-    np.testing.assert_allclose(share.sum(axis=0), 1.0, atol=1e-15)
-    d = centres[0] - centres[1]
-    lam = np.clip(np.sum((zmp - centres[1]) * d, axis=1) / np.sum(d * d, axis=1), 0, 1)
-    np.testing.assert_allclose(share[0], lam, atol=1e-12)
-
-
-@pytest.mark.parametrize("coincident", [False, True], ids=["distinct_centres", "coincident_centres"])
-def test_contact_shares_do_not_depend_on_leg_labels(rng, coincident):
-    """Swapping the two feet (centres and contact) swaps the shares: the rule favours neither leg,
-    also when the two sole centres coincide (no line to project on)."""
-    n = 20
-    centres = rng.normal(size=(2, n, 2))
-    if coincident:
-        centres[1] = centres[0]
-    zmp = rng.normal(size=(n, 2))
-    contact = np.ones((2, n), dtype=bool)
-    a = contact_shares(zmp, centres, contact)
-    b = contact_shares(zmp, centres[::-1].copy(), contact[::-1].copy())
-    np.testing.assert_allclose(a, b[::-1], atol=1e-12)
-    np.testing.assert_allclose(a.sum(axis=0), 1.0, atol=1e-15)
-
-
-# --------------------------------------------------------------------------- leg_joint_torques
-
-
-def test_leg_joint_torques_hand_case():
-    """One joint about world x at the origin, 10 N down applied at (0, 1, 0): tau = -u . (r x F) = 10 N m."""
-    tau_legs = np.zeros((2, 1, 6))
-    axes = np.zeros((2, 1, 6, 3))
-    axes[..., 0] = 1.0
-    origins = np.zeros((2, 1, 6, 3))
-    force = np.array([[0.0, 0.0, -10.0]])
-    pelvis_pos = np.array([[0.0, 1.0, 0.0]])
-    moment = np.zeros((1, 3))
-    share = np.array([[1.0], [0.0]])
-    out = leg_joint_torques(tau_legs, axes, origins, force, moment, pelvis_pos, share)
-    # moment about the origin of F at (0, 1, 0): (0, 1, 0) x (0, 0, -10) = (-10, 0, 0)
-    np.testing.assert_allclose(out[0, 0], 10.0, atol=1e-15)
-    np.testing.assert_allclose(out[1, 0], 0.0, atol=0)
-    moment = np.array([[2.0, 0.0, 0.0]])
-    out = leg_joint_torques(tau_legs + 1.0, axes, origins, force, moment, pelvis_pos, share)
-    np.testing.assert_allclose(out[0, 0], 1.0 + 10.0 - 2.0, atol=1e-15)
-    np.testing.assert_allclose(out[1, 0], 1.0, atol=0)

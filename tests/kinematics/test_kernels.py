@@ -15,10 +15,11 @@ from gaitdeck.gait.analysis import central_differences
 from gaitdeck.gait.world import pelvis_and_foot_poses
 from gaitdeck.kinematics import _kernels
 from gaitdeck.kinematics.actuators import available_torque
+from gaitdeck.kinematics.dynamics import sole_box
 from gaitdeck.kinematics.leg_fk import foot_pose_in_hip
 from gaitdeck.kinematics.leg_ik import reach_deficit, solve_leg_ik_candidates
 
-from .references import contact_shares, leg_joint_torques, rnea_inputs_reference, zmp_multimass
+from .references import contact_split, leg_joint_torques, rnea_inputs_reference, zmp_multimass
 
 
 def random_pelvis(rng, n, pitch=0.1):
@@ -75,7 +76,10 @@ def test_leg_torques_equal_leg_joint_torques(profile, robot, rng):
     tau = rng.normal(size=(n, robot.model.nv))
     force, moment = rng.normal(size=(n, 3)), rng.normal(size=(n, 3))
     share = rng.uniform(size=(2, n))
-    out = _kernels.leg_torques(pelvis, robot._hip_y, frames, tau, robot.leg_v_index_c, force, moment, share, k)
+    share[0, ::7] = 0.0  # a foot carrying nothing (its centre of pressure NaN)
+    cop = rng.normal(scale=0.2, size=(2, n, 2))
+    cop[0, ::7] = np.nan
+    out = _kernels.leg_torques(pelvis, robot._hip_y, frames, tau, robot.leg_v_index_c, force, moment, share, cop, k)
     assert out.shape == (2, n, 6)
     # the numpy form from joint axes and origins in the world
     inner = slice(k, k + n)
@@ -88,8 +92,9 @@ def test_leg_torques_equal_leg_joint_torques(profile, robot, rng):
         axes[leg] = np.einsum("nij,nkj->nki", world[:, :3, :3], fr[..., :3, 2])
         origins[leg] = np.einsum("nij,nkj->nki", world[:, :3, :3], fr[..., :3, 3]) + world[:, None, :3, 3]
     tau_legs = np.stack([tau[:, robot.leg_v_index[leg]] for leg in range(2)])
-    ref = leg_joint_torques(tau_legs, axes, origins, force, moment, pelvis[inner, :3, 3], share)
+    ref = leg_joint_torques(tau_legs, axes, origins, force, moment, share, cop)
     np.testing.assert_allclose(out, ref, atol=1e-12)
+    np.testing.assert_array_equal(out[0, ::7], tau_legs[0, ::7])
 
 
 def test_sole_corners(profile, rng):
@@ -114,16 +119,25 @@ def test_zmp_multimass_kernel(rng):
     np.testing.assert_allclose(out, zmp_multimass(pos[k:k + n], acc, masses, 9.81), atol=1e-12)
 
 
-def test_contact_shares_kernel(rng):
-    n = 60
-    zmp = rng.normal(size=(n, 2))
+def test_contact_split_kernel(profile, rng):
+    n = 200
+    zmp = rng.normal(scale=0.15, size=(n, 2))
     zmp[::11] = np.nan
-    centers = rng.normal(size=(2, n, 2))
-    centers[1, ::13] = centers[0, ::13]  # coincident sole centres: split evenly
+    feet = np.concatenate([rng.normal(scale=0.12, size=(2, n, 2)), np.zeros((2, n, 1)),
+                           rng.normal(scale=0.4, size=(2, n, 1))], axis=2)
+    feet[1, ::13] = feet[0, ::13]  # coincident soles: split evenly
+    local = profile.sole_corners_in_foot()
+    corners, centers = np.empty((2, n, 4, 2)), np.empty((2, n, 2))
+    _kernels.sole_corners(feet, local, corners, centers)
     contact = rng.uniform(size=(2, n)) < 0.7
-    out = np.empty((2, n))
-    _kernels.contact_shares(zmp, centers, np.ascontiguousarray(contact).view(np.uint8), out)
-    np.testing.assert_allclose(out, contact_shares(zmp, centers, contact), atol=1e-14)
+    share, cop = np.empty((2, n)), np.empty((2, n, 2))
+    _kernels.contact_split(zmp, feet, sole_box(local), centers, np.ascontiguousarray(contact).view(np.uint8), share,
+                           cop)
+    ref_share, ref_cop = contact_split(zmp, feet, local, contact)
+    np.testing.assert_allclose(share, ref_share, atol=1e-12)
+    np.testing.assert_allclose(cop, ref_cop, atol=1e-12)  # NaN in the same places
+    both = contact[0] & contact[1]
+    assert both.sum() > 50 and np.any(np.abs(share[0, both] - 0.5) > 0.1)
 
 
 def test_joint_load_stats(profile, rng):
