@@ -13,7 +13,7 @@ where the product uses it, else in tests/gait/references.py or tests/kinematics/
 
 Arrays are C-contiguous float64; shapes are given per function. ``walk_cycle``, ``leg_torques``
 and ``rnea_inputs`` return their outputs; the others write into the arrays they are given.
-No Python objects are touched inside the loops. One module of ~750 lines: one extension to
+No Python objects are touched inside the loops. One module of ~820 lines: one extension to
 build, and the loops share their inline helpers (planar poses, hulls, distances).
 """
 

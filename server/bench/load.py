@@ -117,17 +117,20 @@ def free_port() -> int:
 
 
 def start_walk_from_page(page, timeout_s: float = 60.0) -> None:
-    """The Robot tab, "Push this set to the robot" (wait for the accepted verdict), "Start"."""
+    """The Robot tab, "Push this set to the robot" (wait for the accepted verdict), "Start";
+    every step within ``timeout_s`` (the clicks too: under the suite's hogs plus this run's, a
+    starved page took over playwright's default 30 s to settle after a tab click)."""
     from . import browser as br
 
+    ms = timeout_s * 1000
     group = page.get_by_role("tablist").filter(has=page.get_by_role("tab", name="Gait", exact=True))
-    group.get_by_role("tab", name="Robot", exact=True).click()
-    page.wait_for_selector(".gd-robot-status[data-connected=true]", timeout=timeout_s * 1000)
+    group.get_by_role("tab", name="Robot", exact=True).click(timeout=ms)
+    page.wait_for_selector(".gd-robot-status[data-connected=true]", timeout=ms)
     br.pause()
-    page.get_by_role("button", name="Push this set to the robot", exact=True).click()
-    page.wait_for_selector(".gd-robot-verdict[data-verdict=accepted]", timeout=timeout_s * 1000)
+    page.get_by_role("button", name="Push this set to the robot", exact=True).click(timeout=ms)
+    page.wait_for_selector(".gd-robot-verdict[data-verdict=accepted]", timeout=ms)
     br.pause()
-    page.get_by_role("button", name="Start", exact=True).click()
+    page.get_by_role("button", name="Start", exact=True).click(timeout=ms)
 
 
 def run_load_benchmark(seconds: float = 60.0, hogs: int = 4, progress=None, browser=None) -> dict:
