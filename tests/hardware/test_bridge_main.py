@@ -155,9 +155,10 @@ def test_an_estop_between_the_start_and_the_hold_still_ends_it(bridge, token_fil
     def start_then_estop(self):
         out = start(self)
         if self.name == "gaitdeck-push":
+            mark = self.mark()  # the event may arrive before the wait begins
             with BridgeClient(bridge.url, TOKEN, name="safety officer") as officer:
                 officer.estop()
-            self.wait_for(lambda m: m.get("event") == "estop", 5.0)  # here before the hold
+            self.wait_for(lambda m: m.get("event") == "estop", 5.0, since=mark)  # here before the hold
         return out
 
     monkeypatch.setattr(BridgeClient, "start", start_then_estop)
