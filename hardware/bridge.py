@@ -583,9 +583,10 @@ class Bridge:
         self._broadcast(self._status_message())
 
     def _status_message(self, re=None) -> dict:
+        """The status, as an answer to ``re`` or (None) unasked, with no ``re`` at all."""
+        answer = {} if re is None else {"re": re}
         status = R.BridgeStatus.model_construct(**self.status())  # the engine's values (numpy ones too)
-        return R.wire(R.StatusMessage.model_construct(re=re, status=status) if re is not None
-                      else R.StatusMessage.model_construct(status=status))
+        return R.wire(R.StatusMessage.model_construct(status=status, **answer))
 
     async def _send_text(self, client: Client, text: str) -> None:
         try:
