@@ -196,8 +196,8 @@ def analyze(params, profile: RobotProfile | None = None, options: AnalysisOption
     _kernels.zmp_multimass(bodies, body_acc, masses, GRAVITY, k, zmp_m)
     tau = model.inverse_dynamics(qpin, vpin, apin)
     force, moment_p = ground_wrench(tau[:, :6], pelvis[inner])
-    moment_o = np.ascontiguousarray(moment_p + cross(pelvis[inner, :3, 3], force))  # about the world origin
-    zmp_x = zmp_from_wrench(force, moment_o)  # Eq. 4.1
+    wrench_o = np.concatenate([force, moment_p + cross(pelvis[inner, :3, 3], force)], axis=1)  # M about the origin
+    zmp_x = zmp_from_wrench(wrench_o[:, :3], wrench_o[:, 3:])  # Eq. 4.1
 
     feet_world = feet_world_all[:, inner]
     contact = contact_w[:, inner]
@@ -207,8 +207,8 @@ def analyze(params, profile: RobotProfile | None = None, options: AnalysisOption
     share, cop = np.empty((2, n)), np.empty((2, n, 2))  # the split of kinematics/dynamics.py
     _kernels.contact_split(np.ascontiguousarray(zmp_x), np.ascontiguousarray(feet_world), sole_box(corners_local),
                            sole_center, np.ascontiguousarray(contact).view(np.uint8), share, cop)
-    torques = _kernels.leg_torques(pelvis, model._hip_y, frames, np.ascontiguousarray(tau),  # with each foot's part
-                                   model.leg_v_index_c, np.ascontiguousarray(force), moment_o, share, cop, k)
+    tau_legs = np.ascontiguousarray(tau[:, model.leg_v_index_c].transpose(1, 0, 2))  # (2, n, 6)
+    torques = _kernels.leg_torques(pelvis, model._hip_y, frames, tau_legs, wrench_o, share, cop, k)  # each foot's part
     avail = available_torque(profile, dq)
     current = joint_current(profile, torques)
     energy = energy_table(profile, current, torques, dq, options.energy_window_s)

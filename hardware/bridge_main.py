@@ -85,15 +85,41 @@ class DrilledBackend:
         return bk
 
 
-def run_bridge(backend: str, device: str | None, baud: int | None, protocol: int | None, host: str, port: int,
-               token_file: str | None, rate_hz: float, profile_path: str | None, params: str | None,
-               min_margin_m: float | None, inject: list[str] | None = None, child: bool = False) -> int:
+@dataclass(frozen=True)
+class BridgeCommand:
+    """What ``gaitdeck bridge`` is asked to do (its options; see ``gaitdeck bridge --help``).
+
+    backend: ``dynamixel``, ``servo-sim`` or ``physics``; device, baud, protocol: the bus (None:
+    the profile's); host, port: where to listen (port 0: a free one); token_file: None, the
+    default path; rate_hz: the control loop [Hz]; profile_path: None, CHARLI-2; params: the set
+    whose stand pose the robot holds at start (None: march_in_place); min_margin_m: the smallest
+    ZMP margin a pushed set must keep [m] (None: the safety default); inject: servo-sim fault
+    drills ``FAULT:ID@SECONDS``; child: the bridge of a dashboard (see :func:`run_bridge`).
+    """
+
+    backend: str
+    device: str | None = None
+    baud: int | None = None
+    protocol: int | None = None
+    host: str = "127.0.0.1"
+    port: int = 8765
+    token_file: str | None = None
+    rate_hz: float = 100.0
+    profile_path: str | None = None
+    params: str | None = None
+    min_margin_m: float | None = None
+    inject: tuple[str, ...] = ()
+    child: bool = False
+
+
+def run_bridge(cmd: BridgeCommand) -> int:
     """Run the bridge until SIGINT / SIGTERM, then stand the robot and exit.
 
-    ``child``: the bridge of a dashboard (``gaitdeck serve``'s built-in robot). The token (and
+    ``cmd.child``: the bridge of a dashboard (``gaitdeck serve``'s built-in robot). The token (and
     the dashboard's robot profile) come on the first line of stdin; when stdin closes or the
     parent dies (even killed with -9) the robot stands and the bridge exits: no orphan walks on.
     """
+    backend, rate_hz, child = cmd.backend, cmd.rate_hz, cmd.child
     from ..gait.params_io import load_params_or_preset
     from ..kinematics.errors import InputError
     from ..kinematics.profile import default_profile, load_profile
@@ -111,28 +137,28 @@ def run_bridge(backend: str, device: str | None, baud: int | None, protocol: int
 
             profile = profile_from_dict(handover["profile"])
         else:
-            profile = default_profile() if profile_path is None else load_profile(profile_path)
-        initial = load_params_or_preset(params or "march_in_place")
+            profile = default_profile() if cmd.profile_path is None else load_profile(cmd.profile_path)
+        initial = load_params_or_preset(cmd.params or "march_in_place")
         if not 10.0 <= rate_hz <= 1000.0:
             raise InputError("rate", f"{rate_hz:g} Hz is outside 10-1000 Hz")
-        drills = [parse_inject(x) for x in inject or []]
+        drills = [parse_inject(x) for x in cmd.inject]
         if drills and backend != "servo-sim":
             raise InputError("inject", "fault drills are for the servo-sim backend only")
         if handover is not None:
             path, token, created = None, handover["token"], False
         else:
-            path = Path(token_file) if token_file else default_token_file()
+            path = Path(cmd.token_file) if cmd.token_file else default_token_file()
             token, created = load_or_create_token(path)
         opts = {}
         if backend == "dynamixel":
-            opts = {"device": device or "/dev/ttyUSB0", "baud": baud, "protocol": protocol}
+            opts = {"device": cmd.device or "/dev/ttyUSB0", "baud": cmd.baud, "protocol": cmd.protocol}
         elif backend == "servo-sim":
-            opts = {"baud": baud, "protocol": protocol}
+            opts = {"baud": cmd.baud, "protocol": cmd.protocol}
         bk = BackendSpec(backend, profile, opts)  # built and run in the engine's own process
         if drills:
             bk = DrilledBackend(bk, tuple(drills))
-        safety = SafetyConfig(**({} if min_margin_m is None else {"min_zmp_margin_m": min_margin_m}))
-        bridge = Bridge(bk, profile, token, initial, host=host, port=port, engine_config=EngineConfig(rate_hz=rate_hz),
+        safety = SafetyConfig(**({} if cmd.min_margin_m is None else {"min_zmp_margin_m": cmd.min_margin_m}))
+        bridge = Bridge(bk, profile, token, initial, host=cmd.host, port=cmd.port, engine_config=EngineConfig(rate_hz=rate_hz),
                         safety=safety)
     except InputError as e:
         print(f"gaitdeck bridge: bad input: {e.describe()}", file=sys.stderr)
@@ -181,8 +207,29 @@ def run_bridge(backend: str, device: str | None, baud: int | None, protocol: int
     return EXIT_OK
 
 
-def run_push(params: str, bridge_url: str, token_file: str | None, version: str | None, start: bool,
-             wait_applied_s: float, force: bool, hold_s: float = 0.0, stop_at_end: bool = True) -> int:
+@dataclass(frozen=True)
+class PushCommand:
+    """What ``gaitdeck push`` is asked to do (its options; see ``gaitdeck push --help``).
+
+    params: a parameter file or a preset name; bridge_url: ``ws://HOST:PORT``; token_file: None,
+    the default path; version: the id the bridge acknowledges (None: ``push-<unix time>``);
+    start: start walking after the push; wait_applied_s: wait this long for the set to be
+    applied [s] (0: no wait); force: take the operator lease; hold_s: stay the operator this
+    long [s]; stop_at_end: stop the robot (finish the cycle, stand) at the end of a hold.
+    """
+
+    params: str
+    bridge_url: str
+    token_file: str | None = None
+    version: str | None = None
+    start: bool = False
+    wait_applied_s: float = 0.0
+    force: bool = False
+    hold_s: float = 0.0
+    stop_at_end: bool = True
+
+
+def run_push(cmd: PushCommand) -> int:
     """Push one set; exit 0 accepted (and applied if waited for), 1 refused, 2 bad input, 3 link,
     4 the robot left walking during ``--hold`` (e-stop, fault, fall, or the lease taken).
 
@@ -200,21 +247,22 @@ def run_push(params: str, bridge_url: str, token_file: str | None, version: str 
     from .auth import default_token_file, read_token
     from .client import BridgeClient, BridgeError
 
+    wait_applied_s, hold_s = cmd.wait_applied_s, cmd.hold_s
     try:
         if not (math.isfinite(wait_applied_s) and wait_applied_s >= 0):
             raise InputError("wait", f"{wait_applied_s!r} s is not a finite time >= 0")
         if not (math.isfinite(hold_s) and hold_s >= 0):
             raise InputError("hold", f"{hold_s!r} s is not a finite time >= 0")
-        p = load_params_or_preset(params)
-        token = read_token(Path(token_file) if token_file else default_token_file())
+        p = load_params_or_preset(cmd.params)
+        token = read_token(Path(cmd.token_file) if cmd.token_file else default_token_file())
     except InputError as e:
         print(f"gaitdeck push: bad input: {e.describe()}", file=sys.stderr)
         return EXIT_BAD_INPUT
-    version = version or f"push-{int(time.time())}"
+    version = cmd.version or f"push-{int(time.time())}"
     try:
-        with BridgeClient(bridge_url, token, name="gaitdeck-push") as client:
+        with BridgeClient(cmd.bridge_url, token, name="gaitdeck-push") as client:
             mark = client.mark()  # the events from here on count, even those before a wait begins
-            client.acquire_lease(force=force)
+            client.acquire_lease(force=cmd.force)
             verdict = client.push(p.model_dump(mode="json"), version)
             if verdict["type"] != "accepted":
                 print(f"gaitdeck push: {version} REFUSED by the bridge:", file=sys.stderr)
@@ -226,7 +274,7 @@ def run_push(params: str, bridge_url: str, token_file: str | None, version: str 
                   f"{s.get('min_zmp_margin_m', float('nan')) * 1000:.1f} mm; {len(verdict.get('changes', []))} fields change",
                   flush=True)
             moving = client.mark()  # the hold counts what happens from the start on, not from its own first wait
-            if start:
+            if cmd.start:
                 client.start()
             if wait_applied_s > 0:
                 applied = lambda e: e.get("event") == "applied" and e.get("version") == version  # noqa: E731
@@ -240,7 +288,7 @@ def run_push(params: str, bridge_url: str, token_file: str | None, version: str 
                 code = _hold(client, hold_s, moving)
                 if code != EXIT_OK:
                     return code
-                if stop_at_end and client.status().get("state") == "walking":
+                if cmd.stop_at_end and client.status().get("state") == "walking":
                     stopping = client.mark()
                     client.stop()
                     stood = _first_event(client, lambda e: e.get("event") == "standing", 30.0, stopping)

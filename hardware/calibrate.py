@@ -21,10 +21,11 @@ from dataclasses import dataclass
 from ..kinematics.errors import InputError
 from ..kinematics.profile import JOINTS, LEGS, RobotProfile
 from .backends.base import BackendError
+from .backends.bus_options import BusOptions
 from .backends.dynamixel import DynamixelBackend
 from .backends.dynamixel_port import load_sdk
 
-__all__ = ["POSITIVE_SENSE", "CalibrationResult", "calibrate_joint", "profile_line"]
+__all__ = ["POSITIVE_SENSE", "CalibrationMove", "CalibrationResult", "calibrate_joint", "profile_line"]
 
 #: what the Table 2.1 positive direction of each joint looks like on the robot
 POSITIVE_SENSE = {
@@ -63,48 +64,69 @@ def _parse_joint(joint: str) -> tuple[str, str]:
     return leg, name
 
 
-def calibrate_joint(profile: RobotProfile, device: str, joint: str, degrees: float, *, torque_limit: float = 0.3,
-                    at_zero: bool = False, confirm: Callable[[str], bool], out: Callable[[str], None] = print,
-                    baud: int | None = None, protocol: int | None = None, settle_timeout_s: float = 5.0,
-                    servo_tolerance_deg: float = 0.3) -> CalibrationResult:
-    """Move ``joint`` by ``degrees`` (positive sense) at ``torque_limit`` (fraction of stall), ask
-    ``confirm(question)``, go back, and return the profile line. Bad arguments raise
-    :class:`InputError`, the bus :class:`BackendError`."""
-    leg, name = _parse_joint(joint)
-    if not (math.isfinite(degrees) and 0 < abs(degrees) <= MAX_DEGREES):
-        raise InputError("--degrees", f"{degrees:g} must be non-zero and at most {MAX_DEGREES:g} deg at the joint")
-    if not 0.05 <= torque_limit <= 0.6:
-        raise InputError("--torque-limit", f"{torque_limit:g} must be 0.05-0.6 of the stall torque (a low limit: "
-                         "the joint must yield to a hand or an obstacle)")
-    bus = DynamixelBackend(profile, device, baud=baud, protocol=protocol)
-    servos = [s for s in bus.servos if s.cfg.leg == leg and s.cfg.joint == name]
+@dataclass(frozen=True)
+class CalibrationMove:
+    """One calibration move, checked where it is built (:class:`InputError` naming the option).
+
+    joint: ``LEG.JOINT`` ("right.knee"); degrees: the move at the joint, Table 2.1 positive sense
+    [deg], non-zero and at most ``MAX_DEGREES``; torque_limit: fraction of the stall torque
+    (0.05-0.6: the joint must yield); at_zero: the joint is held at its zero pose (measure the
+    offsets); settle_timeout_s: longest wait for each move [s]; servo_tolerance_deg: settled
+    within this of each servo's goal, at the servo [deg].
+    """
+
+    joint: str
+    degrees: float = 5.0
+    torque_limit: float = 0.3
+    at_zero: bool = False
+    settle_timeout_s: float = 5.0
+    servo_tolerance_deg: float = 0.3
+
+    def __post_init__(self):
+        _parse_joint(self.joint)
+        if not (math.isfinite(self.degrees) and 0 < abs(self.degrees) <= MAX_DEGREES):
+            raise InputError("--degrees", f"{self.degrees:g} must be non-zero and at most {MAX_DEGREES:g} deg at "
+                             "the joint")
+        if not 0.05 <= self.torque_limit <= 0.6:
+            raise InputError("--torque-limit", f"{self.torque_limit:g} must be 0.05-0.6 of the stall torque (a low "
+                             "limit: the joint must yield to a hand or an obstacle)")
+
+    @property
+    def leg(self) -> str:
+        return _parse_joint(self.joint)[0]
+
+    @property
+    def name(self) -> str:
+        """The joint's name in its leg ("knee")."""
+        return _parse_joint(self.joint)[1]
+
+    @property
+    def delta_rad(self) -> float:
+        return math.radians(self.degrees)
+
+    @property
+    def tolerance_rad(self) -> float:
+        return math.radians(self.servo_tolerance_deg)
+
+
+def calibrate_joint(profile: RobotProfile, device: str, move: CalibrationMove, *, confirm: Callable[[str], bool],
+                    out: Callable[[str], None] = print, bus_options: BusOptions | None = None) -> CalibrationResult:
+    """Move ``move.joint`` by ``move.degrees`` at its low torque limit, ask ``confirm(question)``, go
+    back, and return the profile line. The bus :class:`BackendError`."""
+    bus = DynamixelBackend(profile, device, bus_options)
+    servos = [s for s in bus.servos if s.cfg.leg == move.leg and s.cfg.joint == move.name]
     if any(not s.model.has("torque_limit") for s in servos):
-        raise BackendError(f"{joint}: calibration needs a Torque Limit register (Protocol 1.0 servos such as the EX-106+)")
+        raise BackendError(f"{move.joint}: calibration needs a Torque Limit register (Protocol 1.0 servos such as "
+                           "the EX-106+)")
     port = bus.open_port()
     port.reply_timeout_ms = max(bus.reply_timeout_ms, bus.OPEN_REPLY_TIMEOUT_MS)
     try:
-        move = _Move(joint, name, math.radians(degrees), torque_limit, at_zero, settle_timeout_s,
-                     math.radians(servo_tolerance_deg))
         return _run(bus, servos, move, confirm, out)
     finally:
         bus._close_port()
 
 
-@dataclass(frozen=True)
-class _Move:
-    """One calibration move: ``joint`` ("right.knee", ``name`` its joint) by ``delta_rad`` at
-    ``torque_limit`` (fraction of stall); settled within ``tolerance_rad`` of each servo's goal."""
-
-    joint: str
-    name: str
-    delta_rad: float
-    torque_limit: float
-    at_zero: bool
-    settle_timeout_s: float
-    tolerance_rad: float
-
-
-def _run(bus, servos, move: _Move, confirm, out):
+def _run(bus, servos, move: CalibrationMove, confirm, out):
     joint, name, delta_rad, torque_limit, at_zero = move.joint, move.name, move.delta_rad, move.torque_limit, move.at_zero
     settle_timeout_s, tolerance_rad = move.settle_timeout_s, move.tolerance_rad
     for s in servos:

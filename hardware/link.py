@@ -37,7 +37,6 @@ import struct
 import subprocess
 import sys
 import threading
-import time
 from collections import deque
 
 HEADER = struct.Struct(">cI")

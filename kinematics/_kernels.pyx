@@ -584,17 +584,16 @@ def pelvis_and_foot_poses(const double[:, ::1] walk, const double[:, :, ::1] fee
 
 
 def leg_torques(const double[:, :, ::1] pelvis, const double[::1] hip_y, const double[:, :, :, :, ::1] frames,
-                const double[:, ::1] tau, const long[:, ::1] leg_v_index, const double[:, ::1] force,
-                const double[:, ::1] moment_o, const double[:, ::1] share, const double[:, :, ::1] cop,
-                Py_ssize_t offset=0):
+                const double[:, :, ::1] tau_legs, const double[:, ::1] wrench_o,
+                const double[:, ::1] share, const double[:, :, ::1] cop, Py_ssize_t offset=0):
     """Leg joint torques with each foot's part of the ground wrench (references.leg_joint_torques).
 
-    pelvis: (N, 4, 4); frames: (2, N, 8, 4, 4); tau: (N, nv) RNEA; leg_v_index: (2, 6);
-    force, moment_o: (N, 3) ground wrench, its moment about the world origin; share (2, N) and
+    pelvis: (N, 4, 4); frames: (2, N, 8, 4, 4); tau_legs: (2, N, 6) each leg's RNEA joint torques;
+    wrench_o: (N, 6) ground wrench, force then moment about the world origin; share (2, N) and
     cop (2, N, 2) from :func:`contact_split`. Foot i carries F_i = a_i F at p_i = (cop_i, 0)
     with the moment M_i = a_i (M_o - pbar x F) about p_i, pbar = sum a_k p_k, so the feet
     together give the whole wrench exactly; tau_j = tau_rnea_j - u_j . (M_i + (p_i - o_j) x F_i).
-    Returns (2, N, 6) [N m]. Sample s of tau, force, share, cop and the result is sample
+    Returns (2, N, 6) [N m]. Sample s of tau_legs, wrench_o, share, cop and the result is sample
     s + offset of pelvis and frames (no copy of a padded window).
     """
     cdef Py_ssize_t s, t, leg, j, r, n = share.shape[1]
@@ -609,18 +608,18 @@ def leg_torques(const double[:, :, ::1] pelvis, const double[::1] hip_y, const d
                 t = s + offset
                 if w == 0.0:  # off the ground, or carrying nothing: the RNEA torques
                     for j in range(6):
-                        out[leg, s, j] = tau[s, leg_v_index[leg, j]]
+                        out[leg, s, j] = tau_legs[leg, s, j]
                     continue
                 bx = 0.0; by = 0.0
                 for r in range(2):
                     if share[r, s] != 0.0:
                         bx += share[r, s] * cop[r, s, 0]; by += share[r, s] * cop[r, s, 1]
                 px = cop[leg, s, 0]; py = cop[leg, s, 1]
-                fx = w * force[s, 0]; fy = w * force[s, 1]; fz = w * force[s, 2]
+                fx = w * wrench_o[s, 0]; fy = w * wrench_o[s, 1]; fz = w * wrench_o[s, 2]
                 # M_i = w (M_o - pbar x F), pbar = (bx, by, 0)
-                mx = w * (moment_o[s, 0] - by * force[s, 2])
-                my = w * (moment_o[s, 1] + bx * force[s, 2])
-                mz = w * (moment_o[s, 2] - (bx * force[s, 1] - by * force[s, 0]))
+                mx = w * (wrench_o[s, 3] - by * wrench_o[s, 2])
+                my = w * (wrench_o[s, 4] + bx * wrench_o[s, 2])
+                mz = w * (wrench_o[s, 5] - (bx * wrench_o[s, 1] - by * wrench_o[s, 0]))
                 for j in range(6):
                     x = frames[leg, t, j, 0, 2]; y = frames[leg, t, j, 1, 2]; z = frames[leg, t, j, 2, 2]
                     for r in range(3):
@@ -629,7 +628,7 @@ def leg_torques(const double[:, :, ::1] pelvis, const double[::1] hip_y, const d
                     for r in range(3):
                         o[r] = pelvis[t, r, 0] * x + pelvis[t, r, 1] * y + pelvis[t, r, 2] * z + pelvis[t, r, 3]
                     lx = px - o[0]; ly = py - o[1]; lz = -o[2]
-                    out[leg, s, j] = tau[s, leg_v_index[leg, j]] - (
+                    out[leg, s, j] = tau_legs[leg, s, j] - (
                         u[0] * (mx + ly * fz - lz * fy) + u[1] * (my + lz * fx - lx * fz) + u[2] * (mz + lx * fy - ly * fx))
     return out_a
 

@@ -161,22 +161,24 @@ def cmd_serve(args) -> int:
 
 
 def cmd_bridge(args) -> int:
-    from ..hardware.bridge_main import run_bridge
+    from ..hardware.bridge_main import BridgeCommand, run_bridge
 
-    return run_bridge(args.backend, args.device, args.baud, args.protocol, args.host, args.port, args.token_file,
-                      args.rate, args.profile, args.params, args.min_margin, args.inject, args.child)
+    return run_bridge(BridgeCommand(args.backend, args.device, args.baud, args.protocol, args.host, args.port,
+                                    args.token_file, args.rate, args.profile, args.params, args.min_margin,
+                                    tuple(args.inject or ()), args.child))
 
 
 def cmd_push(args) -> int:
-    from ..hardware.bridge_main import run_push
+    from ..hardware.bridge_main import PushCommand, run_push
 
-    return run_push(args.params, args.bridge, args.token_file, args.version, args.start, args.wait, args.force,
-                    args.hold)
+    return run_push(PushCommand(args.params, args.bridge, args.token_file, args.version, args.start, args.wait,
+                                args.force, args.hold))
 
 
 def cmd_calibrate(args) -> int:
     from ..hardware.backends.base import BackendError
-    from ..hardware.calibrate import calibrate_joint
+    from ..hardware.backends.bus_options import BusOptions
+    from ..hardware.calibrate import CalibrationMove, calibrate_joint
     from ..kinematics.errors import InputError
 
     def confirm(question: str) -> bool:
@@ -186,9 +188,9 @@ def cmd_calibrate(args) -> int:
         return input(f"{question} [y/n] ").strip().lower().startswith("y")
 
     try:
-        calibrate_joint(_load_profile(args.profile), args.device, args.joint, args.degrees,
-                        torque_limit=args.torque_limit, at_zero=args.at_zero, confirm=confirm, baud=args.baud,
-                        protocol=args.protocol)
+        move = CalibrationMove(args.joint, args.degrees, args.torque_limit, args.at_zero)
+        calibrate_joint(_load_profile(args.profile), args.device, move, confirm=confirm,
+                        bus_options=BusOptions(baud=args.baud, protocol=args.protocol))
     except InputError as e:
         return bad_input(e)
     except BackendError as e:

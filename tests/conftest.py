@@ -2,7 +2,6 @@
 
 import copy
 import threading
-import time
 from importlib import resources
 
 import numpy as np

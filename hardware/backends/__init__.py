@@ -28,7 +28,8 @@ class BackendSpec:
 def make_backend(name: str, profile, **options):
     """A backend by name (``dynamixel``, ``servo-sim``, ``physics``) for ``profile``.
 
-    Options: dynamixel: ``device``, ``baud``, ``protocol``; servo-sim: ``protocol``, ``baud``;
+    Options: dynamixel: ``device`` and the :class:`~gaitdeck.hardware.backends.bus_options.BusOptions`
+    fields; servo-sim: the :class:`~gaitdeck.hardware.backends.servo_sim.ServoSimBackend` keywords;
     physics: the :class:`~gaitdeck.hardware.backends.physics.PhysicsBackend` keywords.
     """
     from ...kinematics.errors import InputError
@@ -39,9 +40,10 @@ def make_backend(name: str, profile, **options):
 
         return PhysicsBackend(profile, **options)
     if name == "dynamixel":
-        from .dynamixel import DynamixelBackend
+        from .dynamixel import BusOptions, DynamixelBackend
 
-        return DynamixelBackend(profile, **options)
+        device = options.pop("device", "/dev/ttyUSB0")
+        return DynamixelBackend(profile, device, BusOptions.of(options))
     if name == "servo-sim":
         from .servo_sim import ServoSimBackend
 

@@ -1,6 +1,6 @@
 """The real Dynamixel bus, through the official dynamixel-sdk (Protocol 1.0 and 2.0).
 
-One class over one bus, ~680 lines: its bring-up, tick and fault tracking share the servos'
+One class over one bus, ~660 lines: its bring-up, tick and fault tracking share the servos'
 state. The SDK's port and its timing are in :mod:`dynamixel_port`, a servo's runtime state in
 :mod:`dynamixel_servo`.
 
@@ -64,10 +64,11 @@ from ...kinematics.profile import JOINTS, LEGS, MappedServo, RobotProfile, Servo
 from ..dynamixel.packets import HardwareErrorBit, P2_ALERT, Protocol, describe_error
 from ..dynamixel.models import Area, DynamixelModel, UnknownModelError, get_model
 from .base import Backend, BackendError, BackendFault, JointCommand, Measurement
+from .bus_options import BusOptions
 from .dynamixel_port import link_errors, load_sdk, port_class, usb_latency_timer_ms
 from .dynamixel_servo import ServoRead, ServoState
 
-__all__ = ["DynamixelBackend", "link_errors"]
+__all__ = ["BusOptions", "DynamixelBackend", "link_errors"]
 
 # ---------------------------------------------------------------------------------------------
 # the backend
@@ -78,17 +79,7 @@ class DynamixelBackend(Backend):
 
     profile: robot profile with a servo map (default: the shipped CHARLI-2 profile).
     device: serial port (``/dev/ttyUSB0``, or an emulated chain's pty).
-    baud, protocol: override the servo map's bus defaults.
-    bus_budget_s: wire time per tick for the sync write and the reads [s].
-    current_every: read the current every this many rounds of the read rotation (0: never).
-    miss_limit: consecutive missing / corrupt replies (and pair mismatches) that make a fault.
-    no_reply_after_s: ... and only once the servo has not answered for this long [s].
-    retry_interval_s: how often a servo in ``no_reply`` is polled [s].
-    pair_tolerance_rad: largest disagreement of a pair at the joint [rad].
-    reply_timeout_ms: wait for a reply [ms]; None: from the adapter's latency timer (see above).
-    step_time_limit_s: no further reads in a tick once ``step`` has taken this long [s] (USB
-        adapters add latency per transaction; a loaded host delays the pty); None: the budget only.
-    settle_tolerance_rad: how close to the stand pose ``open`` waits for, at the servo [rad].
+    options: the bus's tuning (:class:`~gaitdeck.hardware.backends.bus_options.BusOptions`).
     clock, sleep: time source [s] and wait (an emulated chain on a manual clock passes its own).
     """
 
@@ -96,13 +87,8 @@ class DynamixelBackend(Backend):
     #: reply timeout while opening [ms]
     OPEN_REPLY_TIMEOUT_MS = 100.0
 
-    def __init__(self, profile: RobotProfile | None = None, device: str = "/dev/ttyUSB0", *,
-                 baud: int | None = None, protocol: int | None = None, bus_budget_s: float = 2.5e-3,
-                 current_every: int = 1, miss_limit: int = 3, no_reply_after_s: float = 0.2,
-                 retry_interval_s: float = 0.5,
-                 pair_tolerance_rad: float = math.radians(3.0), reply_timeout_ms: float | None = None,
-                 step_time_limit_s: float | None = 4e-3, settle_tolerance_rad: float = math.radians(2.0),
-                 open_timeout_s: float | None = None,
+    def __init__(self, profile: RobotProfile | None = None, device: str = "/dev/ttyUSB0",
+                 options: BusOptions | None = None, *,
                  clock: Callable[[], float] = time.monotonic, sleep: Callable[[float], None] = time.sleep):
         self.profile = profile or default_profile()
         smap: ServoMap | None = self.profile.servo_map
@@ -111,28 +97,14 @@ class DynamixelBackend(Backend):
                                "(joint -> Dynamixel IDs, directions, offsets)")
         self.servo_map = smap
         self.device = device
-        self.baud = int(baud or smap.baud_rate)
+        self.options = opts = options or BusOptions()
+        self.baud = int(opts.baud or smap.baud_rate)
         try:
-            self.protocol = Protocol.of(protocol if protocol is not None else smap.protocol)
+            self.protocol = Protocol.of(opts.protocol if opts.protocol is not None else smap.protocol)
         except ValueError as e:
             raise BackendError(f"protocol: {e}") from e
-        for key, value, ok in (("bus_budget_s", bus_budget_s, bus_budget_s > 0),
-                               ("current_every", current_every, current_every >= 0),
-                               ("miss_limit", miss_limit, miss_limit >= 1),
-                               ("retry_interval_s", retry_interval_s, retry_interval_s >= 0),
-                               ("pair_tolerance_rad", pair_tolerance_rad, pair_tolerance_rad > 0)):
-            if not ok:
-                raise BackendError(f"{key}: {value!r} is out of range")
-        self.bus_budget_s = bus_budget_s
-        self.current_every = int(current_every)
-        self.miss_limit = int(miss_limit)
-        self.no_reply_after_s = float(no_reply_after_s)
-        self.retry_interval_s = retry_interval_s
-        self.pair_tolerance_rad = pair_tolerance_rad
-        self.settle_tolerance_rad = settle_tolerance_rad
-        self.step_time_limit_s = step_time_limit_s
-        self.open_timeout_s = open_timeout_s
         self.clock, self.sleep = clock, sleep
+        reply_timeout_ms = opts.reply_timeout_ms
         if reply_timeout_ms is None:
             latency = usb_latency_timer_ms(device)
             reply_timeout_ms = 2 * (16.0 if latency is None else latency) + 2.0  # the SDK's formula
@@ -431,13 +403,15 @@ class DynamixelBackend(Backend):
         """Wait until every servo is within ``settle_tolerance_rad`` of its stand goal."""
         speed = self.servo_map.stand_speed_rad_s
         far = max(abs(goals[i] - present[i]) / self._by_id[i].model.ticks_per_rad for i in goals)
-        timeout = self.open_timeout_s if self.open_timeout_s is not None else far / speed * 1.5 + 2.0
+        timeout = self.options.open_timeout_s
+        if timeout is None:
+            timeout = far / speed * 1.5 + 2.0
         start = self.clock()
         waiting = list(self.servos)
         while True:
             waiting = [s for s in waiting
                        if abs(self._read_value(s, "present_position") - s.goal_tick) / s.model.ticks_per_rad
-                       > self.settle_tolerance_rad]
+                       > self.options.settle_tolerance_rad]
             if not waiting:
                 return
             if self.clock() - start > timeout:
@@ -451,7 +425,7 @@ class DynamixelBackend(Backend):
         pos, cur, faults = np.full((2, 6), np.nan), np.full((2, 6), np.nan), []
         try:
             for li, ji, servos in self._jobs:
-                self._read_joint(li, ji, servos, servos, self.current_every > 0, pos, cur, t)
+                self._read_joint(li, ji, servos, servos, self.options.current_every > 0, pos, cur, t)
         except link_errors() as e:
             self._device_lost(e)
         faults = self._fault_list()
@@ -532,14 +506,14 @@ class DynamixelBackend(Backend):
 
     def _read_some(self, pos: np.ndarray, cur: np.ndarray, t: float) -> None:
         """Read joints in rotation until the bus budget of this tick is spent (at least one)."""
-        remaining = self.bus_budget_s - self.sync_write_cost_s()
+        remaining = self.options.bus_budget_s - self.sync_write_cost_s()
         spent_any = False
-        limit = self.step_time_limit_s
+        limit = self.options.step_time_limit_s
         for _ in range(len(self._jobs)):
             if spent_any and limit is not None and time.perf_counter() - self._step_started > limit:
                 break
             li, ji, servos = self._jobs[self._next_job]
-            with_current = self.current_every > 0 and self._round % self.current_every == 0
+            with_current = self.options.current_every > 0 and self._round % self.options.current_every == 0
             due = [s for s in servos if t >= s.next_poll_s]
             cost = sum(self._read_cost_s(s.read_cur if with_current else s.read_pos) for s in due)
             if spent_any and cost > remaining:
@@ -599,8 +573,8 @@ class DynamixelBackend(Backend):
         if comm == sdk.COMM_RX_CORRUPT:
             s.corrupt += 1
             self.stats["corrupt"] += 1
-        if s.misses >= self.miss_limit and t - s.last_reply_s >= self.no_reply_after_s:
-            s.next_poll_s = t + self.retry_interval_s
+        if s.misses >= self.options.miss_limit and t - s.last_reply_s >= self.options.no_reply_after_s:
+            s.next_poll_s = t + self.options.retry_interval_s
             code = "checksum" if 2 * s.corrupt > s.misses else "no_reply"
             other = "no_reply" if code == "checksum" else "checksum"
             self._clear(s, other)
@@ -628,17 +602,17 @@ class DynamixelBackend(Backend):
 
     def _check_pair(self, li: int, ji: int, servos: list[ServoState], diff_rad: float) -> None:
         key = (li, ji)
-        if diff_rad <= self.pair_tolerance_rad:
+        if diff_rad <= self.options.pair_tolerance_rad:
             self._pair_streak[key] = 0
             for s in servos:
                 self._clear(s, "pair_mismatch")
             return
         self._pair_streak[key] = self._pair_streak.get(key, 0) + 1
-        if self._pair_streak[key] >= self.miss_limit:
+        if self._pair_streak[key] >= self.options.miss_limit:
             a, b = servos
             self._raise(a, "pair_mismatch", f"servos {a.id} and {b.id} of {a.cfg.name} disagree by "
                                             f"{math.degrees(diff_rad):.1f} deg at the joint (tolerance "
-                                            f"{math.degrees(self.pair_tolerance_rad):.1f} deg)")
+                                            f"{math.degrees(self.options.pair_tolerance_rad):.1f} deg)")
 
     # -- fault bookkeeping -------------------------------------------------------------------
 
@@ -670,8 +644,8 @@ class DynamixelBackend(Backend):
 
     def rotation_ticks(self) -> float:
         """Ticks one full round of the read rotation takes at the budget (estimate)."""
-        reads = sum(self._read_cost_s(s.read_cur if self.current_every == 1 else s.read_pos) for s in self.servos)
-        per_tick = max(self.bus_budget_s - self.sync_write_cost_s(), 1e-9)
+        reads = sum(self._read_cost_s(s.read_cur if self.options.current_every == 1 else s.read_pos) for s in self.servos)
+        per_tick = max(self.options.bus_budget_s - self.sync_write_cost_s(), 1e-9)
         return max(1.0, reads / per_tick)
 
     def describe(self) -> dict:
@@ -679,8 +653,8 @@ class DynamixelBackend(Backend):
             "name": self.name, "device": self.device, "baud": self.baud, "protocol": self.protocol.value,
             "servos": len(self.servos), "ids": [s.id for s in self.servos],
             "models": sorted({s.model.name for s in self.servos}), "reply_timeout_ms": self.reply_timeout_ms,
-            "bus_budget_ms": self.bus_budget_s * 1e3, "sync_write_ms": self.sync_write_cost_s() * 1e3,
-            "read_round_ticks": self.rotation_ticks(), "current_every": self.current_every,
+            "bus_budget_ms": self.options.bus_budget_s * 1e3, "sync_write_ms": self.sync_write_cost_s() * 1e3,
+            "read_round_ticks": self.rotation_ticks(), "current_every": self.options.current_every,
             "open": self._opened, "warnings": list(self.warnings),
             "faults": [f.to_dict() for f in self._fault_list()], "stats": dict(self.stats),
         }

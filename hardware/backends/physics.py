@@ -32,9 +32,9 @@ What a measurement holds, and how it is obtained:
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import threading
+from dataclasses import dataclass
 
 import mujoco
 import numpy as np
@@ -44,49 +44,62 @@ from .base import Backend, BackendError, BackendFault, JointCommand, Measurement
 from .mujoco_model import ModelOptions, build_model, tilt_rad
 
 
+@dataclass(frozen=True)
+class PhysicsOptions:
+    """The simulated robot's sensing and its fall rule (the model itself: :class:`ModelOptions`).
+
+    seed: seeds the IMU noise (the physics itself is deterministic). gyro_noise_rad_s,
+    accel_noise_m_s2: white noise std added to the IMU readings (0: none). settle_s: time the
+    robot is left to settle in :meth:`PhysicsBackend.open` [s]. push_duration_s: window an
+    impulse from :meth:`PhysicsBackend.push` is spread over [s]. fall_tilt_rad,
+    fall_height_fraction: the fall thresholds. airborne_force_n: below this total foot load there
+    is no COP [N]. goal_ramp: see the module doc.
+    """
+
+    seed: int = 0
+    gyro_noise_rad_s: float = 0.0
+    accel_noise_m_s2: float = 0.0
+    settle_s: float = 0.5
+    push_duration_s: float = 0.1
+    fall_tilt_rad: float = math.radians(45.0)
+    fall_height_fraction: float = 0.6
+    airborne_force_n: float = 1.0
+    goal_ramp: bool = True
+
+    def __post_init__(self):
+        for key, ok in (("gyro_noise_rad_s", self.gyro_noise_rad_s >= 0),
+                        ("accel_noise_m_s2", self.accel_noise_m_s2 >= 0),
+                        ("settle_s", self.settle_s >= 0), ("push_duration_s", self.push_duration_s > 0),
+                        ("fall_tilt_rad", 0 < self.fall_tilt_rad <= math.pi),
+                        ("fall_height_fraction", 0 < self.fall_height_fraction < 1),
+                        ("airborne_force_n", self.airborne_force_n >= 0)):
+            if not ok:
+                raise BackendError(f"{key}: {getattr(self, key)!r} is out of range")
+
+
 class PhysicsBackend(Backend):
     """A simulated robot in MuJoCo.
 
-    profile: the robot (default CHARLI-2). timestep_s, floor_friction: see
-    :class:`ModelOptions` (``model_options`` gives the rest of it). seed: seeds the IMU
-    noise (the physics itself is deterministic). gyro_noise_rad_s, accel_noise_m_s2: white
-    noise std added to the IMU readings (0: none). settle_s: time the robot is left to settle
-    in :meth:`open` [s]. push_duration_s: window an impulse from :meth:`push` is spread
-    over [s]. fall_tilt_rad, fall_height_fraction: the fall thresholds. airborne_force_n:
-    below this total foot load there is no COP [N]. goal_ramp: see the module doc.
+    profile: the robot (default CHARLI-2). model_options: the MuJoCo model
+    (:class:`ModelOptions`: timestep, floor friction, ...). options: sensing and the fall rule
+    (:class:`PhysicsOptions`).
     """
 
     name = "physics"
     simulated_time = True
 
-    def __init__(self, profile: RobotProfile | None = None, *, timestep_s: float | None = None,
-                 floor_friction: float | None = None,
-                 seed: int = 0, model_options: ModelOptions | None = None, gyro_noise_rad_s: float = 0.0,
-                 accel_noise_m_s2: float = 0.0, settle_s: float = 0.5, push_duration_s: float = 0.1,
-                 fall_tilt_rad: float = math.radians(45.0), fall_height_fraction: float = 0.6,
-                 airborne_force_n: float = 1.0, goal_ramp: bool = True):
+    def __init__(self, profile: RobotProfile | None = None, model_options: ModelOptions | None = None,
+                 options: PhysicsOptions | None = None):
         self.profile = profile or default_profile()
-        options = model_options or ModelOptions()
-        if timestep_s is not None:
-            options = dataclasses.replace(options, timestep_s=timestep_s)
-        if floor_friction is not None:
-            options = dataclasses.replace(options, floor_friction=floor_friction)
-        if not options.timestep_s > 0 or not options.floor_friction >= 0:
-            raise ValueError(f"timestep_s must be > 0 and floor_friction >= 0, got {options}")
-        self.options = options
-        self.seed = seed
-        self.gyro_noise_rad_s = gyro_noise_rad_s
-        self.accel_noise_m_s2 = accel_noise_m_s2
-        self.settle_s = settle_s
-        self.push_duration_s = push_duration_s
-        self.fall_tilt_rad = fall_tilt_rad
-        self.fall_height_fraction = fall_height_fraction
-        self.airborne_force_n = airborne_force_n
-        self.goal_ramp = goal_ramp
+        model = model_options or ModelOptions()
+        if not model.timestep_s > 0 or not model.floor_friction >= 0:
+            raise BackendError(f"model_options: timestep_s must be > 0 and floor_friction >= 0, got {model}")
+        self.model_options = model
+        self.physics = options or PhysicsOptions()
         self.model: mujoco.MjModel | None = None
         self.data: mujoco.MjData | None = None
         self._index = None
-        self._rng = np.random.default_rng(seed)
+        self._rng = np.random.default_rng(self.physics.seed)
         self._pending_impulse = np.zeros(3)
         self._push_lock = threading.Lock()  # push() may come from another thread than step()
         self._push_force = np.zeros(3)
@@ -108,7 +121,7 @@ class PhysicsBackend(Backend):
             raise BackendError(f"stand_rad must be a finite (2, 6) array, got shape {stand.shape}")
         if self.model is None:
             try:
-                self.model, self._index = build_model(self.profile, self.options)
+                self.model, self._index = build_model(self.profile, self.model_options)
             except (ValueError, mujoco.FatalError) as e:
                 raise BackendError(f"cannot build the MuJoCo model of {self.profile.name}: {e}") from e
             # ctrl[u] drives (leg, joint) ravel index _ctrl_order[u]
@@ -120,7 +133,7 @@ class PhysicsBackend(Backend):
             self.data = mujoco.MjData(self.model)
         m, d, ix = self.model, self.data, self._index
         mujoco.mj_resetData(m, d)
-        self._rng = np.random.default_rng(self.seed)
+        self._rng = np.random.default_rng(self.physics.seed)
         lo, hi = self.profile.joint_min_rad, self.profile.joint_max_rad
         self._goal = np.clip(stand, lo, hi)
         d.qpos[ix.qpos_adr] = self._goal
@@ -138,7 +151,7 @@ class PhysicsBackend(Backend):
         d.xfrc_applied[:] = 0.0
         self._time_debt_s = 0.0
         self._fallen = False
-        n = int(round(self.settle_s / m.opt.timestep))
+        n = int(round(self.physics.settle_s / m.opt.timestep))
         if n:
             mujoco.mj_step(m, d, nstep=n)
         d.time = 0.0  # time_s counts from the end of open
@@ -165,7 +178,7 @@ class PhysicsBackend(Backend):
         with self._push_lock:
             pending, self._pending_impulse = self._pending_impulse, np.zeros(3)
         if pending.any():
-            steps = max(1, int(round(self.push_duration_s / m.opt.timestep)))
+            steps = max(1, int(round(self.physics.push_duration_s / m.opt.timestep)))
             remaining = self._push_force * self._push_steps_left * m.opt.timestep  # of a push still under way
             self._push_force = (pending + remaining) / (steps * m.opt.timestep)  # exact, whole steps
             self._push_steps_left = steps
@@ -176,7 +189,7 @@ class PhysicsBackend(Backend):
         if n:
             # The goal moves linearly from the last tick's to this tick's over the substeps
             # (see the module doc: a step into the stiff geared servos is a torque hammer).
-            w = np.arange(1, n + 1)[:, None] / n if self.goal_ramp else np.ones((n, 1))
+            w = np.arange(1, n + 1)[:, None] / n if self.physics.goal_ramp else np.ones((n, 1))
             start, delta = previous.ravel()[self._ctrl_order], (self._goal - previous).ravel()[self._ctrl_order]
             substep_ctrl = start + w * delta  # (n, nu)
         for k in range(n):
@@ -213,13 +226,13 @@ class PhysicsBackend(Backend):
             "name": self.name,
             "engine": f"MuJoCo {mujoco.__version__}",
             "profile": self.profile.name,
-            "timestep_s": self.options.timestep_s,
-            "floor_friction": self.options.floor_friction,
+            "timestep_s": self.model_options.timestep_s,
+            "floor_friction": self.model_options.floor_friction,
             "total_mass_kg": self.profile.total_mass_kg,
-            "push_duration_s": self.push_duration_s,
-            "compliance_slope_ticks": self.options.compliance_slope_ticks,
-            "contact_timeconst_s": self.options.contact_timeconst_s,
-            "goal_ramp": self.goal_ramp,
+            "push_duration_s": self.physics.push_duration_s,
+            "compliance_slope_ticks": self.model_options.compliance_slope_ticks,
+            "contact_timeconst_s": self.model_options.contact_timeconst_s,
+            "goal_ramp": self.physics.goal_ramp,
         }
         if self.model is not None:
             out["model_mass_kg"] = float(self.model.body_mass.sum())
@@ -240,14 +253,14 @@ class PhysicsBackend(Backend):
         sensors = d.sensordata
         gyro = sensors[ix.gyro_adr:ix.gyro_adr + 3].copy()
         accel = sensors[ix.accel_adr:ix.accel_adr + 3].copy()
-        if self.gyro_noise_rad_s:
-            gyro += self._rng.normal(0.0, self.gyro_noise_rad_s, 3)
-        if self.accel_noise_m_s2:
-            accel += self._rng.normal(0.0, self.accel_noise_m_s2, 3)
+        if self.physics.gyro_noise_rad_s:
+            gyro += self._rng.normal(0.0, self.physics.gyro_noise_rad_s, 3)
+        if self.physics.accel_noise_m_s2:
+            accel += self._rng.normal(0.0, self.physics.accel_noise_m_s2, 3)
         quat = d.qpos[3:7].copy()
         pos = d.qpos[0:3].copy()
-        if not self._fallen and (tilt_rad(quat) > self.fall_tilt_rad
-                                 or pos[2] < self.fall_height_fraction * self._stand_height_m
+        if not self._fallen and (tilt_rad(quat) > self.physics.fall_tilt_rad
+                                 or pos[2] < self.physics.fall_height_fraction * self._stand_height_m
                                  or not np.isfinite(pos).all()):
             self._fallen = True
         return Measurement(
@@ -281,7 +294,7 @@ class PhysicsBackend(Backend):
             total += fz
             sx += fz * pos[0]
             sy += fz * pos[1]
-        if total < self.airborne_force_n:
+        if total < self.physics.airborne_force_n:
             return None
         return np.array([sx / total, sy / total])
 

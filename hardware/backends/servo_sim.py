@@ -28,6 +28,7 @@ from ...kinematics.profile import RobotProfile, default_profile
 from ..dynamixel.models import get_model
 from ..dynamixel.emulator import ChainStateError, ServoChain, ServoSimError, ServoSpec
 from .base import Backend, BackendError, JointCommand, Measurement
+from .bus_options import BusOptions
 from .dynamixel import DynamixelBackend
 
 __all__ = ["ServoSimBackend"]
@@ -42,7 +43,8 @@ class ServoSimBackend(Backend):
     manual_clock: simulated time, advanced by each step's ``dt_s``.
     start_at_stand: power the servos up at the stand pose given to ``open``.
     load_every, load_tolerance_nm: how often, and past what change, loads are forwarded.
-    bus_options: passed to :class:`DynamixelBackend` (bus_budget_s, miss_limit, reply_timeout_ms, ...).
+    bus_options: the :class:`~gaitdeck.hardware.backends.bus_options.BusOptions` fields (bus_budget_s,
+        miss_limit, reply_timeout_ms, ...).
     """
 
     name = "servo-sim"
@@ -67,8 +69,7 @@ class ServoSimBackend(Backend):
         # time (0.28 ms for the 28-byte position + current reply at 1 Mbps); a pty has no USB latency
         # timer to add. 10 ms is one 100 Hz tick: a later reply could not serve its tick anyway and
         # counts as a lost read (tolerated), instead of 34 ms of the tick (p99 step 97 -> 14 ms)
-        bus_options.setdefault("reply_timeout_ms", 10.0)
-        self.bus_options = dict(bus_options)
+        self.bus_options = BusOptions.of({"reply_timeout_ms": 10.0}, **bus_options)
         self.time_s = 0.0  # simulated time (manual clock)
         self.chain: ServoChain | None = None
         self.bus: DynamixelBackend | None = None
@@ -99,11 +100,8 @@ class ServoSimBackend(Backend):
                                     voltage_v=self.profile.supply_voltage_v).start()
         except (ServoSimError, ValueError, OSError) as e:
             raise BackendError(f"cannot start the emulated servo chain: {e}") from e
-        options = dict(self.bus_options)
-        if self.manual_clock:
-            options.setdefault("clock", lambda: self.time_s)
-            options.setdefault("sleep", self._advance)
-        self.bus = DynamixelBackend(self.profile, self.chain.device_path, **options)
+        timing = {"clock": lambda: self.time_s, "sleep": self._advance} if self.manual_clock else {}
+        self.bus = DynamixelBackend(self.profile, self.chain.device_path, self.bus_options, **timing)
         self._ticks = 0
         self._loads_sent = {}
         try:

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Mapping
 
-from .errors import ParameterError
+from .errors import EncodeError, ParameterError
 from .packets import Protocol, from_le, to_le
 
 

@@ -81,6 +81,10 @@ class Field:
     unit: str = ""
     note: str = ""
 
+    def __post_init__(self):  # the tables give access and area as their manual's words ("RW", "EEPROM")
+        object.__setattr__(self, "access", Access(self.access))
+        object.__setattr__(self, "area", Area(self.area))
+
     @property
     def end(self) -> int:
         return self.address + self.size
@@ -88,10 +92,6 @@ class Field:
     @property
     def writable(self) -> bool:
         return self.access is Access.RW
-
-
-def _f(name, address, size, access, area, initial=None, lo=None, hi=None, signed=False, unit="", note=""):
-    return Field(name, address, size, Access(access), Area(area), initial, lo, hi, signed, unit, note)
 
 
 @dataclass(frozen=True)
@@ -238,48 +238,48 @@ def _p1_fields(*, position_max: int, ccw_initial: int, max_voltage_initial: int,
                drive_mode: bool, sensed_current: bool, voltage_range: tuple[int, int] | None) -> tuple[Field, ...]:
     vlo, vhi = voltage_range or (None, None)
     fields = [
-        _f("model_number", 0, 2, "R", "EEPROM"),  # initial set per model below
-        _f("firmware_version", 2, 1, "R", "EEPROM"),
-        _f("id", 3, 1, "RW", "EEPROM", 1, 0, 253),
-        _f("baud_rate", 4, 1, "RW", "EEPROM", 34, 0, 254, unit="see baud table"),
-        _f("return_delay_time", 5, 1, "RW", "EEPROM", 250, 0, 254, unit="2 us"),
-        _f("cw_angle_limit", 6, 2, "RW", "EEPROM", 0, 0, position_max, unit="tick"),
-        _f("ccw_angle_limit", 8, 2, "RW", "EEPROM", ccw_initial, 0, position_max, unit="tick"),
+        Field("model_number", 0, 2, "R", "EEPROM"),  # initial set per model below
+        Field("firmware_version", 2, 1, "R", "EEPROM"),
+        Field("id", 3, 1, "RW", "EEPROM", 1, 0, 253),
+        Field("baud_rate", 4, 1, "RW", "EEPROM", 34, 0, 254, unit="see baud table"),
+        Field("return_delay_time", 5, 1, "RW", "EEPROM", 250, 0, 254, unit="2 us"),
+        Field("cw_angle_limit", 6, 2, "RW", "EEPROM", 0, 0, position_max, unit="tick"),
+        Field("ccw_angle_limit", 8, 2, "RW", "EEPROM", ccw_initial, 0, position_max, unit="tick"),
     ]
     if drive_mode:
-        fields.append(_f("drive_mode", 10, 1, "RW", "EEPROM", 0, note="dual (master/slave) and reverse mode bits; "
+        fields.append(Field("drive_mode", 10, 1, "RW", "EEPROM", 0, note="dual (master/slave) and reverse mode bits; "
                          "stored, not emulated"))
     fields += [
-        _f("temperature_limit", 11, 1, "RW", "EEPROM", 80, unit="degC"),
-        _f("min_voltage_limit", 12, 1, "RW", "EEPROM", 60, vlo, vhi, unit="0.1 V"),
-        _f("max_voltage_limit", 13, 1, "RW", "EEPROM", max_voltage_initial, vlo, vhi, unit="0.1 V"),
-        _f("max_torque", 14, 2, "RW", "EEPROM", 1023, 0, 1023, unit="1/1023 of stall torque"),
-        _f("status_return_level", 16, 1, "RW", "EEPROM", 2, 0, 2),
-        _f("alarm_led", 17, 1, "RW", "EEPROM", 36),
-        _f("shutdown", 18, 1, "RW", "EEPROM", 36),
-        _f("torque_enable", 24, 1, "RW", "RAM", 0, 0, 1),
-        _f("led", 25, 1, "RW", "RAM", 0, 0, 1),
-        _f("cw_compliance_margin", 26, 1, "RW", "RAM", 1, 0, 255, unit="tick"),
-        _f("ccw_compliance_margin", 27, 1, "RW", "RAM", 1, 0, 255, unit="tick"),
-        _f("cw_compliance_slope", 28, 1, "RW", "RAM", 32, 0, 254),
-        _f("ccw_compliance_slope", 29, 1, "RW", "RAM", 32, 0, 254),
-        _f("goal_position", 30, 2, "RW", "RAM", None, 0, position_max, unit="tick"),
-        _f("moving_speed", 32, 2, "RW", "RAM", None, 0, 2047, unit="0.111 rpm (0: no speed control)"),
-        _f("torque_limit", 34, 2, "RW", "RAM", None, 0, 1023, unit="1/1023 of stall torque",
+        Field("temperature_limit", 11, 1, "RW", "EEPROM", 80, unit="degC"),
+        Field("min_voltage_limit", 12, 1, "RW", "EEPROM", 60, vlo, vhi, unit="0.1 V"),
+        Field("max_voltage_limit", 13, 1, "RW", "EEPROM", max_voltage_initial, vlo, vhi, unit="0.1 V"),
+        Field("max_torque", 14, 2, "RW", "EEPROM", 1023, 0, 1023, unit="1/1023 of stall torque"),
+        Field("status_return_level", 16, 1, "RW", "EEPROM", 2, 0, 2),
+        Field("alarm_led", 17, 1, "RW", "EEPROM", 36),
+        Field("shutdown", 18, 1, "RW", "EEPROM", 36),
+        Field("torque_enable", 24, 1, "RW", "RAM", 0, 0, 1),
+        Field("led", 25, 1, "RW", "RAM", 0, 0, 1),
+        Field("cw_compliance_margin", 26, 1, "RW", "RAM", 1, 0, 255, unit="tick"),
+        Field("ccw_compliance_margin", 27, 1, "RW", "RAM", 1, 0, 255, unit="tick"),
+        Field("cw_compliance_slope", 28, 1, "RW", "RAM", 32, 0, 254),
+        Field("ccw_compliance_slope", 29, 1, "RW", "RAM", 32, 0, 254),
+        Field("goal_position", 30, 2, "RW", "RAM", None, 0, position_max, unit="tick"),
+        Field("moving_speed", 32, 2, "RW", "RAM", None, 0, 2047, unit="0.111 rpm (0: no speed control)"),
+        Field("torque_limit", 34, 2, "RW", "RAM", None, 0, 1023, unit="1/1023 of stall torque",
            note="initial value: Max Torque (14)"),
-        _f("present_position", 36, 2, "R", "RAM", unit="tick"),
-        _f("present_speed", 38, 2, "R", "RAM", unit="0.111 rpm, bit 10 = CW"),
-        _f("present_load", 40, 2, "R", "RAM", unit="1/1023 of stall torque, bit 10 = CW"),
-        _f("present_voltage", 42, 1, "R", "RAM", unit="0.1 V"),
-        _f("present_temperature", 43, 1, "R", "RAM", unit="degC"),
-        _f("registered", 44, 1, "R", "RAM", 0),
-        _f("moving", 46, 1, "R", "RAM", 0),
-        _f("lock", 47, 1, "RW", "RAM", 0, 0, 1, note="once 1, it stays 1 until power-off; the manual names no "
+        Field("present_position", 36, 2, "R", "RAM", unit="tick"),
+        Field("present_speed", 38, 2, "R", "RAM", unit="0.111 rpm, bit 10 = CW"),
+        Field("present_load", 40, 2, "R", "RAM", unit="1/1023 of stall torque, bit 10 = CW"),
+        Field("present_voltage", 42, 1, "R", "RAM", unit="0.1 V"),
+        Field("present_temperature", 43, 1, "R", "RAM", unit="degC"),
+        Field("registered", 44, 1, "R", "RAM", 0),
+        Field("moving", 46, 1, "R", "RAM", 0),
+        Field("lock", 47, 1, "RW", "RAM", 0, 0, 1, note="once 1, it stays 1 until power-off; the manual names no "
            "error for a write of 0, so the emulator answers it without one and keeps 1"),
-        _f("punch", 48, 2, "RW", "RAM", punch_initial, 0, 1023),
+        Field("punch", 48, 2, "RW", "RAM", punch_initial, 0, 1023),
     ]
     if sensed_current:
-        fields.append(_f("sensed_current", 56, 2, "R", "RAM", unit="10 mA, 512 = 0 A, < 512 CCW"))
+        fields.append(Field("sensed_current", 56, 2, "R", "RAM", unit="10 mA, 512 = 0 A, < 512 CCW"))
     return tuple(fields)
 
 
@@ -382,58 +382,58 @@ MX_106_2 = DynamixelModel(
     protocol=Protocol.V2,
     model_number=321,
     fields=(
-        _f("model_number", 0, 2, "R", "EEPROM", 321),
-        _f("model_information", 2, 4, "R", "EEPROM"),
-        _f("firmware_version", 6, 1, "R", "EEPROM"),
-        _f("id", 7, 1, "RW", "EEPROM", 1, 0, 252),
-        _f("baud_rate", 8, 1, "RW", "EEPROM", 1, 0, 7, unit="see baud table"),
-        _f("return_delay_time", 9, 1, "RW", "EEPROM", 250, 0, 254, unit="2 us"),
-        _f("drive_mode", 10, 1, "RW", "EEPROM", 0, note="stored, not emulated"),
-        _f("operating_mode", 11, 1, "RW", "EEPROM", 3, note="only 3 (position control) is emulated"),
-        _f("secondary_id", 12, 1, "RW", "EEPROM", 255),
-        _f("protocol_version", 13, 1, "RW", "EEPROM", 2),
-        _f("homing_offset", 20, 4, "RW", "EEPROM", 0, signed=True, unit="tick"),
-        _f("moving_threshold", 24, 4, "RW", "EEPROM", 10, unit="0.229 rpm"),
-        _f("temperature_limit", 31, 1, "RW", "EEPROM", 80, 0, 100, unit="degC"),
-        _f("max_voltage_limit", 32, 2, "RW", "EEPROM", 160, unit="0.1 V"),
-        _f("min_voltage_limit", 34, 2, "RW", "EEPROM", 95, unit="0.1 V"),
-        _f("pwm_limit", 36, 2, "RW", "EEPROM", 885),
-        _f("current_limit", 38, 2, "RW", "EEPROM", 2047, 0, 2047, unit="3.36 mA"),
-        _f("acceleration_limit", 40, 4, "RW", "EEPROM", 32767),
-        _f("velocity_limit", 44, 4, "RW", "EEPROM", 360, unit="0.229 rpm"),
-        _f("max_position_limit", 48, 4, "RW", "EEPROM", 4095, 0, 4095, unit="tick"),
-        _f("min_position_limit", 52, 4, "RW", "EEPROM", 0, 0, 4095, unit="tick"),
-        _f("shutdown", 63, 1, "RW", "EEPROM", 52),
-        _f("torque_enable", 64, 1, "RW", "RAM", 0, 0, 1),
-        _f("led", 65, 1, "RW", "RAM", 0, 0, 1),
-        _f("status_return_level", 68, 1, "RW", "RAM", 2, 0, 2),
-        _f("registered_instruction", 69, 1, "R", "RAM", 0),
-        _f("hardware_error_status", 70, 1, "R", "RAM", 0),
-        _f("velocity_i_gain", 76, 2, "RW", "RAM", 1920),
-        _f("velocity_p_gain", 78, 2, "RW", "RAM", 100),
-        _f("position_d_gain", 80, 2, "RW", "RAM", 0),
-        _f("position_i_gain", 82, 2, "RW", "RAM", 0),
-        _f("position_p_gain", 84, 2, "RW", "RAM", 850),
-        _f("feedforward_2nd_gain", 88, 2, "RW", "RAM", 0),
-        _f("feedforward_1st_gain", 90, 2, "RW", "RAM", 0),
-        _f("bus_watchdog", 98, 1, "RW", "RAM", 0, note="stored, not emulated"),
-        _f("goal_pwm", 100, 2, "RW", "RAM", None, signed=True),
-        _f("goal_current", 102, 2, "RW", "RAM", None, signed=True, unit="3.36 mA"),
-        _f("goal_velocity", 104, 4, "RW", "RAM", None, signed=True, unit="0.229 rpm"),
-        _f("profile_acceleration", 108, 4, "RW", "RAM", 0),
-        _f("profile_velocity", 112, 4, "RW", "RAM", 0, 0, 32767, unit="0.229 rpm (0: no limit)"),
-        _f("goal_position", 116, 4, "RW", "RAM", None, signed=True, unit="tick"),
-        _f("realtime_tick", 120, 2, "R", "RAM", unit="ms, wraps at 32767"),
-        _f("moving", 122, 1, "R", "RAM", 0),
-        _f("moving_status", 123, 1, "R", "RAM", 0),
-        _f("present_pwm", 124, 2, "R", "RAM", signed=True),
-        _f("present_current", 126, 2, "R", "RAM", signed=True, unit="3.36 mA"),
-        _f("present_velocity", 128, 4, "R", "RAM", signed=True, unit="0.229 rpm"),
-        _f("present_position", 132, 4, "R", "RAM", signed=True, unit="tick"),
-        _f("velocity_trajectory", 136, 4, "R", "RAM", signed=True),
-        _f("position_trajectory", 140, 4, "R", "RAM", signed=True),
-        _f("present_input_voltage", 144, 2, "R", "RAM", unit="0.1 V"),
-        _f("present_temperature", 146, 1, "R", "RAM", unit="degC"),
+        Field("model_number", 0, 2, "R", "EEPROM", 321),
+        Field("model_information", 2, 4, "R", "EEPROM"),
+        Field("firmware_version", 6, 1, "R", "EEPROM"),
+        Field("id", 7, 1, "RW", "EEPROM", 1, 0, 252),
+        Field("baud_rate", 8, 1, "RW", "EEPROM", 1, 0, 7, unit="see baud table"),
+        Field("return_delay_time", 9, 1, "RW", "EEPROM", 250, 0, 254, unit="2 us"),
+        Field("drive_mode", 10, 1, "RW", "EEPROM", 0, note="stored, not emulated"),
+        Field("operating_mode", 11, 1, "RW", "EEPROM", 3, note="only 3 (position control) is emulated"),
+        Field("secondary_id", 12, 1, "RW", "EEPROM", 255),
+        Field("protocol_version", 13, 1, "RW", "EEPROM", 2),
+        Field("homing_offset", 20, 4, "RW", "EEPROM", 0, signed=True, unit="tick"),
+        Field("moving_threshold", 24, 4, "RW", "EEPROM", 10, unit="0.229 rpm"),
+        Field("temperature_limit", 31, 1, "RW", "EEPROM", 80, 0, 100, unit="degC"),
+        Field("max_voltage_limit", 32, 2, "RW", "EEPROM", 160, unit="0.1 V"),
+        Field("min_voltage_limit", 34, 2, "RW", "EEPROM", 95, unit="0.1 V"),
+        Field("pwm_limit", 36, 2, "RW", "EEPROM", 885),
+        Field("current_limit", 38, 2, "RW", "EEPROM", 2047, 0, 2047, unit="3.36 mA"),
+        Field("acceleration_limit", 40, 4, "RW", "EEPROM", 32767),
+        Field("velocity_limit", 44, 4, "RW", "EEPROM", 360, unit="0.229 rpm"),
+        Field("max_position_limit", 48, 4, "RW", "EEPROM", 4095, 0, 4095, unit="tick"),
+        Field("min_position_limit", 52, 4, "RW", "EEPROM", 0, 0, 4095, unit="tick"),
+        Field("shutdown", 63, 1, "RW", "EEPROM", 52),
+        Field("torque_enable", 64, 1, "RW", "RAM", 0, 0, 1),
+        Field("led", 65, 1, "RW", "RAM", 0, 0, 1),
+        Field("status_return_level", 68, 1, "RW", "RAM", 2, 0, 2),
+        Field("registered_instruction", 69, 1, "R", "RAM", 0),
+        Field("hardware_error_status", 70, 1, "R", "RAM", 0),
+        Field("velocity_i_gain", 76, 2, "RW", "RAM", 1920),
+        Field("velocity_p_gain", 78, 2, "RW", "RAM", 100),
+        Field("position_d_gain", 80, 2, "RW", "RAM", 0),
+        Field("position_i_gain", 82, 2, "RW", "RAM", 0),
+        Field("position_p_gain", 84, 2, "RW", "RAM", 850),
+        Field("feedforward_2nd_gain", 88, 2, "RW", "RAM", 0),
+        Field("feedforward_1st_gain", 90, 2, "RW", "RAM", 0),
+        Field("bus_watchdog", 98, 1, "RW", "RAM", 0, note="stored, not emulated"),
+        Field("goal_pwm", 100, 2, "RW", "RAM", None, signed=True),
+        Field("goal_current", 102, 2, "RW", "RAM", None, signed=True, unit="3.36 mA"),
+        Field("goal_velocity", 104, 4, "RW", "RAM", None, signed=True, unit="0.229 rpm"),
+        Field("profile_acceleration", 108, 4, "RW", "RAM", 0),
+        Field("profile_velocity", 112, 4, "RW", "RAM", 0, 0, 32767, unit="0.229 rpm (0: no limit)"),
+        Field("goal_position", 116, 4, "RW", "RAM", None, signed=True, unit="tick"),
+        Field("realtime_tick", 120, 2, "R", "RAM", unit="ms, wraps at 32767"),
+        Field("moving", 122, 1, "R", "RAM", 0),
+        Field("moving_status", 123, 1, "R", "RAM", 0),
+        Field("present_pwm", 124, 2, "R", "RAM", signed=True),
+        Field("present_current", 126, 2, "R", "RAM", signed=True, unit="3.36 mA"),
+        Field("present_velocity", 128, 4, "R", "RAM", signed=True, unit="0.229 rpm"),
+        Field("present_position", 132, 4, "R", "RAM", signed=True, unit="tick"),
+        Field("velocity_trajectory", 136, 4, "R", "RAM", signed=True),
+        Field("position_trajectory", 140, 4, "R", "RAM", signed=True),
+        Field("present_input_voltage", 144, 2, "R", "RAM", unit="0.1 V"),
+        Field("present_temperature", 146, 1, "R", "RAM", unit="degC"),
     ),
     roles=MappingProxyType({
         "speed_limit": "profile_velocity", "min_position": "min_position_limit", "max_position": "max_position_limit",

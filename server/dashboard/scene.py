@@ -164,7 +164,7 @@ class SceneView:
         # the view cost software WebGL a few ms a frame each (see geometry.GRID_X).
         self.grid_dots = scene.add_point_cloud(f"{ROOT}/ground/minor", geo.ground_dots(), colors=GRID_DOT_COLOR,
                                                point_size=0.006, point_shape="square", point_shading="flat")
-        self.grid_major = self._mesh("ground/major", GRID_COLOR, *geo.ribbon(geo.ground_crosses(), 0.004))
+        self.grid_major = self._mesh("ground/major", GRID_COLOR, geo.ribbon(geo.ground_crosses(), 0.004))
         self.feet = {leg: self._mesh(f"paths/feet_{leg}", geo.LEG_COLORS[leg]) for leg in LEGS}
         self.com = self._mesh("paths/com_ground", COM_COLOR)
         self.com_3d = self._mesh("paths/com", COM_COLOR)
@@ -191,12 +191,13 @@ class SceneView:
         self._inside: int | None = None
         self._groups = None  # (part names, {robot group: (part indices, faces)})
 
-    def _mesh(self, name: str, color, vertices=_EMPTY_V, faces=_EMPTY_F, opacity: float | None = None,
-              visible: bool = True, flat: bool = False, material: str = MATERIAL,
+    def _mesh(self, name: str, color, mesh: tuple[np.ndarray, np.ndarray] = (_EMPTY_V, _EMPTY_F), *,
+              opacity: float | None = None, visible: bool = True, flat: bool = False,
               side: str = "double") -> viser.MeshHandle:
+        vertices, faces = mesh
         return self.server.scene.add_mesh_simple(
             f"{ROOT}/{name}", vertices, faces, color=color, opacity=opacity, side=side, flat_shading=flat,
-            material=material, cast_shadow=False, receive_shadow=False, visible=visible)
+            material=MATERIAL, cast_shadow=False, receive_shadow=False, visible=visible)
 
     def nodes(self) -> list:
         """Every scene node this view draws (for the benchmark's empty-scene floor)."""

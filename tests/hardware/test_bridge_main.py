@@ -13,8 +13,8 @@ import pytest
 
 from gaitdeck.gait.presets import get_preset
 from gaitdeck.hardware.bridge import Bridge
-from gaitdeck.hardware.bridge_main import (EXIT_BAD_INPUT, EXIT_LINK, EXIT_OK, EXIT_REFUSED, EXIT_ROBOT, parse_inject,
-                                           run_push)
+from gaitdeck.hardware.bridge_main import (EXIT_BAD_INPUT, EXIT_LINK, EXIT_OK, EXIT_REFUSED, EXIT_ROBOT, PushCommand,
+                                           parse_inject, run_push)
 from gaitdeck.hardware.client import BridgeClient
 from gaitdeck.hardware.engine import EngineConfig
 from gaitdeck.kinematics.errors import InputError
@@ -55,7 +55,7 @@ def token_file(tmp_path):
 
 
 def push(bridge, token_file, params="forward_walk", version="cli-1", start=False, wait=0.0, force=False, hold=0.0):
-    return run_push(params, bridge.url, token_file, version, start, wait, force, hold)
+    return run_push(PushCommand(params, bridge.url, token_file, version, start, wait, force, hold))
 
 
 def test_an_accepted_push_exits_0_and_with_wait_reports_it_applied(bridge, token_file, capsys):
@@ -106,7 +106,7 @@ def test_a_wrong_token_exits_2_and_no_bridge_exits_3(bridge, tmp_path, capsys):
     wrong.chmod(0o600)
     assert push(bridge, str(wrong)) == EXIT_BAD_INPUT
     assert "wrong token" in capsys.readouterr().err
-    assert run_push("forward_walk", "ws://127.0.0.1:9", str(wrong), "v", False, 0.0, False) == EXIT_LINK
+    assert run_push(PushCommand("forward_walk", "ws://127.0.0.1:9", str(wrong), "v")) == EXIT_LINK
     assert "cannot connect" in capsys.readouterr().err
 
 

@@ -5,7 +5,7 @@ import math
 import pytest
 
 from gaitdeck.hardware.backends.base import BackendError
-from gaitdeck.hardware.calibrate import calibrate_joint
+from gaitdeck.hardware.calibrate import CalibrationMove, calibrate_joint
 from gaitdeck.hardware.dynamixel.models import EX_106_PLUS
 from gaitdeck.hardware.dynamixel.emulator import ServoChain, ServoSpec
 from gaitdeck.kinematics.errors import InputError
@@ -38,11 +38,11 @@ def test_the_joint_moves_positive_at_low_torque_both_servos_in_one_packet_then_r
     start = {i: chain.state(i).position_ticks for i in (6, 7)}
     asked = Asked(True, chain)
     out = []
-    result = calibrate_joint(P1, chain.device_path, "right.knee", 5.0, confirm=asked, out=out.append)
+    result = calibrate_joint(P1, chain.device_path, CalibrationMove("right.knee", 5.0), confirm=asked, out=out.append)
     (question, held), = asked.seen
     assert "right.knee was moved +5 deg" in question and "the knee flexes" in question
     per_tick = 3 * math.radians(5) * EX_106_PLUS.ticks_per_rad  # 5 deg at the joint, 15 at the servo
-    near = math.radians(0.3) * EX_106_PLUS.ticks_per_rad  # calibrate_joint's servo_tolerance_deg
+    near = math.radians(0.3) * EX_106_PLUS.ticks_per_rad  # CalibrationMove's servo_tolerance_deg
     for s in KNEE:  # the joint's positive way: each servo by its direction, held there
         assert held[s.id].goal_position_ticks == pytest.approx(start[s.id] + s.direction * per_tick, abs=1.0)
         assert held[s.id].position_ticks == pytest.approx(held[s.id].goal_position_ticks, abs=near)
@@ -61,8 +61,8 @@ def test_a_no_flips_both_directions_and_at_zero_measures_the_offsets(chain):
     for s in KNEE:  # the user holds the leg straight (joint zero); the horns sit 2 deg off the map's offsets
         chain.set_present_position(s.id, EX_106_PLUS.center_tick + (s.offset_rad + math.radians(2)) * EX_106_PLUS.ticks_per_rad)
     out = []
-    result = calibrate_joint(P1, chain.device_path, "right.knee", 4.0, at_zero=True, confirm=lambda q: False,
-                             out=out.append)
+    result = calibrate_joint(P1, chain.device_path, CalibrationMove("right.knee", 4.0, at_zero=True),
+                             confirm=lambda q: False, out=out.append)
     assert result.directions == (-1, 1)
     assert result.offsets_deg == pytest.approx((-121.0, 125.0), abs=0.1)
     assert out[-2].startswith("Change this line under servo_map.legs.right")
@@ -84,12 +84,12 @@ def test_the_command_line(chain, capsys):
                                        ({"degrees": 5.0, "torque_limit": 1.0}, "--torque-limit")])
 def test_unsafe_requests_are_refused_before_the_bus(kw, field):
     with pytest.raises(InputError) as e:
-        calibrate_joint(P1, "/dev/null", "right.knee", confirm=lambda q: True, **kw)
+        CalibrationMove("right.knee", **kw)
     assert e.value.field == field
 
 
 def test_a_move_past_the_angle_limits_is_refused(chain):
     chain.write_register(6, "ccw_angle_limit", round(chain.state(6).position_ticks) + 10)
     with pytest.raises(BackendError, match=r"servo 6 \(right.knee\): moving \+5 deg needs tick .* outside its angle"):
-        calibrate_joint(P1, chain.device_path, "right.knee", 5.0, confirm=lambda q: True)
+        calibrate_joint(P1, chain.device_path, CalibrationMove("right.knee", 5.0), confirm=lambda q: True)
     assert not chain.state(6).torque_enabled  # nothing moved

@@ -79,7 +79,9 @@ def test_leg_torques_equal_leg_joint_torques(profile, robot, rng):
     share[0, ::7] = 0.0  # a foot carrying nothing (its centre of pressure NaN)
     cop = rng.normal(scale=0.2, size=(2, n, 2))
     cop[0, ::7] = np.nan
-    out = _kernels.leg_torques(pelvis, robot._hip_y, frames, tau, robot.leg_v_index_c, force, moment, share, cop, k)
+    tau_legs = np.ascontiguousarray(tau[:, robot.leg_v_index_c].transpose(1, 0, 2))
+    out = _kernels.leg_torques(pelvis, robot._hip_y, frames, tau_legs, np.concatenate([force, moment], axis=1),
+                               share, cop, k)
     assert out.shape == (2, n, 6)
     # the numpy form from joint axes and origins in the world
     inner = slice(k, k + n)

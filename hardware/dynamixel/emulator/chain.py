@@ -14,6 +14,7 @@ import math
 import numbers
 import time
 from collections.abc import Callable, Iterable, Mapping
+from dataclasses import fields
 
 from ..models import DynamixelModel, get_model
 from ..packets import Protocol
@@ -88,11 +89,14 @@ class ServoChain:
     """
 
     def __init__(self, servos: Mapping[int, str | DynamixelModel] | Iterable[ServoSpec | tuple[int, str]], *,
-                 protocol: float | int | None = None, baud_rate: int = 1_000_000, return_delay_us: int = 0,
-                 emulate_wire_time: bool = False, isolation: str = "process", manual_clock: bool = False,
-                 seed: int = 0, temperature_c: float = 30.0, voltage_v: float | None = None,
-                 allow_factory_reset: bool = False, inter_byte_timeout_s: float = 0.01,
-                 start_timeout_s: float = 20.0):
+                 protocol: float | int | None = None, isolation: str = "process", start_timeout_s: float = 20.0,
+                 **settings):
+        """settings: the :class:`ChainConfig` fields past the servos and the protocol (baud_rate,
+        return_delay_us, emulate_wire_time, manual_clock, seed, temperature_c, voltage_v,
+        allow_factory_reset, inter_byte_timeout_s), with its defaults."""
+        unknown = sorted(set(settings) - {f.name for f in fields(ChainConfig)} - {"servos", "protocol"})
+        if unknown:
+            raise ChainConfigError(f"{unknown[0]}: not a chain setting (see ChainConfig)")
         specs = self._specs(servos)
         models = {s.id: get_model(s.model) for s in specs}
         protocols = {m.protocol for m in models.values()}
@@ -101,24 +105,21 @@ class ServoChain:
         chain_protocol = protocols.pop()
         if protocol is not None and Protocol.of(protocol) is not chain_protocol:
             raise ChainConfigError(f"protocol {protocol} asked, but the models speak {chain_protocol.value}.0")
+        config = ChainConfig(servos=tuple(ServoSpec(s.id, get_model(s.model).name, s.position_ticks) for s in specs),
+                             protocol=int(chain_protocol), **settings)
         for dxl_id, m in models.items():
             top = 253 if chain_protocol is Protocol.V1 else 252
             if not 0 <= dxl_id <= top:
                 raise ChainConfigError(f"servo ID {dxl_id} out of range 0..{top} for protocol {chain_protocol.value}.0")
             try:
-                m.baud_register_for(baud_rate)
+                m.baud_register_for(config.baud_rate)
             except ValueError as e:
                 raise ChainConfigError(str(e)) from e
-        if not 0 <= return_delay_us <= 508:
-            raise ChainConfigError(f"return_delay_us must be 0..508 (register 0..254 x 2 us), not {return_delay_us}")
+        if not 0 <= config.return_delay_us <= 508:
+            raise ChainConfigError(f"return_delay_us must be 0..508 (register 0..254 x 2 us), not "
+                                   f"{config.return_delay_us}")
         if isolation not in ("process", "thread"):
             raise ChainConfigError(f"isolation must be 'process' or 'thread', not {isolation!r}")
-        config = ChainConfig(
-            servos=tuple(ServoSpec(s.id, get_model(s.model).name, s.position_ticks) for s in specs),
-            protocol=int(chain_protocol), baud_rate=baud_rate, return_delay_us=return_delay_us,
-            emulate_wire_time=emulate_wire_time, manual_clock=manual_clock, seed=seed, temperature_c=temperature_c,
-            voltage_v=voltage_v, allow_factory_reset=allow_factory_reset, inter_byte_timeout_s=inter_byte_timeout_s,
-        )
         self._setup(config, isolation, start_timeout_s)
 
     @classmethod

@@ -18,7 +18,6 @@ controller tested against this chain must survive the odd COMM_RX_TIMEOUT, as on
 
 from __future__ import annotations
 
-import os
 import signal
 import socket
 import subprocess

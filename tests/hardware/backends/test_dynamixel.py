@@ -17,6 +17,7 @@ import pytest
 
 from gaitdeck.hardware.backends.base import BackendError, JointCommand
 from gaitdeck.hardware.bench.bus import STAND_RAD, p2_profile
+from gaitdeck.hardware.backends.bus_options import BusOptions
 from gaitdeck.hardware.backends.dynamixel import DynamixelBackend
 from gaitdeck.hardware.dynamixel.instructions import parse_read, parse_sync_write
 from gaitdeck.hardware.dynamixel.packets import HardwareErrorBit, Instruction, P1ErrorBit, P2_ALERT, Protocol
@@ -46,8 +47,8 @@ class Rig:
         self.t = 0.0
         options.setdefault("reply_timeout_ms", 34.0)  # the SDK's; the fault tests shorten it
         options.setdefault("step_time_limit_s", None)  # reads by the wire-time budget only: repeatable
-        self.backend = DynamixelBackend(profile, self.chain.device_path, clock=lambda: self.t, sleep=self.advance,
-                                        **options)
+        self.backend = DynamixelBackend(profile, self.chain.device_path, BusOptions(**options),
+                                        clock=lambda: self.t, sleep=self.advance)
 
     def advance(self, dt_s):
         self.chain.advance(dt_s)
@@ -502,13 +503,13 @@ def test_replies_of_a_slow_bring_up_count_as_replies(rig):
     b._full_measurement = unplug_then_measure
     b.open(STAND_RAD)
     last_reply = next(s for s in b.servos if s.id == 6).last_reply_s
-    assert last_reply > 2 * b.no_reply_after_s  # the bring-up took longer than the no-reply window
+    assert last_reply > 2 * b.options.no_reply_after_s  # the bring-up took longer than the no-reply window
     first = None
     for _ in range(60):
         if r.step().faults:
             first = r.t
             break
-    assert first is not None and first - last_reply >= b.no_reply_after_s
+    assert first is not None and first - last_reply >= b.options.no_reply_after_s
 
 
 # ---------------------------------------------------------------------------------------------

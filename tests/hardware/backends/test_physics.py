@@ -28,7 +28,7 @@ from gaitdeck.hardware.backends.mujoco_model import (
     LinkInertial, ModelOptions, build_model, foot_site_name, joint_name, leg_link_inertials, servo_joint_model,
     tilt_rad,
 )
-from gaitdeck.hardware.backends.physics import PhysicsBackend
+from gaitdeck.hardware.backends.physics import PhysicsBackend, PhysicsOptions
 from gaitdeck.hardware.stabiliser import StabiliserGains, stabiliser_offsets
 from gaitdeck.kinematics.actuators import joint_current
 from gaitdeck.kinematics.leg_fk import foot_pose_in_hip, zero_pose_frames
@@ -279,7 +279,7 @@ def test_measurements_follow_the_simulation(profile):
     backend.open(stand)
     for _ in range(8):  # 12.5 ms ticks on a 2 ms step: the remainder is carried, not lost
         meas = backend.step(JointCommand(stand), 0.0125)
-    assert meas.time_s == pytest.approx(0.1, abs=backend.options.timestep_s)
+    assert meas.time_s == pytest.approx(0.1, abs=backend.model_options.timestep_s)
     m, d, ix = backend.model, backend.data, backend._index
     # current = kinematics.actuators.joint_current of the motor torque (P term + back-EMF)
     tau = d.actuator_force[ix.actuator_id] + d.qfrc_damper[ix.dof_adr]
@@ -297,12 +297,12 @@ def test_measurements_follow_the_simulation(profile):
     # lifted off the floor: no COP, no foot force
     d.qpos[2] += 0.3
     mujoco.mj_forward(m, d)
-    meas = backend.step(JointCommand(stand), backend.options.timestep_s)
+    meas = backend.step(JointCommand(stand), backend.model_options.timestep_s)
     assert meas.cop_m is None and np.allclose(meas.foot_force_n, 0.0)
 
 
 def test_push_is_the_impulse_on_the_torso(profile):
-    backend = PhysicsBackend(profile, push_duration_s=0.1)
+    backend = PhysicsBackend(profile, options=PhysicsOptions(push_duration_s=0.1))
     stand = stand_pose(get_preset("march_in_place"), profile)
     backend.open(stand)
     impulse = np.array([0.0, 2.0, 0.0])
@@ -378,3 +378,11 @@ def test_runs_well_over_10x_real_time_at_100_hz(profile):
     wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
     print(f"10 s of simulation at 100 Hz: {wall:.2f} s wall ({10 / wall:.0f}x real time), {cpu:.2f} s CPU ({10 / cpu:.0f}x)")
     assert 10.0 / cpu > 10.0  # CPU time: the other users of this machine do not count
+
+
+@pytest.mark.parametrize("name, value", [("gyro_noise_rad_s", -0.1), ("settle_s", -1.0), ("push_duration_s", 0.0),
+                                         ("fall_tilt_rad", 0.0), ("fall_height_fraction", 1.0),
+                                         ("airborne_force_n", -1.0)])
+def test_a_physics_option_out_of_range_is_refused_by_name(name, value):
+    with pytest.raises(BackendError, match=rf"^{name}: {value!r} is out of range"):
+        PhysicsOptions(**{name: value})

@@ -768,6 +768,10 @@ def test_chain_config_errors():
         ServoChain({1: "EX-106+"}, baud_rate=1234)
     with pytest.raises(ChainConfigError, match="protocol 2.0 asked"):
         ServoChain({1: "EX-106+"}, protocol=2.0)
+    with pytest.raises(ChainConfigError, match="^baud: not a chain setting"):
+        ServoChain({1: "EX-106+"}, baud=57600)
+    with pytest.raises(ChainConfigError, match="return_delay_us must be 0..508"):
+        ServoChain({1: "EX-106+"}, return_delay_us=600)
     with pytest.raises(UnknownModelError, match="known models: EX-106\\+, RX-64"):
         ServoChain({1: "AX-12"})
     with pytest.raises(ChainStateError, match="not started"):

@@ -374,6 +374,8 @@ def test_encode_errors():
         to_le(70000, 2)
     with pytest.raises(EncodeError, match="too long"):
         InstructionPacket(V1, 1, Instruction.WRITE, bytes(250)).encode()
+    with pytest.raises(EncodeError, match="SYNC_WRITE data for ID 2 has 1 bytes, not 2"):
+        sync_write_params(V1, 30, 2, {1: b("00 01"), 2: b("00")})
     assert to_le(-1, 4) == b("FF FF FF FF") and from_le(b("FF FF FF FF"), signed=True) == -1
     with pytest.raises(ValueError, match="known are 1.0 and 2.0"):
         Protocol.of(3.0)
