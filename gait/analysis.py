@@ -8,8 +8,10 @@ ground wrench at the feet) -> current and energy (Table 7.1) -> the checks of :m
 
 The cycle is sampled exactly periodically (n samples, dt = period / n) with k samples of
 padding each side; speeds and accelerations are central differences over +/- k samples,
-k dt ~ ``derivative_step_s``, so an impact at touchdown is spread over that time and the
-results converge as the sample rate rises. The per-sample loops run compiled
+k dt ~ ``derivative_step_s``. Where such a difference would straddle a lift-off or a
+touchdown (or the grid cannot give the step), and at both ends of every contact phase (the
+exact instants of :mod:`.contact_events`), the stencil of :mod:`.stencil` gives them under
+one contact law with the step itself: the margins do not depend on the sample rate. The per-sample loops run compiled
 (``kinematics/_kernels.pyx``); the tests compare each with a numpy form.
 """
 
@@ -30,9 +32,11 @@ from ..kinematics.robot_model import RobotModel, leg_frames_in_world
 from ..kinematics.zmp import GRAVITY, zmp_from_wrench, zmp_lipm
 from .analysis_options import AnalysisOptions
 from .checks import Cycle, GaitWarning, Summary, judge
+from .contact_events import ContactSchedule, contact_schedule
 from .errors import ParamsError, params_error_from_validation
 from .jsonable import to_jsonable
 from .params import GaitParams
+from .stencil import compose_planar, stencil_states
 from .trajectory import LEGS, FeetTrajectory, cycle_times, feet_trajectory
 from .world import Footprint, footprints
 
@@ -80,6 +84,8 @@ class GaitResult:
     ground_force: np.ndarray  # (n, 3) [N]
     contact_share: np.ndarray  # (2, n) of the ground force each foot carries
     contact_cop: np.ndarray  # (2, n, 2) [m] each foot's centre of pressure (world x-y), NaN off the ground
+    phase_end_s: np.ndarray  # (E,) both ends of every contact phase with a foot down [s] (exact instants)
+    phase_end_margins: np.ndarray  # (3, E) [m] multi-mass, LIPM, exact margins there, under the phase's contact
     joint_torques: np.ndarray  # (2, n, 6) [N m]
     available_torque: np.ndarray  # (2, n, 6) [N m] at the joint's speed
     joint_current: np.ndarray  # (2, n, 6) [A]
@@ -127,7 +133,7 @@ ARRAY_FIELDS = (
     "foot_pose_in_hip", "joint_angles", "joint_velocities", "joint_accelerations", "joint_limit_excess",
     "body_positions", "body_accelerations", "com", "com_acceleration", "zmp_lipm", "zmp_multimass", "zmp_exact", "support_hull", "margin_lipm",
     "margin_multimass", "margin_exact", "ground_force", "contact_share", "contact_cop", "joint_torques", "available_torque",
-    "joint_current",
+    "joint_current", "phase_end_s", "phase_end_margins",
 )
 
 
@@ -180,6 +186,7 @@ def analyze(params, profile: RobotProfile | None = None, options: AnalysisOption
     feet = feet_trajectory(params, idx * dt)
     pos_w, yaw_w, contact_w = feet.position_in_walk, feet.yaw_in_walk, feet.contact
     walk, feet_world_all, stance_w, (ds_slip, ds_slip_i) = _walk_cycle(feet, n, k)
+    schedule = contact_schedule(params)
     pelvis, poses = _pelvis_and_foot_poses(walk, feet, params, model._hip_y)
     q, excess = solve_legs_ik(profile, poses, np.mod(idx * dt, period), LEGS)
     qpin, vpin, apin, dq, ddq = _rnea_inputs(model, pelvis, walk[:, 2], params.torso_pitch, q, k, dt)
@@ -191,6 +198,24 @@ def analyze(params, profile: RobotProfile | None = None, options: AnalysisOption
     com_all = model.center_of_mass(bodies)
     com = com_all[inner]
     com_acc = central_differences(com_all, k, dt)[1]
+    # Where the window's differences would straddle a contact change (or cannot take the step
+    # at this sample rate), and at both ends of every contact phase: the stencil of
+    # gait/stencil.py, which follows one contact law and the step itself.
+    step = options.derivative_step_s if options.derivative_step_s > 0 else k * dt
+    exact_grid = abs(k * dt - step) <= 0.01 * step
+    fix = _stencil_samples(contact_w, stance_w[inner], k, exact_grid)
+    grid_pins = _pins(_pin_legs(schedule, time[fix], stance_w[k + fix]), k + fix, walk, pos_w, yaw_w)
+    ends_s, ends_down, ends_pins = _phase_ends(schedule, contact_w, walk, pos_w, yaw_w, dt, k)
+    nf, ends_margins = fix.size, np.empty((3, 0))
+    if nf + ends_s.size:
+        st = stencil_states(params, profile, model, np.concatenate([time[fix], ends_s]),
+                            np.concatenate([contact_w[:, k + fix], ends_down], axis=1),
+                            np.concatenate([grid_pins, ends_pins]), step)
+        vpin[fix], apin[fix], dq[:, fix], ddq[:, fix] = st.vpin[:nf], st.apin[:nf], st.dq[:, :nf], st.ddq[:, :nf]
+        body_acc[fix], com_acc[fix] = st.body_acc[:nf], st.com_acc[:nf]
+        if ends_s.size:
+            ends_margins = _support(st.feet_world[:, nf:], profile.sole_corners_in_foot(), ends_down,
+                                    np.stack([st.zmp_multimass[nf:], st.zmp_lipm[nf:], st.zmp_exact[nf:]]))[2]
     zmp_l = zmp_lipm(com, com_acc)  # Eq. 4.5
     zmp_m = np.empty((n, 2))  # Eq. 4.3
     _kernels.zmp_multimass(bodies, body_acc, masses, GRAVITY, k, zmp_m)
@@ -215,8 +240,9 @@ def analyze(params, profile: RobotProfile | None = None, options: AnalysisOption
 
     feet_walk = np.concatenate([pos_w[:, inner], yaw_w[:, inner, None]], axis=2)
     warnings, summary = judge(Cycle(
-        params=params, profile=profile, options=options, time_s=time, dt_s=dt, derivative_step_s=k * dt,
-        contact=contact,
+        params=params, profile=profile, options=options, time_s=time, dt_s=dt,
+        derivative_step_s=k * dt if exact_grid else step, contact=contact, schedule=schedule,
+        phase_end_s=np.mod(ends_s, period), phase_end_margins=ends_margins,
         margin_multimass=margin_m, margin_lipm=margin_l, margin_exact=margin_x, joint_angles=q[:, inner],
         joint_velocities=dq, joint_limit_excess=excess[:, inner], joint_torques=torques, available_torque=avail,
         double_support_slip_m=ds_slip, double_support_slip_index=ds_slip_i, sole_corners=corners,
@@ -232,7 +258,8 @@ def analyze(params, profile: RobotProfile | None = None, options: AnalysisOption
         body_masses=masses, com=com,
         com_acceleration=com_acc, zmp_lipm=zmp_l, zmp_multimass=zmp_m, zmp_exact=zmp_x, support_hull=hull,
         margin_lipm=margin_l, margin_multimass=margin_m, margin_exact=margin_x, ground_force=force,
-        contact_share=share, contact_cop=cop, joint_torques=torques, available_torque=avail, joint_current=current,
+        contact_share=share, contact_cop=cop, phase_end_s=np.mod(ends_s, period), phase_end_margins=ends_margins,
+        joint_torques=torques, available_torque=avail, joint_current=current,
         energy=energy, summary=summary, warnings=warnings, _hip_y=tuple(model._hip_y),
         _footprint_args=(feet_world_all[:, one], contact_w[:, one], corners_local, dt, period, n),
     )
@@ -249,6 +276,65 @@ def _walk_cycle(feet: FeetTrajectory, n: int, k: int):
         np.ascontiguousarray(planar), np.ascontiguousarray(feet.contact).view(np.uint8),
         np.ascontiguousarray(pos_w[..., 2]), n, k)
     return walk, feet_world, stance, (float(slip[0]), int(slip[1]))
+
+
+def _stencil_samples(contact_w: np.ndarray, stance: np.ndarray, k: int, exact_grid: bool) -> np.ndarray:
+    """The samples (indices of 0..n-1) whose +/- k window difference straddles a contact change,
+    or all when the grid cannot give the step (``exact_grid`` False); only with a foot down."""
+    n = stance.shape[0]
+    if not exact_grid:
+        straddles = np.ones(n, dtype=bool)
+    else:
+        change = np.concatenate([[0], np.cumsum((contact_w[:, 1:] != contact_w[:, :-1]).any(axis=0))])
+        straddles = change[2 * k:2 * k + n] - change[:n] > 0  # a change between window samples i .. i + 2k
+    return np.flatnonzero(straddles & (stance >= 0))
+
+
+def _pin_legs(schedule: ContactSchedule, times: np.ndarray, older: np.ndarray) -> np.ndarray:
+    """The foot a stencil is pinned to: the stance foot; in double support the older one in its
+    first half and the newer one in its second (the grid's blend moves from one to the other)."""
+    piece = np.searchsorted(schedule.start_s, times, side="right") - 1
+    both = schedule.down[piece].all(axis=1)
+    late = times > (schedule.start_s[piece] + schedule.end_s[piece]) / 2
+    return np.where(both & late, 1 - older, older)
+
+
+def _pins(leg: np.ndarray, window_index: np.ndarray, walk: np.ndarray, pos_w: np.ndarray, yaw_w: np.ndarray):
+    """(Q, 4): the stance foot and its world pose (x, y, yaw) at window samples: W o foot."""
+    foot = np.stack([pos_w[leg, window_index, 0], pos_w[leg, window_index, 1], yaw_w[leg, window_index]], axis=-1)
+    return np.concatenate([leg[:, None].astype(float), compose_planar(walk[window_index], foot)], axis=1)
+
+
+def _phase_ends(schedule: ContactSchedule, contact_w: np.ndarray, walk: np.ndarray, pos_w: np.ndarray,
+                yaw_w: np.ndarray, dt: float, k: int):
+    """Both ends of every contact phase with a foot down, each under its phase's law: times
+    (E,) [s], feet down (2, E) and the pinned stance foot (E, 4) (the foot alone on the ground,
+    or in double support the one that was down before), its pose from the nearest sample of
+    the window where it is down."""
+    times, down, legs, where = [], [], [], []
+    m = contact_w.shape[1]
+    for p in range(len(schedule.start_s)):
+        d = schedule.down[p]
+        if not d.any():
+            continue
+        before = schedule.down[p - 1]
+        older = int(np.argmax(before)) if before.sum() == 1 else 0
+        # single support: the foot down; double: the grid's blend starts on the older foot's
+        # constraint and ends on the newer one's, so each end is pinned where the grid's W is
+        ends = [(schedule.start_s[p], older), (schedule.end_s[p], 1 - older)] if d.all() else \
+            [(schedule.start_s[p], int(np.argmax(d))), (schedule.end_s[p], int(np.argmax(d)))]
+        for t, leg in ends:
+            near = min(max(int(round(t / dt)) + k, 0), m - 1)
+            order = near + np.array([0, *[sign * r for r in range(1, m) for sign in (-1, 1)]])
+            order = order[(order >= 0) & (order < m)]
+            times.append(t)
+            down.append(d)
+            legs.append(leg)
+            where.append(int(order[np.argmax(contact_w[leg, order])]))
+    if not times:
+        return np.empty(0), np.zeros((2, 0), dtype=bool), np.empty((0, 4))
+    return (np.array(times), np.array(down).T,
+            _pins(np.array(legs), np.array(where), walk, pos_w, yaw_w))
 
 
 def _pelvis_and_foot_poses(walk: np.ndarray, feet: FeetTrajectory, params: GaitParams, hip_y: np.ndarray):

@@ -21,9 +21,10 @@ class AnalysisOptions(BaseModel):
     min_clearance_m: float = Field(default=0.01, ge=0.0, le=0.2, allow_inf_nan=False,
                                    description="swing feet lower than this are flagged [m]")
     derivative_step_s: float = Field(default=0.01, ge=0.0, le=0.05, allow_inf_nan=False,
-                                     description="time step of the central differences for speeds and accelerations [s]; "
-                                                 "an impact at touchdown is spread over it (sole and servo compliance), "
-                                                 "so results converge as the sample rate rises; a whole number of samples, so the "
+                                     description="time step h of the central differences for speeds and accelerations [s]; "
+                                                 "each difference follows its sample's contact (a foot's speed jump at lift-off or "
+                                                 "touchdown is not smeared into the ZMP and torques; the touchdown speed is checked "
+                                                 "on its own), so results do not depend on the sample rate; 0: one sample; the "
                                                  "summary's derivative_step_s gives the step used")
     recommended_torque_fraction: float = Field(default=0.2, gt=0.0, le=1.0, allow_inf_nan=False,
                                                description="a joint whose torque peaks above this fraction of its stall "

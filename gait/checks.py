@@ -19,6 +19,7 @@ from ..kinematics import _kernels
 from ..kinematics.actuators import EnergyTable
 from ..kinematics.profile import JOINTS, RobotProfile
 from .analysis_options import AnalysisOptions
+from .contact_events import ContactSchedule
 from .params import GaitParams
 from .trajectory import LEGS
 
@@ -55,8 +56,9 @@ class Summary:
     min_zmp_margin_lipm_time_s: float
     min_zmp_margin_exact_m: float
     min_zmp_margin_exact_time_s: float
-    double_support_fraction: float
+    double_support_fraction: float  # of the period, from the exact contact schedule
     flight_fraction: float
+    support_exchange: str  # how the support passes between the feet: gait/contact_events.EXCHANGES
     stride_length_m: float
     forward_speed_m_s: float
     lateral_speed_m_s: float
@@ -96,6 +98,9 @@ class Cycle:
     dt_s: float
     derivative_step_s: float  # the central differences' half-width used: a whole number of samples
     contact: np.ndarray  # (2, n) bool
+    schedule: ContactSchedule  # the exact contact schedule (gait/contact_events.py)
+    phase_end_s: np.ndarray  # (E,) both ends of every contact phase with a foot down [s]
+    phase_end_margins: np.ndarray  # (3, E) multi-mass, LIPM, exact margins there, under the phase's contact [m]
     margin_multimass: np.ndarray  # (n,) [m], inside positive
     margin_lipm: np.ndarray
     margin_exact: np.ndarray
@@ -164,23 +169,30 @@ def _first_true(mask: np.ndarray) -> int:
 
 
 def support(c: Cycle) -> Verdict:
-    """Some foot on the ground, and the multi-mass ZMP (Eq. 4.3) inside the support polygon."""
+    """Some foot on the ground, and the multi-mass ZMP (Eq. 4.3) inside the support polygon:
+    over the samples and at both ends of every contact phase (exact instants, so the minimum
+    does not depend on the sample rate)."""
     time, thr = c.time_s, c.options.zmp_margin_threshold_m
-    margins = (c.margin_multimass, c.margin_lipm, c.margin_exact)
-    worst_i = np.argmin(np.stack(margins), axis=1).tolist()
-    (mm, mm_t), (ml, ml_t), (mx, mx_t) = ((float(arr[i]), float(time[i])) for arr, i in zip(margins, worst_i))
-    flight = ~(c.contact[0] | c.contact[1])
+    margins = np.concatenate([np.stack([c.margin_multimass, c.margin_lipm, c.margin_exact]), c.phase_end_margins],
+                             axis=1)
+    when = np.concatenate([time, c.phase_end_s])
+    worst_i = np.argmin(margins, axis=1).tolist()
+    (mm, mm_t), (ml, ml_t), (mx, mx_t) = ((float(arr[i]), float(when[i])) for arr, i in zip(margins, worst_i))
+    sched = c.schedule
+    flights = np.flatnonzero(~sched.down.any(axis=1))  # exact: a flight between two samples counts
     warnings = []
-    if flight.any():
-        i = _first_true(flight)
-        msg = f"no foot on the ground from t = {time[i]:.3f} s ({flight.mean() * 100:.0f} % of the cycle)"
-        warnings.append(GaitWarning("no_support", "error", msg, float(time[i])))
+    if flights.size:
+        t0, lasting = float(sched.start_s[flights[0]]), float(sched.duration_s[flights[0]])
+        msg = (f"no foot on the ground from t = {t0:.3f} s for {lasting * 1000:.0f} ms "
+               f"({sched.flight_fraction * 100:.0f} % of the cycle)")
+        warnings.append(GaitWarning("no_support", "error", msg, t0))
     if mm < thr:
         outside = c.margin_multimass < thr
-        i0 = _first_true(outside)
         where = "outside" if mm < 0 else "too close to the edge of"
+        span = (f"first at t = {time[_first_true(outside)]:.3f} s, {outside.mean() * 100:.0f} % of the cycle"
+                if outside.any() else "at a contact change, between two samples")
         msg = (f"multi-mass ZMP (Eq. 4.3) {where} the support polygon: margin {mm * 1000:.1f} mm at t = {mm_t:.3f} s "
-               f"(first at t = {time[i0]:.3f} s, {outside.mean() * 100:.0f} % of the cycle)")
+               f"({span})")
         warnings.append(GaitWarning("zmp_outside", "error", msg, mm_t, value=mm, limit=thr))
     if ml < 0 and math.isfinite(ml):
         warnings.append(GaitWarning("zmp_lipm_outside", "warning",
@@ -188,7 +200,7 @@ def support(c: Cycle) -> Verdict:
                                     ml_t, value=ml, limit=0.0))
     fields = {"min_zmp_margin_m": mm, "min_zmp_margin_time_s": mm_t, "min_zmp_margin_lipm_m": ml,
               "min_zmp_margin_lipm_time_s": ml_t, "min_zmp_margin_exact_m": mx, "min_zmp_margin_exact_time_s": mx_t}
-    return Verdict(tuple(warnings), fields, stable=bool(mm >= thr and not flight.any()))
+    return Verdict(tuple(warnings), fields, stable=bool(mm >= thr and not flights.size))
 
 
 def joint_limits(c: Cycle) -> Verdict:
@@ -316,20 +328,34 @@ def touchdown(c: Cycle) -> Verdict:
 
 def progress(c: Cycle) -> Verdict:
     """Contact timing, and the progress per cycle of the walking frame."""
-    n, period = c.samples, c.params.period_s
+    period = c.params.period_s
     w0, w1 = c.walk_start, c.walk_end
     c0, s0 = math.cos(w0[2]), math.sin(w0[2])
     dxy = w1[:2] - w0[:2]
     fwd = c0 * dxy[0] + s0 * dxy[1]
     lat = -s0 * dxy[0] + c0 * dxy[1]
-    both = c.contact[0] & c.contact[1]
-    flight = ~(c.contact[0] | c.contact[1])
     return Verdict(fields={
-        "double_support_fraction": np.count_nonzero(both) / n, "flight_fraction": np.count_nonzero(flight) / n,
+        "double_support_fraction": c.schedule.double_support_fraction, "flight_fraction": c.schedule.flight_fraction,
         "stride_length_m": float(math.hypot(*dxy)), "forward_speed_m_s": float(fwd / period),
         "lateral_speed_m_s": float(lat / period), "turn_rate_rad_s": float((w1[2] - w0[2]) / period),
         "com_height_m": float(c.com[:, 2].mean()),
     })
+
+
+def support_exchange(c: Cycle) -> Verdict:
+    """How the support passes from one foot to the other (exact, :mod:`.contact_events`). With
+    no double support the planned ZMP must jump the gap between the soles at the hand-over:
+    the robot can only follow by rocking over the sole edges, so the ZMP margin does not judge
+    such a gait (a flight is the support check's error)."""
+    how = c.schedule.support_exchange
+    fields = {"support_exchange": how}
+    if how != "instant":
+        return Verdict(fields=fields)
+    t = next(t for t, kind in c.schedule.exchanges() if kind == "instant")
+    msg = (f"no double support: the support passes from one foot to the other at t = {t:.3f} s with no instant on "
+           "both, so the planned ZMP jumps the gap between the soles and the robot must rock over their edges; the "
+           "ZMP margin is not the judge of such a gait")
+    return Verdict((GaitWarning("no_double_support", "warning", msg, t),), fields)
 
 
 def energy(c: Cycle) -> Verdict:
@@ -339,8 +365,8 @@ def energy(c: Cycle) -> Verdict:
 
 
 #: The checks in the order their warnings are listed.
-CHECKS = (support, joint_limits, joint_speed, joint_torque, double_support, swing_clearance, feet_distance, touchdown,
-          progress, energy)
+CHECKS = (support, support_exchange, joint_limits, joint_speed, joint_torque, double_support, swing_clearance,
+          feet_distance, touchdown, progress, energy)
 
 
 def judge(cycle: Cycle, checks=CHECKS) -> tuple[tuple[GaitWarning, ...], Summary]:

@@ -44,7 +44,8 @@ def format_summary(result) -> str:
     lines = [
         f"gaitdeck analysis, profile {result.profile_name}: {verdict}",
         f"  cycle            {s.period_s:.3f} s, {s.samples} samples; double support {s.double_support_fraction * 100:.0f} %"
-        + (f", flight {s.flight_fraction * 100:.0f} %" if s.flight_fraction else ""),
+        + (f", flight {s.flight_fraction * 100:.0f} %" if s.flight_fraction else "")
+        + ("; the feet swap at one instant (no double support)" if s.support_exchange == "instant" else ""),
         f"  motion           {s.forward_speed_m_s:.3f} m/s forward, {s.lateral_speed_m_s:.3f} m/s left, "
         f"{s.turn_rate_rad_s:.3f} rad/s turning; stride {s.stride_length_m:.3f} m",
         f"  COM height       {s.com_height_m:.3f} m",

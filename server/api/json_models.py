@@ -116,6 +116,9 @@ ARRAY_SHAPES: dict[str, tuple[str, Any]] = {
     "contact_cop": ("(2, n, 2) [m] each foot's centre of pressure, null off the ground", JsonFloat), "joint_torques": ("(2, n, 6) [N m]", JsonFloat),
     "available_torque": ("(2, n, 6) [N m] at the joint's speed", JsonFloat),
     "joint_current": ("(2, n, 6) [A]", JsonFloat),
+    "phase_end_s": ("(E,) [s] both ends of every contact phase with a foot down (exact instants)", JsonFloat),
+    "phase_end_margins": ("(3, E) [m] multi-mass, LIPM and exact ZMP margins there, under the phase's contact",
+                          JsonFloat),
 }
 
 

@@ -92,7 +92,9 @@ def summary_rows(s: Summary) -> list[tuple[str, str]]:
          + f"slip {_mm(s.max_double_support_slip_m)}"),
         ("min swing clearance", _mm(s.min_swing_clearance_m)),
         ("min foot distance", _mm(s.min_foot_distance_m) + (f" ({_b('collision')})" if s.foot_collision else "")),
-        ("double support", f"{s.double_support_fraction * 100:.0f} % of the cycle"),
+        ("double support", f"{s.double_support_fraction * 100:.0f} % of the cycle"
+         + {"instant": ", " + _b("the feet swap at one instant"),
+            "flight": ", " + _b(f"flight {s.flight_fraction * 100:.0f} %")}.get(s.support_exchange, "")),
         ("speed", f"{s.forward_speed_m_s:.3f} m/s forward, {s.lateral_speed_m_s:.3f} m/s lateral, "
                   f"{s.turn_rate_rad_s:.3f} rad/s turn"),
         ("stride / period", f"{s.stride_length_m:.3f} m / {s.period_s:.2f} s"),

@@ -62,6 +62,13 @@ def preset_result(name, rate=100.0):
     return analyze(get_preset(name), options=AnalysisOptions(sample_rate_hz=rate))
 
 
+def _straddling(r, k):
+    """(n,) the samples whose +/- k difference has a contact change inside (periodic)."""
+    c = r.contact
+    change = (c != np.roll(c, 1, axis=1)).any(axis=0)  # a change between samples i - 1 and i
+    return np.array([change[(np.arange(i - k + 1, i + k + 1)) % c.shape[1]].any() for i in range(c.shape[1])])
+
+
 def _derivative_samples(r):
     """Samples per side of the central differences: one, or the derivative step option if the
     analysis has one."""
@@ -149,13 +156,16 @@ def test_com_lipm_and_derivatives_consistent(name):
     np.testing.assert_allclose(r.com, (r.body_positions * m[None, :, None]).sum(axis=1) / m.sum(), atol=1e-12)
     np.testing.assert_allclose(r.zmp_lipm, r.com[:, :2] - r.com[:, 2:3] / G * r.com_acceleration[:, :2], atol=1e-12)
     # joint angles are periodic: periodic central differences (over the derivative step, one
-    # sample at the default rate) hold at every sample, the ends included
+    # sample at the default rate) hold at every sample, the ends included, except where the
+    # difference straddles a contact change (there the contact-law stencil: test_stencil.py)
     dt = r.dt_s
     k = _derivative_samples(r)
     q = r.joint_angles
-    np.testing.assert_allclose(r.joint_velocities, (np.roll(q, -k, 1) - np.roll(q, k, 1)) / (2 * k * dt), atol=1e-9)
-    np.testing.assert_allclose(r.joint_accelerations, (np.roll(q, -k, 1) - 2 * q + np.roll(q, k, 1)) / (k * dt) ** 2,
-                               atol=1e-6)
+    ok = ~_straddling(r, k)
+    np.testing.assert_allclose(r.joint_velocities[:, ok], ((np.roll(q, -k, 1) - np.roll(q, k, 1)) / (2 * k * dt))[:, ok],
+                               atol=1e-9)
+    np.testing.assert_allclose(r.joint_accelerations[:, ok],
+                               ((np.roll(q, -k, 1) - 2 * q + np.roll(q, k, 1)) / (k * dt) ** 2)[:, ok], atol=1e-6)
     assert r.dt_s * r.summary.samples == pytest.approx(r.params.period_s, rel=1e-14)
     np.testing.assert_allclose(r.time_s, np.arange(r.summary.samples) * r.dt_s, atol=1e-15)
 
@@ -164,8 +174,9 @@ def test_march_com_acceleration_is_periodic_second_difference():
     r = preset_result("march_in_place")  # no drift, so the COM itself is periodic
     c = r.com
     k = _derivative_samples(r)
-    np.testing.assert_allclose(r.com_acceleration, (np.roll(c, -k, 0) - 2 * c + np.roll(c, k, 0)) / (k * r.dt_s) ** 2,
-                               atol=1e-8)
+    ok = ~_straddling(r, k)
+    np.testing.assert_allclose(r.com_acceleration[ok],
+                               ((np.roll(c, -k, 0) - 2 * c + np.roll(c, k, 0)) / (k * r.dt_s) ** 2)[ok], atol=1e-8)
 
 
 @pytest.mark.parametrize("name", ["march_in_place", "forward_walk", "han_figs_4_9_to_4_11"])
@@ -174,14 +185,17 @@ def test_summary_matches_arrays(name):
     s = r.summary
     n = s.samples
     assert n == round(r.params.period_s * 100.0) and s.period_s == r.params.period_s
-    both = r.contact[0] & r.contact[1]
-    assert s.double_support_fraction == pytest.approx(both.mean(), abs=1e-15)
-    assert s.flight_fraction == pytest.approx((~(r.contact[0] | r.contact[1])).mean(), abs=1e-15)
-    for margin, value, when in ((r.margin_multimass, s.min_zmp_margin_m, s.min_zmp_margin_time_s),
-                                (r.margin_lipm, s.min_zmp_margin_lipm_m, s.min_zmp_margin_lipm_time_s),
-                                (r.margin_exact, s.min_zmp_margin_exact_m, s.min_zmp_margin_exact_time_s)):
-        i = int(np.argmin(margin))
-        assert value == margin[i] and when == pytest.approx(r.time_s[i], abs=1e-12)
+    both = r.contact[0] & r.contact[1]  # the samples; the summary's fractions are exact (gait/contact_events.py)
+    assert s.double_support_fraction == pytest.approx(both.mean(), abs=4 / n)  # within a sample per contact change
+    assert s.flight_fraction == pytest.approx((~(r.contact[0] | r.contact[1])).mean(), abs=4 / n)
+    for margin, ends, value, when in (
+            (r.margin_multimass, r.phase_end_margins[0], s.min_zmp_margin_m, s.min_zmp_margin_time_s),
+            (r.margin_lipm, r.phase_end_margins[1], s.min_zmp_margin_lipm_m, s.min_zmp_margin_lipm_time_s),
+            (r.margin_exact, r.phase_end_margins[2], s.min_zmp_margin_exact_m, s.min_zmp_margin_exact_time_s)):
+        # over the samples and the exact ends of the contact phases
+        i = int(np.argmin(np.concatenate([margin, ends])))
+        assert value == np.concatenate([margin, ends])[i] <= margin.min()
+        assert when == pytest.approx(np.concatenate([r.time_s, r.phase_end_s])[i], abs=1e-12)
     assert s.ok == (s.stable and s.feasible)
     wt = s.worst_joint_torque
     leg, j = LEGS.index(wt["leg"]), JOINTS.index(wt["joint"])
@@ -356,7 +370,7 @@ def test_hip_height_is_checked_against_the_profile():
 # --------------------------------------------------------------------------- result hygiene
 
 
-def _expected_shapes(n, b):
+def _expected_shapes(n, b, e):
     return {
         "time_s": (n,), "contact": (2, n), "stance": (n,), "feet_in_walk": (2, n, 4), "feet_in_world": (2, n, 4),
         "walk_in_world": (n, 3), "pelvis_in_world": (n, 4, 4), "foot_pose_in_hip": (2, n, 4, 4),
@@ -366,6 +380,7 @@ def _expected_shapes(n, b):
         "zmp_exact": (n, 2), "support_hull": (n, 8, 2), "margin_lipm": (n,), "margin_multimass": (n,),
         "margin_exact": (n,), "ground_force": (n, 3), "contact_share": (2, n), "contact_cop": (2, n, 2),
         "joint_torques": (2, n, 6), "available_torque": (2, n, 6), "joint_current": (2, n, 6),
+        "phase_end_s": (e,), "phase_end_margins": (3, e),
     }
 
 
@@ -374,7 +389,7 @@ def test_result_shapes_and_finiteness(name):
     r = preset_result(name)
     n = r.summary.samples
     b = 2 * len(default_profile().leg_bodies) + len(default_profile().upper_bodies)
-    for field, shape in _expected_shapes(n, b).items():
+    for field, shape in _expected_shapes(n, b, r.phase_end_s.size).items():
         a = getattr(r, field)
         assert isinstance(a, np.ndarray) and a.shape == shape, field
         if field == "support_hull":
@@ -385,7 +400,7 @@ def test_result_shapes_and_finiteness(name):
         if a.dtype.kind == "f":
             assert np.all(np.isfinite(a)), field
     assert r.contact.dtype == bool and r.stance.dtype.kind == "i"
-    assert set(ARRAY_FIELDS) <= set(_expected_shapes(n, b))
+    assert set(ARRAY_FIELDS) <= set(_expected_shapes(n, b, r.phase_end_s.size))
     assert r.legs == LEGS and r.joint_names == JOINTS and r.profile_name == "CHARLI-2"
     # the hull: counter-clockwise vertices first, NaN padding after, at least the 4 corners of a sole
     for i in range(n):
@@ -424,11 +439,11 @@ def test_flight_reports_no_support_and_stays_serialisable():
     flight = ~(r.contact[0] | r.contact[1])
     # independent: both feet lift together while sin(2 pi t) > 0, i.e. over the first half cycle
     assert flight[1:50].all() and not flight[51:].any() and not flight[0]
-    assert s.flight_fraction == pytest.approx(0.5, abs=0.011)
+    assert s.flight_fraction == pytest.approx(0.5, abs=1e-6)  # exact (gait/contact_events.py): t in (0, 0.5)
     assert not s.stable and not s.ok
     w = [w for w in r.warnings if w.code == "no_support"]
     assert len(w) == 1 and w[0].severity == "error"
-    assert w[0].time_s == pytest.approx(r.time_s[np.argmax(flight)], abs=1e-12)
+    assert w[0].time_s == pytest.approx(0.0, abs=1e-9)  # the exact start, before the first sample that sees it
     assert np.all(np.isneginf(r.margin_multimass[flight])) and np.all(np.isfinite(r.margin_multimass[~flight]))
     assert np.isnan(r.support_hull[flight]).all()
     text = json.dumps(r.to_dict(), allow_nan=False)
@@ -553,10 +568,10 @@ def test_footprints_straddling_the_cycle_ends_have_their_real_times(name):
     assert first.t_off_s - first.t_on_s == pytest.approx(r.contact[0].sum() * r.dt_s, abs=1e-9)
 
 
-@pytest.mark.parametrize("rate_hz, step_s", [(50.0, 0.02), (100.0, 0.01), (300.0, 0.01), (1000.0, 0.01)])
+@pytest.mark.parametrize("rate_hz, step_s", [(50.0, 0.01), (100.0, 0.01), (300.0, 0.01), (1000.0, 0.01)])
 def test_the_result_gives_the_derivative_step_it_used(rate_hz, step_s):
-    """A whole number of samples: at 50 Hz one sample, 20 ms, not the 10 ms asked for (the
-    summary says so; the options say what was asked)."""
+    """The step asked at every rate: a whole number of samples where the grid has it, else
+    (50 Hz: one sample is 20 ms) the contact-law stencil off the grid (gait/stencil.py)."""
     p = get_preset("forward_walk")
     r = analyze(p, options=AnalysisOptions(sample_rate_hz=rate_hz))
     assert r.summary.derivative_step_s == pytest.approx(step_s, rel=0.02)
@@ -637,3 +652,4 @@ def test_each_foot_s_pressure_stays_in_its_own_sole_and_together_they_make_the_z
     inside = np.isfinite(zmp).all(axis=1)
     assert np.abs(pbar[inside] - zmp[inside]).max() <= 1e-3 or not inside.any()
     assert np.isfinite(F).all()
+

@@ -33,6 +33,13 @@ def doc(name):
     return get_preset(name).model_dump(mode="json")
 
 
+def no_sway() -> dict:
+    """forward_walk without its lateral sway: the ZMP leaves the stance sole (refused)."""
+    d = doc("forward_walk")
+    d["y"] = {"legs": "in_phase", "terms": []}
+    return d
+
+
 class Raw:
     """A bare websocket client: sends anything, returns the answer to its id."""
 
@@ -246,7 +253,7 @@ def test_push_is_applied_acknowledged_and_seen_in_telemetry(bridge, clients):
 def test_a_refused_push_leaves_the_running_gait(bridge, clients):
     op, seen = walking(bridge, clients)
     n_applying = len(events(seen, "applying"))
-    verdict = op.push(doc("han_figs_4_9_to_4_11"), "bad")
+    verdict = op.push(no_sway(), "bad")
     assert verdict["type"] == "refused" and verdict["version"] == "bad"
     assert any("ZMP" in r for r in verdict["reasons"])
     s = op.status()

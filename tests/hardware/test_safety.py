@@ -53,8 +53,9 @@ def test_han_figs_preset_is_refused_with_its_reasons(profile):
     verdict = validate_push(get_preset("han_figs_4_9_to_4_11"), "han", profile)
     assert not verdict.accepted and verdict.staged is None
     text = " | ".join(verdict.reasons)
-    assert "ZMP" in text  # unstable
-    assert "double support" in text  # the feet fight each other (section 4.3)
+    # the feet fight each other (section 4.3); its ZMP margin (8 mm at 100 Hz) is no reason:
+    # the ZMP refusal is forward_walk without sway below
+    assert "double support" in text
     assert verdict.summary is not None and not verdict.summary["ok"]
     assert verdict.to_dict()["reasons"] == verdict.reasons
 

@@ -69,6 +69,13 @@ def doc(name: str) -> dict:
     return get_preset(name).model_dump(mode="json")
 
 
+def no_sway() -> dict:
+    """forward_walk without its lateral sway: the ZMP leaves the stance sole (refused)."""
+    d = doc("forward_walk")
+    d["y"] = {"legs": "in_phase", "terms": []}
+    return d
+
+
 def test_push_is_applied_at_a_cycle_boundary_and_acknowledged(api):
     r = api.post("/api/robot/record", json={"record": True})
     assert r.status_code == 200, r.text
@@ -103,7 +110,7 @@ def test_push_is_applied_at_a_cycle_boundary_and_acknowledged(api):
 def test_an_unsafe_set_is_refused_with_its_reasons_and_the_gait_goes_on(api):
     before = api.get("/api/robot").json()["bridge"]
     assert before["state"] == "walking"
-    r = api.post("/api/robot/push", json={"params": doc("han_figs_4_9_to_4_11"), "version": "unsafe-1"})
+    r = api.post("/api/robot/push", json={"params": no_sway(), "version": "unsafe-1"})
     assert r.status_code == 422, r.text
     body = r.json()
     assert body["kind"] == "refused"
