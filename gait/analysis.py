@@ -313,6 +313,7 @@ def _phase_ends(schedule: ContactSchedule, contact_w: np.ndarray, walk: np.ndarr
     the window where it is down."""
     times, down, legs, where = [], [], [], []
     m = contact_w.shape[1]
+    down_at = [np.flatnonzero(contact_w[leg]) for leg in (0, 1)]
     for p in range(len(schedule.start_s)):
         d = schedule.down[p]
         if not d.any():
@@ -325,12 +326,10 @@ def _phase_ends(schedule: ContactSchedule, contact_w: np.ndarray, walk: np.ndarr
             [(schedule.start_s[p], int(np.argmax(d))), (schedule.end_s[p], int(np.argmax(d)))]
         for t, leg in ends:
             near = min(max(int(round(t / dt)) + k, 0), m - 1)
-            order = near + np.array([0, *[sign * r for r in range(1, m) for sign in (-1, 1)]])
-            order = order[(order >= 0) & (order < m)]
             times.append(t)
             down.append(d)
             legs.append(leg)
-            where.append(int(order[np.argmax(contact_w[leg, order])]))
+            where.append(int(down_at[leg][np.argmin(np.abs(down_at[leg] - near))]))
     if not times:
         return np.empty(0), np.zeros((2, 0), dtype=bool), np.empty((0, 4))
     return (np.array(times), np.array(down).T,
