@@ -96,7 +96,8 @@ def test_moving_a_slider_changes_the_session_and_redraws(fresh, open_page):
     for _ in range(5):  # five steps of 1 mm, from the keyboard on the slider's handle
         slider.press("ArrowRight")
         br.pause()
-    _wait(lambda: _api(fresh)["params"]["stance_width"] == pytest.approx(0.185), what="the API to follow")
+    _wait(lambda: _api(fresh)["params"]["stance_width"] == pytest.approx(0.185), what="the API to follow",
+          explain=lambda: f"the API has {_api(fresh)['params']['stance_width']}, the page's slider {slider.value()}")
     assert slider.value() == pytest.approx(0.185) and slider.number_text() == "0.185"
     assert br.wait_signature_change(page, "/gaitdeck/paths/feet_right", feet) != feet
     assert br.signature(page, "/gaitdeck/footprints/outline_left") != outline
