@@ -11,8 +11,9 @@ padding each side; speeds and accelerations are central differences over +/- k s
 k dt ~ ``derivative_step_s``. Where such a difference would straddle a lift-off or a
 touchdown (or the grid cannot give the step), and at both ends of every contact phase (the
 exact instants of :mod:`.contact_events`), the stencil of :mod:`.stencil` gives them under
-one contact law with the step itself: the margins do not depend on the sample rate. The per-sample loops run compiled
-(``kinematics/_kernels.pyx``); the tests compare each with a numpy form.
+one contact law with the step itself: the margins do not depend on the sample rate. The
+per-sample loops run compiled (``kinematics/_kernels.pyx``); the tests compare each with a
+numpy form.
 """
 
 from __future__ import annotations
@@ -239,10 +240,11 @@ def analyze(params, profile: RobotProfile | None = None, options: AnalysisOption
     energy = energy_table(profile, current, torques, dq, options.energy_window_s)
 
     feet_walk = np.concatenate([pos_w[:, inner], yaw_w[:, inner, None]], axis=2)
+    ends_at = np.mod(ends_s, period)
     warnings, summary = judge(Cycle(
         params=params, profile=profile, options=options, time_s=time, dt_s=dt,
         derivative_step_s=k * dt if exact_grid else step, contact=contact, schedule=schedule,
-        phase_end_s=np.mod(ends_s, period), phase_end_margins=ends_margins,
+        phase_end_s=ends_at, phase_end_margins=ends_margins,
         margin_multimass=margin_m, margin_lipm=margin_l, margin_exact=margin_x, joint_angles=q[:, inner],
         joint_velocities=dq, joint_limit_excess=excess[:, inner], joint_torques=torques, available_torque=avail,
         double_support_slip_m=ds_slip, double_support_slip_index=ds_slip_i, sole_corners=corners,
@@ -258,7 +260,7 @@ def analyze(params, profile: RobotProfile | None = None, options: AnalysisOption
         body_masses=masses, com=com,
         com_acceleration=com_acc, zmp_lipm=zmp_l, zmp_multimass=zmp_m, zmp_exact=zmp_x, support_hull=hull,
         margin_lipm=margin_l, margin_multimass=margin_m, margin_exact=margin_x, ground_force=force,
-        contact_share=share, contact_cop=cop, phase_end_s=np.mod(ends_s, period), phase_end_margins=ends_margins,
+        contact_share=share, contact_cop=cop, phase_end_s=ends_at, phase_end_margins=ends_margins,
         joint_torques=torques, available_torque=avail, joint_current=current,
         energy=energy, summary=summary, warnings=warnings, _hip_y=tuple(model._hip_y),
         _footprint_args=(feet_world_all[:, one], contact_w[:, one], corners_local, dt, period, n),
@@ -310,7 +312,8 @@ def _phase_ends(schedule: ContactSchedule, contact_w: np.ndarray, walk: np.ndarr
     """Both ends of every contact phase with a foot down, each under its phase's law: times
     (E,) [s], feet down (2, E) and the pinned stance foot (E, 4) (the foot alone on the ground,
     or in double support the one that was down before), its pose from the nearest sample of
-    the window where it is down."""
+    the window where it is down (a foot never down on the grid has none: those ends are left
+    out; the support check fails such a gait for its flight)."""
     times, down, legs, where = [], [], [], []
     m = contact_w.shape[1]
     down_at = [np.flatnonzero(contact_w[leg]) for leg in (0, 1)]
@@ -325,6 +328,8 @@ def _phase_ends(schedule: ContactSchedule, contact_w: np.ndarray, walk: np.ndarr
         ends = [(schedule.start_s[p], older), (schedule.end_s[p], 1 - older)] if d.all() else \
             [(schedule.start_s[p], int(np.argmax(d))), (schedule.end_s[p], int(np.argmax(d)))]
         for t, leg in ends:
+            if not down_at[leg].size:  # a contact shorter than a sample, never on the grid: no pose to pin
+                continue
             near = min(max(int(round(t / dt)) + k, 0), m - 1)
             times.append(t)
             down.append(d)

@@ -85,6 +85,9 @@ def test_a_contact_shorter_than_any_sample_is_found():
     expected = 2 * math.sqrt(2 * 1e-7 / A) * p.period_s / (2 * math.pi)  # A (1 - cos d) = 1e-7
     assert downs.size == 1 and downs[0] == pytest.approx(expected, rel=1e-3)
     assert s.support_exchange == "flight"
+    r = analyze(p)  # the grid never sees that foot down: analysed, and failed for its flight
+    assert not r.contact.all(axis=0).any() and not r.summary.stable
+    assert any(w.code == "no_support" for w in r.warnings)
 
 
 def test_a_phase_of_plus_or_minus_pi_is_one_schedule():
