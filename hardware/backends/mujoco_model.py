@@ -35,7 +35,11 @@ Contact: a floor plane and one box per foot, the profile's sole rectangle (lengt
 centre offset) with the sole on the foot frame (the foot frame is at the sole, Eq. 2.9) and
 ``foot_height_m`` tall. Only the feet collide (with the floor and each other); the other links
 carry visual geoms only. Sensors: an IMU site on the torso (gyro, accelerometer; axes x
-forward, y left, z up) and a touch sensor on each sole (the foot's normal force).
+forward, y left, z up) and a touch sensor on each sole (the foot's normal force); and for a
+rollout with no Python per step (``hardware/physics_rollout.py``), per sole the net
+foot-floor contact force and torque (MuJoCo's contact sensor, ``reduce="netforce"``; the
+sole's centre of pressure follows from them: ``physics.sole_loads``), each foot frame's position and yaw
+axis, the whole robot's COM (the pelvis subtree) and each actuator's torque.
 """
 
 from __future__ import annotations
@@ -65,6 +69,26 @@ def foot_geom_name(leg: str) -> str:
 
 def touch_sensor_name(leg: str) -> str:
     return f"{leg}_foot_touch"
+
+
+def contact_sensor_name(leg: str) -> str:
+    return f"{leg}_sole_contact"
+
+
+def foot_position_sensor_name(leg: str) -> str:
+    return f"{leg}_foot_position"
+
+
+def foot_axis_sensor_name(leg: str) -> str:
+    return f"{leg}_foot_xaxis"
+
+
+COM = "robot_com"
+#: the contact sensor's fields (mjtConDataField bits): found, force, torque, pos = 1 + 3 + 3 + 3 values
+_CONTACT_DATA = (1 << int(mujoco.mjtConDataField.mjCONDATA_FOUND)) \
+    | (1 << int(mujoco.mjtConDataField.mjCONDATA_FORCE)) | (1 << int(mujoco.mjtConDataField.mjCONDATA_TORQUE)) \
+    | (1 << int(mujoco.mjtConDataField.mjCONDATA_POS))
+_NETFORCE = 3  # the contact sensor's reduce="netforce": one net force at the force-weighted centroid
 
 
 @dataclass(frozen=True)
@@ -283,6 +307,19 @@ def build_spec(profile: RobotProfile, options: ModelOptions | None = None) -> mu
     for leg in LEGS:
         spec.add_sensor(name=touch_sensor_name(leg), type=mujoco.mjtSensor.mjSENS_TOUCH,
                         objtype=mujoco.mjtObj.mjOBJ_SITE, objname=f"{leg}_sole_zone")
+    for leg in LEGS:
+        spec.add_sensor(name=contact_sensor_name(leg), type=mujoco.mjtSensor.mjSENS_CONTACT,
+                        objtype=mujoco.mjtObj.mjOBJ_GEOM, objname=foot_geom_name(leg),
+                        reftype=mujoco.mjtObj.mjOBJ_GEOM, refname=FLOOR, intprm=[_CONTACT_DATA, _NETFORCE, 1])
+        spec.add_sensor(name=foot_position_sensor_name(leg), type=mujoco.mjtSensor.mjSENS_FRAMEPOS,
+                        objtype=mujoco.mjtObj.mjOBJ_SITE, objname=foot_site_name(leg))
+        spec.add_sensor(name=foot_axis_sensor_name(leg), type=mujoco.mjtSensor.mjSENS_FRAMEXAXIS,
+                        objtype=mujoco.mjtObj.mjOBJ_SITE, objname=foot_site_name(leg))
+    spec.add_sensor(name=COM, type=mujoco.mjtSensor.mjSENS_SUBTREECOM, objtype=mujoco.mjtObj.mjOBJ_BODY, objname=PELVIS)
+    for leg in LEGS:
+        for joint in JOINTS:
+            spec.add_sensor(name=f"{joint_name(leg, joint)}_torque", type=mujoco.mjtSensor.mjSENS_ACTUATORFRC,
+                            objtype=mujoco.mjtObj.mjOBJ_ACTUATOR, objname=joint_name(leg, joint))
     return spec
 
 
@@ -300,6 +337,11 @@ class ModelIndex:
     gyro_adr: int
     accel_adr: int
     touch_adr: np.ndarray  # (2,) int
+    contact_adr: np.ndarray  # (2,) int: found, force (3), torque (3), pos (3)
+    foot_position_adr: np.ndarray  # (2,) int: (3,)
+    foot_axis_adr: np.ndarray  # (2,) int: the foot frame's x axis in the world (3,)
+    com_adr: int  # (3,)
+    torque_adr: np.ndarray  # (2, 6) int: each actuator's torque
 
 
 def model_index(model: mujoco.MjModel) -> ModelIndex:
@@ -321,6 +363,11 @@ def model_index(model: mujoco.MjModel) -> ModelIndex:
         gyro_adr=sensor_adr(GYRO),
         accel_adr=sensor_adr(ACCEL),
         touch_adr=np.array([sensor_adr(touch_sensor_name(leg)) for leg in LEGS]),
+        contact_adr=np.array([sensor_adr(contact_sensor_name(leg)) for leg in LEGS]),
+        foot_position_adr=np.array([sensor_adr(foot_position_sensor_name(leg)) for leg in LEGS]),
+        foot_axis_adr=np.array([sensor_adr(foot_axis_sensor_name(leg)) for leg in LEGS]),
+        com_adr=sensor_adr(COM),
+        torque_adr=np.array([[sensor_adr(f"{joint_name(leg, j)}_torque") for j in JOINTS] for leg in LEGS]),
     )
 
 

@@ -23,8 +23,9 @@ What a measurement holds, and how it is obtained:
 - gyro_rad_s, accel_m_s2: the IMU site's gyro and accelerometer (specific force: +9.81 z at
   rest) in the torso frame (x forward, y left, z up), optionally with white noise.
 - torso_quat_wxyz, torso_position_m: the free pelvis body (MuJoCo's wxyz order).
-- cop_m: centre of pressure on the floor, sum f_z p / sum f_z over the foot-floor contacts;
-  None when the feet carry less than ``airborne_force_n``. foot_force_n: each sole's
+- cop_m: centre of pressure on the floor, sum f_z p / sum f_z over the soles, each sole's
+  load read by MuJoCo's contact sensor (:func:`centre_of_pressure`, the rule a rollout uses
+  too); None when the feet carry less than ``airborne_force_n``. foot_force_n: each sole's
   touch sensor (normal force).
 - fallen: torso tilt past ``fall_tilt_rad`` or pelvis below ``fall_height_fraction`` of its
   height at open; latched until the next :meth:`open`.
@@ -126,9 +127,6 @@ class PhysicsBackend(Backend):
                 raise BackendError(f"cannot build the MuJoCo model of {self.profile.name}: {e}") from e
             # ctrl[u] drives (leg, joint) ravel index _ctrl_order[u]
             self._ctrl_order = np.argsort(self._index.actuator_id.ravel())
-            self._is_foot = [False] * self.model.ngeom
-            for g in self._index.foot_geoms:
-                self._is_foot[int(g)] = True
         if self.data is None:
             self.data = mujoco.MjData(self.model)
         m, d, ix = self.model, self.data, self._index
@@ -259,9 +257,7 @@ class PhysicsBackend(Backend):
             accel += self._rng.normal(0.0, self.physics.accel_noise_m_s2, 3)
         quat = d.qpos[3:7].copy()
         pos = d.qpos[0:3].copy()
-        if not self._fallen and (tilt_rad(quat) > self.physics.fall_tilt_rad
-                                 or pos[2] < self.physics.fall_height_fraction * self._stand_height_m
-                                 or not np.isfinite(pos).all()):
+        if not self._fallen and fallen_mask(quat[None], pos[None], self._stand_height_m, self.physics)[0]:
             self._fallen = True
         return Measurement(
             time_s=float(d.time), position_rad=position, current_a=current, gyro_rad_s=gyro, accel_m_s2=accel,
@@ -270,33 +266,72 @@ class PhysicsBackend(Backend):
         )
 
     def _centre_of_pressure(self) -> np.ndarray | None:
-        """(2,) world x, y of the COP of the foot-floor contacts [m], or None if unloaded.
+        """(2,) world x, y of the COP of the foot-floor contacts [m], or None if unloaded
+        (:func:`centre_of_pressure` on this step's sensors)."""
+        cop = centre_of_pressure(self.data.sensordata[None], self._index, self.physics.airborne_force_n)[0]
+        return None if np.isnan(cop[0]) else cop
 
-        COP = sum f_z p / sum f_z over the contact points (on a level floor the tangential
-        forces add no moment about a floor point). Normal forces from the solver: with
-        pyramidal cones a contact's normal force is the sum of its pyramid-edge forces
-        (what ``mj_contactForce`` returns as its first component).
-        """
-        d, ix = self.data, self._index
-        n = d.ncon
-        if n == 0:
-            return None
-        # A plain loop over the few contacts (2-10) is several times faster than numpy here.
-        con = d.contact
-        floor, is_foot, efc = ix.floor_geom, self._is_foot, d.efc_force
-        total = sx = sy = 0.0
-        for (g1, g2), adr, dim, frame, pos in zip(con.geom.tolist(), con.efc_address.tolist(), con.dim.tolist(),
-                                                   con.frame.tolist(), con.pos.tolist()):
-            if adr < 0 or not ((g1 == floor and is_foot[g2]) or (g2 == floor and is_foot[g1])):
-                continue
-            fn = float(efc[adr:adr + max(2 * (dim - 1), 1)].sum())
-            fz = fn * abs(frame[2])
-            total += fz
-            sx += fz * pos[0]
-            sy += fz * pos[1]
-        if total < self.physics.airborne_force_n:
-            return None
-        return np.array([sx / total, sy / total])
+
+def sole_loads(sensordata: np.ndarray, ix) -> tuple[np.ndarray, np.ndarray]:
+    """Each sole's floor load from (K, nsensordata) rows: its normal force (K, 2) [N] and its
+    centre of pressure (K, 2, 2) world x, y [m]. A sole off the floor has force 0.
+
+    MuJoCo's contact sensor (reduce="netforce") gives the net foot-floor force F and torque
+    tau about the centroid c of the contact points weighted by their force *norms*; the COP
+    is the point of the floor plane where the moment's horizontal part vanishes:
+    x = c_x - tau_y / F_z, y = c_y + tau_x / F_z (weighting by the norms alone would put it
+    up to ~0.6 mm off while the sole pushes sideways).
+    """
+    contact = np.stack([sensordata[:, a:a + 10] for a in ix.contact_adr], axis=1)  # found, force, torque, pos
+    found = contact[:, :, 0] > 0
+    f_z, tau, c = contact[:, :, 3], contact[:, :, 4:7], contact[:, :, 7:9]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        cop = c + np.stack([-tau[..., 1], tau[..., 0]], axis=-1) / f_z[..., None]
+    cop = np.where(found[..., None], cop, 0.0)
+    return np.abs(f_z) * found, cop  # the floor's normal is z
+
+
+def centre_of_pressure(sensordata: np.ndarray, ix, airborne_force_n: float) -> np.ndarray:
+    """(K, 2) world x, y of the centre of pressure of both soles [m], NaN where they carry less
+    than ``airborne_force_n`` [N]: sum f_z p / sum f_z over the soles (on a level floor the
+    tangential forces add no moment about a floor point)."""
+    fz, cop = sole_loads(sensordata, ix)
+    total = fz.sum(axis=1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        out = (fz[:, :, None] * cop).sum(axis=1) / total[:, None]
+    out[~(total >= airborne_force_n)] = np.nan
+    return out
+
+
+def fallen_mask(quat_wxyz: np.ndarray, pelvis_m: np.ndarray, stand_height_m: float,
+                options: PhysicsOptions) -> np.ndarray:
+    """The fall rule on (K,) samples: the torso tilted past ``fall_tilt_rad`` (from the
+    quaternion's R[2, 2] = 1 - 2 (x^2 + y^2)), the pelvis below ``fall_height_fraction`` of its
+    settled height, or a non-finite state. (K,) bool."""
+    q = np.asarray(quat_wxyz, dtype=float)
+    p = np.asarray(pelvis_m, dtype=float)
+    zz = 1.0 - 2.0 * (q[:, 1] ** 2 + q[:, 2] ** 2)
+    with np.errstate(invalid="ignore"):
+        tilted = zz < math.cos(options.fall_tilt_rad)
+        low = p[:, 2] < options.fall_height_fraction * stand_height_m
+    return tilted | low | ~np.isfinite(p).all(axis=1) | ~np.isfinite(q).all(axis=1)
+
+
+def fall_kind(quat_wxyz: np.ndarray, pelvis_m: np.ndarray, stand_height_m: float, options: PhysicsOptions) -> str:
+    """How a fallen sample fell: "tilted forward / backward / left / right" (where the torso's
+    z axis leans, in the torso's own heading), "sank" (the pelvis low, upright) or "diverged"."""
+    w, x, y, z = (float(v) for v in quat_wxyz)
+    if not (np.isfinite(pelvis_m).all() and np.isfinite(quat_wxyz).all()):
+        return "diverged"
+    if tilt_rad(np.array([w, x, y, z])) <= options.fall_tilt_rad:
+        return "sank"
+    zx, zy = 2 * (x * z + w * y), 2 * (y * z - w * x)  # R[:, 2]'s horizontal part (world)
+    yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    forward = zx * math.cos(yaw) + zy * math.sin(yaw)
+    left = -zx * math.sin(yaw) + zy * math.cos(yaw)
+    if abs(forward) >= abs(left):
+        return "tilted forward" if forward > 0 else "tilted backward"
+    return "tilted left" if left > 0 else "tilted right"
 
 
 def _box_min_z(d: mujoco.MjData, m: mujoco.MjModel, geom: int) -> float:
