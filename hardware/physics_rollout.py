@@ -36,7 +36,7 @@ import numpy as np
 from ..kinematics.profile import RobotProfile
 from .backends.base import BackendError
 from .backends.mujoco_model import ModelOptions
-from .backends.physics import PhysicsBackend, PhysicsOptions, centre_of_pressure, fall_kind, fallen_mask, sole_loads
+from .backends.physics import PhysicsBackend, _box_min_z, PhysicsOptions, centre_of_pressure, fall_kind, fallen_mask, sole_loads
 from .played_goals import PlayedGoals
 from .stabiliser import StabiliserGains, stabiliser_offsets
 
@@ -169,8 +169,9 @@ class PhysicsRobot:
         return self._datas[:n]
 
     def rollout(self, played: PlayedGoals, variants: tuple[Variant, ...] = (NOMINAL,),
-                cancelled: Callable[[], bool] | None = None) -> list[Trace]:
-        """Each variant walks ``played`` from the settled stand pose; one :class:`Trace` each.
+                cancelled: Callable[[], bool] | None = None, join: "Join | None" = None) -> list[Trace]:
+        """Each variant walks ``played`` from the settled stand pose (or, with ``join``, from
+        that state at that tick: joining the gait mid-way); one :class:`Trace` each.
 
         Raises :class:`Cancelled` if ``cancelled()`` turns true (checked between chunks).
         """
@@ -193,10 +194,14 @@ class PhysicsRobot:
         ticks_total = played.goal_rad.shape[0] - 1
         chunk = 1 if played.stabilised else max(1, int(round(self.settings.chunk_s * played.rate_hz)))
         alive = list(range(len(variants)))
-        state = np.tile(state0, (len(variants), 1))
-        goal_prev = np.tile(played.goal_rad[0], (len(variants), 1, 1))  # the last goal each variant was sent
-        controls = _Controls(m0, ix, played, substeps, self.settings.physics.push_duration_s, variants)
         done = 0
+        if join is not None:
+            if not 0 <= join.tick < ticks_total or join.state.shape != state0.shape:
+                raise ValueError(f"join: tick {join.tick} must be in [0, {ticks_total}) with a state of {state0.shape}")
+            state0, done = join.state, join.tick
+        state = np.tile(state0, (len(variants), 1))
+        goal_prev = np.tile(played.goal_rad[done], (len(variants), 1, 1))  # the last goal each variant was sent
+        controls = _Controls(m0, ix, played, substeps, self.settings.physics.push_duration_s, variants)
         while done < ticks_total and alive:
             if cancelled is not None and cancelled():
                 raise Cancelled("a newer rollout superseded this one")
@@ -228,6 +233,44 @@ class PhysicsRobot:
         vmax_dt = np.broadcast_to(self.profile.max_joint_speed_rad_s * played.speed_limit_fraction, (2, 6)) / played.rate_hz
         step = np.clip(want - last, -vmax_dt, vmax_dt)
         return np.clip(last + step, self.profile.joint_min_rad, self.profile.joint_max_rad)
+
+
+    def state_in_motion(self, played: PlayedGoals, tick: int, pelvis_rot: np.ndarray,
+                        pelvis_velocity_m_s: np.ndarray, yaw_rate_rad_s: float) -> np.ndarray:
+        """A full physics state joining the gait at ``tick``: the joints at that tick's goals
+        moving at their rate, the pelvis at ``pelvis_rot`` (3, 3) moving at
+        ``pelvis_velocity_m_s`` (3,) and turning at ``yaw_rate_rad_s``, lowered until the
+        lowest sole corner is on the floor. The servos start undeflected (no load taken)."""
+        if self.backend.model is None:
+            self._start(played.goal_rad[0])
+        m, ix = self.backend.model, self.backend._index
+        d = mujoco.MjData(m)
+        g = played.goal_rad
+        k0, k1 = max(tick - 1, 0), min(tick + 1, g.shape[0] - 1)
+        d.qpos[ix.qpos_adr] = g[tick]
+        d.qvel[ix.dof_adr] = (g[k1] - g[k0]) / ((k1 - k0) / played.rate_hz)
+        quat = np.empty(4)
+        mujoco.mju_mat2Quat(quat, np.ascontiguousarray(pelvis_rot, dtype=float).ravel())
+        d.qpos[0:3] = [0.0, 0.0, self.profile.leg_length_m]
+        d.qpos[3:7] = quat
+        d.qvel[0:3] = pelvis_velocity_m_s
+        d.qvel[3:6] = pelvis_rot.T @ np.array([0.0, 0.0, yaw_rate_rad_s])  # the free joint's rate: body frame
+        mujoco.mj_kinematics(m, d)
+        d.qpos[2] -= min(_box_min_z(d, m, g_) for g_ in ix.foot_geoms)
+        d.ctrl[ix.actuator_id] = g[tick]
+        mujoco.mj_forward(m, d)
+        state = np.empty(mujoco.mj_stateSize(m, _FULL))
+        mujoco.mj_getState(m, d, state, _FULL)
+        state[0] = tick / played.rate_hz
+        return state
+
+
+@dataclass(frozen=True, eq=False)
+class Join:
+    """Start a rollout from ``state`` (a full physics state) at ``tick`` of the played goals."""
+
+    tick: int
+    state: np.ndarray
 
 
 class _Controls:
@@ -335,4 +378,4 @@ def default_threads() -> int:
     return max(1, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1))
 
 
-__all__ = ["Variant", "NOMINAL", "Trace", "RolloutSettings", "PhysicsRobot", "Cancelled"]
+__all__ = ["Variant", "NOMINAL", "Trace", "RolloutSettings", "PhysicsRobot", "Join", "Cancelled"]

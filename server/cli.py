@@ -5,14 +5,17 @@
     gaitdeck bridge --backend dynamixel|servo-sim|physics [--device DEV --baud B --protocol 1|2]
                     [--host H --port P] [--token-file FILE] [--rate HZ]
     gaitdeck push PARAMS --bridge ws://HOST:PORT [--token-file FILE] [--start] [--wait S] [--hold S]
-    gaitdeck analyze PARAMS.json|yaml|PRESET [--profile FILE] [--rate HZ] [--json]
+    gaitdeck analyze PARAMS.json|yaml|PRESET [--profile FILE] [--rate HZ] [--json] [--physics [--walk S]]
     gaitdeck presets [NAME] [--format json|yaml]
     gaitdeck urdf [--profile FILE] [-o FILE]
     gaitdeck calibrate --joint LEG.JOINT [--device DEV] [--degrees D] [--torque-limit F] [--at-zero] [--answer y|n]
     gaitdeck bench [--repeat N] [--json] [--quick]
 
 ``analyze`` exits 0 when the gait is stable and feasible, 1 when it is not (reasons
-printed), 2 on bad input (the field and the reason printed).
+printed), 2 on bad input (the field and the reason printed). With ``--physics`` the set is
+also walked on the bridge's MuJoCo robot (``hardware/physics_verdict.py``: the nominal walk,
+then the disturbance set) and the exit code is the bridge's gate (``hardware/push_gate.py``):
+0 accepted, 1 refused.
 """
 
 from __future__ import annotations
@@ -78,6 +81,47 @@ def format_summary(result) -> str:
     return "\n".join(lines)
 
 
+def format_physics(result, robust, verdict, decision) -> str:
+    """The physics section ``gaitdeck analyze --physics`` prints."""
+    lines = ["", f"  Physics (the bridge's MuJoCo robot, from stand through the entry): {verdict.value}"]
+    lines += [f"    {r}" for r in verdict.reasons]
+    if result.walked:
+        lines.append(f"    walk             {result.distance_m:.3f} m forward (plan {result.planned_distance_m:.3f}), "
+                     f"{result.lateral_m:.3f} m left (plan {result.planned_lateral_m:.3f}), heading drift "
+                     f"{math.degrees(result.heading_drift_rad):.1f} deg over "
+                     f"{result.simulated_s - result.walk_started_s:.1f} s")
+    c = result.comparison
+    if c is not None:
+        rms = ", ".join(f"{k} {_fmt_mm(v)}" for k, v in c.cop_rms_m.items())
+        lines.append(f"    COP vs ZMP       RMS {rms} (closest: {c.closest_zmp}); COM vs plan {_fmt_mm(c.com_rms_m)}")
+    if result.predicted_peak_torque_nm is not None:
+        worst = result.peak_torque_nm.max(axis=0)
+        pred = result.predicted_peak_torque_nm.max(axis=0)
+        from ..kinematics.profile import JOINTS
+
+        lines.append("    peak torque      " + ", ".join(f"{j} {m:.1f}/{p:.1f}" for j, m, p in zip(JOINTS, worst, pred))
+                     + " N m (measured/predicted)")
+    lines.append(f"    disturbances     survives {robust.survived} of {robust.total}"
+                 + (f"; broken by {', '.join(robust.broken_by())}" if robust.broken_by() else ""))
+    lines.append(f"  Bridge gate ({decision.policy}): {'ACCEPTED' if decision.accepted else 'REFUSED'}")
+    lines += [f"    {r}" for r in decision.reasons] + [f"    warning: {w}" for w in decision.warnings]
+    return "\n".join(lines)
+
+
+def run_physics(params, profile, result, walk_s: float):
+    """Both physics stages and the gate, for ``analyze --physics``."""
+    from ..hardware.physics_rollout import PhysicsRobot, RolloutSettings, default_threads
+    from ..hardware.physics_verdict import SimulationOptions, robustness, simulate, verdict
+    from ..hardware.push_gate import decide, findings_of
+
+    robot = PhysicsRobot(profile, RolloutSettings(threads=default_threads()))
+    options = SimulationOptions(walk_s=walk_s)
+    physics = simulate(robot, params, result, options)
+    robust = robustness(robot, params, result, options)
+    judged = verdict(physics, robust)
+    return physics, robust, judged, decide(findings_of(result), "physics", judged)
+
+
 def bad_input(e, prog: str = "gaitdeck") -> int:
     """Print every field error of an InputError (the field and the reason) and give exit 2."""
     print(f"{prog}: bad input: {e.describe()}", file=sys.stderr)
@@ -103,6 +147,8 @@ def cmd_analyze(args) -> int:
         if getattr(e, "field", "") == "sample_rate_hz":
             e = type(e)("--rate", e.reason)
         return bad_input(e)
+    if not (math.isfinite(args.walk) and 0 < args.walk <= 120):
+        return bad_input(InputError("--walk", f"{args.walk!r} s: give a walk of more than 0 and at most 120 s"))
     try:
         result = analyze(params, profile, options)
     except InputError as e:
@@ -113,10 +159,20 @@ def cmd_analyze(args) -> int:
         else:
             print(f"gaitdeck analysis: NOT OK: {e}")
         return EXIT_NOT_OK
+    physics = run_physics(params, profile, result, args.walk) if args.physics else None
     if args.json:
-        print(json.dumps(result.to_dict(arrays=True), allow_nan=False))
+        doc = result.to_dict(arrays=True)
+        if physics is not None:
+            from ..gait.jsonable import to_jsonable
+
+            sim, robust, judged, decision = physics
+            doc["physics"] = {"result": sim.to_dict(), "robustness": robust.to_dict(), "verdict": judged.to_dict(),
+                              "gate": to_jsonable(decision.to_dict())}
+        print(json.dumps(doc, allow_nan=False))
     else:
-        print(format_summary(result))
+        print(format_summary(result) + ("" if physics is None else format_physics(*physics)))
+    if physics is not None:
+        return EXIT_OK if physics[3].accepted else EXIT_NOT_OK
     return EXIT_OK if result.summary.ok else EXIT_NOT_OK
 
 
@@ -209,6 +265,11 @@ def build_parser() -> argparse.ArgumentParser:
     a.add_argument("--profile", help="robot profile file (default: CHARLI-2)")
     a.add_argument("--rate", type=float, default=100.0, help="samples per second over the cycle [Hz] (default 100)")
     a.add_argument("--json", action="store_true", help="print the full result as JSON")
+    a.add_argument("--physics", action="store_true",
+                   help="also walk it on the bridge's MuJoCo robot (nominal and the disturbance set); exit code = the "
+                        "bridge's gate")
+    a.add_argument("--walk", type=float, default=10.0, metavar="S",
+                   help="with --physics: seconds of the set alone after its ramps (default 10)")
     a.set_defaults(func=cmd_analyze)
 
     pr = sub.add_parser("presets", help="list the built-in presets, or print one as a parameter file")

@@ -164,3 +164,26 @@ def test_installed_console_script_runs():
     assert proc.returncode == EXIT_OK, proc.stderr
     assert "OK: stable and feasible" in proc.stdout
     assert parse_params_document(get_preset("march_in_place").model_dump(mode="json")) == get_preset("march_in_place")
+
+
+def test_physics_walks_the_set_and_the_exit_code_is_the_gate(capsys):
+    code, out, _ = run(capsys, "analyze", "march_in_place", "--physics", "--walk", "4")
+    assert "Physics (the bridge's MuJoCo robot, from stand through the entry):" in out
+    assert "COP vs ZMP" in out and "disturbances     survives" in out and "Bridge gate (physics):" in out
+    accepted = "Bridge gate (physics): ACCEPTED" in out
+    assert code == (EXIT_OK if accepted else EXIT_NOT_OK)
+
+
+def test_physics_refuses_what_physics_cannot_excuse(capsys):
+    code, out, _ = run(capsys, "analyze", "han_figs_4_9_to_4_11", "--physics", "--walk", "4", "--json")
+    doc = json.loads(out)["physics"]
+    assert code == EXIT_NOT_OK and doc["gate"]["accepted"] is False
+    assert any("legs fight" in r for r in doc["gate"]["reasons"])  # double-support conflict: not excusable
+    assert doc["verdict"]["value"] in ("walks_robustly", "marginal", "falls")
+    assert doc["robustness"]["total"] == 11
+
+
+@pytest.mark.parametrize("walk", ["0", "-1", "nan", "1000"])
+def test_a_bad_walk_time_is_refused_by_name(capsys, walk):
+    code, _, err = run(capsys, "analyze", "forward_walk", "--physics", "--walk", walk)
+    assert code == EXIT_BAD_INPUT and "--walk" in err

@@ -1,0 +1,94 @@
+"""The one rule for whether a set may walk on the robot: the analytic checks and the physics
+verdict together.
+
+Two policies:
+
+- ``physics`` (a physics model of the robot is available): a set is refused when the physics
+  verdict (``hardware/physics_verdict.py``) says it falls, or when the analysis finds an error
+  physics cannot excuse: out of reach, a joint limit, a servo's speed or torque, the legs
+  fighting in double support, the feet colliding (the robot cannot do it, whatever the
+  simulation says). The analytic ZMP errors (:data:`EXCUSABLE`: the multi-mass ZMP at or out of
+  the support polygon's edge, an instant with no foot down) are excused by a set that walks
+  robustly in physics: accepted, with the analysis's finding as a warning. A marginal set is
+  accepted with a warning only when the analysis finds nothing; with an analytic ZMP error as
+  well it is refused (neither judge vouches for it).
+- ``analytic`` (no physics model): every analytic error refuses, as before physics existed.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from .physics_verdict import Verdict as PhysicsVerdict
+
+POLICIES = ("physics", "analytic")
+#: the analytic error codes a robust physics walk excuses (gait/checks.py's support check)
+EXCUSABLE = frozenset({"zmp_outside", "no_support"})
+
+
+@dataclass(frozen=True)
+class Finding:
+    """One analytic error: its check's code and message, and which motion it is of ("the set",
+    "its stand pose", "its entry sway", "the transition")."""
+
+    code: str
+    message: str
+    of: str = "the set"
+
+    @property
+    def text(self) -> str:
+        return self.message if self.of == "the set" else f"{self.of}: {self.message}"
+
+
+@dataclass(frozen=True)
+class GateDecision:
+    accepted: bool
+    policy: str
+    reasons: tuple[str, ...] = ()  # why it is refused
+    warnings: tuple[str, ...] = ()  # accepted, but said
+    physics: dict | None = field(default=None)
+
+    def to_dict(self) -> dict:
+        return {"accepted": self.accepted, "policy": self.policy, "reasons": list(self.reasons),
+                "warnings": list(self.warnings), "physics": self.physics}
+
+
+def findings_of(result, of: str = "the set") -> list[Finding]:
+    """The analytic errors of a :class:`~gaitdeck.gait.analysis.GaitResult` as findings."""
+    return [Finding(w.code, w.message, of) for w in result.warnings if w.severity == "error"]
+
+
+def describe_policy(policy: str) -> str:
+    """The policy in a sentence, for the bridge's status and the page."""
+    if policy == "physics":
+        return ("physics: refused if it falls in the bridge's physics model or has an analytic error physics "
+                "cannot excuse (reach, joint limits, servo speed or torque, legs fighting, foot collision); "
+                "an analytic ZMP error is excused when it walks robustly in physics")
+    return "analytic: refused on any analytic error (no physics model of this robot)"
+
+
+def decide(findings: list[Finding], policy: str, physics: PhysicsVerdict | None = None) -> GateDecision:
+    """The gate (module doc). ``physics`` is required under the physics policy."""
+    if policy not in POLICIES:
+        raise ValueError(f"policy: {policy!r} is not one of {POLICIES}")
+    if policy == "analytic":
+        return GateDecision(not findings, policy, tuple(f.text for f in findings))
+    if physics is None or physics.value is None:
+        raise ValueError("physics: the physics policy needs a three-valued physics verdict (stage 2 run)")
+    said = "; ".join(physics.reasons)
+    hard = [f.text for f in findings if f.code not in EXCUSABLE]
+    soft = [f.text for f in findings if f.code in EXCUSABLE]
+    if physics.value == "falls":
+        return GateDecision(False, policy, (f"falls in physics: {said}", *hard, *soft), physics=physics.to_dict())
+    if hard:
+        return GateDecision(False, policy, tuple(hard), physics=physics.to_dict())
+    if physics.value == "marginal":
+        if soft:
+            return GateDecision(False, policy, (f"marginal in physics ({said}) and the analysis finds:", *soft),
+                                physics=physics.to_dict())
+        return GateDecision(True, policy, warnings=(f"marginal in physics: {said}",), physics=physics.to_dict())
+    warnings = tuple(f"the analysis finds {t}; accepted: it walks robustly in physics" for t in soft)
+    return GateDecision(True, policy, warnings=warnings, physics=physics.to_dict())
+
+
+__all__ = ["POLICIES", "EXCUSABLE", "Finding", "GateDecision", "decide", "describe_policy", "findings_of"]
