@@ -25,7 +25,6 @@ watchdog at once, finishes the step, stands, and closes the backend holding the 
 
 from __future__ import annotations
 
-import copyreg
 import itertools
 import logging
 import math
@@ -36,7 +35,6 @@ import signal
 import threading
 import time
 from collections import deque
-from types import MappingProxyType
 from typing import Callable
 
 from ..kinematics.profile import RobotProfile
@@ -52,14 +50,6 @@ START_TIMEOUT_S = 120.0  # a fresh interpreter, numpy, the backend's bring-up (M
 RPC_TIMEOUT_S = 2.0
 ORPHAN_STAND_TIMEOUT_S = 10.0
 _PENDING, _TAKEN, _CANCELLED = 0, 1, 2
-
-
-def _mapping_proxy(d: dict) -> MappingProxyType:
-    return MappingProxyType(d)
-
-
-# the profile's read-only maps cross to the child as what they are
-copyreg.pickle(MappingProxyType, lambda m: (_mapping_proxy, (dict(m),)))
 
 
 class SharedTicket:

@@ -397,5 +397,56 @@ def verdict(result: PhysicsResult, robust: Robustness | None = None) -> Verdict:
     return Verdict("falls", (first, "and under every model variation", count))
 
 
-__all__ = ["VERDICTS", "SimulationOptions", "PhysicsResult", "PlanComparison", "Robustness", "Outcome", "Verdict",
+@dataclass(frozen=True, eq=False)
+class Judgement:
+    """A set judged both ways: the analysis (``plan``), stage 1, stage 2 (None when not run),
+    the physics verdict and the bridge gate's decision under the physics policy (None before
+    stage 2: the gate needs the three-valued verdict)."""
+
+    plan: GaitResult
+    result: PhysicsResult
+    robust: Robustness | None
+    verdict: Verdict
+    gate: object | None  # push_gate.GateDecision
+
+    def to_dict(self, paths: bool = True) -> dict:
+        from ..gait.jsonable import to_jsonable
+
+        s = self.plan.summary
+        return to_jsonable({
+            "analytic": {"ok": s.ok, "stable": s.stable, "feasible": s.feasible, "reasons": list(s.reasons),
+                         "support_exchange": s.support_exchange},
+            "result": self.result.to_dict(paths),
+            "robustness": None if self.robust is None else self.robust.to_dict(),
+            "verdict": self.verdict.to_dict(),
+            "gate": None if self.gate is None else self.gate.to_dict(),
+            "agree": agreement(s.ok, self.verdict),
+        })
+
+
+def agreement(analytic_ok: bool, physics: Verdict) -> str | None:
+    """"agree", "disagree" or None (physics not yet three-valued): an analytically ok set
+    agrees with "walks_robustly", a not-ok one with "falls"; "marginal" agrees with neither."""
+    if physics.value is None:
+        return None
+    return "agree" if (analytic_ok and physics.value == "walks_robustly") or \
+        (not analytic_ok and physics.value == "falls") else "disagree"
+
+
+def judge(robot: PhysicsRobot, params: GaitParams, plan: GaitResult, options: SimulationOptions | None = None,
+          stage2: bool = True, cancelled=None) -> Judgement:
+    """Stage 1, then (``stage2``) stage 2, the verdict and the gate: what ``analyze --physics``,
+    POST /api/simulate and the dashboard's physics worker all report."""
+    from .push_gate import decide, findings_of
+
+    options = options or SimulationOptions()
+    result = simulate(robot, params, plan, options, cancelled)
+    if not stage2:
+        return Judgement(plan, result, None, verdict(result), None)
+    robust = robustness(robot, params, plan, options, cancelled)
+    judged = verdict(result, robust)
+    return Judgement(plan, result, robust, judged, decide(findings_of(plan), "physics", judged))
+
+
+__all__ = ["VERDICTS", "Judgement", "judge", "agreement", "SimulationOptions", "PhysicsResult", "PlanComparison", "Robustness", "Outcome", "Verdict",
            "simulate", "robustness", "verdict", "standard_disturbances", "compare_with_plan", "play", "join_mid_gait"]

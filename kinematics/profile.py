@@ -13,6 +13,7 @@ package (deg only in the file).
 
 from __future__ import annotations
 
+import copyreg
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -28,6 +29,16 @@ from .documents import DocumentError, parse_document
 from .errors import ProfileError
 from .leg_fk import foot_pose_in_hip
 from .profile_file import DEFAULT_REGISTERS, JOINTS, LEG_SIDE, LEGS, Links, ProfileFile
+
+
+def _mapping_proxy(d: dict) -> MappingProxyType:
+    return MappingProxyType(d)
+
+
+# A profile's read-only maps pickle as what they are: a profile crosses to the engine's and the
+# physics worker's processes (spawned) whole.
+copyreg.pickle(MappingProxyType, lambda m: (_mapping_proxy, (dict(m),)))
+
 
 __all__ = ["DEFAULT_REGISTERS", "JOINTS", "LEGS", "LEG_SIDE", "JointActuator", "MappedServo", "RigidBody",
            "RobotProfile", "ServoMap", "ServoModel", "default_profile", "load_profile", "profile_from_dict"]

@@ -1,6 +1,6 @@
 """The ``gaitdeck`` command line.
 
-    gaitdeck serve [--host H] [--port P] [--profile FILE] [--data-dir DIR] [--robot builtin|none|ws://HOST:PORT]
+    gaitdeck serve [--host H] [--port P] [--profile FILE] [--data-dir DIR] [--robot builtin|none|ws://HOST:PORT] [--no-physics]
                    [--token T | --token-file F | --no-token] [--allow-origin O] [--allow-host H]
     gaitdeck bridge --backend dynamixel|servo-sim|physics [--device DEV --baud B --protocol 1|2]
                     [--host H --port P] [--token-file FILE] [--rate HZ]
@@ -81,8 +81,9 @@ def format_summary(result) -> str:
     return "\n".join(lines)
 
 
-def format_physics(result, robust, verdict, decision) -> str:
+def format_physics(judgement) -> str:
     """The physics section ``gaitdeck analyze --physics`` prints."""
+    result, robust, verdict, decision = judgement.result, judgement.robust, judgement.verdict, judgement.gate
     lines = ["", f"  Physics (the bridge's MuJoCo robot, from stand through the entry): {verdict.value}"]
     lines += [f"    {r}" for r in verdict.reasons]
     if result.walked:
@@ -111,15 +112,10 @@ def format_physics(result, robust, verdict, decision) -> str:
 def run_physics(params, profile, result, walk_s: float):
     """Both physics stages and the gate, for ``analyze --physics``."""
     from ..hardware.physics_rollout import PhysicsRobot, RolloutSettings, default_threads
-    from ..hardware.physics_verdict import SimulationOptions, robustness, simulate, verdict
-    from ..hardware.push_gate import decide, findings_of
+    from ..hardware.physics_verdict import SimulationOptions, judge
 
     robot = PhysicsRobot(profile, RolloutSettings(threads=default_threads()))
-    options = SimulationOptions(walk_s=walk_s)
-    physics = simulate(robot, params, result, options)
-    robust = robustness(robot, params, result, options)
-    judged = verdict(physics, robust)
-    return physics, robust, judged, decide(findings_of(result), "physics", judged)
+    return judge(robot, params, result, SimulationOptions(walk_s=walk_s))
 
 
 def bad_input(e, prog: str = "gaitdeck") -> int:
@@ -163,16 +159,12 @@ def cmd_analyze(args) -> int:
     if args.json:
         doc = result.to_dict(arrays=True)
         if physics is not None:
-            from ..gait.jsonable import to_jsonable
-
-            sim, robust, judged, decision = physics
-            doc["physics"] = {"result": sim.to_dict(), "robustness": robust.to_dict(), "verdict": judged.to_dict(),
-                              "gate": to_jsonable(decision.to_dict())}
+            doc["physics"] = physics.to_dict()
         print(json.dumps(doc, allow_nan=False))
     else:
-        print(format_summary(result) + ("" if physics is None else format_physics(*physics)))
+        print(format_summary(result) + ("" if physics is None else format_physics(physics)))
     if physics is not None:
-        return EXIT_OK if physics[3].accepted else EXIT_NOT_OK
+        return EXIT_OK if physics.gate.accepted else EXIT_NOT_OK
     return EXIT_OK if result.summary.ok else EXIT_NOT_OK
 
 
@@ -210,11 +202,13 @@ def cmd_urdf(args) -> int:
 
 
 def cmd_serve(args) -> int:
-    from .main import run_server
+    from .main import ServeCommand, run_server
 
-    return run_server(args.host, args.port, args.profile, args.data_dir, args.robot, args.robot_token_file,
-                      security=dict(token=args.token, token_file=args.token_file, no_token=args.no_token,
-                                    allow_origins=args.allow_origin or (), allow_hosts=args.allow_host or ()))
+    return run_server(ServeCommand(
+        args.host, args.port, args.profile, args.data_dir, args.robot, args.robot_token_file,
+        security=dict(token=args.token, token_file=args.token_file, no_token=args.no_token,
+                      allow_origins=args.allow_origin or (), allow_hosts=args.allow_host or ()),
+        physics=not args.no_physics))
 
 
 def cmd_bridge(args) -> int:
@@ -287,6 +281,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--robot-token-file", help="token file of the remote bridge (default ~/.config/gaitdeck/bridge-token)")
     s.add_argument("--token", help="the secret of the dashboard's URL (default: a new random one, printed in the URL)")
     s.add_argument("--token-file", help="read the token from this file (created 0600 with a random one if missing)")
+    s.add_argument("--no-physics", action="store_true",
+                   help="do not walk every set in physics (no physics worker process, no physics verdict in the page)")
     s.add_argument("--no-token", action="store_true", help="no token (loopback only; Host and Origin are still checked)")
     s.add_argument("--allow-origin", action="append", metavar="ORIGIN",
                    help="another origin (scheme://host[:port]) whose pages may change state, e.g. a reverse proxy's")

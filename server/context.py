@@ -13,6 +13,7 @@ from .session import TuningSession
 if TYPE_CHECKING:  # names only: the routers need none of viser, websockets or the store's files to load
     from ..gait.params import GaitParams
     from .dashboard import Dashboard
+    from .physics_service import PhysicsService
     from .robot_link import RobotLink
     from .security import Policy
     from .store import PresetStore
@@ -28,6 +29,7 @@ class AppContext:
     store: PresetStore | None = None  # opened by main (``server.files.store_of`` opens it if not)
     dashboard: Dashboard | None = None  # None: API only (e.g. in tests)
     robot: RobotLink | None = None  # made by :meth:`robot_link`, on first use
+    physics: PhysicsService | None = None  # the physics worker (None: physics off)
     security: Policy | None = None  # who may talk to the app (set by main)
     #: what POST /api/params/reset goes back to: the session's set and its name when the
     #: routers were installed (before anyone changed it)

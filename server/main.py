@@ -1,6 +1,7 @@
 """``gaitdeck serve``: FastAPI (uvicorn) and the viser dashboard in one process, one URL.
 
-Processes: this one (API, viser, analysis); the link process of the robot connection
+Processes: this one (API, viser, analysis); the physics worker (:mod:`.physics_service`:
+every analysed set walked on the bridge's MuJoCo robot, at a lower priority); the link process of the robot connection
 (:mod:`gaitdeck.hardware.link`: the operator's heartbeats); the built-in robot's bridge
 (:mod:`.builtin_bridge`). Ctrl-C (SIGINT) or SIGTERM stops the server, stands the built-in
 robot and exits 0 without a traceback.
@@ -11,6 +12,7 @@ from __future__ import annotations
 import errno
 import socket
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 
 from ..hardware.user_dirs import user_dir
@@ -28,9 +30,11 @@ def port_is_free(host: str, port: int) -> tuple[bool, str]:
     return True, ""
 
 
-def build(host: str, profile_path: str | None, data_dir: str | None, dashboard: bool = True, policy=None):
+def build(host: str, profile_path: str | None, data_dir: str | None, dashboard: bool = True, policy=None,
+          physics: bool = False):
     """The app and its context (also used by the tests). ``policy``: who may talk to it
-    (``server.security.Policy``); default: port 8080 with a fresh token."""
+    (``server.security.Policy``); default: port 8080 with a fresh token. ``physics``: start the
+    physics worker (``server/physics_service.py``) that walks every set the session analyses."""
     from ..kinematics.profile import default_profile, load_profile
     from .app import create_app
     from .context import AppContext
@@ -45,6 +49,11 @@ def build(host: str, profile_path: str | None, data_dir: str | None, dashboard: 
     from .store import PresetStore
 
     ctx.store = PresetStore(ddir)
+    if physics:
+        from .physics_service import PhysicsService
+
+        ctx.physics = PhysicsService(profile)
+        ctx.physics.follow_session(ctx.session)
     if dashboard:
         from .dashboard import Dashboard
 
@@ -78,8 +87,23 @@ class _Terminated(GaitdeckError):
     """SIGTERM, re-raised by uvicorn after its shutdown (or during start-up)."""
 
 
-def run_server(host: str, port: int, profile_path: str | None, data_dir: str | None, robot: str | None = "builtin",
-               robot_token_file: str | None = None, security: dict | None = None) -> int:
+@dataclass(frozen=True)
+class ServeCommand:
+    """``gaitdeck serve``'s choices: where to listen, the profile and data directory, the robot
+    (builtin, none or a bridge URL, with its token file), the door's security flags
+    (``server.security.serve_policy``) and whether the physics worker runs."""
+
+    host: str
+    port: int
+    profile_path: str | None = None
+    data_dir: str | None = None
+    robot: str | None = "builtin"
+    robot_token_file: str | None = None
+    security: dict | None = None
+    physics: bool = True
+
+
+def run_server(command: ServeCommand) -> int:
     """Serve until Ctrl-C / SIGTERM; 0 after a clean stop (also when it comes during start-up)."""
     import signal
 
@@ -90,16 +114,17 @@ def run_server(host: str, port: int, profile_path: str | None, data_dir: str | N
 
     signal.signal(signal.SIGTERM, terminated)  # uvicorn restores this handler and calls it once it has shut down
     try:
-        return _serve(host, port, profile_path, data_dir, robot, robot_token_file, held, security)
+        return _serve(command, held)
     except (KeyboardInterrupt, _Terminated):
         return 0
     finally:
         _shutdown(held.get("ctx"))
 
 
-def _serve(host, port, profile_path, data_dir, robot, robot_token_file, held: dict, security: dict | None) -> int:
+def _serve(command: ServeCommand, held: dict) -> int:
     import uvicorn
 
+    host, port = command.host, command.port
     free, why = port_is_free(host, port)
     if not free:
         print(f"gaitdeck: cannot serve on {host}:{port}: {why}; choose another with --port", file=sys.stderr)
@@ -107,13 +132,13 @@ def _serve(host, port, profile_path, data_dir, robot, robot_token_file, held: di
     try:
         from .security import serve_policy
 
-        policy = serve_policy(host, port, **(security or {}))  # flags of server.security: token, origins, hosts
-        app, ctx = build(host, profile_path, data_dir, policy=policy)
+        policy = serve_policy(host, port, **(command.security or {}))  # flags of server.security: token, origins, hosts
+        app, ctx = build(host, command.profile_path, command.data_dir, policy=policy, physics=command.physics)
     except InputError as e:
         print(f"gaitdeck: bad input: {e.describe()}", file=sys.stderr)
         return 2
     held["ctx"] = ctx
-    robot_line = attach_robot(ctx, robot, robot_token_file)
+    robot_line = attach_robot(ctx, command.robot, command.robot_token_file)
     config = uvicorn.Config(app, host=host, port=port, log_level="warning")
     server = uvicorn.Server(config)
     print(f"gaitdeck: dashboard at {policy.url}  (API at /api, OpenAPI at /openapi.json; Ctrl-C stops)", flush=True)
@@ -139,5 +164,7 @@ def _shutdown(ctx) -> None:
         last = robot.close()
         if builtin:
             print(f"gaitdeck: built-in robot closed ({last or 'no word from it'})", flush=True)
+    if ctx.physics is not None:
+        ctx.physics.close()
     ctx.session.close()
     print("gaitdeck: stopped", flush=True)

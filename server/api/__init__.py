@@ -2,7 +2,7 @@
 
 health (GET /api/health), robot (GET /api/profile, GET /api/urdf), bounds (GET / POST /api/bounds: the
 robot-aware ranges of the stance fields), params (GET / PUT
-/api/params, undo, redo, reset), analysis (POST /api/analyze, POST /api/ik), presets
+/api/params, undo, redo, reset), analysis (POST /api/analyze, POST /api/ik), physics (POST /api/simulate, GET /api/physics), presets
 (GET /api/presets, GET / PUT / DELETE /api/presets/{name}), files (GET /api/export,
 POST /api/import), robot_control (GET /api/robot, POST /api/robot/connect, push, start,
 stop, estop, reset, disturb, record; GET /api/robot/telemetry, /api/robot/recording). Routers translate HTTP to the domain layer (session, store, export)
@@ -17,7 +17,7 @@ from fastapi import FastAPI
 
 from ..context import AppContext
 from ...gait.params import GaitParams
-from . import analysis, bodies, bounds, errors, files, health, params, presets, robot, robot_control
+from . import analysis, bodies, bounds, errors, files, health, params, physics, presets, robot, robot_control
 
 
 def install_routers(app: FastAPI, ctx: AppContext) -> None:
@@ -25,6 +25,6 @@ def install_routers(app: FastAPI, ctx: AppContext) -> None:
     if ctx.start_params is None:
         ctx.start_params, ctx.start_name = ctx.session.params, ctx.session.name
     errors.install(app)
-    for module in (health, robot, bounds, params, analysis, presets, files, robot_control):
+    for module in (health, robot, bounds, params, analysis, physics, presets, files, robot_control):
         app.include_router(module.router, prefix="/api")
     bodies.install_schemas(app, GaitParams, params.LiveSetEnvelope, presets.PresetSave)

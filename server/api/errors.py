@@ -48,8 +48,8 @@ class ErrorBody(BaseModel):
     set_version: int | None = Field(default=None, description="a version conflict: the version of the live "
                                                               "set's last change (409)")
     file: str | None = Field(default=None, description="an unreadable preset: its file (409)")
-    kind: str | None = Field(default=None, description="a robot error: not_connected, lease, recording, state, "
-                                                       "refused, bad_url, auth, not_recorded or link")
+    kind: str | None = Field(default=None, description="physics_off (409), or a robot error: not_connected, lease, "
+                                                       "recording, state, refused, bad_url, auth, not_recorded or link")
     verdict: dict[str, Any] | None = Field(default=None, description="a refused or unknown push: the bridge's verdict")
 
 

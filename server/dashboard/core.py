@@ -122,6 +122,8 @@ class Dashboard:
         server.on_client_connect(self._on_connect)
         self._redraw(state)
         self._unsubscribe = self.session.subscribe(self._on_state)
+        if self.ctx.physics is not None:
+            self._physics_unsubscribe = self.ctx.physics.subscribe(self.physics_changed)
         with self._cond:
             self._stopping = False
         self._thread = threading.Thread(target=self._loop, name="gaitdeck-dashboard", daemon=True)
@@ -137,6 +139,9 @@ class Dashboard:
         if self._unsubscribe is not None:
             self._unsubscribe()
             self._unsubscribe = None
+        if getattr(self, "_physics_unsubscribe", None) is not None:
+            self._physics_unsubscribe()
+            self._physics_unsubscribe = None
         self.robot_panel.stop()
         self.controls.close()
         with self._cond:
@@ -193,6 +198,13 @@ class Dashboard:
         panel = getattr(self, "robot_panel", None)
         if panel is not None:
             panel._wake.set()
+
+    def physics_changed(self, _state=None) -> None:
+        """The physics worker reported (its callback thread): redraw the status and the paths."""
+        with self._cond:
+            if self._pending is None:
+                self._pending = self._state
+            self._cond.notify_all()
 
     def _on_state(self, state) -> None:
         """Session listener (analysis worker thread): keep only the newest state."""
@@ -311,7 +323,10 @@ class Dashboard:
                 self.scene.draw(r, state.compare, state.error, self._sample)
                 self.plots.update(r)
                 self.playback.set_period(period)
-            self.readouts.update(state)
+            physics = self.ctx.physics.state().to_dict() if self.ctx.physics is not None else None
+            self.readouts.update(state, physics, self.ctx.physics is not None)
+            self.scene.draw_physics(physics["report"] if physics and physics.get("version") == state.version
+                                    else None)
             pending = self.controls.sync(state.params)
             self.session_controls.sync(state)
             self.files_panel.sync(state)

@@ -281,11 +281,18 @@ class ReadoutPanels:
                  top_view: viser.GuiHtmlHandle, energy: viser.GuiHtmlHandle):
         self.verdict, self.status, self.top_view, self.energy = verdict, status, top_view, energy
 
-    def update(self, state) -> None:
+    def update(self, state, physics: dict | None = None, physics_on: bool = False) -> None:
+        """``physics``: the physics state's dict (``PhysicsState.to_dict``) when the server
+        runs the physics worker (``physics_on``)."""
+        from .physics_panel import physics_html, physics_line
+
         r = state.result
+        line = physics_line(physics, state.version) if physics_on else ""
         assign(self.verdict, "content", '<div class="gd-panel gd-verdict-line">'
-               + verdict_line(r.summary if r is not None else None, state.error) + "</div>")
+               + verdict_line(r.summary if r is not None else None, state.error)
+               + (f"<br>{line}" if line else "") + "</div>")
         assign(self.status, "content", status_html(r, state.error, state.compare, state.compare_label,
-                                                   state.analysis_ms, state.version, state.result_version))
+                                                   state.analysis_ms, state.version, state.result_version)
+               + (physics_html(physics, state.version) if physics_on else ""))
         assign(self.top_view, "content", top_view_svg(r, state.compare))
         assign(self.energy, "content", energy_html(r))

@@ -37,6 +37,8 @@ COM_COLOR = (240, 150, 30)
 ZMP_MM_COLOR = (20, 160, 90)  # multi-mass ZMP (Eq. 4.3): the stability criterion
 ZMP_LIPM_COLOR = (150, 70, 200)  # LIPM ZMP (Eq. 4.5)
 GHOST_COLOR = (140, 140, 140)
+COP_MEASURED_COLOR = (200, 40, 160)  # the physics walk's measured centre of pressure
+COM_MEASURED_COLOR = (150, 90, 20)  # its measured COM on the ground
 GRID_COLOR = (150, 150, 155)  # the 0.5 m crosses
 GRID_DOT_COLOR = (196, 196, 200)  # the 0.1 m dots
 INSIDE_COLOR = (30, 170, 80)
@@ -78,6 +80,7 @@ class Layers:
     com: bool = True
     ghosts: bool = True
     labels: bool = True
+    physics: bool = True  # the measured COP and COM paths of the physics walk
 
 
 def layout_labels(items: list[tuple[np.ndarray, str]], max_labels: int = MAX_LABELS,
@@ -176,6 +179,10 @@ class SceneView:
         self.ghost_zmp = self._mesh("ghost/zmp", GHOST_COLOR, opacity=0.7, visible=False)
         self.ghost_footprints = self._mesh("ghost/footprints", GHOST_COLOR, opacity=0.7, visible=False)
         self.support = self._mesh("now/support_polygon", INSIDE_COLOR)
+        # the physics walk's measured paths (last cycle, in the plan's frame: physics_verdict)
+        self.cop_measured = self._mesh("physics/cop", COP_MEASURED_COLOR, visible=False)
+        self.com_measured = self._mesh("physics/com_ground", COM_MEASURED_COLOR, visible=False)
+        self._physics_paths = None
         self.zmp_point = scene.add_icosphere(f"{ROOT}/now/zmp", radius=0.018, color=INSIDE_COLOR, subdivisions=2,
                                              material=MATERIAL, cast_shadow=False, receive_shadow=False)
         self.com_point = scene.add_icosphere(f"{ROOT}/now/com_ground", radius=0.012, color=COM_COLOR,
@@ -202,7 +209,8 @@ class SceneView:
     def nodes(self) -> list:
         """Every scene node this view draws (for the benchmark's empty-scene floor)."""
         out = [self.grid_dots, self.grid_major, self.com, self.com_3d, self.zmp_mm, self.zmp_lipm, self.ghost_feet,
-               self.ghost_zmp, self.ghost_footprints, self.support, self.zmp_point, self.com_point]
+               self.ghost_zmp, self.ghost_footprints, self.support, self.zmp_point, self.com_point,
+               self.cop_measured, self.com_measured]
         for group in (self.feet, self.outlines, self.soles, self.robot):
             out += list(group.values())
         return out + list(self.labels)
@@ -250,6 +258,29 @@ class SceneView:
         self._draw_labels(result, error)
         self._inside = None
         self.show_sample(sample)
+
+    def draw_physics(self, report: dict | None) -> None:
+        """The measured COP and COM (ground) paths of the physics walk of the set drawn, beside
+        the predicted ZMP and COM; hidden when there is none (yet) or the layer is off."""
+        comparison = None if report is None else (report.get("result") or {}).get("comparison")
+        paths = None
+        if comparison is not None and comparison is self._physics_paths:
+            visible = self.layers.physics
+            show(self.cop_measured, visible)
+            show(self.com_measured, visible)
+            return
+        if comparison:
+            cop = np.array([p for p in comparison["cop_path_m"] if p[0] is not None], dtype=float).reshape(-1, 2)
+            com = np.array(comparison["com_path_m"], dtype=float)[:, :2]
+            paths = (cop, com) if len(cop) > 1 else None
+        visible = paths is not None and self.layers.physics
+        show(self.cop_measured, visible)
+        show(self.com_measured, visible)
+        if paths is None:
+            return
+        self._physics_paths = comparison
+        self._path(self.cop_measured, geo.lift(paths[0], 0.0065), width=PATH_WIDTH * 0.6)
+        self._path(self.com_measured, geo.lift(paths[1], 0.006), width=PATH_WIDTH * 0.6)
 
     def _draw_ghosts(self, compare: GaitResult | None) -> None:
         visible = compare is not None and self.layers.ghosts

@@ -184,6 +184,7 @@ class ViewControls:
             "zmp_lipm": gui.add_checkbox("ZMP LIPM (Eq. 4.5)", layers.zmp_lipm),
             "ghosts": gui.add_checkbox("comparison ghosts", layers.ghosts),
             "labels": gui.add_checkbox("warning labels", layers.labels),
+            "physics": gui.add_checkbox("physics: measured COP and COM", layers.physics),
         }
         self.opacity = gui.add_slider("robot opacity", 0.1, 1.0, 0.05, layers.robot_opacity,
                                       hint="see the ZMP and the support polygon through the robot")

@@ -54,14 +54,15 @@ class LiveServer:
     """``server.main.build`` served by uvicorn on a free port, in a thread; ``url`` is the URL it
     prints (with the token), ``auth`` the header scripts send."""
 
-    def __init__(self, data_dir, autoplay: bool = False):
+    def __init__(self, data_dir, autoplay: bool = False, physics: bool = False):
         import uvicorn
 
         from gaitdeck.server.main import build
 
         self.host = "127.0.0.1"
         self.port = free_port(self.host)
-        self.app, self.ctx = build(self.host, None, str(data_dir), dashboard=True, policy=policy_for(self.port))
+        self.app, self.ctx = build(self.host, None, str(data_dir), dashboard=True, policy=policy_for(self.port),
+                                   physics=physics)
         # a still robot keeps software WebGL idle between the test's inputs
         self.ctx.dashboard.autoplay = autoplay
         self.base_url = f"http://{self.host}:{self.port}"
@@ -87,6 +88,8 @@ class LiveServer:
     def __exit__(self, *exc) -> None:
         self.server.should_exit = True
         self.thread.join(timeout=10)
+        if self.ctx.physics is not None:
+            self.ctx.physics.close()
         self.ctx.session.close()
 
     @property

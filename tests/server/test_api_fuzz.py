@@ -83,6 +83,9 @@ def _operations():
             "POST /api/params/undo", "POST /api/params/redo", "POST /api/params/reset", "POST /api/analyze",
             "POST /api/ik", "GET /api/bounds", "POST /api/bounds", "GET /api/presets", "GET /api/presets/{name}", "PUT /api/presets/{name}",
             "DELETE /api/presets/{name}", "GET /api/export", "POST /api/import",
+            # this app runs without the physics worker: 409 (physics off) or 422, never 5xx
+            # (test_api_physics.py drives them with the worker)
+            "POST /api/simulate", "GET /api/physics",
             # no robot is connected in this app: each must answer 4xx (409 not connected, 422), never 5xx
             "GET /api/robot", "POST /api/robot/push", "POST /api/robot/start", "POST /api/robot/stop",
             "POST /api/robot/estop", "POST /api/robot/reset", "POST /api/robot/disturb", "GET /api/robot/telemetry",
