@@ -29,6 +29,11 @@ class AnalysisOptions(BaseModel):
     recommended_torque_fraction: float = Field(default=0.2, gt=0.0, le=1.0, allow_inf_nan=False,
                                                description="a joint whose torque peaks above this fraction of its stall "
                                                            "torque is flagged; ROBOTIS recommends under 1/5 for sustained motion")
+    sustained_torque_s: float = Field(default=0.1, ge=0.0, le=10.0, allow_inf_nan=False,
+                                      description="a joint torque over the servos' torque-speed line for longer than "
+                                                  "this is sustained (joint_torque: the servo cannot do it); a shorter "
+                                                  "excess is a peak (joint_torque_peak: the servo saturates and lags "
+                                                  "for a moment, which a physics walk may excuse) [s]")
     min_foot_distance_m: float = Field(default=0.01, ge=0.0, le=0.1, allow_inf_nan=False,
                                        description="soles passing closer than this to each other are flagged [m]")
     max_touchdown_speed_m_s: float = Field(default=0.1, gt=0.0, le=5.0, allow_inf_nan=False,

@@ -237,6 +237,26 @@ def joint_speed(c: Cycle) -> Verdict:
                    fields, feasible=False)
 
 
+def longest_excess_s(c: Cycle) -> float:
+    """The longest stretch [s] over which some joint's |torque| exceeds its torque-speed line
+    (the cycle is periodic: a stretch may wrap from its end to its start)."""
+    over = np.abs(c.joint_torques) > c.available_torque  # (2, n, 6)
+    n = over.shape[1]
+    longest = 0
+    for series in over.transpose(0, 2, 1).reshape(-1, n):
+        if not series.any():
+            continue
+        if series.all():
+            return float(c.params.period_s)
+        # rotate so the series starts just after a sample under the line: no run wraps
+        start = int(np.argmin(series)) + 1
+        s = np.roll(series, -start).astype(np.int8)
+        edges = np.diff(np.concatenate([[0], s, [0]]))
+        runs = np.flatnonzero(edges == -1) - np.flatnonzero(edges == 1)
+        longest = max(longest, int(runs.max()))
+    return longest * c.params.period_s / n
+
+
 def joint_torque(c: Cycle) -> Verdict:
     """Every joint torque under the servos' torque-speed line (at or past no-load speed any
     torque is over it); a warning above the recommended fraction of stall."""
@@ -245,12 +265,18 @@ def joint_torque(c: Cycle) -> Verdict:
     leg, i, j = c.joint_at(int(where[1]))
     t = float(c.time_s[i])
     value, available = abs(float(c.joint_torques[leg, i, j])), float(c.available_torque[leg, i, j])
+    over_s = longest_excess_s(c) if worst[1] > 1 else 0.0
     fields = {"worst_joint_torque": {"leg": LEGS[leg], "joint": JOINTS[j], "time_s": t, "value_nm": value,
-                                     "available_nm": available, "stall_nm": float(tmax[j]), "ratio": float(worst[1])}}
+                                     "available_nm": available, "stall_nm": float(tmax[j]), "ratio": float(worst[1]),
+                                     "longest_excess_s": over_s}}
     if worst[1] > 1:
+        sustained = over_s > c.options.sustained_torque_s
         msg = (f"{LEGS[leg]} {JOINTS[j]} needs {value:.1f} N m at t = {t:.3f} s; its servos give "
-               f"{available:.1f} N m at that speed (stall {tmax[j]:.1f} N m)")
-        return Verdict((GaitWarning("joint_torque", "error", msg, t, LEGS[leg], JOINTS[j], value, available),),
+               f"{available:.1f} N m at that speed (stall {tmax[j]:.1f} N m), "
+               + (f"for {over_s * 1000:.0f} ms at a stretch" if sustained else
+                  f"a peak of {over_s * 1000:.0f} ms at most (the servo saturates and lags)"))
+        code = "joint_torque" if sustained else "joint_torque_peak"
+        return Verdict((GaitWarning(code, "error", msg, t, LEGS[leg], JOINTS[j], value, available),),
                        fields, feasible=False)
     fraction = c.options.recommended_torque_fraction
     if not (worst[2] > fraction and worst[1] <= 1):

@@ -30,7 +30,7 @@ import secrets
 import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Callable
 
 import numpy as np
@@ -48,10 +48,11 @@ from .backends.base import Backend
 from .engine import Engine, EngineConfig, StagedSet
 from .engine_process import EngineProcess
 from .listener import BoundedListener, CuttingConnection, SummarisedHandshakeFailures, listening_sockets
+from .push_gate import describe_policy
 from .safety import SafetyConfig, validate_push
 
 log = logging.getLogger("gaitdeck.bridge")
-BRIDGE_VERSION = "0.5"
+BRIDGE_VERSION = "0.6"
 MAX_AUTH_FAILURES = 3
 #: a connection that has not authenticated this long after it opened is closed (1008): anything on
 #: the robot's network could otherwise hold connections open for ever. Authenticated clients stay
@@ -126,7 +127,10 @@ class Bridge:
         # the transition check validates the ramps this engine will really play
         self.engine_config = engine_config or EngineConfig()
         self.safety = safety or SafetyConfig()
-        verdict = validate_push(initial, "initial", profile, None, self.safety, engine=self.engine_config)
+        self._physics_robot = None  # the physics gate's robot, built on the first push (validator thread)
+        # the initial set is only held standing: its walk is judged when it is pushed or started
+        verdict = validate_push(initial, "initial", profile, None, replace(self.safety, gate="analytic"),
+                                engine=self.engine_config)
         if verdict.staged is None:
             stand = StagedSet.of(initial, "initial")  # still the stand pose; walking it will be refused
         else:
@@ -521,7 +525,8 @@ class Bridge:
         verdict = await loop.run_in_executor(
             self._validator, lambda: validate_push(msg.params, msg.version, self.profile,
                                                    self.engine.transition_origin(), self.safety, previous,
-                                                   self.engine_config))
+                                                   self.engine_config, self._judge if self.safety.gate == "physics"
+                                                   else None))
         code = "invalid"
         if verdict.accepted and client is not self.operator:  # the lease was taken meanwhile
             verdict.accepted, verdict.staged, code = False, None, "lease"
@@ -545,6 +550,17 @@ class Bridge:
         self.walk_params = verdict.staged.gait.params
         return R.wire(R.PushVerdict.model_construct(re=msg.id, type="accepted", **verdict.to_dict(), applies=applies))
 
+    def _judge(self, params: GaitParams, plan):
+        """The physics gate's verdict (validator thread): the set walked on this bridge's MuJoCo
+        robot through this engine's ramps, then the disturbance set (~1 s of CPU)."""
+        from .physics_rollout import PhysicsRobot
+        from .physics_verdict import SimulationOptions, judge
+
+        if self._physics_robot is None:
+            self._physics_robot = PhysicsRobot(self.profile)
+        options = SimulationOptions(walk_s=self.safety.physics_walk_s, engine=self.engine_config)
+        return judge(self._physics_robot, params, plan, options).verdict
+
     # ------------------------------------------------------------------ outgoing
     def status(self) -> dict:
         s = self.engine.status()
@@ -558,7 +574,8 @@ class Bridge:
         # shows these, not its own defaults
         ec = self.engine_config
         s["safety"] = {"min_zmp_margin_m": self.safety.min_zmp_margin_m, "ramp_cycles": ec.ramp_cycles,
-                       "stand_ramp_cycles": ec.stand_ramp_cycles, "entry_cycles": ec.entry_cycles}
+                       "stand_ramp_cycles": ec.stand_ramp_cycles, "entry_cycles": ec.entry_cycles,
+                       "gate": self.safety.gate, "gate_rule": describe_policy(self.safety.gate)}
         return s
 
     def _on_engine_event(self, event: dict) -> None:  # engine thread

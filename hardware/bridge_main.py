@@ -94,7 +94,9 @@ class BridgeCommand:
     default path; rate_hz: the control loop [Hz]; profile_path: None, CHARLI-2; params: the set
     whose stand pose the robot holds at start (None: march_in_place); min_margin_m: the smallest
     ZMP margin a pushed set must keep [m] (None: the safety default); inject: servo-sim fault
-    drills ``FAULT:ID@SECONDS``; child: the bridge of a dashboard (see :func:`run_bridge`).
+    drills ``FAULT:ID@SECONDS``; child: the bridge of a dashboard (see :func:`run_bridge`);
+    gate: the push gate's policy, "physics" or "analytic" (None: physics when a MuJoCo model of
+    the profile can be built, else analytic; ``hardware/push_gate.py``).
     """
 
     backend: str
@@ -110,6 +112,30 @@ class BridgeCommand:
     min_margin_m: float | None = None
     inject: tuple[str, ...] = ()
     child: bool = False
+    gate: str | None = None
+
+
+def choose_gate(asked: str | None, profile) -> tuple[str, str]:
+    """The push gate's policy and why: the one asked for, or physics when a MuJoCo model of the
+    profile builds (a real robot's bridge judges pushes on its model too), else analytic.
+    Raises InputError for an unknown policy or a physics gate without a model."""
+    from ..kinematics.errors import InputError
+    from .push_gate import POLICIES
+
+    if asked is not None and asked not in POLICIES:
+        raise InputError("gate", f"{asked!r} is not one of {', '.join(POLICIES)}")
+    if asked == "analytic":
+        return "analytic", "asked for: every analytic error refuses"
+    try:
+        from .backends.mujoco_model import build_model
+
+        build_model(profile)
+    except Exception as e:  # noqa: BLE001 - no MuJoCo, or a profile it cannot model
+        if asked == "physics":
+            raise InputError("gate", f"the physics gate needs a MuJoCo model of {profile.name}: {e}") from e
+        return "analytic", f"no physics model of {profile.name} ({e}): every analytic error refuses"
+    return "physics", ("asked for" if asked else "a MuJoCo model of the profile is available") + \
+        ": a set that falls in physics is refused; an analytic ZMP error is excused when it walks robustly"
 
 
 def run_bridge(cmd: BridgeCommand) -> int:
@@ -157,7 +183,9 @@ def run_bridge(cmd: BridgeCommand) -> int:
         bk = BackendSpec(backend, profile, opts)  # built and run in the engine's own process
         if drills:
             bk = DrilledBackend(bk, tuple(drills))
-        safety = SafetyConfig(**({} if cmd.min_margin_m is None else {"min_zmp_margin_m": cmd.min_margin_m}))
+        gate, why = choose_gate(cmd.gate, profile)
+        safety = SafetyConfig(**({} if cmd.min_margin_m is None else {"min_zmp_margin_m": cmd.min_margin_m}),
+                              gate=gate)
         bridge = Bridge(bk, profile, token, initial, host=cmd.host, port=cmd.port, engine_config=EngineConfig(rate_hz=rate_hz),
                         safety=safety)
     except InputError as e:
@@ -195,6 +223,7 @@ def run_bridge(cmd: BridgeCommand) -> int:
     priority = getattr(bridge.engine, "priority", "in the bridge's process")
     print(f"gaitdeck bridge: {backend} robot at {bridge.url} ({rate_hz:g} Hz, engine at {priority}; {where}; "
           "Ctrl-C stands the robot and exits)", flush=True)
+    print(f"gaitdeck bridge: push gate {gate} ({why})", flush=True)
     done.wait()
     if parent_gone.is_set():  # nobody reads our output any more: a write would fail (EPIPE)
         devnull = os.open(os.devnull, os.O_WRONLY)

@@ -6,9 +6,10 @@ Two policies:
 - ``physics`` (a physics model of the robot is available): a set is refused when the physics
   verdict (``hardware/physics_verdict.py``) says it falls, or when the analysis finds an error
   physics cannot excuse: out of reach, a joint limit, a servo's speed or torque, the legs
-  fighting in double support, the feet colliding (the robot cannot do it, whatever the
-  simulation says). The analytic ZMP errors (:data:`EXCUSABLE`: the multi-mass ZMP at or out of
-  the support polygon's edge, an instant with no foot down) are excused by a set that walks
+  fighting in double support, the feet colliding, a torque over the servo's line for longer
+  than ``sustained_torque_s`` (the robot cannot do it, whatever the simulation says). The
+  analytic ZMP errors and torque peaks (:data:`EXCUSABLE`: the multi-mass ZMP at or out of the
+  support polygon's edge, an instant with no foot down, a torque peak) are excused by a set that walks
   robustly in physics: accepted, with the analysis's finding as a warning. A marginal set is
   accepted with a warning only when the analysis finds nothing; with an analytic ZMP error as
   well it is refused (neither judge vouches for it).
@@ -18,12 +19,16 @@ Two policies:
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
-from .physics_verdict import Verdict as PhysicsVerdict
+if TYPE_CHECKING:  # the rule needs only the verdict's value and reasons, not MuJoCo
+    from .physics_verdict import Verdict as PhysicsVerdict
 
 POLICIES = ("physics", "analytic")
-#: the analytic error codes a robust physics walk excuses (gait/checks.py's support check)
-EXCUSABLE = frozenset({"zmp_outside", "no_support"})
+#: the analytic error codes a robust physics walk excuses (gait/checks.py): the support check's
+#: ZMP and flight errors, and a torque peak shorter than ``sustained_torque_s`` (the servo
+#: saturates for a moment; physics has the same torque limit and shows whether it matters)
+EXCUSABLE = frozenset({"zmp_outside", "no_support", "joint_torque_peak"})
 
 
 @dataclass(frozen=True)
@@ -64,10 +69,10 @@ def describe_policy(policy: str) -> str:
         return ("physics: refused if it falls in the bridge's physics model or has an analytic error physics "
                 "cannot excuse (reach, joint limits, servo speed or torque, legs fighting, foot collision); "
                 "an analytic ZMP error is excused when it walks robustly in physics")
-    return "analytic: refused on any analytic error (no physics model of this robot)"
+    return "analytic: refused on any analytic error"
 
 
-def decide(findings: list[Finding], policy: str, physics: PhysicsVerdict | None = None) -> GateDecision:
+def decide(findings: list[Finding], policy: str, physics: "PhysicsVerdict | None" = None) -> GateDecision:
     """The gate (module doc). ``physics`` is required under the physics policy."""
     if policy not in POLICIES:
         raise ValueError(f"policy: {policy!r} is not one of {POLICIES}")

@@ -50,6 +50,8 @@ class SafetyLimits(_Part):
     ramp_cycles: Number
     stand_ramp_cycles: Number
     entry_cycles: Number
+    gate: Optional[str] = None  # the push gate's policy (push_gate.POLICIES); a bridge before 0.6 lacks it
+    gate_rule: Optional[str] = None  # the policy in a sentence
 
 
 class BridgeStatus(_Part):
@@ -137,6 +139,8 @@ class PushVerdict(_Out):
     changes: list[dict[str, Any]] = []  # field, from, to
     applies: Optional[str] = None  # accepted: "on start", "at the next cycle boundary", ...
     code: Optional[str] = None  # refused: ``protocol.REFUSAL_CODES``
+    warnings: list[str] = []  # accepted, but said: what the gate excused and why
+    gate: Optional[dict[str, Any]] = None  # {"policy", "physics": the physics verdict or None}
 
 
 class StatusMessage(_Out):

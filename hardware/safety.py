@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Callable
 
 import numpy as np
 
@@ -34,6 +35,7 @@ from ..gait.errors import ParamsError
 from ..gait.params import GaitParams
 from ..kinematics.errors import UnreachablePoseError
 from ..kinematics.profile import JOINTS, LEGS, RobotProfile
+from .push_gate import EXCUSABLE, POLICIES, Finding, decide, findings_of
 from .staged_set import StagedSet, TransitionOrigin
 from ..gait.player import CompiledGait, Mixture, hip_y_of, joint_goals, stand_params, sway_params
 from .engine import EngineConfig
@@ -43,11 +45,21 @@ from .ramp_plan import Ramp, RampPlan
 @dataclass(frozen=True)
 class SafetyConfig:
     """What a set must meet to be walked (SI units). How the engine moves into it (its rate
-    and ramp lengths) is the engine's own config, passed beside this one."""
+    and ramp lengths) is the engine's own config, passed beside this one. ``gate``: the push
+    gate's policy (``push_gate.POLICIES``: "analytic", or "physics" with a judge given to
+    :func:`validate_push`); ``physics_walk_s``: the physics judge's walk after the ramps [s]."""
 
     min_zmp_margin_m: float = 0.005  # multi-mass ZMP at least 5 mm inside the support polygon
     #: transition speeds may use this fraction of the servos' no-load speed
     transition_speed_fraction: float = 0.9
+    gate: str = "analytic"
+    physics_walk_s: float = 10.0
+
+    def __post_init__(self):
+        if self.gate not in POLICIES:
+            raise ValueError(f"gate: {self.gate!r} is not one of {', '.join(POLICIES)}")
+        if not (math.isfinite(self.physics_walk_s) and 0 < self.physics_walk_s <= 60):
+            raise ValueError(f"physics_walk_s: {self.physics_walk_s!r} must be in (0, 60] s")
 
 
 @dataclass
@@ -61,23 +73,35 @@ class Verdict:
     summary: dict | None = None
     staged: StagedSet | None = None
     changes: list[dict] = field(default_factory=list)
+    #: accepted, but said: what the gate excused and why (push_gate.GateDecision.warnings)
+    warnings: list[str] = field(default_factory=list)
+    #: the gate: {"policy", "physics": the physics verdict (or None)}
+    gate: dict | None = None
 
     def to_dict(self) -> dict:
         return {"accepted": self.accepted, "version": self.version, "reasons": list(self.reasons),
-                "errors": list(self.errors), "summary": self.summary, "changes": list(self.changes)}
+                "errors": list(self.errors), "summary": self.summary, "changes": list(self.changes),
+                "warnings": list(self.warnings), "gate": self.gate}
+
+
+PhysicsJudge = Callable[[GaitParams, object], object]  # (params, plan GaitResult) -> physics_verdict.Verdict
 
 
 def validate_push(params, version: str, profile: RobotProfile, current: TransitionOrigin | Mixture | None = None,
                   config: SafetyConfig | None = None, previous: GaitParams | None = None,
-                  engine: EngineConfig | None = None) -> Verdict:
+                  engine: EngineConfig | None = None, judge: PhysicsJudge | None = None) -> Verdict:
     """Validate ``params`` (a GaitParams or a document) for the robot; never raises for bad input.
 
     ``current``: where its ramp will start, :meth:`Engine.transition_origin` (see
     :func:`check_transition` for the older forms). An accepted set carries that origin, so
     the engine can refuse it if its motion changed before the set arrived. ``engine``: the
-    config of the engine that will play it (its rate and ramps; the defaults if None)."""
+    config of the engine that will play it (its rate and ramps; the defaults if None).
+    ``judge``: the physics verdict of a set, required by the physics gate (``config.gate``):
+    the analytic findings then go through :func:`push_gate.decide` with it."""
     config = config or SafetyConfig()
     engine = engine or EngineConfig()
+    if config.gate == "physics" and judge is None:
+        raise ValueError("judge: the physics gate needs a physics judge")
     try:
         p = coerce_params(params)
     except ParamsError as e:
@@ -92,25 +116,31 @@ def validate_push(params, version: str, profile: RobotProfile, current: Transiti
     except UnreachablePoseError as e:
         return Verdict(False, version, [f"unreachable: {e}"], changes=changes)
     summary = result.summary.to_dict()
-    reasons = list(result.summary.reasons)
-    if not stand_result.summary.ok:
-        reasons += [f"its stand pose: {r}" for r in stand_result.summary.reasons]
+    findings = findings_of(result) + findings_of(stand_result, "its stand pose")
     sway_torque = None
     if engine.entry_cycles > 0:  # the engine plays the sway alone when it starts from stand
         try:
             sway_result = analyze(sway_params(p), profile, options)
         except UnreachablePoseError as e:
-            reasons.append(f"its entry sway: unreachable: {e}")
+            findings.append(Finding("unreachable", f"unreachable: {e}", "its entry sway"))
         else:
-            reasons += [f"its entry sway: {r}" for r in sway_result.summary.reasons]
+            findings += findings_of(sway_result, "its entry sway")
             sway_torque = sway_result.joint_torques
     origin = current if isinstance(current, TransitionOrigin) else None
     staged = StagedSet.of(p, version, result.joint_torques, stand_result.joint_torques, sway_torque, origin)
-    if not reasons:
-        reasons += check_transition(profile, current, staged, config, engine)
-    if reasons:
-        return Verdict(False, version, reasons, summary=summary, changes=changes)
-    return Verdict(True, version, [], summary=summary, staged=staged, changes=changes)
+    gate = {"policy": config.gate, "physics": None}
+    if config.gate == "analytic" or any(f.code not in EXCUSABLE for f in findings):
+        decision = decide(findings, "analytic")  # a hard finding refuses whatever physics says
+    else:
+        decision = decide(findings, "physics", judge(p, result))
+        gate["physics"] = decision.physics
+    if decision.accepted:
+        transition = check_transition(profile, current, staged, config, engine)
+        if transition:
+            return Verdict(False, version, transition, summary=summary, changes=changes, gate=gate)
+        return Verdict(True, version, [], summary=summary, staged=staged, changes=changes,
+                       warnings=list(decision.warnings), gate=gate)
+    return Verdict(False, version, list(decision.reasons), summary=summary, changes=changes, gate=gate)
 
 
 def check_transition(profile: RobotProfile, current: TransitionOrigin | Mixture | None, staged: StagedSet,

@@ -3,7 +3,7 @@
     gaitdeck serve [--host H] [--port P] [--profile FILE] [--data-dir DIR] [--robot builtin|none|ws://HOST:PORT] [--no-physics]
                    [--token T | --token-file F | --no-token] [--allow-origin O] [--allow-host H]
     gaitdeck bridge --backend dynamixel|servo-sim|physics [--device DEV --baud B --protocol 1|2]
-                    [--host H --port P] [--token-file FILE] [--rate HZ]
+                    [--host H --port P] [--token-file FILE] [--rate HZ] [--gate physics|analytic]
     gaitdeck push PARAMS --bridge ws://HOST:PORT [--token-file FILE] [--start] [--wait S] [--hold S]
     gaitdeck analyze PARAMS.json|yaml|PRESET [--profile FILE] [--rate HZ] [--json] [--physics [--walk S]]
     gaitdeck presets [NAME] [--format json|yaml]
@@ -216,7 +216,7 @@ def cmd_bridge(args) -> int:
 
     return run_bridge(BridgeCommand(args.backend, args.device, args.baud, args.protocol, args.host, args.port,
                                     args.token_file, args.rate, args.profile, args.params, args.min_margin,
-                                    tuple(args.inject or ()), args.child))
+                                    tuple(args.inject or ()), args.child, args.gate))
 
 
 def cmd_push(args) -> int:
@@ -302,6 +302,10 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--profile", help="robot profile file (default: CHARLI-2)")
     b.add_argument("--params", help="the set whose stand pose the robot holds at start (file or preset; default march_in_place)")
     b.add_argument("--min-margin", type=float, help="minimum multi-mass ZMP margin a pushed set must keep [m] (default 0.005)")
+    b.add_argument("--gate", choices=("physics", "analytic"),
+                   help="the push gate: physics (refuse what falls in this robot's MuJoCo model; excuse an analytic "
+                        "ZMP error that walks robustly) or analytic (refuse every analytic error); default physics "
+                        "when a MuJoCo model of the profile builds")
     b.add_argument("--inject", action="append", metavar="FAULT:ID@SECONDS",
                    help="servo-sim fault drill: e.g. drop_reply:5@3 makes servo 5 stop answering 3 s after start "
                         "(drop_reply, corrupt_checksum, error_bit, disappear, ...); repeatable")

@@ -11,6 +11,7 @@ from __future__ import annotations
 import html
 import math
 
+from ...hardware.push_gate import EXCUSABLE
 from ...hardware.safety import describe_changes
 from ...kinematics.profile import JOINTS
 from .panels import BAD, GOOD, WARN, _b, _table
@@ -105,9 +106,11 @@ def verdict_html(verdict: dict | None) -> str:
                 "the bridge (its status says).</p>" + _reasons(verdict.get("reasons")) + "</div>")
     if verdict.get("type") == "accepted":
         applies = verdict.get("applies")
+        warnings = verdict.get("warnings") or []
         return (f'<div class="gd-panel gd-robot-verdict" data-verdict="accepted"><p>'
                 f'<b style="color:{GOOD}">✓ {version} accepted</b>' + (f": applies {_e(applies)}" if applies else "")
-                + ".</p></div>")
+                + ".</p>" + (f'<p style="color:{WARN}">with warnings:</p>' + _reasons(warnings) if warnings else "")
+                + "</div>")
     return (f'<div class="gd-panel gd-robot-verdict" data-verdict="refused"><p><b style="color:{BAD}">✗ {version} '
             "refused</b> by the bridge; the robot goes on with what it walks.</p>"
             + _reasons(verdict.get("reasons")) + "</div>")
@@ -201,12 +204,15 @@ def bridge_min_margin_m(bridge: dict | None) -> float | None:
     return float(value)
 
 
-def preflight_html(state, base=None, bridge: dict | None = None, verdict: dict | None = None) -> str:
+def preflight_html(state, base=None, bridge: dict | None = None, verdict: dict | None = None,
+                   physics: dict | None = None) -> str:
     """Pre-flight of the session's set (``state``: a SessionState): its ZMP margin against the
     bridge's minimum, worst joint speed and torque, the fields that differ from ``base`` (the
     last accepted push), what the robot walks (``bridge``: its status, None when not
     connected) and the bridge's last verdict. A margin below the bridge's minimum is a sure
-    refusal even when the session's own threshold passes it."""
+    refusal even when the session's own threshold passes it, under the bridge's analytic gate;
+    under its physics gate (``safety.gate``) an analytic error physics can excuse is left to
+    the physics verdict (``physics``: this set's physics report, when the page has it)."""
     r = state.result
     if state.error is not None or r is None:
         return ('<div class="gd-panel gd-preflight" data-ok="false"><p><b>Pre-flight:</b> '
@@ -216,8 +222,24 @@ def preflight_html(state, base=None, bridge: dict | None = None, verdict: dict |
     minimum = bridge_min_margin_m(bridge)
     below = minimum is not None and s.min_zmp_margin_m < minimum
     good = s.ok and not below
-    ok = (f'<span style="color:{GOOD}">✓ OK</span>' if good
-          else f'<span style="color:{BAD}">✗ NOT OK: the bridge will refuse it</span>')
+    safety = bridge.get("safety") if isinstance(bridge, dict) else None
+    physics_gate = isinstance(safety, dict) and safety.get("gate") == "physics"
+    hard = [w for w in r.warnings if w.severity == "error" and w.code not in EXCUSABLE]
+    gate = (physics or {}).get("gate") if isinstance(physics, dict) else None
+    if good:
+        ok = f'<span style="color:{GOOD}">✓ OK</span>'
+    elif physics_gate and not hard:
+        if gate is None:
+            ok = (f'<span style="color:{WARN}">⚠ analytic ZMP error only: the bridge\'s physics gate decides '
+                  "(its physics verdict is still running)</span>")
+        elif gate.get("accepted"):
+            good = True
+            ok = (f'<span style="color:{WARN}">⚠ accepted by the physics gate: it walks robustly in physics, '
+                  "whatever the analytic ZMP says</span>")
+        else:
+            ok = f'<span style="color:{BAD}">✗ NOT OK: the bridge\'s physics gate will refuse it</span>'
+    else:
+        ok = f'<span style="color:{BAD}">✗ NOT OK: the bridge will refuse it</span>'
     needs = ("needs at least the bridge's minimum" if minimum is None
              else f"the bridge needs ≥ {_num(minimum * 1000, '.3g')} mm")
     items = [f'ZMP margin <span class="gd-zmp-margin">{_num(s.min_zmp_margin_m * 1000, ".1f")} mm</span> '

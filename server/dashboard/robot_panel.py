@@ -182,7 +182,13 @@ class RobotPanel:
         verdict = robot.last_verdict if robot is not None else None
         base = robot.last_pushed_params if verdict and verdict.get("type") == "accepted" else None
         bridge = (st.get("bridge") or {}) if st.get("connected") else None
-        return preflight_html(self.dashboard.session.state(), base, bridge, verdict)
+        state = self.dashboard.session.state()
+        physics = None
+        service = self.dashboard.ctx.physics
+        if service is not None:
+            ps = service.state()
+            physics = ps.report if ps.version == state.version else None
+        return preflight_html(state, base, bridge, verdict, physics)
 
     def _plots(self, robot) -> None:
         samples = robot.telemetry(PLOT_WINDOW_S)

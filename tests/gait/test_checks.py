@@ -2,6 +2,8 @@
 
 import dataclasses
 
+import numpy as np
+
 import pytest
 
 from gaitdeck.gait import analysis, checks
@@ -112,3 +114,34 @@ def test_the_touchdown_speed_option_decides_when_a_landing_is_hard():
     soft = analyze(p, options=AnalysisOptions(max_touchdown_speed_m_s=w.value + 0.01))
     assert "hard_touchdown" not in codes(soft)
     assert soft.summary.max_touchdown_speed_m_s == hard.summary.max_touchdown_speed_m_s
+
+
+def test_the_longest_torque_excess_wraps_around_the_cycle():
+    from types import SimpleNamespace
+
+    from gaitdeck.gait.checks import longest_excess_s
+
+    n, period = 20, 2.0
+    torque = np.zeros((2, n, 6))
+    available = np.ones((2, n, 6))
+    torque[1, [18, 19, 0, 1, 2], 4] = 2.0  # 5 samples across the wrap
+    torque[0, 5:8, 1] = -3.0  # 3 samples, negative
+    c = SimpleNamespace(joint_torques=torque, available_torque=available, params=SimpleNamespace(period_s=period))
+    assert longest_excess_s(c) == pytest.approx(5 * period / n)
+    torque[0, :, 2] = 5.0  # all the time
+    assert longest_excess_s(c) == pytest.approx(period)
+
+
+def test_a_torque_peak_is_told_from_a_sustained_excess(profile):
+    from gaitdeck.gait.analysis import AnalysisOptions
+    from gaitdeck.gait.params import GaitParams
+    from tests.support.gaits import WALKS
+
+    params = GaitParams.model_validate(WALKS)
+    result = analyze(params, profile)
+    peak = [w for w in result.warnings if w.code == "joint_torque_peak"]
+    assert peak and "a peak of" in peak[0].message and not result.summary.feasible
+    over = result.summary.worst_joint_torque["longest_excess_s"]
+    assert 0 < over <= 0.1
+    strict = analyze(params, profile, AnalysisOptions(sustained_torque_s=over / 2))
+    assert [w.code for w in strict.warnings if w.code.startswith("joint_torque")] == ["joint_torque"]

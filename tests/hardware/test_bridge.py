@@ -766,7 +766,8 @@ def test_an_authenticated_observer_is_not_closed(bridge, short_auth_timeout):
 def test_the_status_carries_the_bridges_safety_thresholds(bridge, clients):
     """So a dashboard shows the bridge's minimum ZMP margin (--min-margin), not a hard-coded 5 mm."""
     op = clients("operator")
-    expected = {"min_zmp_margin_m": 0.005, "ramp_cycles": RAMP, "stand_ramp_cycles": 0.5, "entry_cycles": 0.0}
+    expected = {"min_zmp_margin_m": 0.005, "ramp_cycles": RAMP, "stand_ramp_cycles": 0.5, "entry_cycles": 0.0,
+                "gate": "analytic", "gate_rule": "analytic: refused on any analytic error"}
     assert op.last_status["safety"] == expected  # in the auth answer's status
     assert op.status()["safety"] == expected
 
@@ -776,8 +777,12 @@ def test_the_status_reports_the_configured_minimum_margin(profile):
                engine_config=EngineConfig(ramp_cycles=1.0, stand_ramp_cycles=0.5, entry_cycles=1.5),
                safety=SafetyConfig(min_zmp_margin_m=0.003))
     safety = b.status()["safety"]
-    assert safety == {"min_zmp_margin_m": 0.003, "ramp_cycles": 1.0, "stand_ramp_cycles": 0.5, "entry_cycles": 1.5}
+    assert safety == {"min_zmp_margin_m": 0.003, "ramp_cycles": 1.0, "stand_ramp_cycles": 0.5, "entry_cycles": 1.5,
+                      "gate": "analytic", "gate_rule": "analytic: refused on any analytic error"}
     assert P.dumps({"safety": safety})  # plain numbers on the wire
+    physics = Bridge(IdealBackend(), profile, TOKEN, get_preset("march_in_place"), port=0,
+                     safety=SafetyConfig(gate="physics")).status()["safety"]
+    assert physics["gate"] == "physics" and "walks robustly in physics" in physics["gate_rule"]
 
 
 def test_stop_twice_is_harmless(profile):

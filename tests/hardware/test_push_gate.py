@@ -44,7 +44,7 @@ def test_the_analytic_policy_refuses_any_error():
     assert decide([], "analytic").accepted
     d = decide([ZMP], "analytic")
     assert not d.accepted and d.reasons == (ZMP.message,)
-    assert "no physics model" in describe_policy("analytic") and "walks robustly" in describe_policy("physics")
+    assert "any analytic error" in describe_policy("analytic") and "walks robustly" in describe_policy("physics")
 
 
 def test_the_physics_policy_needs_a_three_valued_verdict():

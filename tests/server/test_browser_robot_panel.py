@@ -460,3 +460,36 @@ def test_each_refusal_and_each_stand_down_shows_in_the_panel_in_words(panel_serv
         assert "servo_error" in page.locator(".gd-robot-status").inner_text()
     finally:
         page.close()
+
+
+def _no_double_support_state(profile):
+    from tests.support.gaits import WALKS
+    from gaitdeck.gait.params import GaitParams
+
+    params = GaitParams.model_validate(WALKS)
+    return type("S", (), {"result": analyze(params, profile), "error": None, "params": params})()
+
+
+def test_under_the_physics_gate_an_excusable_analytic_error_is_left_to_physics(profile):
+    state = _no_double_support_state(profile)  # no double support: the ZMP at the exchange, a torque peak
+    assert not state.result.summary.ok
+    physics_bridge = {"safety": {"min_zmp_margin_m": 0.005, "gate": "physics"}}
+    pre = rh.preflight_html(state, None, {"safety": {"min_zmp_margin_m": 0.005, "gate": "analytic"}})
+    assert "the bridge will refuse it" in pre and 'data-ok="false"' in pre
+    pre = rh.preflight_html(state, None, physics_bridge)
+    assert "the bridge's physics gate decides" in pre and 'data-ok="false"' in pre
+    pre = rh.preflight_html(state, None, physics_bridge, None, {"gate": {"accepted": True}})
+    assert "accepted by the physics gate" in pre and 'data-ok="true"' in pre
+    pre = rh.preflight_html(state, None, physics_bridge, None, {"gate": {"accepted": False}})
+    assert "physics gate will refuse it" in pre and 'data-ok="false"' in pre
+    # an error physics cannot excuse refuses under either gate
+    han = _state(profile, "han_figs_4_9_to_4_11")  # the legs fight in double support
+    pre = rh.preflight_html(han, None, physics_bridge, None, {"gate": {"accepted": True}})
+    assert "the bridge will refuse it" in pre
+
+
+def test_an_accepted_push_shows_the_gates_warnings():
+    out = rh.verdict_html({"type": "accepted", "version": "v1", "applies": "on start",
+                           "warnings": [f"the analysis finds ZMP {INJECTION}; accepted: it walks robustly in physics"]})
+    assert 'data-verdict="accepted"' in out and "with warnings" in out and "walks robustly" in out
+    assert "<img" not in out
