@@ -1,9 +1,12 @@
 """Physics in the loop for the dashboard: every set the session analyses is also walked on
 the bridge's MuJoCo robot (``hardware/physics_verdict.judge``), off the UI's interpreter.
 
-One worker process (spawned, so no lock or thread of the server is inherited) at a lowered
-CPU priority (``nice``), so on a busy 2-core machine the dashboard's threads win the CPU and
-the rollouts take what is left. Each analysed version is two jobs: stage 1 (the nominal walk,
+One worker process (spawned, so no lock or thread of the server is inherited) that yields the
+CPU to the dashboard: it runs under Linux's SCHED_IDLE policy where it can (only on a core
+nobody else wants; ``nice`` 19 otherwise), and it pauses between rollout chunks while the
+dashboard says it is busy (:meth:`PhysicsService.ui_busy`: an edit arriving, a redraw under
+way), so a drag is drawn first and walked after. On a busy 2-core machine the page keeps the
+CPU and the rollouts take what is left. Each analysed version is two jobs: stage 1 (the nominal walk,
 ~0.1 s of CPU for 10 s of walking) and stage 2 (the disturbance set, ~1 s), each reported
 when it lands. The latest change wins: a new version bumps a generation counter in shared
 memory that the rollouts check between chunks (``PhysicsRobot.rollout``'s ``cancelled``),
@@ -30,19 +33,24 @@ log = logging.getLogger(__name__)
 
 #: changes closer together than this coalesce into the last one before a rollout starts [s]
 SETTLE_S = 0.05
-#: the worker's niceness (higher: yields more readily to the dashboard's threads)
-WORKER_NICE = 10
+#: the worker's niceness where SCHED_IDLE is not available (higher: yields more readily)
+WORKER_NICE = 19
+#: how long an edit or a redraw keeps the worker paused between chunks [s]
+UI_BUSY_S = 0.2
 
 # --- the worker process --------------------------------------------------------------------
 _W: dict = {}
 
 
-def _init_worker(profile, generation, nice: int) -> None:
+def _init_worker(profile, generation, busy_until, nice: int) -> None:
     try:
-        os.nice(nice)
-    except OSError:  # not allowed here: the worker still runs, at the server's priority
-        pass
-    _W.update(profile=profile, generation=generation, robots={}, stage1={})
+        os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))
+    except (AttributeError, OSError):  # not Linux, or not allowed: a plain nice
+        try:
+            os.nice(nice)
+        except OSError:  # not allowed either: the worker still runs, at the server's priority
+            pass
+    _W.update(profile=profile, generation=generation, busy_until=busy_until, robots={}, stage1={})
 
 
 def _robot(threads: int):
@@ -54,11 +62,16 @@ def _robot(threads: int):
     return robots[threads]
 
 
-def _cancelled_for(gen: int | None) -> Callable[[], bool] | None:
-    if gen is None:
-        return None
-    generation = _W["generation"]
-    return lambda: generation.value != gen
+def _cancelled_for(gen: int | None) -> Callable[[], bool]:
+    """Between chunks: wait while the dashboard is busy, then say whether a newer change came
+    (never, for ``gen`` None: a one-off request)."""
+    generation, busy_until = _W["generation"], _W["busy_until"]
+
+    def cancelled() -> bool:
+        while time.monotonic() < busy_until.value and (gen is None or generation.value == gen):
+            time.sleep(0.01)
+        return gen is not None and generation.value != gen
+    return cancelled
 
 
 def warm_up() -> None:
@@ -133,6 +146,7 @@ class PhysicsService:
         self._mp = mp.get_context("spawn")
         self._nice = nice
         self._generation = self._mp.Value("q", 0, lock=False)
+        self._busy_until = self._mp.Value("d", 0.0, lock=False)  # time.monotonic() is system-wide
         self._pool = self._new_pool()
         self._cond = threading.Condition()
         self._gen = 0
@@ -147,7 +161,7 @@ class PhysicsService:
 
     def _new_pool(self) -> ProcessPoolExecutor:
         return ProcessPoolExecutor(1, mp_context=self._mp, initializer=_init_worker,
-                                   initargs=(self.profile, self._generation, self._nice))
+                                   initargs=(self.profile, self._generation, self._busy_until, self._nice))
 
     def _pool_for_job(self) -> ProcessPoolExecutor:
         """(under the condition) the worker pool, a new one if the last worker died (killed,
@@ -187,6 +201,13 @@ class PhysicsService:
                 self._cond.wait(left)
             return self._state
 
+    def ui_busy(self, seconds: float = UI_BUSY_S) -> None:
+        """The dashboard is busy (an edit came, a redraw runs): the worker pauses between
+        chunks until ``seconds`` from now."""
+        until = time.monotonic() + seconds
+        if until > self._busy_until.value:
+            self._busy_until.value = until
+
     # --- following the session ---------------------------------------------------------------
     def follow_session(self, session) -> None:
         """Walk every set the session analyses (its listener; a comparison change is not a new set)."""
@@ -214,8 +235,7 @@ class PhysicsService:
                 f.cancel()
             self._futures = []
             self._wanted = (version, params_doc, time.monotonic())
-            listeners = self._set(PhysicsState(version, "waiting"))
-        self._tell(listeners)
+            self._set(PhysicsState(version, "waiting"))  # the page shows "running" for a new version itself
 
     def _dispatch(self) -> None:
         while True:
@@ -237,7 +257,7 @@ class PhysicsService:
                     listeners = self._set(PhysicsState(version, "error", error=f"the physics worker is gone: {e}"))
                 else:
                     self._futures = jobs
-                    listeners = self._set(PhysicsState(version, "stage1"))
+                    self._set(PhysicsState(version, "stage1"))
             self._tell(listeners)
             for stage, job in zip((1, 2), jobs):
                 job.add_done_callback(lambda f, s=stage: self._landed(gen, version, s, f, t0))
@@ -267,7 +287,9 @@ class PhysicsService:
 
     def _set(self, state: PhysicsState) -> list:
         """(under the condition) the new state for the waiters; returns the listeners to tell
-        (outside the condition, so a listener may read the state back)."""
+        (outside the condition, so a listener may read the state back). Only a report or an
+        error is worth telling a page: "waiting" and "stage1" are not told (a page that shows a
+        newer version than the report already says it is running)."""
         self._state = state
         self._cond.notify_all()
         return [(listener, state) for listener in self._listeners]
@@ -297,4 +319,4 @@ class PhysicsService:
         self._pool.shutdown(wait=True, cancel_futures=True)
 
 
-__all__ = ["PhysicsService", "PhysicsState", "run_job", "SETTLE_S", "WORKER_NICE"]
+__all__ = ["PhysicsService", "PhysicsState", "run_job", "SETTLE_S", "UI_BUSY_S", "WORKER_NICE"]

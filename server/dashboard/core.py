@@ -68,6 +68,7 @@ class Dashboard:
         self._cond = threading.Condition()
         self._pending = None  # newest SessionState not drawn yet
         self._view_dirty = False
+        self._physics_dirty = False  # a physics report landed: the physics readouts and paths only
         self._stopping = False
         self._thread: threading.Thread | None = None
         self._unsubscribe = None
@@ -159,6 +160,7 @@ class Dashboard:
         gui = server.gui
         self.scene = SceneView(server, self.ctx.profile)
         self.verdict = gui.add_html('<div class="gd-panel gd-verdict-line">… analysing</div>')
+        physics_line = gui.add_html("") if self.ctx.physics is not None else None
         tabs = gui.add_tab_group()
         with tabs.add_tab("Gait", viser.Icon.WALK):
             with gui.add_folder("Session"):
@@ -178,6 +180,7 @@ class Dashboard:
         panel = gui.add_panel()
         with panel.add_tab("Status", viser.Icon.HEART_RATE_MONITOR):
             status = gui.add_html('<div class="gd-panel"><p><i>No analysis yet.</i></p></div>')
+            physics_status = gui.add_html("") if self.ctx.physics is not None else None
         with panel.add_tab("Plots", viser.Icon.CHART_LINE):
             self.plots = PlotsPanel(gui)
         with panel.add_tab("Top view", viser.Icon.SHOE):
@@ -189,7 +192,7 @@ class Dashboard:
         panel.dock_right()
         panel.set_width(430)
         self.panel = panel
-        self.readouts = ReadoutPanels(self.verdict, status, top, energy)
+        self.readouts = ReadoutPanels(self.verdict, status, top, energy, physics_line, physics_status)
         self.plots.leg.on_update(lambda e: self._wake_view())
 
     # --- inputs from other threads -----------------------------------------------------------
@@ -200,10 +203,10 @@ class Dashboard:
             panel._wake.set()
 
     def physics_changed(self, _state=None) -> None:
-        """The physics worker reported (its callback thread): redraw the status and the paths."""
+        """The physics worker reported (its callback thread): redraw the physics readouts and
+        paths (not the scene and plots, which the report does not change)."""
         with self._cond:
-            if self._pending is None:
-                self._pending = self._state
+            self._physics_dirty = True
             self._cond.notify_all()
 
     def _on_state(self, state) -> None:
@@ -213,6 +216,8 @@ class Dashboard:
             self._cond.notify_all()
 
     def _on_edit(self, path: str, version: int, t_in: float) -> None:
+        if self.ctx.physics is not None:
+            self.ctx.physics.ui_busy()  # the physics worker waits while the change is drawn
         with self._edits_lock:
             self._edits.setdefault(version, t_in)
 
@@ -245,7 +250,7 @@ class Dashboard:
                         return
                     now = time.monotonic()
                     timeouts = []
-                    if self._pending is not None or self._view_dirty or self._refresh_sources:
+                    if self._pending is not None or self._view_dirty or self._refresh_sources or self._physics_dirty:
                         wait = last_redraw + self.redraw_interval_s - now
                         if wait <= 0:
                             break
@@ -268,6 +273,7 @@ class Dashboard:
                     self._cond.wait(min(timeouts))
                 state, self._pending = self._pending, None
                 view, self._view_dirty = self._view_dirty, False
+                physics, self._physics_dirty = self._physics_dirty, False
                 refresh, self._refresh_sources = self._refresh_sources, False
             try:
                 now = time.monotonic()
@@ -277,6 +283,8 @@ class Dashboard:
                 if state is not None or view:
                     self._redraw(state or self._state)
                     last_redraw = time.monotonic()
+                elif physics and self._state is not None:
+                    self._draw_physics(self._state)
                 if self._resync_at is not None and self._resync_at <= now:
                     self._resync_at = None
                     if self.controls.sync(self.session.params):
@@ -313,6 +321,8 @@ class Dashboard:
         """Draw ``state`` in one batch: scene, plots, status, and the GUI values."""
         if state is None:
             return
+        if self.ctx.physics is not None:
+            self.ctx.physics.ui_busy()
         t0 = time.perf_counter()
         r = state.result
         with self.server.atomic():
@@ -323,10 +333,8 @@ class Dashboard:
                 self.scene.draw(r, state.compare, state.error, self._sample)
                 self.plots.update(r)
                 self.playback.set_period(period)
-            physics = self.ctx.physics.state().to_dict() if self.ctx.physics is not None else None
-            self.readouts.update(state, physics, self.ctx.physics is not None)
-            self.scene.draw_physics(physics["report"] if physics and physics.get("version") == state.version
-                                    else None)
+            self.readouts.update(state)
+            self._physics_parts(state)
             pending = self.controls.sync(state.params)
             self.session_controls.sync(state)
             self.files_panel.sync(state)
@@ -344,6 +352,20 @@ class Dashboard:
             self.redraw_count += 1
             self.drawn_version = max(self.drawn_version, state.version)
             self._cond.notify_all()
+
+    def _physics_parts(self, state) -> None:
+        """(inside atomic()) the readouts with the physics of ``state``'s version, and its paths."""
+        if self.ctx.physics is None:
+            return
+        physics = self.ctx.physics.state().to_dict()
+        self.readouts.update_physics(state, physics)
+        self.scene.draw_physics(physics["report"] if physics.get("version") == state.version else None)
+
+    def _draw_physics(self, state) -> None:
+        """A physics report landed: only the readouts and the measured paths change."""
+        with self.server.atomic():
+            self._physics_parts(state)
+        self.server.flush()
 
     # --- for tests and the benchmark -------------------------------------------------------------
     def wait_redraw_count(self, count: int, timeout: float = 5.0) -> dict:

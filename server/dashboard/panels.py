@@ -278,21 +278,28 @@ class ReadoutPanels:
     nothing."""
 
     def __init__(self, verdict: viser.GuiHtmlHandle, status: viser.GuiHtmlHandle,
-                 top_view: viser.GuiHtmlHandle, energy: viser.GuiHtmlHandle):
+                 top_view: viser.GuiHtmlHandle, energy: viser.GuiHtmlHandle,
+                 physics_line: viser.GuiHtmlHandle | None = None, physics_status: viser.GuiHtmlHandle | None = None):
         self.verdict, self.status, self.top_view, self.energy = verdict, status, top_view, energy
+        # elements of their own: a physics report changes them alone, not the analysis' panels
+        self.physics_line, self.physics_status = physics_line, physics_status
 
-    def update(self, state, physics: dict | None = None, physics_on: bool = False) -> None:
-        """``physics``: the physics state's dict (``PhysicsState.to_dict``) when the server
-        runs the physics worker (``physics_on``)."""
-        from .physics_panel import physics_html, physics_line
-
+    def update(self, state) -> None:
         r = state.result
-        line = physics_line(physics, state.version) if physics_on else ""
         assign(self.verdict, "content", '<div class="gd-panel gd-verdict-line">'
-               + verdict_line(r.summary if r is not None else None, state.error)
-               + (f"<br>{line}" if line else "") + "</div>")
+               + verdict_line(r.summary if r is not None else None, state.error) + "</div>")
         assign(self.status, "content", status_html(r, state.error, state.compare, state.compare_label,
-                                                   state.analysis_ms, state.version, state.result_version)
-               + (physics_html(physics, state.version) if physics_on else ""))
+                                                   state.analysis_ms, state.version, state.result_version))
         assign(self.top_view, "content", top_view_svg(r, state.compare))
         assign(self.energy, "content", energy_html(r))
+
+    def update_physics(self, state, physics: dict | None) -> None:
+        """``physics``: the physics state's dict (``PhysicsState.to_dict``); the elements exist
+        only when the server runs the physics worker."""
+        from .physics_panel import physics_html, physics_line
+
+        if self.physics_line is None:
+            return
+        assign(self.physics_line, "content", '<div class="gd-panel gd-verdict-line">'
+               + physics_line(physics, state.version) + "</div>")
+        assign(self.physics_status, "content", physics_html(physics, state.version))

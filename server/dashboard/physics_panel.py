@@ -36,19 +36,21 @@ def physics_line(state: dict | None, version: int | None) -> str:
         return ""
     report = _current(state, version)
     status = state.get("status")
+    tag = f'class="gd-physics" data-version="{int(state.get("version") or 0)}"'
     if status == "error" and state.get("version") == version:
-        return f'<span class="gd-physics" data-physics="error" style="color:{BAD}">physics: {html.escape(state.get("error") or "failed")}</span>'
+        why = html.escape(state.get("error") or "failed")
+        return f'<span {tag} data-physics="error" style="color:{BAD}">physics: {why}</span>'
     if report is None:
-        return f'<span class="gd-physics" data-physics="running">physics: {RUNNING.get(status, "…")}</span>'
+        return f'<span {tag} data-physics="running">physics: {RUNNING.get(status, "…")}</span>'
     value = report["verdict"]["value"]
     if value is None:
-        return (f'<span class="gd-physics" data-physics="walked-{str(report["result"]["walked"]).lower()}">'
+        return (f'<span {tag} data-physics="walked-{str(report["result"]["walked"]).lower()}">'
                 f'physics: {_walked(report)} · {RUNNING["stage2"]}</span>')
     text, color = LABELS[value]
     robust = report["robustness"]
     agree = report.get("agree")
     tail = " · " + _b_color("disagrees with the analysis", WARN) if agree == "disagree" else ""
-    return (f'<span class="gd-physics" data-physics="{value}">physics: '
+    return (f'<span {tag} data-physics="{value}">physics: '
             f'<span style="color:{color};font-weight:600">{text}</span> '
             f'({robust["survived"]} of {robust["total"]} disturbances){tail}</span>')
 

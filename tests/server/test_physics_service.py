@@ -56,7 +56,8 @@ def test_the_latest_change_wins(service, session):
     # once the newest version is announced no older one is reported
     newest = [i for i, (v, _) in enumerate(seen) if v == versions[-1]][0]
     assert all(v == versions[-1] for v, _ in seen[newest:])
-    assert ("waiting" in {s for v, s in seen if v == versions[-1]})
+    # a page is told the reports, not the queue: stage 1's and stage 2's of the newest version
+    assert [s for v, s in seen if v == versions[-1]] == ["stage2", "done"]
 
 
 def test_a_change_cancels_the_rollout_under_way(profile):
@@ -93,7 +94,21 @@ def test_a_killed_worker_is_replaced(profile):
         svc.close()
 
 
-def test_the_worker_runs_at_a_lower_priority(service):
-    service.wait_for(0, ("done", "error", "stage1", "stage2", "waiting"), timeout=5)
+def test_the_worker_yields_the_cpu(service):
     pids = list(service._pool._processes)
-    assert pids and all(os.getpriority(os.PRIO_PROCESS, p) >= os.getpriority(os.PRIO_PROCESS, 0) + 10 for p in pids)
+    assert pids and all(os.sched_getscheduler(p) == os.SCHED_IDLE for p in pids)  # Linux: only idle CPU
+
+
+def test_the_worker_pauses_while_the_dashboard_is_busy(profile):
+    svc = PhysicsService(profile, walk_s=2.0, settle_s=0.0)
+    try:
+        svc.follow(1, get_preset("march_in_place").model_dump(mode="json"))
+        svc.wait_for(1)  # warm
+        t0 = time.monotonic()
+        svc.ui_busy(1.5)
+        svc.follow(2, get_preset("turn_left").model_dump(mode="json"))
+        st = svc.wait_for(2, ("stage2", "done"), timeout=30)
+        assert st.version == 2 and time.monotonic() - t0 >= 1.4  # it waited for the dashboard
+        assert st.latency_ms["stage1"] >= 1400
+    finally:
+        svc.close()
