@@ -33,6 +33,7 @@ import mujoco
 import mujoco.rollout
 import numpy as np
 
+from ..kinematics.errors import GaitdeckError
 from ..kinematics.profile import RobotProfile
 from .backends.base import BackendError
 from .backends.mujoco_model import ModelOptions
@@ -123,7 +124,7 @@ class RolloutSettings:
     stop_on_fall: bool = True
 
 
-class Cancelled(Exception):
+class Cancelled(GaitdeckError):
     """The caller's ``cancelled()`` said stop (a newer change superseded this rollout)."""
 
 

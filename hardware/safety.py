@@ -33,7 +33,7 @@ import numpy as np
 from ..gait.analysis import AnalysisOptions, analyze, coerce_params
 from ..gait.errors import ParamsError
 from ..gait.params import GaitParams
-from ..kinematics.errors import UnreachablePoseError
+from ..kinematics.errors import GaitdeckError, UnreachablePoseError
 from ..kinematics.profile import JOINTS, LEGS, RobotProfile
 from .push_gate import EXCUSABLE, POLICIES, Finding, decide, findings_of
 from .staged_set import StagedSet, TransitionOrigin
@@ -132,7 +132,12 @@ def validate_push(params, version: str, profile: RobotProfile, current: Transiti
     if config.gate == "analytic" or any(f.code not in EXCUSABLE for f in findings):
         decision = decide(findings, "analytic")  # a hard finding refuses whatever physics says
     else:
-        decision = decide(findings, "physics", judge(p, result))
+        try:
+            physics = judge(p, result)
+        except GaitdeckError as e:  # its ramps leave the reach (the engine would fault), a model error
+            return Verdict(False, version, [f"physics cannot walk it: {e}"], summary=summary, changes=changes,
+                           gate=gate)
+        decision = decide(findings, "physics", physics)
         gate["physics"] = decision.physics
     if decision.accepted:
         transition = check_transition(profile, current, staged, config, engine)

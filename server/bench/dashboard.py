@@ -74,7 +74,7 @@ def _stats(xs: list[float]) -> dict:
 class _App:
     """The real app served by uvicorn in a thread, on a free port."""
 
-    def __init__(self):
+    def __init__(self, physics: bool = False):
         import uvicorn
 
         from ..main import build
@@ -86,7 +86,7 @@ class _App:
             s.bind(("127.0.0.1", 0))
             self.port = s.getsockname()[1]
         policy = serve_policy("127.0.0.1", self.port)
-        self.app, self.ctx = build("127.0.0.1", None, self._tmp.name, dashboard=True, policy=policy)
+        self.app, self.ctx = build("127.0.0.1", None, self._tmp.name, dashboard=True, policy=policy, physics=physics)
         self.ctx.dashboard.autoplay = False  # the redraw alone, not the walking animation
         self.url = policy.url  # the printed URL: each page's token becomes its cookie
         self.auth = {"Authorization": f"Bearer {policy.token}"}
@@ -111,6 +111,8 @@ class _App:
     def __exit__(self, *exc):
         self.server.should_exit = True
         self.thread.join(timeout=10)
+        if self.ctx.physics is not None:
+            self.ctx.physics.close()
         self.ctx.session.close()
         self._tmp.cleanup()
 
@@ -237,7 +239,7 @@ def _browser(app: _App, browser, n_pages: int, n_changes: int, viewport=VIEWPORT
             server_ms += [m for r in list(d.redraws)[n0:] for m in r["edit_to_drawn_ms"]]
             time.sleep(INPUT_GAP_S)
         out = {"pages": n_pages, "remote_clients": n_remote, "driven_page": _stats(driven), "server": _stats(server_ms),
-               "changes_not_seen_by_every_page": missing}
+               "changes_not_seen_by_every_page": missing, "driven_ms": driven}
         if n_pages > 1:
             out["slowest_page"] = _stats(slowest)
         return out

@@ -502,3 +502,33 @@ def test_a_ramp_with_a_nan_phase_is_an_error_not_a_hang(profile):
     stand = CompiledGait.of(stand_params(get_preset("forward_walk")), "s")
     with pytest.raises(ValueError, match="start_phase"):
         ramp_goals(profile, Mixture.single(walk), stand, 0.5, 100.0, float("nan"))
+
+
+def test_the_physics_gate_asks_its_judge_only_when_physics_can_excuse(profile):
+    from gaitdeck.gait.params import GaitParams
+    from gaitdeck.hardware.physics_verdict import Verdict as PhysicsVerdict
+    from gaitdeck.kinematics.errors import UnreachablePoseError
+    from tests.support.gaits import WALKS
+
+    asked = []
+
+    def judge(params, plan):
+        asked.append(params)
+        return PhysicsVerdict("walks_robustly", ("walks 10.0 s after its ramps",))
+
+    gate = SafetyConfig(gate="physics")
+    v = validate_push(GaitParams.model_validate(WALKS), "w", profile, config=gate, judge=judge)
+    assert v.accepted and v.warnings and v.gate["physics"]["value"] == "walks_robustly" and len(asked) == 1
+    # an error physics cannot excuse (the legs fight in double support): refused, no rollout
+    v = validate_push(get_preset("han_figs_4_9_to_4_11"), "h", profile, config=gate, judge=judge)
+    assert not v.accepted and len(asked) == 1 and any("legs fight" in r for r in v.reasons)
+
+    def failing(params, plan):
+        raise UnreachablePoseError("right", 1.0, 0.01, "the ramp leaves the reach")
+
+    v = validate_push(GaitParams.model_validate(WALKS), "w", profile, config=gate, judge=failing)
+    assert not v.accepted and v.reasons[0].startswith("physics cannot walk it")
+    with pytest.raises(ValueError, match="judge"):
+        validate_push(GaitParams.model_validate(WALKS), "w", profile, config=gate)
+    with pytest.raises(ValueError, match="gate"):
+        SafetyConfig(gate="lenient")

@@ -9,7 +9,8 @@ from __future__ import annotations
 import json
 import math
 
-from gaitdeck.server.bench.analysis import AGREEMENT_TOLERANCE_RAD, SCALES, main
+from gaitdeck.server.bench.analysis import AGREEMENT_TOLERANCE_RAD, SCALES
+from gaitdeck.server.bench.cli import main
 
 
 def _positive(x) -> bool:
