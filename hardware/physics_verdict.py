@@ -32,7 +32,9 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from ..gait.analysis import GaitResult
+from ..gait.compliance import compliant_zmp
 from ..gait.params import GaitParams
+from .backends.mujoco_model import servo_joint_model
 from .engine import EngineConfig
 from .physics_rollout import NOMINAL, Join, PhysicsRobot, Trace, Variant
 from .played_goals import PlayedGoals, played_goals, ramp_phases
@@ -73,11 +75,14 @@ class PlanComparison:
     fit_rms_m: how well the stance feet were laid on the plan (the alignment's own residual).
     """
 
-    cop_rms_m: dict
+    cop_rms_m: dict  # by ZMP: multimass, lipm, exact and, with the stiffness, multimass_compliant
     com_rms_m: float
     fit_rms_m: float
     cop_path_m: np.ndarray
     com_path_m: np.ndarray
+    #: the multi-mass ZMP's RMS split by the plan's support: {"single", "double"} [m]; the
+    #: double support is where the two part most (the load passes between the soles)
+    cop_rms_by_support_m: dict = field(default_factory=dict)
 
     @property
     def closest_zmp(self) -> str:
@@ -85,7 +90,7 @@ class PlanComparison:
 
     def to_dict(self, paths: bool = True) -> dict:
         out = {"cop_rms_m": self.cop_rms_m, "closest_zmp": self.closest_zmp, "com_rms_m": self.com_rms_m,
-               "fit_rms_m": self.fit_rms_m}
+               "fit_rms_m": self.fit_rms_m, "cop_rms_by_support_m": self.cop_rms_by_support_m}
         if paths:
             out["cop_path_m"] = self.cop_path_m
             out["com_path_m"] = self.com_path_m
@@ -231,7 +236,9 @@ def result_of(robot: PhysicsRobot, played: PlayedGoals, trace: Trace, plan: Gait
         drift = turned - s.turn_rate_rad_s * span
         predicted_torque = np.abs(plan.joint_torques).max(axis=1)
         predicted_current = np.abs(plan.joint_current).max(axis=1)
-        comparison = compare_with_plan(played, trace, plan, options.compare_cycles) if trace.walked else None
+        stiffness = servo_joint_model(robot.profile, robot.settings.model).kp_nm_per_rad
+        comparison = compare_with_plan(played, trace, plan, options.compare_cycles, robot.profile,
+                                       stiffness) if trace.walked else None
     else:
         planned_distance = planned_lateral = drift = float("nan")
         predicted_torque = predicted_current = None
@@ -263,9 +270,11 @@ def _yaw(quat_wxyz: np.ndarray) -> np.ndarray:
     return np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
 
 
-def compare_with_plan(played: PlayedGoals, trace: Trace, plan: GaitResult, cycles: int) -> PlanComparison | None:
+def compare_with_plan(played: PlayedGoals, trace: Trace, plan: GaitResult, cycles: int, profile=None,
+                      stiffness_nm_per_rad: np.ndarray | None = None) -> PlanComparison | None:
     """The last ``cycles`` whole cycles walked against the plan (module doc), or None if the
-    walk was shorter than one cycle."""
+    walk was shorter than one cycle. With the joints' ``stiffness_nm_per_rad`` (and the
+    ``profile``) the compliant multi-mass ZMP (``gait/compliance.py``) is compared too."""
     steady = np.arange(played.steady_from, trace.time_s.shape[0] + 1)  # tick indices of the set alone
     if steady.size < 2:
         return None
@@ -278,14 +287,16 @@ def compare_with_plan(played: PlayedGoals, trace: Trace, plan: GaitResult, cycle
         return None
     period = plan.summary.period_s
     t_plan = (phase % 1.0) * period
-    predicted = {name: _periodic(plan.time_s, getattr(plan, f"zmp_{name}"), period, t_plan)
-                 for name in ("multimass", "lipm", "exact")}
+    zmps = {name: getattr(plan, f"zmp_{name}") for name in ("multimass", "lipm", "exact")}
+    if stiffness_nm_per_rad is not None:
+        zmps["multimass_compliant"] = compliant_zmp(plan, profile, stiffness_nm_per_rad)
+    predicted = {name: _periodic(plan.time_s, z, period, t_plan) for name, z in zmps.items()}
     feet_plan = np.stack([_periodic(plan.time_s, plan.feet_in_world[leg, :, :2], period, t_plan) for leg in (0, 1)], 1)
     contact_plan = np.stack([_periodic(plan.time_s, plan.contact[leg].astype(float)[:, None], period, t_plan)[:, 0]
                              for leg in (0, 1)], 1) > 0.5
     com_plan = _periodic(plan.time_s, plan.com, period, t_plan)
     cop_err = {name: [] for name in predicted}
-    com_err, fit_err, cop_path, com_path = [], [], None, None
+    com_err, fit_err, cop_path, com_path, single = [], [], None, None, []
     for c in np.unique(whole[chosen]):
         sel = np.nonzero(whole == c)[0]
         r = rows[sel]
@@ -298,13 +309,17 @@ def compare_with_plan(played: PlayedGoals, trace: Trace, plan: GaitResult, cycle
         loaded = np.isfinite(cop[:, 0])
         for name, z in predicted.items():
             cop_err[name].append((cop - (z[sel] @ rot.T + shift))[loaded])
+        single.append(stance[loaded].sum(axis=1) == 1)
         com_xy = com_plan[sel][:, :2] @ rot.T + shift
         com_err.append(trace.com_m[r][:, :2] - com_xy)
         # the measured paths in the plan's frame: the inverse motion
         cop_path = (cop - shift) @ rot
         com_path = np.column_stack([(trace.com_m[r][:, :2] - shift) @ rot, trace.com_m[r][:, 2]])
     rms = {name: _rms(np.concatenate(e)) for name, e in cop_err.items()}
-    return PlanComparison(rms, _rms(np.concatenate(com_err)), _rms(np.concatenate(fit_err)), cop_path, com_path)
+    mm, one = np.concatenate(cop_err["multimass"]), np.concatenate(single)
+    by_support = {"single": _rms(mm[one]), "double": _rms(mm[~one])}
+    return PlanComparison(rms, _rms(np.concatenate(com_err)), _rms(np.concatenate(fit_err)), cop_path, com_path,
+                          by_support)
 
 
 def _rms(d: np.ndarray) -> float:

@@ -25,6 +25,20 @@ def available_torque(profile: RobotProfile, speed_rad_s: np.ndarray) -> np.ndarr
     return tmax * np.clip(1.0 - np.abs(speed_rad_s) / wmax, 0.0, 1.0)
 
 
+def joint_stiffness_nm_per_rad(profile: RobotProfile, compliance_slope_ticks: float) -> np.ndarray:
+    """(6,) each joint's position stiffness [N m/rad]: a Dynamixel's P law gives full stall
+    torque at ``compliance_slope_ticks`` x resolution of error (control table 28-29); n servos
+    in parallel through a 1:r gear see the joint error r times and sum their torques r times:
+    k_joint = n r^2 tau_stall / (slope x resolution)."""
+    if not compliance_slope_ticks > 0:
+        raise ValueError(f"compliance_slope_ticks: {compliance_slope_ticks!r} must be > 0")
+    n = np.array([a.servos for a in profile.actuators], dtype=float)
+    r = np.array([a.gear_ratio for a in profile.actuators])
+    stall = np.array([a.servo.stall_torque_nm for a in profile.actuators])
+    resolution = np.array([a.servo.resolution_rad for a in profile.actuators])
+    return n * r**2 * stall / (compliance_slope_ticks * resolution)
+
+
 def joint_current(profile: RobotProfile, torque_nm: np.ndarray) -> np.ndarray:
     """(..., 6) current drawn by all servos of each joint [A]."""
     n = np.array([a.servos for a in profile.actuators], dtype=float)

@@ -95,6 +95,9 @@ def format_physics(judgement) -> str:
     if c is not None:
         rms = ", ".join(f"{k} {_fmt_mm(v)}" for k, v in c.cop_rms_m.items())
         lines.append(f"    COP vs ZMP       RMS {rms} (closest: {c.closest_zmp}); COM vs plan {_fmt_mm(c.com_rms_m)}")
+        split = c.cop_rms_by_support_m
+        lines.append(f"                     multi-mass in single support {_fmt_mm(split.get('single'))}, "
+                     f"in double support {_fmt_mm(split.get('double'))}")
     if result.predicted_peak_torque_nm is not None:
         worst = result.peak_torque_nm.max(axis=0)
         pred = result.predicted_peak_torque_nm.max(axis=0)

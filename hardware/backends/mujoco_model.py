@@ -50,6 +50,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+from ...kinematics.actuators import joint_stiffness_nm_per_rad
 from ...kinematics.leg_fk import zero_pose_frames
 from ...kinematics.profile import JOINTS, LEGS, RobotProfile
 # the URDF / pinocchio model's names, so both trees name their bodies, joints and the foot
@@ -137,11 +138,8 @@ def servo_joint_model(profile: RobotProfile, options: ModelOptions) -> ServoJoin
     """The drive of each joint seen at the joint: n servos in parallel through 1:r gears."""
     n = np.array([a.servos for a in profile.actuators], dtype=float)
     r = np.array([a.gear_ratio for a in profile.actuators])
-    stall_servo = np.array([a.servo.stall_torque_nm for a in profile.actuators])
-    resolution = np.array([a.servo.resolution_rad for a in profile.actuators])
-    k_servo = stall_servo / (options.compliance_slope_ticks * resolution)  # full torque over the slope
     return ServoJointModel(
-        kp_nm_per_rad=n * r**2 * k_servo,  # joint error e -> servo error r e -> n servos, torque x r
+        kp_nm_per_rad=joint_stiffness_nm_per_rad(profile, options.compliance_slope_ticks),
         force_limit_nm=profile.max_joint_torque_nm.copy(),
         damping_nm_s_per_rad=profile.max_joint_torque_nm / profile.max_joint_speed_rad_s,  # back-EMF
         armature_kg_m2=n * r**2 * options.servo_reflected_inertia_kg_m2,

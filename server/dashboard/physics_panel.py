@@ -85,8 +85,10 @@ def physics_html(state: dict | None, version: int | None) -> str:
                                      f'{math.degrees(r["heading_drift_rad"]):.1f}°'))
     c = r.get("comparison")
     if c:
+        split = c.get("cop_rms_by_support_m") or {}
         rows.append(("COP vs ZMP (RMS)", ", ".join(f"{k} {_mm(v)}" for k, v in c["cop_rms_m"].items())
-                     + f"; COM {_mm(c['com_rms_m'])}"))
+                     + f"; COM {_mm(c['com_rms_m'])}; multi-mass in single support {_mm(split.get('single'))}, "
+                       f"in double {_mm(split.get('double'))}"))
     if r.get("predicted_peak_torque_nm"):
         measured = max(max(leg) for leg in r["peak_torque_nm"])
         predicted = max(max(leg) for leg in r["predicted_peak_torque_nm"])

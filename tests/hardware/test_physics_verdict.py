@@ -34,7 +34,10 @@ def test_forward_walk_walks_about_as_far_as_planned(robot, profile):
     assert abs(math.degrees(result.heading_drift_rad)) < 5
     c = result.comparison
     assert c is not None and c.fit_rms_m < 0.01 and c.closest_zmp in ("multimass", "lipm", "exact")
-    assert all(0 < v < 0.2 for v in c.cop_rms_m.values()) and c.com_rms_m < 0.03
+    assert set(c.cop_rms_m) == {"multimass", "lipm", "exact", "multimass_compliant"}
+    assert all(0 < v < 0.3 for v in c.cop_rms_m.values()) and c.com_rms_m < 0.03
+    # the two part most while the load passes between the soles (measured 51 and 128 mm)
+    assert c.cop_rms_by_support_m["single"] < c.cop_rms_by_support_m["double"]
     assert c.cop_path_m.shape[1] == 2 and c.com_path_m.shape[1] == 3
     assert result.peak_torque_nm.shape == (2, 6) and np.all(result.peak_torque_nm <= profile.max_joint_torque_nm * 1.5)
     doc = result.to_dict()
@@ -81,8 +84,9 @@ def test_the_plan_moved_rigidly_compares_to_zero(robot, profile):
     trace = Trace(Variant(), k / 100.0, np.zeros((k.size, 3)), np.tile([1.0, 0, 0, 0], (k.size, 1)), com_m, foot_m,
                   np.zeros((k.size, 2)), np.ones((k.size, 2)), moved(at(plan.zmp_multimass), cycle),
                   np.zeros((k.size, 2, 6)), np.zeros((k.size, 2, 6)), None)
-    c = compare_with_plan(played, trace, plan, cycles=2)
+    c = compare_with_plan(played, trace, plan, cycles=2)  # no stiffness: the rigid ZMPs only
     assert c.fit_rms_m < 1e-9 and c.cop_rms_m["multimass"] < 1e-9 and c.com_rms_m < 1e-9
+    assert c.cop_rms_by_support_m["single"] < 1e-9 and c.cop_rms_by_support_m["double"] < 1e-9
     assert c.cop_rms_m["lipm"] > 1e-4  # the other ZMPs are not the one walked
     # the drawn path is the last whole cycle's, back in the plan's frame: the plan's own ZMP
     steady = cycle[played.steady_from - 1:]
