@@ -178,15 +178,13 @@ class PhysicsRobot:
         """
         if not variants:
             raise ValueError("variants: at least one is needed")
-        if self.backend.model is None:
-            self._start(played.goal_rad[0])
+        state0 = self._start(played.goal_rad[0])  # builds the model on the first call
         m0 = self.backend.model
         dt = 1.0 / played.rate_hz
         substeps = int(round(dt / m0.opt.timestep))
         if substeps < 1 or abs(substeps * m0.opt.timestep - dt) > 1e-9:
             raise BackendError(f"the tick ({dt:g} s) must be a whole number of physics steps "
                                f"({m0.opt.timestep:g} s)")
-        state0 = self._start(played.goal_rad[0])
         stand_height = self.backend._stand_height_m
         gyro0 = self.backend.data.sensordata[self.backend._index.gyro_adr:][:3].copy()  # open()'s measurement
         ix = self.backend._index

@@ -37,7 +37,7 @@ from ..gait.params import GaitParams
 from .backends.mujoco_model import servo_joint_model
 from .engine import EngineConfig
 from .physics_rollout import NOMINAL, Join, PhysicsRobot, Trace, Variant
-from .played_goals import PlayedGoals, played_goals, ramp_phases
+from .played_goals import PlayedGoals, played_goals
 from .ramp_plan import RampPlan
 from .staged_set import StagedSet
 
@@ -189,11 +189,8 @@ def ramp_time_s(played: PlayedGoals) -> float:
 def play(robot: PhysicsRobot, params: GaitParams, options: SimulationOptions, entry: bool = True) -> PlayedGoals:
     """The engine's goals for ``params``: its ramps, then ``walk_s`` of the set alone."""
     config = options.engine if entry else replace(options.engine, entry_cycles=0.0)
-    plan = RampPlan.of(config)
-    staged = staged_of(params)
-    ramp_ticks = ramp_phases(plan, staged, config.rate_hz)[0].shape[0]  # tick 0 (stand) .. the ramps' end
-    return played_goals(robot.profile, staged, plan, config.rate_hz, (ramp_ticks - 1) / config.rate_hz + options.walk_s,
-                        config.speed_limit_fraction)
+    return played_goals(robot.profile, staged_of(params), RampPlan.of(config), config.rate_hz, options.walk_s,
+                        config.speed_limit_fraction, after_ramps=True)
 
 
 def simulate(robot: PhysicsRobot, params: GaitParams, plan: GaitResult | None = None,

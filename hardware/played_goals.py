@@ -86,9 +86,10 @@ def _index_of(parts: tuple[CompiledGait, ...], part: CompiledGait) -> int:
 
 
 def played_goals(profile: RobotProfile, staged: StagedSet, plan: RampPlan, rate_hz: float, duration_s: float,
-                 speed_limit_fraction: float = 1.0) -> PlayedGoals:
+                 speed_limit_fraction: float = 1.0, after_ramps: bool = False) -> PlayedGoals:
     """The engine's goals for ``staged`` started from its stand pose, for ``duration_s`` [s]
-    at ``rate_hz`` (the ramps of ``plan``; ``speed_limit_fraction`` as in ``EngineConfig``).
+    at ``rate_hz`` (the ramps of ``plan``; ``speed_limit_fraction`` as in ``EngineConfig``);
+    with ``after_ramps`` the duration counts from the tick that ends the ramps.
 
     Raises :class:`~gaitdeck.kinematics.errors.UnreachablePoseError` where the engine would
     fault on a foot out of reach.
@@ -96,8 +97,8 @@ def played_goals(profile: RobotProfile, staged: StagedSet, plan: RampPlan, rate_
     if not (math.isfinite(duration_s) and duration_s > 0 and math.isfinite(rate_hz) and rate_hz > 0):
         raise ValueError(f"duration_s and rate_hz must be finite and > 0, got {duration_s!r} and {rate_hz!r}")
     dt = 1.0 / rate_hz
-    n_ticks = int(round(duration_s * rate_hz)) + 1
     phases, weights = ramp_phases(plan, staged, rate_hz)
+    n_ticks = int(round(duration_s * rate_hz)) + (phases.shape[0] if after_ramps else 1)
     steady_from = phases.shape[0]
     if steady_from < n_ticks:  # the set alone: phase += f dt each tick, the engine's sequential sum
         f = staged.gait.scalars[0] * 1.0  # Mixture.frequency_hz of the set alone, same operations
