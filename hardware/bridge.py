@@ -550,16 +550,17 @@ class Bridge:
         self.walk_params = verdict.staged.gait.params
         return R.wire(R.PushVerdict.model_construct(re=msg.id, type="accepted", **verdict.to_dict(), applies=applies))
 
-    def _judge(self, params: GaitParams, plan):
+    def _judge(self, params: GaitParams, plan, stage2: bool):
         """The physics gate's verdict (validator thread): the set walked on this bridge's MuJoCo
-        robot through this engine's ramps, then the disturbance set (~1 s of CPU)."""
+        robot through this engine's ramps (~0.15 s of CPU), and with ``stage2`` the disturbance
+        set (~1 s more)."""
         from .physics_rollout import PhysicsRobot
         from .physics_verdict import SimulationOptions, judge
 
         if self._physics_robot is None:
             self._physics_robot = PhysicsRobot(self.profile)
         options = SimulationOptions(walk_s=self.safety.physics_walk_s, engine=self.engine_config)
-        return judge(self._physics_robot, params, plan, options).verdict
+        return judge(self._physics_robot, params, plan, options, stage2=stage2).verdict
 
     # ------------------------------------------------------------------ outgoing
     def status(self) -> dict:

@@ -168,14 +168,15 @@ class Robustness:
 
 @dataclass(frozen=True)
 class Verdict:
-    """The physics verdict: one of :data:`VERDICTS` (None while stage 2 has not run: then only
-    ``walked`` is known) and what decides it."""
+    """The physics verdict: one of :data:`VERDICTS` (None while stage 2 has not run), what
+    decides it, and whether the nominal robot walked (stage 1; None: not known)."""
 
     value: str | None
     reasons: tuple[str, ...]
+    walked: bool | None = None
 
     def to_dict(self) -> dict:
-        return {"value": self.value, "reasons": list(self.reasons)}
+        return {"value": self.value, "reasons": list(self.reasons), "walked": self.walked}
 
 
 def staged_of(params: GaitParams, version: str = "physics") -> StagedSet:
@@ -397,16 +398,16 @@ def verdict(result: PhysicsResult, robust: Robustness | None = None) -> Verdict:
     else:
         first = f"falls at {result.fell_at_s:.2f} s ({result.fall_kind}, during the {result.fell_in})"
     if robust is None:
-        return Verdict(None, (first, "robustness not yet run"))
+        return Verdict(None, (first, "robustness not yet run"), result.walked)
     model = [o for o in robust.outcomes if o.kind == "model"]
     flipped = [o.name for o in model if o.walked != result.walked]
     count = f"survives {robust.survived} of {robust.total} disturbances"
     if flipped:
         how = "falls" if result.walked else "walks"
-        return Verdict("marginal", (first, f"but {how} with {', '.join(flipped)}", count))
+        return Verdict("marginal", (first, f"but {how} with {', '.join(flipped)}", count), result.walked)
     if result.walked:
-        return Verdict("walks_robustly", (first, "and under every model variation", count))
-    return Verdict("falls", (first, "and under every model variation", count))
+        return Verdict("walks_robustly", (first, "and under every model variation", count), True)
+    return Verdict("falls", (first, "and under every model variation", count), False)
 
 
 @dataclass(frozen=True, eq=False)

@@ -3,8 +3,9 @@ verdict together.
 
 Two policies:
 
-- ``physics`` (a physics model of the robot is available): a set is refused when the physics
-  verdict (``hardware/physics_verdict.py``) says it falls, or when the analysis finds an error
+- ``physics`` (a physics model of the robot is available): a set is refused when the nominal
+  physics robot falls with it (``hardware/physics_verdict.py``; whatever the disturbance set
+  says), or when the analysis finds an error
   physics cannot excuse: out of reach, a joint limit, a servo's speed or torque, the legs
   fighting in double support, the feet colliding, a torque over the servo's line for longer
   than ``sustained_torque_s`` (the robot cannot do it, whatever the simulation says). The
@@ -12,7 +13,9 @@ Two policies:
   support polygon's edge, an instant with no foot down, a torque peak) are excused by a set that walks
   robustly in physics: accepted, with the analysis's finding as a warning. A marginal set is
   accepted with a warning only when the analysis finds nothing; with an analytic ZMP error as
-  well it is refused (neither judge vouches for it).
+  well it is refused (neither judge vouches for it). A set the analysis finds nothing against
+  needs only the nominal walk (stage 1): walking, it is accepted whatever the disturbances
+  would say, so the push does not wait for them; the dashboard's verdict has them.
 - ``analytic`` (no physics model): every analytic error refuses, as before physics existed.
 """
 
@@ -73,27 +76,34 @@ def describe_policy(policy: str) -> str:
 
 
 def decide(findings: list[Finding], policy: str, physics: "PhysicsVerdict | None" = None) -> GateDecision:
-    """The gate (module doc). ``physics`` is required under the physics policy."""
+    """The gate (module doc). Under the physics policy ``physics`` is required: three-valued
+    when there are excusable findings, at least stage 1's (``walked``) when there are none."""
     if policy not in POLICIES:
         raise ValueError(f"policy: {policy!r} is not one of {POLICIES}")
     if policy == "analytic":
         return GateDecision(not findings, policy, tuple(f.text for f in findings))
-    if physics is None or physics.value is None:
-        raise ValueError("physics: the physics policy needs a three-valued physics verdict (stage 2 run)")
-    said = "; ".join(physics.reasons)
     hard = [f.text for f in findings if f.code not in EXCUSABLE]
     soft = [f.text for f in findings if f.code in EXCUSABLE]
-    if physics.value == "falls":
-        return GateDecision(False, policy, (f"falls in physics: {said}", *hard, *soft), physics=physics.to_dict())
+    if physics is None or physics.walked is None or (soft and physics.value is None):
+        raise ValueError("physics: the physics policy needs the nominal walk's outcome, and the three-valued "
+                         "verdict (stage 2) where the analysis finds an excusable error")
+    said = "; ".join(physics.reasons)
+    judged = physics.to_dict()
+    if physics.value == "falls" or not physics.walked:
+        return GateDecision(False, policy, (f"falls in physics: {said}", *hard, *soft), physics=judged)
     if hard:
-        return GateDecision(False, policy, tuple(hard), physics=physics.to_dict())
+        return GateDecision(False, policy, tuple(hard), physics=judged)
+    if physics.value is None:
+        return GateDecision(True, policy, warnings=(f"walks in physics ({said}); its robustness was not judged at "
+                                                    "the push (the dashboard's physics verdict has it)",),
+                            physics=judged)
     if physics.value == "marginal":
         if soft:
             return GateDecision(False, policy, (f"marginal in physics ({said}) and the analysis finds:", *soft),
-                                physics=physics.to_dict())
-        return GateDecision(True, policy, warnings=(f"marginal in physics: {said}",), physics=physics.to_dict())
+                                physics=judged)
+        return GateDecision(True, policy, warnings=(f"marginal in physics: {said}",), physics=judged)
     warnings = tuple(f"the analysis finds {t}; accepted: it walks robustly in physics" for t in soft)
-    return GateDecision(True, policy, warnings=warnings, physics=physics.to_dict())
+    return GateDecision(True, policy, warnings=warnings, physics=judged)
 
 
 __all__ = ["POLICIES", "EXCUSABLE", "Finding", "GateDecision", "decide", "describe_policy", "findings_of"]

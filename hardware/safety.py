@@ -84,7 +84,9 @@ class Verdict:
                 "warnings": list(self.warnings), "gate": self.gate}
 
 
-PhysicsJudge = Callable[[GaitParams, object], object]  # (params, plan GaitResult) -> physics_verdict.Verdict
+#: (params, plan GaitResult, stage2) -> physics_verdict.Verdict: stage 2 (the disturbance set) only
+#: when ``stage2`` (the gate needs it only for excusable findings: push_gate's module doc)
+PhysicsJudge = Callable[[GaitParams, object, bool], object]
 
 
 def validate_push(params, version: str, profile: RobotProfile, current: TransitionOrigin | Mixture | None = None,
@@ -133,7 +135,7 @@ def validate_push(params, version: str, profile: RobotProfile, current: Transiti
         decision = decide(findings, "analytic")  # a hard finding refuses whatever physics says
     else:
         try:
-            physics = judge(p, result)
+            physics = judge(p, result, bool(findings))
         except GaitdeckError as e:  # its ramps leave the reach (the engine would fault), a model error
             return Verdict(False, version, [f"physics cannot walk it: {e}"], summary=summary, changes=changes,
                            gate=gate)

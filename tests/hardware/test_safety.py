@@ -512,18 +512,23 @@ def test_the_physics_gate_asks_its_judge_only_when_physics_can_excuse(profile):
 
     asked = []
 
-    def judge(params, plan):
-        asked.append(params)
-        return PhysicsVerdict("walks_robustly", ("walks 10.0 s after its ramps",))
+    def judge(params, plan, stage2):
+        asked.append(stage2)
+        if not stage2:
+            return PhysicsVerdict(None, ("walks 10.0 s after its ramps",), True)
+        return PhysicsVerdict("walks_robustly", ("walks 10.0 s after its ramps",), True)
 
     gate = SafetyConfig(gate="physics")
     v = validate_push(GaitParams.model_validate(WALKS), "w", profile, config=gate, judge=judge)
-    assert v.accepted and v.warnings and v.gate["physics"]["value"] == "walks_robustly" and len(asked) == 1
+    assert v.accepted and v.warnings and v.gate["physics"]["value"] == "walks_robustly" and asked == [True]
+    # nothing to excuse: the nominal walk alone (no disturbance set at the push)
+    v = validate_push(get_preset("forward_walk"), "f", profile, config=gate, judge=judge)
+    assert v.accepted and asked == [True, False] and "not judged at the push" in v.warnings[0]
     # an error physics cannot excuse (the legs fight in double support): refused, no rollout
     v = validate_push(get_preset("han_figs_4_9_to_4_11"), "h", profile, config=gate, judge=judge)
-    assert not v.accepted and len(asked) == 1 and any("legs fight" in r for r in v.reasons)
+    assert not v.accepted and len(asked) == 2 and any("legs fight" in r for r in v.reasons)
 
-    def failing(params, plan):
+    def failing(params, plan, stage2):
         raise UnreachablePoseError("right", 1.0, 0.01, "the ramp leaves the reach")
 
     v = validate_push(GaitParams.model_validate(WALKS), "w", profile, config=gate, judge=failing)
