@@ -190,6 +190,10 @@ def dashboard_picture(page, out: Path) -> None:
     tab(page, "View", "Gait").click()
     tab(page, "Status", "Plots").click()
     page.locator(".u-title").filter(has_text="feet z [m]").first.wait_for(timeout=10000)
+    # the physics verdict under the analytic one (the worker walks the set after the first draw)
+    page.wait_for_function("() => { const e = document.querySelector('.gd-physics');"
+                           " return !!e && ['walks_robustly', 'marginal', 'falls'].includes(e.dataset.physics); }",
+                           timeout=60000)
     page.mouse.move(VIEWPORT[0] // 2, VIEWPORT[1] - 5)  # no hover tooltip over the panels
     stats = drawn_screenshot(page, out)
     print(f"wrote {out} (contrast {stats[0]:.0f}, red {stats[1]} px, blue {stats[2]} px)")
