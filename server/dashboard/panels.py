@@ -300,6 +300,7 @@ class ReadoutPanels:
 
         if self.physics_line is None:
             return
+        analysable = state.error is None
         assign(self.physics_line, "content", '<div class="gd-panel gd-verdict-line">'
-               + physics_line(physics, state.version) + "</div>")
-        assign(self.physics_status, "content", physics_html(physics, state.version))
+               + physics_line(physics, state.version, analysable) + "</div>")
+        assign(self.physics_status, "content", physics_html(physics, state.version, analysable))

@@ -10,7 +10,8 @@ import math
 
 from .panels import BAD, GOOD, WARN, _mm
 
-LABELS = {"walks_robustly": ("✓ walks robustly", GOOD), "marginal": ("⚠ marginal", WARN), "falls": ("✗ falls", BAD)}
+LABELS = {"walks_robustly": ("✓ walks robustly", GOOD), "marginal": ("⚠ marginal", WARN),
+          "falls": ("✗ falls", BAD)}
 RUNNING = {"waiting": "waiting for the change to settle", "stage1": "walking it in physics…",
            "stage2": "disturbance set running…"}
 
@@ -30,10 +31,17 @@ def _walked(report: dict) -> str:
             f'({html.escape(r["fall_kind"] or "")}, in the {html.escape(r["fell_in"] or "walk")})')
 
 
-def physics_line(state: dict | None, version: int | None) -> str:
-    """One line for the top of the controls: the physics verdict of the set shown, or what runs."""
+NOT_ANALYSED = "not run: the set cannot be analysed (see the error above)"
+
+
+def physics_line(state: dict | None, version: int | None, analysable: bool = True) -> str:
+    """One line for the top of the controls: the physics verdict of the set shown, or what runs
+    (``analysable`` False: the live set has an analysis error, so it is not walked either)."""
     if state is None:
         return ""
+    if not analysable:
+        return (f'<span class="gd-physics" data-version="{int(version or 0)}" data-physics="not-run">'
+                f"physics: {NOT_ANALYSED}</span>")
     report = _current(state, version)
     status = state.get("status")
     tag = f'class="gd-physics" data-version="{int(state.get("version") or 0)}"'
@@ -59,11 +67,13 @@ def _b_color(text: str, color: str) -> str:
     return f'<span style="color:{color};font-weight:600">{html.escape(text)}</span>'
 
 
-def physics_html(state: dict | None, version: int | None) -> str:
+def physics_html(state: dict | None, version: int | None, analysable: bool = True) -> str:
     """The status panel's physics section: both verdicts, the gate, the walk against the plan."""
     if state is None:
         return ('<div class="gd-panel gd-physics-panel"><p><b>Physics</b>: off (gaitdeck serve --no-physics)</p>'
                 "</div>")
+    if not analysable:
+        return f'<div class="gd-panel gd-physics-panel"><p><b>Physics</b>: {NOT_ANALYSED}</p></div>'
     report = _current(state, version)
     out = ['<div class="gd-panel gd-physics-panel"><p><b>Physics</b> (the bridge\'s MuJoCo robot, from stand '
            "through the entry)</p>"]
