@@ -42,7 +42,16 @@ UI_BUSY_S = 0.2
 _W: dict = {}
 
 
+def _exit_with(parent_pid: int, every_s: float = 0.5) -> None:
+    """Exit this worker once its server is gone: a `kill -9` of ``gaitdeck serve`` leaves the
+    pool's queue open in the worker itself, so nothing else would ever wake it."""
+    while os.getppid() == parent_pid:
+        time.sleep(every_s)
+    os._exit(0)
+
+
 def _init_worker(profile, generation, busy_until, nice: int) -> None:
+    threading.Thread(target=_exit_with, args=(os.getppid(),), name="gaitdeck-physics-parent", daemon=True).start()
     try:
         os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))
     except (AttributeError, OSError):  # not Linux, or not allowed: a plain nice

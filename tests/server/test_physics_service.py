@@ -112,3 +112,45 @@ def test_the_worker_pauses_while_the_dashboard_is_busy(profile):
         assert st.latency_ms["stage1"] >= 1400
     finally:
         svc.close()
+
+
+def test_the_worker_exits_when_the_server_is_killed(tmp_path):
+    """kill -9 of the process that owns the service: its worker goes too (it would block on the
+    pool's queue for ever)."""
+    import subprocess
+    import sys
+
+    code = ("import sys, time\n"
+            "from gaitdeck.kinematics.profile import default_profile\n"
+            "from gaitdeck.server.physics_service import PhysicsService\n"
+            "if __name__ == '__main__':\n"
+            "    svc = PhysicsService(default_profile())\n"
+            "    svc.follow(1, __import__('gaitdeck.gait.presets', fromlist=['x']).get_preset('march_in_place')"
+            ".model_dump(mode='json'))\n"
+            "    svc.wait_for(1, ('stage2', 'done'), timeout=60)\n"
+            "    print(*svc._pool._processes, flush=True)\n"
+            "    time.sleep(600)\n")
+    script = tmp_path / "owner.py"
+    script.write_text(code)
+    owner = subprocess.Popen([sys.executable, str(script)], stdout=subprocess.PIPE, text=True)
+    try:
+        workers = [int(p) for p in owner.stdout.readline().split()]
+        assert workers
+        owner.kill()
+        owner.wait(timeout=10)
+        deadline = time.monotonic() + 10
+        alive = workers
+        while alive and time.monotonic() < deadline:
+            alive = [p for p in alive if _running(p)]
+            time.sleep(0.1)
+        assert not alive, f"workers {alive} outlived their server"
+    finally:
+        owner.kill()
+
+
+def _running(pid: int) -> bool:
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except FileNotFoundError:
+        return False
