@@ -37,9 +37,9 @@ from .contact_events import ContactSchedule, contact_schedule
 from .errors import ParamsError, params_error_from_validation
 from .jsonable import to_jsonable
 from .params import GaitParams
-from .stencil import compose_planar, stencil_states
+from .stencil import stencil_states
 from .trajectory import LEGS, FeetTrajectory, cycle_times, feet_trajectory
-from .world import Footprint, footprints
+from .world import Footprint, WalkPlan, footprints, planar_compose, walk_plan
 
 __all__ = ["ARRAY_FIELDS", "AnalysisOptions", "GaitResult", "GaitWarning", "Summary", "analyze", "central_differences",
            "coerce_params", "robot_model"]
@@ -87,6 +87,8 @@ class GaitResult:
     contact_cop: np.ndarray  # (2, n, 2) [m] each foot's centre of pressure (world x-y), NaN off the ground
     phase_end_s: np.ndarray  # (E,) both ends of every contact phase with a foot down [s] (exact instants)
     phase_end_margins: np.ndarray  # (3, E) [m] multi-mass, LIPM, exact margins there, under the phase's contact
+    minimum_s: np.ndarray  # (R,) the margins' minima between samples [s] (exact instants, parabolic steps)
+    minimum_margins: np.ndarray  # (3, R) [m] multi-mass, LIPM, exact margins there
     joint_torques: np.ndarray  # (2, n, 6) [N m]
     available_torque: np.ndarray  # (2, n, 6) [N m] at the joint's speed
     joint_current: np.ndarray  # (2, n, 6) [A]
@@ -134,7 +136,7 @@ ARRAY_FIELDS = (
     "foot_pose_in_hip", "joint_angles", "joint_velocities", "joint_accelerations", "joint_limit_excess",
     "body_positions", "body_accelerations", "com", "com_acceleration", "zmp_lipm", "zmp_multimass", "zmp_exact", "support_hull", "margin_lipm",
     "margin_multimass", "margin_exact", "ground_force", "contact_share", "contact_cop", "joint_torques", "available_torque",
-    "joint_current", "phase_end_s", "phase_end_margins",
+    "joint_current", "phase_end_s", "phase_end_margins", "minimum_s", "minimum_margins",
 )
 
 
@@ -186,8 +188,9 @@ def analyze(params, profile: RobotProfile | None = None, options: AnalysisOption
     one = slice(k - 1, k + n + 1)  # samples -1 .. n, for the helpers that want one of padding
     feet = feet_trajectory(params, idx * dt)
     pos_w, yaw_w, contact_w = feet.position_in_walk, feet.yaw_in_walk, feet.contact
-    walk, feet_world_all, stance_w, (ds_slip, ds_slip_i) = _walk_cycle(feet, n, k)
     schedule = contact_schedule(params)
+    plan = walk_plan(params, schedule)
+    walk, feet_world_all, stance_w, (ds_slip, ds_slip_i) = _walk_cycle(plan, feet, idx * dt, k, n)
     pelvis, poses = _pelvis_and_foot_poses(walk, feet, params, model._hip_y)
     q, excess = solve_legs_ik(profile, poses, np.mod(idx * dt, period), LEGS)
     qpin, vpin, apin, dq, ddq = _rnea_inputs(model, pelvis, walk[:, 2], params.torso_pitch, q, k, dt)
@@ -205,13 +208,13 @@ def analyze(params, profile: RobotProfile | None = None, options: AnalysisOption
     step = options.derivative_step_s if options.derivative_step_s > 0 else k * dt
     exact_grid = abs(k * dt - step) <= 0.01 * step
     fix = _stencil_samples(contact_w, stance_w[inner], k, exact_grid)
-    grid_pins = _pins(_pin_legs(schedule, time[fix], stance_w[k + fix]), k + fix, walk, pos_w, yaw_w)
-    ends_s, ends_down, ends_pins = _phase_ends(schedule, contact_w, walk, pos_w, yaw_w, dt, k)
+    fix_phase = plan.phase_of(time[fix])[0]
+    ends_s, ends_phase = _phase_ends(schedule, plan)
     nf, ends_margins = fix.size, np.empty((3, 0))
     if nf + ends_s.size:
-        st = stencil_states(params, profile, model, np.concatenate([time[fix], ends_s]),
-                            np.concatenate([contact_w[:, k + fix], ends_down], axis=1),
-                            np.concatenate([grid_pins, ends_pins]), step)
+        phases = np.concatenate([fix_phase, ends_phase])
+        st = stencil_states(params, profile, model, plan, np.concatenate([time[fix], ends_s]), phases, step)
+        ends_down = plan.down[ends_phase].T
         vpin[fix], apin[fix], dq[:, fix], ddq[:, fix] = st.vpin[:nf], st.apin[:nf], st.dq[:, :nf], st.ddq[:, :nf]
         body_acc[fix], com_acc[fix] = st.body_acc[:nf], st.com_acc[:nf]
         if ends_s.size:
@@ -241,10 +244,13 @@ def analyze(params, profile: RobotProfile | None = None, options: AnalysisOption
 
     feet_walk = np.concatenate([pos_w[:, inner], yaw_w[:, inner, None]], axis=2)
     ends_at = np.mod(ends_s, period)
+    minima_s, minima_margins = _minima_between_samples(
+        np.stack([margin_m, margin_l, margin_x]), time, plan,
+        lambda t, ph: _exact_margins(params, profile, model, plan, t, ph, step))
     warnings, summary = judge(Cycle(
         params=params, profile=profile, options=options, time_s=time, dt_s=dt,
         derivative_step_s=k * dt if exact_grid else step, contact=contact, schedule=schedule,
-        phase_end_s=ends_at, phase_end_margins=ends_margins,
+        phase_end_s=ends_at, phase_end_margins=ends_margins, minimum_s=minima_s, minimum_margins=minima_margins,
         margin_multimass=margin_m, margin_lipm=margin_l, margin_exact=margin_x, joint_angles=q[:, inner],
         joint_velocities=dq, joint_limit_excess=excess[:, inner], joint_torques=torques, available_torque=avail,
         double_support_slip_m=ds_slip, double_support_slip_index=ds_slip_i, sole_corners=corners,
@@ -261,23 +267,25 @@ def analyze(params, profile: RobotProfile | None = None, options: AnalysisOption
         com_acceleration=com_acc, zmp_lipm=zmp_l, zmp_multimass=zmp_m, zmp_exact=zmp_x, support_hull=hull,
         margin_lipm=margin_l, margin_multimass=margin_m, margin_exact=margin_x, ground_force=force,
         contact_share=share, contact_cop=cop, phase_end_s=ends_at, phase_end_margins=ends_margins,
+        minimum_s=minima_s, minimum_margins=minima_margins,
         joint_torques=torques, available_torque=avail, joint_current=current,
         energy=energy, summary=summary, warnings=warnings, _hip_y=tuple(model._hip_y),
-        _footprint_args=(feet_world_all[:, one], contact_w[:, one], corners_local, dt, period, n),
+        _footprint_args=(plan, time, feet_world, corners_local),
     )
 
 
-def _walk_cycle(feet: FeetTrajectory, n: int, k: int):
-    """World integration over the window (the rule of gait/world.py), the cycle extended by
-    periodicity so a double support that straddles t = 0 or the end is handled from its real
-    start and end: walk (m, 3), feet_world (2, m, 4), stance (m,), (worst double-support
-    slip [m], its sample)."""
+def _walk_cycle(plan: WalkPlan, feet: FeetTrajectory, times_s: np.ndarray, k: int, n: int):
+    """The walking frame over the window (the law of gait/world.py) and what follows from it:
+    walk (m, 3), feet_world (2, m, 4), stance (m,), (worst double-support slip over samples
+    0..n-1 [m], its sample)."""
     pos_w = feet.position_in_walk
     planar = np.concatenate([pos_w[..., :2], feet.yaw_in_walk[..., None]], axis=2)
-    walk, feet_world, stance, slip = _kernels.walk_cycle(
-        np.ascontiguousarray(planar), np.ascontiguousarray(feet.contact).view(np.uint8),
-        np.ascontiguousarray(pos_w[..., 2]), n, k)
-    return walk, feet_world, stance, (float(slip[0]), int(slip[1]))
+    walk = plan.walk_at(times_s, feet_in_walk=planar)
+    feet_xy_yaw = planar_compose(walk[None], planar)
+    feet_world = np.concatenate([feet_xy_yaw[..., :2], pos_w[..., 2:3], feet_xy_yaw[..., 2:3]], axis=2)
+    slip = plan.double_support_slip(times_s[k:k + n], planar[:, k:k + n])
+    worst = int(np.argmax(slip))
+    return walk, np.ascontiguousarray(feet_world), plan.stance_at(times_s), (float(slip[worst]), worst)
 
 
 def _stencil_samples(contact_w: np.ndarray, stance: np.ndarray, k: int, exact_grid: bool) -> np.ndarray:
@@ -292,53 +300,83 @@ def _stencil_samples(contact_w: np.ndarray, stance: np.ndarray, k: int, exact_gr
     return np.flatnonzero(straddles & (stance >= 0))
 
 
-def _pin_legs(schedule: ContactSchedule, times: np.ndarray, older: np.ndarray) -> np.ndarray:
-    """The foot a stencil is pinned to: the stance foot; in double support the older one in its
-    first half and the newer one in its second (the grid's blend moves from one to the other)."""
-    piece = np.searchsorted(schedule.start_s, times, side="right") - 1
-    both = schedule.down[piece].all(axis=1)
-    late = times > (schedule.start_s[piece] + schedule.end_s[piece]) / 2
-    return np.where(both & late, 1 - older, older)
+def _phase_ends(schedule: ContactSchedule, plan: WalkPlan) -> tuple[np.ndarray, np.ndarray]:
+    """Both ends of every contact piece with a foot down, each under the law of the phase it
+    belongs to (the limit from inside the phase): times (E,) [s] and the plan's phase (E,)."""
+    keep = schedule.down.any(axis=1)
+    times = np.stack([schedule.start_s[keep], schedule.end_s[keep]], axis=1).ravel()
+    phase = np.repeat(plan.phase_of((schedule.start_s[keep] + schedule.end_s[keep]) / 2)[0], 2)
+    return times, phase
 
 
-def _pins(leg: np.ndarray, window_index: np.ndarray, walk: np.ndarray, pos_w: np.ndarray, yaw_w: np.ndarray):
-    """(Q, 4): the stance foot and its world pose (x, y, yaw) at window samples: W o foot."""
-    foot = np.stack([pos_w[leg, window_index, 0], pos_w[leg, window_index, 1], yaw_w[leg, window_index]], axis=-1)
-    return np.concatenate([leg[:, None].astype(float), compose_planar(walk[window_index], foot)], axis=1)
+def _exact_margins(params: GaitParams, profile: RobotProfile, model: RobotModel, plan: WalkPlan,
+                   times_s: np.ndarray, phase: np.ndarray, step_s: float) -> np.ndarray:
+    """(3, Q) multi-mass, LIPM and exact margins [m] at ``times_s`` under each ``phase``'s law."""
+    st = stencil_states(params, profile, model, plan, times_s, phase, step_s)
+    return _support(st.feet_world, profile.sole_corners_in_foot(), plan.down[phase].T,
+                    np.stack([st.zmp_multimass, st.zmp_lipm, st.zmp_exact]))[2]
 
 
-def _phase_ends(schedule: ContactSchedule, contact_w: np.ndarray, walk: np.ndarray, pos_w: np.ndarray,
-                yaw_w: np.ndarray, dt: float, k: int):
-    """Both ends of every contact phase with a foot down, each under its phase's law: times
-    (E,) [s], feet down (2, E) and the pinned stance foot (E, 4) (the foot alone on the ground,
-    or in double support the one that was down before), its pose from the nearest sample of
-    the window where it is down (a foot never down on the grid has none: those ends are left
-    out; the support check fails such a gait for its flight)."""
-    times, down, legs, where = [], [], [], []
-    m = contact_w.shape[1]
-    down_at = [np.flatnonzero(contact_w[leg]) for leg in (0, 1)]
-    for p in range(len(schedule.start_s)):
-        d = schedule.down[p]
-        if not d.any():
-            continue
-        before = schedule.down[p - 1]
-        older = int(np.argmax(before)) if before.sum() == 1 else 0
-        # single support: the foot down; double: the grid's blend starts on the older foot's
-        # constraint and ends on the newer one's, so each end is pinned where the grid's W is
-        ends = [(schedule.start_s[p], older), (schedule.end_s[p], 1 - older)] if d.all() else \
-            [(schedule.start_s[p], int(np.argmax(d))), (schedule.end_s[p], int(np.argmax(d)))]
-        for t, leg in ends:
-            if not down_at[leg].size:  # a contact shorter than a sample, never on the grid: no pose to pin
-                continue
-            near = min(max(int(round(t / dt)) + k, 0), m - 1)
-            times.append(t)
-            down.append(d)
-            legs.append(leg)
-            where.append(int(down_at[leg][np.argmin(np.abs(down_at[leg] - near))]))
-    if not times:
-        return np.empty(0), np.zeros((2, 0), dtype=bool), np.empty((0, 4))
-    return (np.array(times), np.array(down).T,
-            _pins(np.array(legs), np.array(where), walk, pos_w, yaw_w))
+#: local minima of each margin refined between samples, the lowest first; two parabolic steps
+MINIMA_PER_MARGIN, MINIMUM_STEPS = 2, 1
+
+
+def _minima_between_samples(margins: np.ndarray, time: np.ndarray, plan: WalkPlan, evaluate):
+    """The margins' lowest local minima on the grid, moved to where they really are between the
+    samples by successive parabolic interpolation, each point evaluated exactly (``evaluate``
+    (times, phases) -> (3, Q), the stencil). Only a minimum whose two neighbours lie in its own
+    contact phase is refined (one at a phase end is evaluated there already). Returns the
+    instants (R,) [s] and all three margins there (3, R); a refined point that is worse than
+    its sample is harmless: the summary takes the least of all."""
+    n = time.shape[0]
+    phase = plan.phase_of(time)[0]
+    prev, nxt = np.roll(np.arange(n), 1), np.roll(np.arange(n), -1)
+    same = (phase[prev] == phase) & (phase[nxt] == phase) & plan.down[phase].any(axis=1)
+    picked, which = [], []
+    for r, row in enumerate(margins):
+        local = np.flatnonzero(same & (row <= row[prev]) & (row < row[nxt]) & np.isfinite(row))
+        lowest = local[np.argsort(row[local])][:MINIMA_PER_MARGIN].tolist()
+        picked += lowest
+        which += [r] * len(lowest)
+    if not picked:
+        return np.empty(0), np.empty((3, 0))
+    centre, which = np.array(picked), np.array(which)
+    dt = time[1] - time[0]
+    pts_t = np.stack([time[centre] - dt, time[centre], time[centre] + dt], axis=1)  # (R, 3)
+    pts_f = np.stack([margins[which, prev[centre]], margins[which, centre], margins[which, nxt[centre]]], axis=1)
+    lo, hi = pts_t[:, 0].copy(), pts_t[:, 2].copy()
+    out_t, out_m = [], []
+    for _ in range(MINIMUM_STEPS):
+        t_new = np.clip(parabola_vertex(pts_t, pts_f), lo, hi)
+        m_new = evaluate(t_new, phase[centre])
+        out_t.append(t_new)
+        out_m.append(m_new)
+        f_new = m_new[which, np.arange(which.size)]
+        # keep the new point and its two nearest of the three
+        pts_t, pts_f = _bracket(pts_t, pts_f, t_new, f_new)
+    return np.mod(np.concatenate(out_t), plan.period_s), np.concatenate(out_m, axis=1)
+
+
+def parabola_vertex(t: np.ndarray, f: np.ndarray) -> np.ndarray:
+    """(R,) the abscissa of the vertex of the parabola through three points (R, 3) each
+    (the middle one when they are collinear)."""
+    (t0, t1, t2), (f0, f1, f2) = t.T, f.T
+    num = (t1 - t0) ** 2 * (f1 - f2) - (t1 - t2) ** 2 * (f1 - f0)
+    den = (t1 - t0) * (f1 - f2) - (t1 - t2) * (f1 - f0)
+    ok = np.abs(den) > 1e-300
+    return np.where(ok, t1 - 0.5 * num / np.where(ok, den, 1.0), t1)
+
+
+def _bracket(t: np.ndarray, f: np.ndarray, t_new: np.ndarray, f_new: np.ndarray):
+    """Three points (R, 3) sorted in time around the lowest of the four (the old three and the new)."""
+    at = np.concatenate([t, t_new[:, None]], axis=1)
+    af = np.concatenate([f, f_new[:, None]], axis=1)
+    order = np.argsort(at, axis=1)
+    at, af = np.take_along_axis(at, order, 1), np.take_along_axis(af, order, 1)
+    best = np.clip(np.argmin(af, axis=1), 1, 2)
+    take = best[:, None] + np.array([-1, 0, 1])
+    take = np.minimum(take, 3)
+    return np.take_along_axis(at, take, 1), np.take_along_axis(af, take, 1)
 
 
 def _pelvis_and_foot_poses(walk: np.ndarray, feet: FeetTrajectory, params: GaitParams, hip_y: np.ndarray):

@@ -101,6 +101,8 @@ class Cycle:
     schedule: ContactSchedule  # the exact contact schedule (gait/contact_events.py)
     phase_end_s: np.ndarray  # (E,) both ends of every contact phase with a foot down [s]
     phase_end_margins: np.ndarray  # (3, E) multi-mass, LIPM, exact margins there, under the phase's contact [m]
+    minimum_s: np.ndarray  # (R,) the margins' minima between samples [s]
+    minimum_margins: np.ndarray  # (3, R) the three margins there [m]
     margin_multimass: np.ndarray  # (n,) [m], inside positive
     margin_lipm: np.ndarray
     margin_exact: np.ndarray
@@ -170,12 +172,12 @@ def _first_true(mask: np.ndarray) -> int:
 
 def support(c: Cycle) -> Verdict:
     """Some foot on the ground, and the multi-mass ZMP (Eq. 4.3) inside the support polygon:
-    over the samples and at both ends of every contact phase (exact instants, so the minimum
-    does not depend on the sample rate)."""
+    over the samples, at both ends of every contact phase and at the minima between samples
+    (exact instants, so the minimum does not depend on the sample rate)."""
     time, thr = c.time_s, c.options.zmp_margin_threshold_m
-    margins = np.concatenate([np.stack([c.margin_multimass, c.margin_lipm, c.margin_exact]), c.phase_end_margins],
-                             axis=1)
-    when = np.concatenate([time, c.phase_end_s])
+    margins = np.concatenate([np.stack([c.margin_multimass, c.margin_lipm, c.margin_exact]), c.phase_end_margins,
+                              c.minimum_margins], axis=1)
+    when = np.concatenate([time, c.phase_end_s, c.minimum_s])
     worst_i = np.argmin(margins, axis=1).tolist()
     (mm, mm_t), (ml, ml_t), (mx, mx_t) = ((float(arr[i]), float(when[i])) for arr, i in zip(margins, worst_i))
     sched = c.schedule

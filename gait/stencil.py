@@ -8,10 +8,11 @@ acceleration spike of (lift speed) / h, and how much of it a sample sees depends
 the samples fall: the ZMP and the margins near a support exchange would then depend on the
 sample rate. Here every stencil point is evaluated with the contact of its centre: a foot
 down at the centre stays on the ground (z = 0), a foot up follows its unclipped z sum, and
-the walking frame is pinned to the centre's stance foot (W = F o foot^-1, the single-support
-rule of :mod:`gait.world`; in double support without slip both feet give the same W). So
+the walking frame follows the law of the centre's phase (:mod:`gait.world`: the stance foot
+pinned, or the double support's hand-over in time), continued beyond the phase's ends. So
 the stencil differentiates the smooth motion of the contact phase the centre belongs to,
-with the step h whatever the sample spacing. (A touchdown's speed is checked on its own.)
+with the step h whatever the sample spacing; at a phase's end it gives the limit from
+inside the phase. (A touchdown's speed is checked on its own.)
 """
 
 from __future__ import annotations
@@ -28,15 +29,9 @@ from ..kinematics.robot_model import RobotModel
 from ..kinematics.zmp import GRAVITY, zmp_from_wrench, zmp_lipm
 from .params import GaitParams
 from .trajectory import LEGS, feet_trajectory
+from .world import WalkPlan, planar_compose
 
-__all__ = ["StencilStates", "compose_planar", "stencil_states"]
-
-
-def compose_planar(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """a o b for planar poses (..., 3) = (x, y, yaw)."""
-    c, s = np.cos(a[..., 2]), np.sin(a[..., 2])
-    return np.stack([a[..., 0] + c * b[..., 0] - s * b[..., 1], a[..., 1] + s * b[..., 0] + c * b[..., 1],
-                     a[..., 2] + b[..., 2]], axis=-1)
+__all__ = ["StencilStates", "stencil_states"]
 
 
 @dataclass(frozen=True)
@@ -68,27 +63,19 @@ class StencilStates:
     tau: np.ndarray
 
 
-def stencil_states(params: GaitParams, profile: RobotProfile, model: RobotModel, centre_s: np.ndarray,
-                   down: np.ndarray, pin: np.ndarray, step_s: float) -> StencilStates:
-    """The state at the instants ``centre_s`` (Q,) [s] under each centre's contact law.
-
-    down: (2, Q) bool, the feet on the ground at each centre; pin: (Q, 4) the centre's stance
-    foot (0 right, 1 left) and its world pose (x, y, yaw) [m, rad]; step_s: h [s].
-    """
+def stencil_states(params: GaitParams, profile: RobotProfile, model: RobotModel, plan: WalkPlan,
+                   centre_s: np.ndarray, phase: np.ndarray, step_s: float) -> StencilStates:
+    """The state at the instants ``centre_s`` (Q,) [s], each under the contact law of its
+    ``phase`` (Q,) of ``plan`` (its feet down, its walking-frame law); step_s: h [s]."""
     count = centre_s.shape[0]
     times = (centre_s[:, None] + np.array([-step_s, 0.0, step_s])).ravel()  # (3Q,) t-h, t, t+h per centre
     feet = feet_trajectory(params, times)
+    law = np.repeat(phase, 3)
     pos = feet.position_in_walk.copy()
-    pos[..., 2] = np.where(np.repeat(down, 3, axis=1), 0.0, feet.raw_lift)  # the centre's law at every point
+    pos[..., 2] = np.where(plan.down[law].T, 0.0, feet.raw_lift)  # the centre's law at every point
     yaw = feet.yaw_in_walk
-    leg = np.repeat(pin[:, 0].astype(int), 3)
-    rows = np.arange(3 * count)
-    foot = np.stack([pos[leg, rows, 0], pos[leg, rows, 1], yaw[leg, rows]], axis=1)
-    fixed = np.repeat(pin[:, 1:], 3, axis=0)  # W o foot = F  =>  W = F o foot^-1
-    th = fixed[:, 2] - foot[:, 2]
-    c, s = np.cos(th), np.sin(th)
-    walk = np.ascontiguousarray(np.stack([fixed[:, 0] - (c * foot[:, 0] - s * foot[:, 1]),
-                                          fixed[:, 1] - (s * foot[:, 0] + c * foot[:, 1]), th], axis=1))
+    planar_all = np.concatenate([pos[..., :2], yaw[..., None]], axis=2)
+    walk = np.ascontiguousarray(plan.walk_at(times, phase=law, feet_in_walk=planar_all))
     pelvis = np.empty((3 * count, 4, 4))
     poses = np.empty((2, 3 * count, 4, 4))
     _kernels.pelvis_and_foot_poses(walk, np.ascontiguousarray(pos), np.ascontiguousarray(yaw), params.hip_height,
@@ -111,7 +98,7 @@ def stencil_states(params: GaitParams, profile: RobotProfile, model: RobotModel,
     pelvis_c = pelvis[centre]
     force, moment_p = ground_wrench(tau[:, :6], pelvis_c)
     wrench_o = np.concatenate([force, moment_p + cross(pelvis_c[:, :3, 3], force)], axis=1)
-    planar = compose_planar(walk[centre][None], np.stack([pos[:, centre, 0], pos[:, centre, 1], yaw[:, centre]], axis=2))
+    planar = planar_compose(walk[centre][None], planar_all[:, centre])
     feet_world = np.concatenate([planar[..., :2], pos[:, centre, 2:3], planar[..., 2:3]], axis=2)
     return StencilStates(pelvis=pelvis_c, feet_world=np.ascontiguousarray(feet_world), bodies=bodies[centre],
                          body_acc=body_acc, com=com, com_acc=com_acc, qpin=qpin, vpin=vpin, apin=apin,

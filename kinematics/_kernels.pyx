@@ -4,20 +4,20 @@
 Kinematics: ``leg_ik_principal`` (the principal branch of section 2.2, ``leg_ik._branches``
 with no flips), ``dh_frames`` (Eq. 2.1-2.9, ``leg_fk.leg_frames_in_hip``), ``body_positions``
 (the masses of Fig. 5.1), ``rnea_inputs`` (pinocchio's q, v, a by central differences).
-Gait: ``walk_cycle`` (world integration, gait/world.py), ``pelvis_and_foot_poses``
+Gait: ``pelvis_and_foot_poses``
 (``gait.world.pelvis_and_foot_poses``), ``feet_stats`` and ``joint_load_stats`` (one pass each
 for the checks of gait/checks.py). Support and dynamics: ``sole_corners``, ``support_margins``,
 ``quad_distance``, ``zmp_multimass`` (Eq. 4.3), ``contact_split`` and ``leg_torques`` (the
 rule of kinematics/dynamics.py). The tests compare each with a numpy form (in the package
 where the product uses it, else in tests/gait/references.py or tests/kinematics/references.py).
 
-Arrays are C-contiguous float64; shapes are given per function. ``walk_cycle``, ``leg_torques``
-and ``rnea_inputs`` return their outputs; the others write into the arrays they are given.
-No Python objects are touched inside the loops. One module of ~820 lines: one extension to
-build, and the loops share their inline helpers (planar poses, hulls, distances).
+Arrays are C-contiguous float64; shapes are given per function. ``leg_torques`` and
+``rnea_inputs`` return their outputs; the others write into the arrays they are given.
+No Python objects are touched inside the loops. One module of ~710 lines: one extension to
+build, and the loops share their inline helpers (hulls, distances, soles).
 """
 
-from libc.math cimport sin, cos, atan2, asin, acos, sqrt, fabs, hypot, INFINITY, NAN, M_PI
+from libc.math cimport sin, cos, atan2, asin, acos, sqrt, fabs, fmax, fmin, hypot, INFINITY, NAN, M_PI
 
 
 cdef inline double _clip(double x, double lo, double hi) nogil:
@@ -351,204 +351,6 @@ def feet_stats(const double[:, :, :, ::1] corners, const double[:, ::1] lift, do
                         value[4] = vz; where[4] = leg; where[5] = s
 
 
-cdef inline void _compose(double ax, double ay, double ath, double bx, double by, double bth, double* o) nogil:
-    cdef double c = cos(ath), s = sin(ath)
-    o[0] = ax + c * bx - s * by
-    o[1] = ay + s * bx + c * by
-    o[2] = ath + bth
-
-
-cdef inline void _compose_inv(double ax, double ay, double ath, double bx, double by, double bth, double* o) nogil:
-    """a o b^-1 for planar poses."""
-    cdef double c = cos(bth), s = sin(bth)
-    cdef double ix = -c * bx - s * by, iy = s * bx - c * by
-    _compose(ax, ay, ath, ix, iy, -bth, o)
-
-
-cdef void _integrate(const double[:, :, ::1] feet, const signed char[::1] code, const long[::1] stance,
-                     Py_ssize_t first, double[:, ::1] walk) noexcept nogil:
-    """The walking frame's world pose with stance feet pinned (loop form of references.integrate_world).
-
-    feet: (2, M, 3) foot poses (x, y, yaw) in the walking frame; code: (M,) contact code
-    (1 right, 2 left, 3 both, 0 none); stance: (M,) the older foot in double support;
-    walk: (M, 3) out, starting from the identity at ``first`` (samples before it copy it).
-    Single support: W = F o foot^-1. Double support: smoothstep hand-over from the old foot's
-    constraint to the new one's over the run. Flight: constant velocity.
-    """
-    cdef Py_ssize_t m = code.shape[0], s = first, e, i, leg, old, new
-    cdef double cur[3], pin_r[3], pin_l[3], wo[3], wn[3], vel[3], d
-    cdef bint has_r = False, has_l = False
-    cdef double* pinned
-    cdef double w, frac
-    cdef int c
-    cur[0] = 0.0; cur[1] = 0.0; cur[2] = 0.0
-    while s < m:
-        c = code[s]
-        e = s + 1
-        while e < m and code[e] == c:
-            e += 1
-        if c == 0:
-            if s - first >= 2:
-                for i in range(3):
-                    vel[i] = walk[s - 1, i] - walk[s - 2, i]
-            else:
-                vel[0] = 0.0; vel[1] = 0.0; vel[2] = 0.0
-            for i in range(s, e):
-                walk[i, 0] = cur[0] + vel[0] * (i - s)
-                walk[i, 1] = cur[1] + vel[1] * (i - s)
-                walk[i, 2] = cur[2] + vel[2] * (i - s)
-            for i in range(3):
-                cur[i] = walk[e - 1, i] + vel[i]
-            has_r = False; has_l = False
-        elif c == 1 or c == 2:
-            leg = c - 1
-            if leg == 0:
-                if not has_r:
-                    _compose(cur[0], cur[1], cur[2], feet[0, s, 0], feet[0, s, 1], feet[0, s, 2], pin_r); has_r = True
-                has_l = False
-                pinned = pin_r
-            else:
-                if not has_l:
-                    _compose(cur[0], cur[1], cur[2], feet[1, s, 0], feet[1, s, 1], feet[1, s, 2], pin_l); has_l = True
-                has_r = False
-                pinned = pin_l
-            for i in range(s, e):
-                _compose_inv(pinned[0], pinned[1], pinned[2], feet[leg, i, 0], feet[leg, i, 1], feet[leg, i, 2], wo)
-                walk[i, 0] = wo[0]; walk[i, 1] = wo[1]; walk[i, 2] = wo[2]
-            if e < m:
-                _compose_inv(pinned[0], pinned[1], pinned[2], feet[leg, e, 0], feet[leg, e, 1], feet[leg, e, 2], cur)
-        else:
-            old = stance[s]
-            new = 1 - old
-            if not has_r:
-                _compose(cur[0], cur[1], cur[2], feet[0, s, 0], feet[0, s, 1], feet[0, s, 2], pin_r); has_r = True
-            if not has_l:
-                _compose(cur[0], cur[1], cur[2], feet[1, s, 0], feet[1, s, 1], feet[1, s, 2], pin_l); has_l = True
-            for i in range(s, e + 1 if e < m else e):
-                if old == 0:
-                    _compose_inv(pin_r[0], pin_r[1], pin_r[2], feet[0, i, 0], feet[0, i, 1], feet[0, i, 2], wo)
-                    _compose_inv(pin_l[0], pin_l[1], pin_l[2], feet[1, i, 0], feet[1, i, 1], feet[1, i, 2], wn)
-                else:
-                    _compose_inv(pin_l[0], pin_l[1], pin_l[2], feet[1, i, 0], feet[1, i, 1], feet[1, i, 2], wo)
-                    _compose_inv(pin_r[0], pin_r[1], pin_r[2], feet[0, i, 0], feet[0, i, 1], feet[0, i, 2], wn)
-                frac = _clip((i - s + 1.0) / (e - s + 1.0), 0.0, 1.0)
-                w = frac * frac * (3.0 - 2.0 * frac)
-                d = wn[2] - wo[2]
-                while d > M_PI:
-                    d -= 2.0 * M_PI
-                while d < -M_PI:
-                    d += 2.0 * M_PI
-                if i < e:
-                    walk[i, 0] = wo[0] + w * (wn[0] - wo[0])
-                    walk[i, 1] = wo[1] + w * (wn[1] - wo[1])
-                    walk[i, 2] = wo[2] + w * d
-                else:
-                    cur[0] = wo[0] + w * (wn[0] - wo[0])
-                    cur[1] = wo[1] + w * (wn[1] - wo[1])
-                    cur[2] = wo[2] + w * d
-            if old == 0:
-                has_r = False
-            else:
-                has_l = False
-        s = e
-    for i in range(first):
-        walk[i, 0] = walk[first, 0]; walk[i, 1] = walk[first, 1]; walk[i, 2] = walk[first, 2]
-
-
-def walk_cycle(const double[:, :, ::1] planar, const unsigned char[:, ::1] contact, const double[:, ::1] lift,
-               Py_ssize_t n, Py_ssize_t k):
-    """World integration of one cycle sampled over -k .. n+k-1 (a window of m = n + 2k).
-
-    planar: (2, m, 3) feet (x, y, yaw) in the walking frame; contact: (2, m); lift: (2, m).
-    The cycle is extended by periodicity to samples -n-k .. 2n+k-1 so that the double
-    support at either end of the window is resolved from its real start and end (no copy:
-    sample j reads window index j + k inside the window, (j mod n) + k outside). Then:
-    stance schedule (the older foot in double support), integration from the last single
-    support before t = 0 (_integrate), re-origin so the walking frame is the identity at
-    t = 0, feet in the world, and the largest relative foot motion in double support over
-    samples 0..n-1 (references.double_support_slip_track). Returns walk (m, 3), feet_world
-    (2, m, 4), stance (m,) and slip = [largest slip, its sample].
-    """
-    cdef Py_ssize_t m = planar.shape[1], E = 3 * n + 2 * k, e, j, w, leg, first = -1, ds_start = 0
-    cdef long td0 = -1, td1 = -1
-    cdef bint c0, c1, p0 = False, p1 = False, pboth = False
-    cdef double c, s_, x0, y0, th0, bx, by, rx, ry, d, best = 0.0
-    cdef long best_i = 0
-    import numpy as np
-    feet_e = np.empty((2, E, 3))
-    code_e = np.empty(E, dtype=np.int8)
-    stance_e = np.empty(E, dtype=np.int64)
-    walk_e = np.empty((E, 3))
-    walk_a, feet_world_a, stance_a, slip_a = np.empty((m, 3)), np.empty((2, m, 4)), np.empty(m, dtype=np.int64), np.empty(2)
-    cdef double[:, ::1] walk = walk_a
-    cdef double[:, :, ::1] feet_world = feet_world_a
-    cdef long[::1] stance_out = stance_a
-    cdef double[::1] slip = slip_a
-    cdef double[:, :, ::1] fe = feet_e
-    cdef signed char[::1] ce = code_e
-    cdef long[::1] se = stance_e
-    cdef double[:, ::1] we = walk_e
-    with nogil:
-        for e in range(E):
-            j = e - n - k
-            w = j + k if (j >= -k and j < n + k) else (j % n + n) % n + k
-            for leg in range(2):
-                fe[leg, e, 0] = planar[leg, w, 0]; fe[leg, e, 1] = planar[leg, w, 1]; fe[leg, e, 2] = planar[leg, w, 2]
-            c0 = contact[0, w] != 0
-            c1 = contact[1, w] != 0
-            ce[e] = (1 if c0 else 0) + (2 if c1 else 0)
-            if c0 and not p0:
-                td0 = e
-            if c1 and not p1:
-                td1 = e
-            if c0 and c1:
-                se[e] = 0 if td0 <= td1 else 1
-            elif c0:
-                se[e] = 0
-            elif c1:
-                se[e] = 1
-            else:
-                se[e] = -1
-            if (c0 != c1) and e <= n:
-                first = e
-            p0 = c0; p1 = c1
-        if first < 0:
-            first = n
-        _integrate(fe, ce, se, first, we)
-        # re-origin: W0^-1 o W for the window samples e = n .. n+m-1 (j = -k .. n+k-1)
-        x0 = we[n + k, 0]; y0 = we[n + k, 1]; th0 = we[n + k, 2]
-        c = cos(th0); s_ = sin(th0)
-        for w in range(m):
-            e = n + w
-            bx = we[e, 0] - x0; by = we[e, 1] - y0
-            walk[w, 0] = c * bx + s_ * by
-            walk[w, 1] = -s_ * bx + c * by
-            walk[w, 2] = we[e, 2] - th0
-            stance_out[w] = se[e]
-        for leg in range(2):
-            for w in range(m):
-                c = cos(walk[w, 2]); s_ = sin(walk[w, 2])
-                feet_world[leg, w, 0] = walk[w, 0] + c * planar[leg, w, 0] - s_ * planar[leg, w, 1]
-                feet_world[leg, w, 1] = walk[w, 1] + s_ * planar[leg, w, 0] + c * planar[leg, w, 1]
-                feet_world[leg, w, 2] = lift[leg, w]
-                feet_world[leg, w, 3] = walk[w, 2] + planar[leg, w, 2]
-        # relative foot motion since the current double support began, worst over 0..n-1
-        for e in range(E):
-            c0 = ce[e] == 3
-            if c0 and not pboth:
-                ds_start = e
-            pboth = c0
-            if c0 and e >= n + k and e < 2 * n + k:
-                rx = (fe[0, e, 0] - fe[1, e, 0]) - (fe[0, ds_start, 0] - fe[1, ds_start, 0])
-                ry = (fe[0, e, 1] - fe[1, e, 1]) - (fe[0, ds_start, 1] - fe[1, ds_start, 1])
-                d = sqrt(rx * rx + ry * ry)
-                if d > best:
-                    best = d; best_i = e - n - k
-        slip[0] = best
-        slip[1] = best_i
-    return walk_a, feet_world_a, stance_a, slip_a
-
-
 def pelvis_and_foot_poses(const double[:, ::1] walk, const double[:, :, ::1] feet_in_walk, const double[:, ::1] feet_yaw,
                           double hip_height, double torso_pitch, const double[::1] hip_y,
                           double[:, :, ::1] pelvis, double[:, :, :, ::1] poses):
@@ -769,6 +571,100 @@ cdef inline void _clip_to_sole(const double[:, :, ::1] feet, const double[::1] b
     out[1] = feet[leg, s, 1] + sn * lx + c * ly
 
 
+
+ctypedef struct _Sole:
+    # one foot's sole rectangle: its frame's origin and yaw (cos, sin) in the world, and its
+    # bounds in that frame (x min, x max, y min, y max)
+    double x, y, c, s
+    double box[4]
+
+
+cdef inline _Sole _sole_of(const double[:, :, ::1] feet, const double[::1] box, Py_ssize_t leg, Py_ssize_t s) nogil:
+    cdef _Sole out
+    cdef int i
+    out.x = feet[leg, s, 0]; out.y = feet[leg, s, 1]; out.c = cos(feet[leg, s, 3]); out.s = sin(feet[leg, s, 3])
+    for i in range(4):
+        out.box[i] = box[i]
+    return out
+
+
+cdef inline bint _ray_in_sole(const _Sole* sole, const double* z, double ux, double uy, double* t_in,
+                              double* t_out) nogil:
+    """The chord [t_in, t_out] (t >= 0) of the ray z + t u inside the sole (slab method in the
+    foot frame); False when the ray misses it."""
+    cdef double o[2], d[2]
+    cdef double lo = 0.0, hi = INFINITY, a, b, tmp
+    cdef int axis
+    o[0] = sole.c * (z[0] - sole.x) + sole.s * (z[1] - sole.y)
+    o[1] = -sole.s * (z[0] - sole.x) + sole.c * (z[1] - sole.y)
+    d[0] = sole.c * ux + sole.s * uy
+    d[1] = -sole.s * ux + sole.c * uy
+    for axis in range(2):
+        if fabs(d[axis]) < 1e-15:
+            if o[axis] < sole.box[2 * axis] - 1e-12 or o[axis] > sole.box[2 * axis + 1] + 1e-12:
+                return False
+            continue
+        a = (sole.box[2 * axis] - o[axis]) / d[axis]
+        b = (sole.box[2 * axis + 1] - o[axis]) / d[axis]
+        if a > b:
+            tmp = a; a = b; b = tmp
+        lo = fmax(lo, a); hi = fmin(hi, b)
+    if lo > hi + 1e-12:
+        return False
+    t_in[0] = lo; t_out[0] = fmax(lo, hi)
+    return True
+
+
+cdef inline bint _sole_cone(const _Sole* sole, const double* z, double rx, double ry, double* lo, double* hi) nogil:
+    """The angles [lo, hi] (from the unit direction r, counter-clockwise) under which the sole
+    is seen from z: the whole turn when z is on it; False when the sole lies across the
+    direction opposite r (no cone about r)."""
+    cdef double lx, ly, wx, wy, ang
+    cdef int i
+    lx = sole.c * (z[0] - sole.x) + sole.s * (z[1] - sole.y)
+    ly = -sole.s * (z[0] - sole.x) + sole.c * (z[1] - sole.y)
+    if sole.box[0] <= lx <= sole.box[1] and sole.box[2] <= ly <= sole.box[3]:
+        lo[0] = -M_PI; hi[0] = M_PI
+        return True
+    lo[0] = INFINITY; hi[0] = -INFINITY
+    for i in range(4):
+        lx = sole.box[0] if i % 3 == 0 else sole.box[1]
+        ly = sole.box[2] if i < 2 else sole.box[3]
+        wx = sole.x + sole.c * lx - sole.s * ly - z[0]
+        wy = sole.y + sole.s * lx + sole.c * ly - z[1]
+        ang = atan2(rx * wy - ry * wx, rx * wx + ry * wy)
+        lo[0] = fmin(lo[0], ang); hi[0] = fmax(hi[0], ang)
+    return hi[0] - lo[0] < M_PI
+
+
+cdef inline bint _split_through(const _Sole* sole0, const _Sole* sole1, const double* z, const double* want0,
+                                const double* want1, double* p0, double* p1, double* lam) nogil:
+    """A split that puts the ZMP z exactly on the segment p0 p1 with each end in its own sole:
+    the segment through z whose direction is nearest the wanted one (want0 - want1), each end
+    the point of its sole's chord nearest the wanted centre of pressure. False when no line
+    through z meets both soles on either side of it (z outside their hull)."""
+    cdef double rx = want0[0] - want1[0], ry = want0[1] - want1[1], r = sqrt(rx * rx + ry * ry)
+    cdef double lo0, hi0, lo1, hi1, lo, hi, th, ux, uy, a_in, a_out, b_in, b_out, ta, tb
+    if r <= 0.0:
+        return False
+    rx /= r; ry /= r
+    if not _sole_cone(sole0, z, rx, ry, &lo0, &hi0) or not _sole_cone(sole1, z, -rx, -ry, &lo1, &hi1):
+        return False
+    lo = fmax(lo0, lo1); hi = fmin(hi0, hi1)
+    if lo > hi:
+        return False
+    th = _clip(0.0, lo, hi)
+    ux = cos(th) * rx - sin(th) * ry; uy = sin(th) * rx + cos(th) * ry
+    if not _ray_in_sole(sole0, z, ux, uy, &a_in, &a_out) or not _ray_in_sole(sole1, z, -ux, -uy, &b_in, &b_out):
+        return False
+    ta = _clip((want0[0] - z[0]) * ux + (want0[1] - z[1]) * uy, a_in, a_out)
+    tb = _clip(-((want1[0] - z[0]) * ux + (want1[1] - z[1]) * uy), b_in, b_out)
+    p0[0] = z[0] + ta * ux; p0[1] = z[1] + ta * uy
+    p1[0] = z[0] - tb * ux; p1[1] = z[1] - tb * uy
+    lam[0] = tb / (ta + tb) if ta + tb > 0.0 else 0.5
+    return True
+
+
 def contact_split(const double[:, ::1] zmp, const double[:, :, ::1] feet, const double[::1] box,
                   const double[:, :, ::1] centers, const unsigned char[:, ::1] contact, double[:, ::1] share,
                   double[:, :, ::1] cop):
@@ -779,7 +675,8 @@ def contact_split(const double[:, ::1] zmp, const double[:, :, ::1] feet, const 
     zmp: (N, 2) of the whole wrench; feet: (2, N, 4) x, y, z, yaw; box: the sole rectangle in
     the foot frame (x min, x max, y min, y max); centers: (2, N, 2) sole centres."""
     cdef Py_ssize_t s, leg, n = zmp.shape[0]
-    cdef double dx, dy, dd, lam, zx, zy, ex, ey, p0[2], p1[2]
+    cdef double dx, dy, dd, lam, zx, zy, ex, ey, p0[2], p1[2], w0[2], w1[2], zz[2]
+    cdef _Sole sole0, sole1
     cdef bint moved
     with nogil:
         for s in range(n):
@@ -799,11 +696,19 @@ def contact_split(const double[:, ::1] zmp, const double[:, :, ::1] feet, const 
                 _clip_to_sole(feet, box, 1, s, centers[1, s, 0] + ex, centers[1, s, 1] + ey, p1)
                 moved = (fabs(p0[0] - centers[0, s, 0] - ex) > 1e-12 or fabs(p0[1] - centers[0, s, 1] - ey) > 1e-12
                          or fabs(p1[0] - centers[1, s, 0] - ex) > 1e-12 or fabs(p1[1] - centers[1, s, 1] - ey) > 1e-12)
-                if moved:  # a sole edge held one back: the split that comes nearest the ZMP between them
-                    dx = p0[0] - p1[0]; dy = p0[1] - p1[1]
-                    dd = dx * dx + dy * dy
-                    if dd > 0:
-                        lam = _clip(((zx - p1[0]) * dx + (zy - p1[1]) * dy) / dd, 0.0, 1.0)
+                if moved:
+                    # a sole edge held one back: the segment through the ZMP nearest the wanted one,
+                    # or (the ZMP outside the feet's hull) the split nearest it between the held points
+                    w0[0] = centers[0, s, 0] + ex; w0[1] = centers[0, s, 1] + ey
+                    w1[0] = centers[1, s, 0] + ex; w1[1] = centers[1, s, 1] + ey
+                    sole0 = _sole_of(feet, box, 0, s)
+                    sole1 = _sole_of(feet, box, 1, s)
+                    zz[0] = zx; zz[1] = zy
+                    if not _split_through(&sole0, &sole1, zz, w0, w1, p0, p1, &lam):
+                        dx = p0[0] - p1[0]; dy = p0[1] - p1[1]
+                        dd = dx * dx + dy * dy
+                        if dd > 0:
+                            lam = _clip(((zx - p1[0]) * dx + (zy - p1[1]) * dy) / dd, 0.0, 1.0)
                 share[0, s] = lam
                 share[1, s] = 1.0 - lam
                 cop[0, s, 0] = p0[0]; cop[0, s, 1] = p0[1]

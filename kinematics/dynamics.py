@@ -7,8 +7,11 @@ Single support: the stance foot carries all of it, at the ZMP (Eq. 4.1). Double 
 how the feet share the wrench, so this is gaitdeck's rule): foot i carries the share a_i of the
 force, a_i from where the ZMP lies along the line between the sole centres (a linear
 distribution), at its own centre of pressure p_i: its
-sole centre moved by the ZMP's offset from that line, inside its sole (a sole edge that holds
-one back re-splits along p_1 p_2). Its moment about p_i is a_i (M_o - pbar x F), pbar =
+sole centre moved by the ZMP's offset from that line. Where a sole edge holds one back, the
+split is the segment through the ZMP whose direction is nearest the centre line's, each end
+the point of its sole's chord nearest the wanted p_i, so the ZMP stays exactly where it is
+anywhere in the hull of the two soles (only a ZMP outside that hull re-splits along p_1 p_2,
+nearest it). Its moment about p_i is a_i (M_o - pbar x F), pbar =
 sum a_k p_k, so the feet together give the whole wrench exactly, and a foot's pressure never
 leaves its sole: standing symmetric, each foot's load is under its own ankle, not between the
 feet. Each leg joint then loses the moment of its foot's part about its axis,

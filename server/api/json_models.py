@@ -119,6 +119,8 @@ ARRAY_SHAPES: dict[str, tuple[str, Any]] = {
     "phase_end_s": ("(E,) [s] both ends of every contact phase with a foot down (exact instants)", JsonFloat),
     "phase_end_margins": ("(3, E) [m] multi-mass, LIPM and exact ZMP margins there, under the phase's contact",
                           JsonFloat),
+    "minimum_s": ("(R,) [s] the margins' lowest minima between samples (exact instants)", JsonFloat),
+    "minimum_margins": ("(3, R) [m] multi-mass, LIPM and exact ZMP margins there", JsonFloat),
 }
 
 

@@ -1,5 +1,5 @@
-"""numpy references the gait tests compare the product with: the world integration loop that
-``_kernels.walk_cycle`` compiles (stance foot pinned, section 4.3), and the per-axis sums of
+"""numpy references the gait tests compare the product with: the world integration sample by
+sample (stance foot pinned, section 4.3), whose limit is the time law of gait/world.py, and the per-axis sums of
 sinusoids written with the phase shift m pi instead of the sign rule of ``trajectory.term_table``.
 """
 

@@ -13,6 +13,7 @@ import pytest
 import yaml
 from pydantic import ValidationError
 
+from gaitdeck.gait.contact_events import contact_schedule
 from gaitdeck.gait.analysis import ARRAY_FIELDS, AnalysisOptions, analyze
 from gaitdeck.gait.errors import GaitdeckError, ParamsError, UnreachablePoseError
 from gaitdeck.gait.presets import _PRESET_DATA, get_preset, preset_names
@@ -188,14 +189,15 @@ def test_summary_matches_arrays(name):
     both = r.contact[0] & r.contact[1]  # the samples; the summary's fractions are exact (gait/contact_events.py)
     assert s.double_support_fraction == pytest.approx(both.mean(), abs=4 / n)  # within a sample per contact change
     assert s.flight_fraction == pytest.approx((~(r.contact[0] | r.contact[1])).mean(), abs=4 / n)
-    for margin, ends, value, when in (
-            (r.margin_multimass, r.phase_end_margins[0], s.min_zmp_margin_m, s.min_zmp_margin_time_s),
-            (r.margin_lipm, r.phase_end_margins[1], s.min_zmp_margin_lipm_m, s.min_zmp_margin_lipm_time_s),
-            (r.margin_exact, r.phase_end_margins[2], s.min_zmp_margin_exact_m, s.min_zmp_margin_exact_time_s)):
-        # over the samples and the exact ends of the contact phases
-        i = int(np.argmin(np.concatenate([margin, ends])))
-        assert value == np.concatenate([margin, ends])[i] <= margin.min()
-        assert when == pytest.approx(np.concatenate([r.time_s, r.phase_end_s])[i], abs=1e-12)
+    for row, (margin, value, when) in enumerate((
+            (r.margin_multimass, s.min_zmp_margin_m, s.min_zmp_margin_time_s),
+            (r.margin_lipm, s.min_zmp_margin_lipm_m, s.min_zmp_margin_lipm_time_s),
+            (r.margin_exact, s.min_zmp_margin_exact_m, s.min_zmp_margin_exact_time_s))):
+        # over the samples, the exact ends of the contact phases and the minima between samples
+        every = np.concatenate([margin, r.phase_end_margins[row], r.minimum_margins[row]])
+        i = int(np.argmin(every))
+        assert value == every[i] <= margin.min()
+        assert when == pytest.approx(np.concatenate([r.time_s, r.phase_end_s, r.minimum_s])[i], abs=1e-12)
     assert s.ok == (s.stable and s.feasible)
     wt = s.worst_joint_torque
     leg, j = LEGS.index(wt["leg"]), JOINTS.index(wt["joint"])
@@ -370,7 +372,7 @@ def test_hip_height_is_checked_against_the_profile():
 # --------------------------------------------------------------------------- result hygiene
 
 
-def _expected_shapes(n, b, e):
+def _expected_shapes(n, b, e, r):
     return {
         "time_s": (n,), "contact": (2, n), "stance": (n,), "feet_in_walk": (2, n, 4), "feet_in_world": (2, n, 4),
         "walk_in_world": (n, 3), "pelvis_in_world": (n, 4, 4), "foot_pose_in_hip": (2, n, 4, 4),
@@ -380,7 +382,7 @@ def _expected_shapes(n, b, e):
         "zmp_exact": (n, 2), "support_hull": (n, 8, 2), "margin_lipm": (n,), "margin_multimass": (n,),
         "margin_exact": (n,), "ground_force": (n, 3), "contact_share": (2, n), "contact_cop": (2, n, 2),
         "joint_torques": (2, n, 6), "available_torque": (2, n, 6), "joint_current": (2, n, 6),
-        "phase_end_s": (e,), "phase_end_margins": (3, e),
+        "phase_end_s": (e,), "phase_end_margins": (3, e), "minimum_s": (r,), "minimum_margins": (3, r),
     }
 
 
@@ -389,7 +391,7 @@ def test_result_shapes_and_finiteness(name):
     r = preset_result(name)
     n = r.summary.samples
     b = 2 * len(default_profile().leg_bodies) + len(default_profile().upper_bodies)
-    for field, shape in _expected_shapes(n, b, r.phase_end_s.size).items():
+    for field, shape in _expected_shapes(n, b, r.phase_end_s.size, r.minimum_s.size).items():
         a = getattr(r, field)
         assert isinstance(a, np.ndarray) and a.shape == shape, field
         if field == "support_hull":
@@ -400,7 +402,7 @@ def test_result_shapes_and_finiteness(name):
         if a.dtype.kind == "f":
             assert np.all(np.isfinite(a)), field
     assert r.contact.dtype == bool and r.stance.dtype.kind == "i"
-    assert set(ARRAY_FIELDS) <= set(_expected_shapes(n, b, r.phase_end_s.size))
+    assert set(ARRAY_FIELDS) <= set(_expected_shapes(n, b, r.phase_end_s.size, r.minimum_s.size))
     assert r.legs == LEGS and r.joint_names == JOINTS and r.profile_name == "CHARLI-2"
     # the hull: counter-clockwise vertices first, NaN padding after, at least the 4 corners of a sole
     for i in range(n):
@@ -564,8 +566,14 @@ def test_footprints_straddling_the_cycle_ends_have_their_real_times(name):
     assert first.t_on_s < 0 < first.t_off_s and last.t_on_s < period < last.t_off_s
     assert last.t_on_s - first.t_on_s == pytest.approx(period, abs=1e-9)
     assert last.t_off_s - first.t_off_s == pytest.approx(period, abs=1e-9)
-    # the contact duration equals what the contact schedule says: samples in contact per cycle
-    assert first.t_off_s - first.t_on_s == pytest.approx(r.contact[0].sum() * r.dt_s, abs=1e-9)
+    # the contact lasts what the exact schedule says (and what the samples say, within a sample)
+    sched = contact_schedule(r.params)
+    down = sched.duration_s[sched.down[:, 0]].sum()
+    assert first.t_off_s - first.t_on_s == pytest.approx(down, abs=1e-9)
+    assert first.t_off_s - first.t_on_s == pytest.approx(r.contact[0].sum() * r.dt_s, abs=r.dt_s)
+    for fp in right:  # its ends are the schedule's events
+        assert any(abs((fp.t_on_s - t) % period) < 1e-9 or abs((fp.t_on_s - t) % period - period) < 1e-9
+                   for t, leg, what in sched.events() if leg == "right" and what == "touchdown")
 
 
 @pytest.mark.parametrize("rate_hz, step_s", [(50.0, 0.01), (100.0, 0.01), (300.0, 0.01), (1000.0, 0.01)])

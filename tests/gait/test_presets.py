@@ -83,15 +83,21 @@ def test_han_figs_reports_a_double_support_conflict(results):
     # the slip happens where both feet are down: at the reported time both are in contact
     i = int(round(w.time_s / r.dt_s))
     assert r.contact[0, i] and r.contact[1, i]
-    # independent: the relative x of the soles (in the walking frame) changes in double support
-    # by about the reported slip
-    rel = r.feet_in_walk[0, :, :2] - r.feet_in_walk[1, :, :2]
-    both = r.contact[0] & r.contact[1]
+    # independent: the relative position of the soles (in the walking frame) since the exact
+    # touchdown, from the trajectory sampled at 20 kHz: the largest over the samples is the slip
+    # reported (which the analysis takes at its own samples, so within a 100 Hz sample's motion)
+    t = np.arange(0, 20000) * (s.period_s / 20000)
+    ft = feet_trajectory(r.params, t)
+    rel = ft.position_in_walk[0, :, :2] - ft.position_in_walk[1, :, :2]
+    both = ft.contact[0] & ft.contact[1]
     worst = 0.0
     idx = np.flatnonzero(both)
     for run in np.split(idx, np.flatnonzero(np.diff(idx) > 1) + 1):
-        worst = max(worst, float(np.hypot(*(rel[run] - rel[run[0]]).T).max()))
-    assert worst == pytest.approx(s.max_double_support_slip_m, rel=1e-6)
+        begin = feet_trajectory(r.params, np.array([t[run[0]] - s.period_s / 20000, t[run[0]]]))
+        start = begin.position_in_walk[0, 1, :2] - begin.position_in_walk[1, 1, :2]
+        worst = max(worst, float(np.hypot(*(rel[run] - start).T).max()))
+    assert s.max_double_support_slip_m == pytest.approx(worst, abs=2e-4)
+    assert s.max_double_support_slip_m <= worst + 1e-9
 
 
 def test_preset_shapes_match_their_descriptions():
@@ -169,7 +175,8 @@ def test_forward_walk_zmp_stays_inside_the_footprints(results):
     assert s.stable and s.ok
     assert s.min_zmp_margin_m > 0
     assert np.all(r.margin_multimass > 0)
-    assert s.min_zmp_margin_m == pytest.approx(float(r.margin_multimass.min()), abs=1e-15)
+    # the least of the samples, the phase ends and the minima between samples
+    assert 0 <= float(r.margin_multimass.min()) - s.min_zmp_margin_m < 1e-4
     legs = ("right", "left")
     for i, t in enumerate(r.time_s):
         zmp = r.zmp_multimass[i]

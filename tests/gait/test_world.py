@@ -13,13 +13,14 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from gaitdeck.gait.analysis import analyze
+from gaitdeck.gait.analysis import analyze, coerce_params
+from gaitdeck.gait.contact_events import contact_schedule
+from gaitdeck.gait.world import planar_compose, planar_inverse, walk_plan
+from gaitdeck.gait.analysis_options import AnalysisOptions
 from gaitdeck.gait.presets import PRESET_DESCRIPTIONS, get_preset
 from gaitdeck.gait.trajectory import feet_trajectory
-from gaitdeck.kinematics import _kernels
 
-from .references import (double_support_slip, double_support_slip_track, integrate_world, se2_compose, se2_inverse,
-                         stance_schedule)
+from .references import double_support_slip, integrate_world, se2_compose, se2_inverse, stance_schedule
 
 
 def _mat(p):
@@ -222,10 +223,12 @@ def _stride_from_trajectory(p, n=3000):
 def test_forward_walk_speed_is_stride_over_period(walk):
     s = walk.summary
     p = walk.params
-    # on the analysis's own sample grid the pinned-foot rule gives the same advance ...
-    assert _stride_from_trajectory(p, s.samples) == pytest.approx(s.stride_length_m, rel=1e-6)
-    # ... and sampling the touchdowns finely changes it by well under 1 %
-    assert _stride_from_trajectory(p, 3000) == pytest.approx(s.stride_length_m, rel=1e-2)
+    # the pinned-foot rule with the touchdowns sampled finely converges on the exact advance
+    # (feet pinned at their exact touchdown instants), at one sample's motion per step
+    errors = [abs(_stride_from_trajectory(p, n) - s.stride_length_m) for n in (1500, 15000)]
+    assert errors[1] < 2e-4 and errors[1] < errors[0] / 5
+    assert analyze(p, options=AnalysisOptions(sample_rate_hz=1000)).summary.stride_length_m == pytest.approx(
+        s.stride_length_m, abs=1e-12)  # and the advance does not depend on the rate
     assert s.forward_speed_m_s == pytest.approx(s.stride_length_m / p.period_s, rel=1e-9)
     assert abs(s.lateral_speed_m_s) < 1e-6 and abs(s.turn_rate_rad_s) < 1e-9
     # consecutive footprints of one foot are a stride apart, along x
@@ -282,33 +285,96 @@ def test_progress_matches_the_preset_descriptions(walk):
     assert abs(side.forward_speed_m_s) < 1e-9 and abs(side.turn_rate_rad_s) < 1e-9
 
 
+def _plan(p):
+    return walk_plan(p, contact_schedule(p))
+
+
 @pytest.mark.parametrize("name, shift", [("forward_walk", 0), ("forward_walk", 40), ("turn_left", 23),
-                                         ("side_step_left", 70)])
-def test_walk_cycle_equals_the_numpy_pipeline(name, shift):
-    """walk_cycle == stance_schedule + integrate_world + re-origin + double_support_slip_track
-    on explicitly tiled cycles (one before, one after), for cycles that start anywhere."""
+                                         ("side_step_left", 70), ("han_figs_4_9_to_4_11", 11)])
+def test_the_walking_frame_law_is_the_limit_of_the_sample_by_sample_integration(name, shift):
+    """The law in time (gait/world.py) against the numpy loop of references.integrate_world
+    (feet pinned at the first sample down, the hand-over by sample counts), run over three
+    cycles from a single support: it converges on the law as one sample's motion, O(dt)."""
     p = get_preset(name)
-    n, k = 150, 2
-    dt = p.period_s / n
-    m = n + 2 * k
-    feet = feet_trajectory(p, (np.arange(-k, n + k) + shift) * dt)
-    planar = np.concatenate([feet.position_in_walk[..., :2], feet.yaw_in_walk[..., None]], axis=2)
-    walk, fw, st, slip = _kernels.walk_cycle(np.ascontiguousarray(planar), np.ascontiguousarray(feet.contact).view(np.uint8),
-                                             np.ascontiguousarray(feet.position_in_walk[..., 2]), n, k)
-    assert walk.shape == (m, 3) and fw.shape == (2, m, 4) and st.shape == (m,) and slip.shape == (2,)
-    # reference: samples -n-k .. 2n+k-1 evaluated directly (not copied)
-    ext_t = (np.arange(-n - k, 2 * n + k) + shift) * dt
-    fe = feet_trajectory(p, ext_t)
-    pe = np.concatenate([fe.position_in_walk[..., :2], fe.yaw_in_walk[..., None]], axis=2)
-    stance, _ = stance_schedule(fe.contact)
-    single = fe.contact[0] ^ fe.contact[1]
-    first = int(np.flatnonzero(single[: n + 1])[-1])
-    path = integrate_world(pe, fe.position_in_walk[..., 2], fe.contact, stance, origin_index=n + k, first_index=first)
-    np.testing.assert_allclose(walk, path.walk_in_world[n:n + m], atol=1e-9)
-    np.testing.assert_allclose(fw, path.feet_in_world[:, n:n + m], atol=1e-9)
-    np.testing.assert_array_equal(st, stance[n:n + m])
-    track = double_support_slip_track(pe, fe.contact)[n + k:2 * n + k]
-    assert slip[0] == pytest.approx(track.max(), abs=1e-12) and int(slip[1]) == int(np.argmax(track))
-    # the re-origin: the walking frame is the identity at t = 0
-    np.testing.assert_allclose(walk[k], 0.0, atol=1e-12)
-    np.testing.assert_allclose(se2_compose(se2_inverse(walk[k]), walk[k]), 0.0, atol=1e-12)
+    plan = _plan(p)
+    errors = []
+    for n in (1500, 15000):
+        dt = p.period_s / n
+        ext = (np.arange(-n, 2 * n) + shift) * dt
+        fe = feet_trajectory(p, ext)
+        pe = np.concatenate([fe.position_in_walk[..., :2], fe.yaw_in_walk[..., None]], axis=2)
+        stance, _ = stance_schedule(fe.contact)
+        single = fe.contact[0] ^ fe.contact[1]
+        origin = n - shift  # the sample at t = 0
+        first = int(np.flatnonzero(single[:origin + 1])[-1])  # a single support at or before it
+        path = integrate_world(pe, fe.position_in_walk[..., 2], fe.contact, stance, origin_index=origin,
+                               first_index=first)
+        inner = slice(n, 2 * n)
+        law = plan.walk_at(ext[inner])
+        errors.append(float(np.abs(path.walk_in_world[inner] - law).max()))
+        np.testing.assert_array_equal(plan.stance_at(ext[inner])[single[inner]], stance[inner][single[inner]])
+    assert errors[1] < 1e-4 and (errors[1] < errors[0] / 5 or errors[1] < 1e-5), errors
+    np.testing.assert_allclose(plan.walk_at(np.zeros(1)), 0.0, atol=1e-12)  # the identity at t = 0
+
+
+@pytest.mark.parametrize("name", sorted(PRESET_DESCRIPTIONS))
+def test_the_walking_frame_is_continuous_at_every_contact_change_and_repeats_by_the_cycle_motion(name):
+    p = get_preset(name)
+    plan = _plan(p)
+    period = p.period_s
+    for t, _, _ in contact_schedule(p).events():
+        for t_ev in (t, t + period, t - period):
+            around = plan.walk_at(np.array([t_ev - 1e-9, t_ev + 1e-9]))
+            assert np.abs(around[1] - around[0]).max() < 1e-8, (name, t_ev)
+            # each side's law continued to the instant itself gives the same pose
+            ph = plan.phase_of(np.array([t_ev - 1e-6, t_ev + 1e-6]))[0]
+            both = plan.walk_at(np.array([t_ev, t_ev]), phase=ph)
+            assert np.abs(both[1] - both[0]).max() < 1e-12, (name, t_ev)
+    t = np.linspace(-0.3, 0.9, 37) * period
+    d = plan.displacement
+    np.testing.assert_allclose(plan.walk_at(t + period), planar_compose(d, plan.walk_at(t)), atol=1e-12)
+    np.testing.assert_allclose(plan.walk_at(t - 2 * period),
+                               planar_compose(planar_inverse(d), planar_compose(planar_inverse(d), plan.walk_at(t))),
+                               atol=1e-12)
+
+
+def test_in_flight_the_walking_frame_keeps_its_lift_off_velocity():
+    doc = get_preset("forward_walk").model_dump(mode="json")
+    doc["z_ground_offset"] = 0.007  # a ground further down: flights between the contacts
+    p = coerce_params(doc)
+    sched = contact_schedule(p)
+    flight = np.flatnonzero(~sched.down.any(axis=1))
+    assert flight.size
+    plan = _plan(p)
+    t0, t1 = sched.start_s[flight[0]], sched.end_s[flight[0]]
+    t = np.linspace(t0, t1, 9)[1:-1]
+    w = plan.walk_at(t)
+    np.testing.assert_allclose(np.diff(w, 2, axis=0), 0.0, atol=1e-12)  # constant velocity
+    h = 1e-6
+    before = plan.walk_at(np.array([t0 - 2 * h, t0 - h]))
+    np.testing.assert_allclose((w[1] - w[0]) / (t[1] - t[0]), (before[1] - before[0]) / h, rtol=1e-4, atol=1e-9)
+    assert plan.stance_at(t).tolist() == [-1] * t.size
+
+
+def test_a_sliding_double_support_hands_over_by_a_smoothstep_in_time():
+    """han_figs_4_9_to_4_11: from the constraint of the foot that carried before to that of the
+    foot that carries after, S(u) = u^2 (3 - 2 u) with u the fraction of the double support."""
+    p = get_preset("han_figs_4_9_to_4_11")
+    plan = _plan(p)
+    i = next(i for i in range(len(plan.start_s)) if plan.down[i].all() and plan.start_s[i] > 0)
+    t0, t1 = plan.start_s[i], plan.end_s[i]
+    old, new = plan.carrier[i], plan.heir[i]
+    assert old != new
+    t = np.linspace(t0, t1, 11)
+    ft = feet_trajectory(p, t)
+    feet = np.concatenate([ft.position_in_walk[..., :2], ft.yaw_in_walk[..., None]], axis=2)
+    w_old = planar_compose(plan.pins[i, old], planar_inverse(feet[old]))
+    w_new = planar_compose(plan.pins[i, new], planar_inverse(feet[new]))
+    u = (t - t0) / (t1 - t0)
+    s_ = u * u * (3 - 2 * u)
+    np.testing.assert_allclose(plan.walk_at(t), w_old + s_[:, None] * (w_new - w_old), atol=1e-12)
+    assert np.abs(w_new - w_old).max() > 5e-3  # they really differ: the feet slide
+    # each foot is pinned where it touched down: the new one at the double support's start
+    at = feet_trajectory(p, np.array([t0]))
+    start = np.concatenate([at.position_in_walk[new, :, :2], at.yaw_in_walk[new, :, None]], axis=1)[0]
+    np.testing.assert_allclose(plan.pins[i, new], planar_compose(plan.walk_at(np.array([t0]))[0], start), atol=1e-12)

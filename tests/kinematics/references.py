@@ -127,6 +127,39 @@ def polygon_signed_distance(polygon: np.ndarray, query: np.ndarray) -> np.ndarra
     return np.where(inside, line.min(axis=1), -seg.min(axis=1))
 
 
+def _segment_through(z, wanted, origin, rot, lo, hi, steps=720000):
+    """The held case of the split: among the lines through z that meet sole 0 on one side and
+    sole 1 on the other, the one nearest the direction wanted[0] - wanted[1]; on it each centre
+    of pressure the point of its sole's chord nearest the wanted one. Worked here by trying
+    ``steps`` directions over the turn at once (to ~1e-5 rad) and clipping the rays to each
+    rectangle (Liang-Barsky); None when no such line exists. Returns ((2, 2) cops, share of foot 0)."""
+    r = wanted[0] - wanted[1]
+    dth = np.linspace(-np.pi, np.pi, steps + 1)
+    ang = np.arctan2(r[1], r[0]) + dth
+    u = np.stack([np.cos(ang), np.sin(ang)], axis=1)  # (S, 2)
+    chords, ok = [], np.ones(dth.size, dtype=bool)
+    for leg, sign in ((0, 1.0), (1, -1.0)):
+        o = rot[leg].T @ (z - origin[leg])
+        d = sign * u @ rot[leg]  # R^T (sign u), row form
+        t0, t1 = np.zeros(dth.size), np.full(dth.size, np.inf)
+        for ax in range(2):
+            flat = np.abs(d[:, ax]) < 1e-15
+            ok &= ~flat | ((lo[ax] <= o[ax]) & (o[ax] <= hi[ax]))
+            with np.errstate(divide="ignore", invalid="ignore"):
+                a, b = (lo[ax] - o[ax]) / d[:, ax], (hi[ax] - o[ax]) / d[:, ax]
+            t0 = np.where(flat, t0, np.maximum(t0, np.minimum(a, b)))
+            t1 = np.where(flat, t1, np.minimum(t1, np.maximum(a, b)))
+        ok &= t0 <= t1
+        chords.append((t0, t1))
+    if not ok.any():
+        return None
+    j = np.flatnonzero(ok)[np.argmin(np.abs(dth[ok]))]
+    (a0, a1), (b0, b1) = ((t0[j], t1[j]) for t0, t1 in chords)
+    ta = np.clip((wanted[0] - z) @ u[j], a0, a1)
+    tb = np.clip(-(wanted[1] - z) @ u[j], b0, b1)
+    return np.stack([z + ta * u[j], z - tb * u[j]]), (tb / (ta + tb) if ta + tb > 0 else 0.5)
+
+
 def contact_split(zmp: np.ndarray, feet_world: np.ndarray, corners_in_foot: np.ndarray,
                   contact: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """numpy form of the centre-line split (kinematics/dynamics.py): (share (2, N), cop (2, N, 2)).
@@ -158,6 +191,10 @@ def contact_split(zmp: np.ndarray, feet_world: np.ndarray, corners_in_foot: np.n
     dd2 = (d2 * d2).sum(-1)
     relam = np.clip(((z - cop[1]) * d2).sum(-1) / np.where(dd2 > 0, dd2, 1.0), 0.0, 1.0)
     lam = np.where(held & (dd2 > 0), relam, lam)
+    for i in np.flatnonzero(held & both):  # a segment through the ZMP, when one meets both soles
+        found = _segment_through(z[i], wanted[:, i], origin[:, i], rot[:, i], lo, hi)
+        if found is not None:
+            cop[:, i], lam[i] = found
     share = np.zeros((2, n))
     share[0, both], share[1, both] = lam[both], 1 - lam[both]
     out = np.full((2, n, 2), np.nan)

@@ -284,6 +284,35 @@ def test_the_split_keeps_the_zmp_where_it_can():
     np.testing.assert_allclose((share[..., None] * cop).sum(axis=0), zmp, atol=1e-12)
 
 
+def test_the_split_keeps_any_zmp_inside_the_feet_s_hull_with_each_pressure_in_its_sole(rng):
+    """Staggered and turned feet (a step in double support), the ZMP anywhere in their hull:
+    the shares and centres of pressure put it exactly where it is, each inside its own sole."""
+    from gaitdeck.kinematics import _kernels
+    from gaitdeck.kinematics.dynamics import sole_box
+
+    n = 400
+    feet = np.zeros((2, n, 4))
+    feet[0, :, :2] = rng.uniform(-0.05, 0.05, (n, 2)) + (0.0, -0.1)
+    feet[1, :, :2] = np.stack([rng.uniform(-0.25, 0.25, n), rng.uniform(0.05, 0.2, n)], axis=1)
+    feet[..., 3] = rng.uniform(-0.6, 0.6, (2, n))
+    lo, hi = BOX.min(axis=0), BOX.max(axis=0)
+    local = rng.uniform(lo, hi, (2, n, 2))  # a point of each sole, and z between them
+    c, s = np.cos(feet[..., 3]), np.sin(feet[..., 3])
+    world = feet[..., :2] + np.stack([c * local[..., 0] - s * local[..., 1], s * local[..., 0] + c * local[..., 1]], -1)
+    lam = rng.uniform(0, 1, n)[:, None]
+    zmp = np.ascontiguousarray(lam * world[0] + (1 - lam) * world[1])
+    corners, centers = np.empty((2, n, 4, 2)), np.empty((2, n, 2))
+    _kernels.sole_corners(feet, BOX, corners, centers)
+    share, cop = np.empty((2, n)), np.empty((2, n, 2))
+    _kernels.contact_split(zmp, feet, sole_box(BOX), centers, np.ones((2, n), dtype=np.uint8), share, cop)
+    np.testing.assert_allclose((share[..., None] * cop).sum(axis=0), zmp, atol=1e-12)
+    assert share.min() >= 0.0 and share.max() <= 1.0
+    d = cop - feet[..., :2]
+    x, y = c * d[..., 0] + s * d[..., 1], -s * d[..., 0] + c * d[..., 1]
+    assert (x >= lo[0] - 1e-12).all() and (x <= hi[0] + 1e-12).all()
+    assert (y >= lo[1] - 1e-12).all() and (y <= hi[1] + 1e-12).all()
+
+
 def test_contact_split_single_and_no_support(rng):
     """One foot down carries everything at the ZMP; no foot down carries nothing."""
     n = 50

@@ -136,8 +136,11 @@ def test_contact_split_kernel(profile, rng):
     _kernels.contact_split(zmp, feet, sole_box(local), centers, np.ascontiguousarray(contact).view(np.uint8), share,
                            cop)
     ref_share, ref_cop = contact_split(zmp, feet, local, contact)
-    np.testing.assert_allclose(share, ref_share, atol=1e-12)
-    np.testing.assert_allclose(cop, ref_cop, atol=1e-12)  # NaN in the same places
+    # the reference finds a held split's segment by trying directions 9e-6 rad apart
+    np.testing.assert_allclose(share, ref_share, atol=1e-5)
+    np.testing.assert_allclose(cop, ref_cop, atol=1e-5)  # NaN in the same places
+    same = np.abs(share - ref_share).max(axis=0) < 1e-12
+    assert same.mean() > 0.9
     both = contact[0] & contact[1]
     assert both.sum() > 50 and np.any(np.abs(share[0, both] - 0.5) > 0.1)
 
