@@ -3,9 +3,11 @@ the bridge's MuJoCo robot (``hardware/physics_verdict.judge``), off the UI's int
 
 One worker process (spawned, so no lock or thread of the server is inherited) that yields the
 CPU to the dashboard: it runs under Linux's SCHED_IDLE policy where it can (only on a core
-nobody else wants; ``nice`` 19 otherwise), and it pauses between rollout chunks while the
-dashboard says it is busy (:meth:`PhysicsService.ui_busy`: an edit arriving, a redraw under
-way), so a drag is drawn first and walked after. On a busy 2-core machine the page keeps the
+nobody else wants; ``nice`` 19 otherwise), and it waits before a job and pauses between
+rollout chunks while the dashboard says it is busy (:meth:`PhysicsService.ui_busy`: an edit
+arriving, a redraw under way), so a drag is drawn first and walked after. (SCHED_IDLE alone
+is not enough on two vCPUs: the worker then runs on the core the page leaves idle, and that
+cost the page 10-20 % at p95.) On a busy 2-core machine the page keeps the
 CPU and the rollouts take what is left. Each analysed version is two jobs: stage 1 (the nominal walk,
 ~0.1 s of CPU for 10 s of walking) and stage 2 (the disturbance set, ~1 s), each reported
 when it lands. The latest change wins: a new version bumps a generation counter in shared
@@ -37,6 +39,10 @@ SETTLE_S = 0.05
 WORKER_NICE = 19
 #: how long an edit or a redraw keeps the worker paused between chunks [s]
 UI_BUSY_S = 0.2
+#: simulated time of one rollout chunk [s]: the worker notices a pause or a newer change
+#: between chunks, so a chunk is what it may still run while the page draws (the eleven
+#: variants of stage 2 at 0.25 s: 20-30 ms of CPU here; at the rollout's default 1 s: 70-120 ms)
+CHUNK_S = 0.25
 
 # --- the worker process --------------------------------------------------------------------
 _W: dict = {}
@@ -67,7 +73,7 @@ def _robot(threads: int):
 
     robots = _W["robots"]
     if threads not in robots:
-        robots[threads] = PhysicsRobot(_W["profile"], RolloutSettings(threads=threads))
+        robots[threads] = PhysicsRobot(_W["profile"], RolloutSettings(chunk_s=CHUNK_S, threads=threads))
     return robots[threads]
 
 
@@ -99,6 +105,8 @@ def run_job(gen: int | None, params_doc: dict, walk_s: float, stage: int, rate_h
     from ..hardware.push_gate import decide, findings_of
 
     cancelled = _cancelled_for(gen)
+    if cancelled():  # wait out the page's drawing before any work (the analysis and the goals
+        return None  # before the first chunk cannot pause), and drop a job already superseded
     try:
         t0 = time.perf_counter()
         params = GaitParams.model_validate(params_doc)
@@ -328,4 +336,4 @@ class PhysicsService:
         self._pool.shutdown(wait=True, cancel_futures=True)
 
 
-__all__ = ["PhysicsService", "PhysicsState", "run_job", "SETTLE_S", "UI_BUSY_S", "WORKER_NICE"]
+__all__ = ["CHUNK_S", "PhysicsService", "PhysicsState", "run_job", "SETTLE_S", "UI_BUSY_S", "WORKER_NICE"]

@@ -137,7 +137,28 @@ def judge_one(item: tuple[int, str, dict], walk_s: float) -> dict:
     out.update(walked=j.result.walked, verdict=j.verdict.value, survived=j.robust.survived, total=j.robust.total,
                fell_at_s=j.result.fell_at_s, gate=j.gate.accepted,
                cop_rms_m=None if c is None else c.cop_rms_m, com_rms_m=None if c is None else c.com_rms_m,
-               flips_1pct=sum(t.walked != j.result.walked for t in nudged))
+               flips_1pct=sum(t.walked != j.result.walked for t in nudged),
+               outcomes=[[o.name, o.kind, o.walked] for o in j.robust.outcomes])
+    return out
+
+
+#: the disturbance set grown one kind at a time (name prefixes of the standard set's outcomes):
+#: how the share of "marginal" grows with it; the standard verdict is the fourth (pushes are
+#: counted in "survives k of n", not in the verdict)
+DISTURBANCE_SETS = (("friction +/-30 %", ("friction",)),
+                    ("+ mass +/-10 %", ("friction", "mass")),
+                    ("+ latency 1-2 ticks", ("friction", "mass", "latency")),
+                    ("+ joining mid-gait (the verdict's set)", ("friction", "mass", "latency", "joining")),
+                    ("+ four 3 N s pushes", ("friction", "mass", "latency", "joining", "push")))
+
+
+def marginal_by_disturbance_set(rows: list[dict]) -> dict[str, int]:
+    """How many judged gaits are marginal (the nominal outcome flips under some disturbance)
+    when the disturbance set is each of :data:`DISTURBANCE_SETS`."""
+    out = {}
+    for name, prefixes in DISTURBANCE_SETS:
+        out[name] = sum(any(o[0].startswith(prefixes) and o[2] != r["walked"] for o in r["outcomes"])
+                        for r in rows if "outcomes" in r)
     return out
 
 
@@ -196,6 +217,7 @@ def run_fidelity(n: int = 200, seed: int = 0, walk_s: float = 10.0, workers: int
                                              nan=-1.0),
                                np.array([r["walked"] for r in judged if r["support"] == CLASSES[0]], dtype=bool)),
         "verdicts": {v: verdicts.count(v) for v in ("walks_robustly", "marginal", "falls")},
+        "marginal_by_disturbance_set": marginal_by_disturbance_set(judged),
         "cop_rms_m_median": float(np.median(cop)) if cop else float("nan"),
         "cop_rms_m_range": [float(np.min(cop)), float(np.max(cop))] if cop else None,
         "flipped_by_1pct": sum(r["flips_1pct"] > 0 for r in judged),
@@ -231,6 +253,8 @@ def format_fidelity(r: dict) -> str:
               f"{r['margin_auc_ds10']:.2f} (double support >= 10 %)",
               f"  physics verdicts: walks robustly {v['walks_robustly']}, marginal {v['marginal']} "
               f"({v['marginal'] / n * 100:.0f} %), falls {v['falls']}",
+              "  marginal as the disturbance set grows: " + ", ".join(
+                  f"{k} {c} ({c / n * 100:.0f} %)" for k, c in r["marginal_by_disturbance_set"].items()),
               f"  COP vs multi-mass ZMP, walkers: median RMS {r['cop_rms_m_median'] * 1000:.1f} mm"
               + (f" (range {r['cop_rms_m_range'][0] * 1000:.0f}-{r['cop_rms_m_range'][1] * 1000:.0f} mm)"
                  if r["cop_rms_m_range"] else ""),
@@ -240,4 +264,5 @@ def format_fidelity(r: dict) -> str:
     return "\n".join(lines)
 
 
-__all__ = ["run_fidelity", "format_fidelity", "draw_gaits", "auc", "confusion", "support_class", "CLASSES"]
+__all__ = ["run_fidelity", "format_fidelity", "draw_gaits", "auc", "confusion", "support_class", "CLASSES",
+           "DISTURBANCE_SETS", "marginal_by_disturbance_set"]

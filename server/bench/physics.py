@@ -186,6 +186,8 @@ def run_physics_benchmark(quick: bool, progress=None) -> dict:
                     key = "on" if physics else "off"
                     say(f"the dashboard latency benchmark, round {k + 1} of {rounds}, physics worker {key}")
                     with _App(physics=physics) as app:
+                        if physics:  # the steady state a user tunes in: the worker warm, the first set walked
+                            app.ctx.physics.wait_for(app.ctx.session.state().version, timeout=120)
                         for case, run in (("browser_1", _browser), ("browser_1_walking", _walking)):
                             got = run(app, browser, 1, n) if case == "browser_1" else run(app, browser, n)
                             pooled.setdefault(f"{case}_physics_{key}", []).extend(got["driven_ms"])

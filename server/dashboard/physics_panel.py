@@ -48,8 +48,8 @@ def physics_line(state: dict | None, version: int | None, analysable: bool = Tru
     if status == "error" and state.get("version") == version:
         why = html.escape(state.get("error") or "failed")
         return f'<span {tag} data-physics="error" style="color:{BAD}">physics: {why}</span>'
-    if report is None:
-        return f'<span {tag} data-physics="running">physics: {RUNNING.get(status, "…")}</span>'
+    if report is None:  # no version in it: over a drag the line stays as it is, and is not sent again
+        return f'<span class="gd-physics" data-physics="running">physics: {RUNNING.get(status, "…")}</span>'
     value = report["verdict"]["value"]
     if value is None:
         return (f'<span {tag} data-physics="walked-{str(report["result"]["walked"]).lower()}">'

@@ -1012,7 +1012,6 @@ def test_random_command_sequences_keep_the_invariants(profile, seed):
 
 def test_start_from_stand_sways_with_both_feet_down_before_stepping(profile):
     """The entry: the sway alone over entry_cycles (no foot lifts), then the steps ramp in."""
-    from gaitdeck.gait.trajectory import feet_trajectory  # noqa: F401  (documentation of the model)
     from gaitdeck.gait.player import feet_in_walk
 
     events: list[dict] = []

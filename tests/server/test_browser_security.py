@@ -12,7 +12,6 @@ import threading
 import time
 
 import httpx
-import pytest
 import viser
 
 from gaitdeck.gait.params_io import dump_params

@@ -41,6 +41,20 @@ def test_the_confusion_matrix_and_balanced_accuracy():
     assert m["balanced_accuracy"] == pytest.approx((3 / 5 + 4 / 5) / 2)
 
 
+def test_the_marginal_share_grows_with_the_disturbance_set():
+    from gaitdeck.hardware.bench.fidelity import marginal_by_disturbance_set
+
+    rows = [{"walked": True, "outcomes": [["friction -30 %", "model", True], ["mass +10 %", "model", False],
+                                          ["push left at phase 0.25", "push", False]]},
+            {"walked": False, "outcomes": [["friction -30 %", "model", True]]},
+            {"walked": True, "outcomes": [["latency 2 ticks", "model", True],
+                                          ["push right at phase 0.75", "push", False]]},
+            {"walked": True, "outcomes": [["joining mid-gait", "model", False]]},
+            {"error": "unanalysable"}]
+    got = marginal_by_disturbance_set(rows)
+    assert list(got.values()) == [1, 2, 2, 3, 4]  # friction flips #2, mass #1, joining #4, a push #3
+
+
 def test_support_classes():
     assert support_class(0.33, 0.0) == CLASSES[0] and support_class(0.05, 0.0) == CLASSES[1]
     assert support_class(0.0, 0.0) == CLASSES[2] and support_class(0.0, 0.02) == CLASSES[3]
@@ -55,3 +69,5 @@ def test_a_small_run_judges_every_gait(capsys):
             assert row["verdict"] in ("walks_robustly", "marginal", "falls") and row["total"] == 11
             assert 0 <= row["flips_1pct"] <= 4
     assert sum(r["verdicts"].values()) == r["all"]["n"]
+    shares = list(r["marginal_by_disturbance_set"].values())
+    assert shares == sorted(shares) and shares[3] == r["verdicts"]["marginal"]  # the verdict's own set
