@@ -317,17 +317,19 @@ def _exact_margins(params: GaitParams, profile: RobotProfile, model: RobotModel,
                     np.stack([st.zmp_multimass, st.zmp_lipm, st.zmp_exact]))[2]
 
 
-#: local minima of each margin refined between samples, the lowest first; two parabolic steps
-MINIMA_PER_MARGIN, MINIMUM_STEPS = 2, 1
+#: local minima of each margin refined between samples, the lowest first; a minimum whose
+#: parabola through its samples promises less than MINIMUM_GAIN_M below its sample is left
+#: at the sample (at 100 Hz most are: the refinement costs a stencil evaluation)
+MINIMA_PER_MARGIN, MINIMUM_GAIN_M = 2, 1e-4
 
 
 def _minima_between_samples(margins: np.ndarray, time: np.ndarray, plan: WalkPlan, evaluate):
     """The margins' lowest local minima on the grid, moved to where they really are between the
-    samples by successive parabolic interpolation, each point evaluated exactly (``evaluate``
-    (times, phases) -> (3, Q), the stencil). Only a minimum whose two neighbours lie in its own
-    contact phase is refined (one at a phase end is evaluated there already). Returns the
-    instants (R,) [s] and all three margins there (3, R); a refined point that is worse than
-    its sample is harmless: the summary takes the least of all."""
+    samples by one parabolic step, evaluated exactly there (``evaluate`` (times, phases) ->
+    (3, Q), the stencil). Only a minimum whose two neighbours lie in its own contact phase is
+    refined (one at a phase end is evaluated there already). Returns the instants (R,) [s] and
+    all three margins there (3, R); a refined point that is worse than its sample is harmless:
+    the summary takes the least of all."""
     n = time.shape[0]
     phase = plan.phase_of(time)[0]
     prev, nxt = np.roll(np.arange(n), 1), np.roll(np.arange(n), -1)
@@ -338,23 +340,18 @@ def _minima_between_samples(margins: np.ndarray, time: np.ndarray, plan: WalkPla
         lowest = local[np.argsort(row[local])][:MINIMA_PER_MARGIN].tolist()
         picked += lowest
         which += [r] * len(lowest)
-    if not picked:
+    centre, which = np.array(picked, dtype=np.int64), np.array(which, dtype=np.int64)
+    f = np.stack([margins[which, prev[centre]], margins[which, centre], margins[which, nxt[centre]]], axis=1)
+    curvature = f[:, 0] - 2 * f[:, 1] + f[:, 2]  # > 0 at a strict minimum
+    gain = (f[:, 2] - f[:, 0]) ** 2 / (8 * np.where(curvature > 0, curvature, np.inf))
+    keep = gain > MINIMUM_GAIN_M
+    if not keep.any():
         return np.empty(0), np.empty((3, 0))
-    centre, which = np.array(picked), np.array(which)
+    centre, f = centre[keep], f[keep]
     dt = time[1] - time[0]
     pts_t = np.stack([time[centre] - dt, time[centre], time[centre] + dt], axis=1)  # (R, 3)
-    pts_f = np.stack([margins[which, prev[centre]], margins[which, centre], margins[which, nxt[centre]]], axis=1)
-    lo, hi = pts_t[:, 0].copy(), pts_t[:, 2].copy()
-    out_t, out_m = [], []
-    for _ in range(MINIMUM_STEPS):
-        t_new = np.clip(parabola_vertex(pts_t, pts_f), lo, hi)
-        m_new = evaluate(t_new, phase[centre])
-        out_t.append(t_new)
-        out_m.append(m_new)
-        f_new = m_new[which, np.arange(which.size)]
-        # keep the new point and its two nearest of the three
-        pts_t, pts_f = _bracket(pts_t, pts_f, t_new, f_new)
-    return np.mod(np.concatenate(out_t), plan.period_s), np.concatenate(out_m, axis=1)
+    t_new = np.clip(parabola_vertex(pts_t, f), pts_t[:, 0], pts_t[:, 2])
+    return np.mod(t_new, plan.period_s), evaluate(t_new, phase[centre])
 
 
 def parabola_vertex(t: np.ndarray, f: np.ndarray) -> np.ndarray:
@@ -365,18 +362,6 @@ def parabola_vertex(t: np.ndarray, f: np.ndarray) -> np.ndarray:
     den = (t1 - t0) * (f1 - f2) - (t1 - t2) * (f1 - f0)
     ok = np.abs(den) > 1e-300
     return np.where(ok, t1 - 0.5 * num / np.where(ok, den, 1.0), t1)
-
-
-def _bracket(t: np.ndarray, f: np.ndarray, t_new: np.ndarray, f_new: np.ndarray):
-    """Three points (R, 3) sorted in time around the lowest of the four (the old three and the new)."""
-    at = np.concatenate([t, t_new[:, None]], axis=1)
-    af = np.concatenate([f, f_new[:, None]], axis=1)
-    order = np.argsort(at, axis=1)
-    at, af = np.take_along_axis(at, order, 1), np.take_along_axis(af, order, 1)
-    best = np.clip(np.argmin(af, axis=1), 1, 2)
-    take = best[:, None] + np.array([-1, 0, 1])
-    take = np.minimum(take, 3)
-    return np.take_along_axis(at, take, 1), np.take_along_axis(af, take, 1)
 
 
 def _pelvis_and_foot_poses(walk: np.ndarray, feet: FeetTrajectory, params: GaitParams, hip_y: np.ndarray):

@@ -238,7 +238,7 @@ def walk_plan(params: GaitParams, schedule: ContactSchedule) -> WalkPlan:
     first = single[0] if single else with_foot[0]
     # integrate one cycle from the first phase's start, W = identity there, then the first phase again
     h = 1e-6  # a flight's velocity: the central difference of the law before it, at its lift-off
-    feet_at = _planar_feet(params, np.concatenate([start[first:first + 1], end, end - h, end + h]))
+    feet_at = _planar_feet(params, np.concatenate([start[first:first + 1], end, end - h, end + h, [0.0]]))
     feet_end, feet_before, feet_after = (feet_at[:, 1 + j * count:1 + (j + 1) * count] for j in range(3))
     for leg in np.flatnonzero(down[first]):
         pins[first, leg] = feet_at[leg, 0]  # identity o foot
@@ -263,8 +263,8 @@ def walk_plan(params: GaitParams, schedule: ContactSchedule) -> WalkPlan:
             lift_pose[i] = planar_compose(back, lift_pose[i])
             lift_velocity[i] = _rotate(back[2], lift_velocity[i])
     plan = WalkPlan(params, period, start, end, down, carrier, heir, pins, lift_pose, lift_velocity, displacement)
-    # re-origin: W(0) is the identity
-    w0 = plan.walk_at(np.zeros(1))[0]
+    # re-origin: W(0) is the identity (t = 0 lies in the cycle the phases cover: start_s[0] <= 0)
+    w0 = _law_one(plan, int(np.searchsorted(start, 0.0, side="right") - 1), 0.0, feet_at[:, -1])
     inv = planar_inverse(w0)
     pins = np.where(np.isnan(pins), np.nan, planar_compose(inv, np.nan_to_num(pins)))
     lift_pose = np.where(down.any(axis=1)[:, None], 0.0, planar_compose(inv, lift_pose))
