@@ -87,7 +87,7 @@ class GaitResult:
     contact_cop: np.ndarray  # (2, n, 2) [m] each foot's centre of pressure (world x-y), NaN off the ground
     phase_end_s: np.ndarray  # (E,) both ends of every contact phase with a foot down [s] (exact instants)
     phase_end_margins: np.ndarray  # (3, E) [m] multi-mass, LIPM, exact margins there, under the phase's contact
-    minimum_s: np.ndarray  # (R,) the margins' minima between samples [s] (exact instants, parabolic steps)
+    minimum_s: np.ndarray  # (R,) the margins' minima between samples [s] (exact instants, a parabolic step)
     minimum_margins: np.ndarray  # (3, R) [m] multi-mass, LIPM, exact margins there
     joint_torques: np.ndarray  # (2, n, 6) [N m]
     available_torque: np.ndarray  # (2, n, 6) [N m] at the joint's speed
@@ -218,8 +218,7 @@ def analyze(params, profile: RobotProfile | None = None, options: AnalysisOption
         vpin[fix], apin[fix], dq[:, fix], ddq[:, fix] = st.vpin[:nf], st.apin[:nf], st.dq[:, :nf], st.ddq[:, :nf]
         body_acc[fix], com_acc[fix] = st.body_acc[:nf], st.com_acc[:nf]
         if ends_s.size:
-            ends_margins = _support(st.feet_world[:, nf:], profile.sole_corners_in_foot(), ends_down,
-                                    np.stack([st.zmp_multimass[nf:], st.zmp_lipm[nf:], st.zmp_exact[nf:]]))[2]
+            ends_margins = _stencil_margins(st, profile, ends_down, slice(nf, None))
     zmp_l = zmp_lipm(com, com_acc)  # Eq. 4.5
     zmp_m = np.empty((n, 2))  # Eq. 4.3
     _kernels.zmp_multimass(bodies, body_acc, masses, GRAVITY, k, zmp_m)
@@ -313,8 +312,13 @@ def _exact_margins(params: GaitParams, profile: RobotProfile, model: RobotModel,
                    times_s: np.ndarray, phase: np.ndarray, step_s: float) -> np.ndarray:
     """(3, Q) multi-mass, LIPM and exact margins [m] at ``times_s`` under each ``phase``'s law."""
     st = stencil_states(params, profile, model, plan, times_s, phase, step_s)
-    return _support(st.feet_world, profile.sole_corners_in_foot(), plan.down[phase].T,
-                    np.stack([st.zmp_multimass, st.zmp_lipm, st.zmp_exact]))[2]
+    return _stencil_margins(st, profile, plan.down[phase].T, slice(None))
+
+
+def _stencil_margins(st, profile: RobotProfile, down: np.ndarray, part: slice) -> np.ndarray:
+    """(3, Q) the three margins [m] of the stencil states ``st`` in ``part``, ``down`` (2, Q)."""
+    return _support(st.feet_world[:, part], profile.sole_corners_in_foot(), down,
+                    np.stack([st.zmp_multimass[part], st.zmp_lipm[part], st.zmp_exact[part]]))[2]
 
 
 #: local minima of each margin refined between samples, the lowest first; a minimum whose

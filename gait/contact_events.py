@@ -21,6 +21,7 @@ Everything here depends on the parameters only, not on the analysis's sample rat
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -68,7 +69,13 @@ def _g(theta: np.ndarray, c: float, a: np.ndarray, b: np.ndarray) -> tuple[np.nd
 
 def _roots(c: float, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Every theta in [0, 2 pi) where g may cross zero, polished (sorted; may hold touches)."""
+    # harmonics too small to move the lift by a rounding error are not part of the polynomial:
+    # a leading coefficient of 1e-300 would overflow the companion matrix into NaN
+    scale = max(abs(c), float(np.abs(a).max(initial=0.0)), float(np.abs(b).max(initial=0.0)))
     top = a.shape[0]
+    while top and math.hypot(a[top - 1], b[top - 1]) <= 1e-13 * scale:
+        top -= 1
+    a, b = a[:top], b[:top]
     if top == 0:
         return np.empty(0)
     # z^M g(z) = sum_j p_j z^j: p_{M+m} = (b_m - i a_m) / 2, p_{M-m} = (b_m + i a_m) / 2, p_M = c

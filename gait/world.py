@@ -119,7 +119,6 @@ class WalkPlan:
         walk = _law(self, phase, local, feet)
         return _repeat(self.displacement, cycles, walk)
 
-
     def stance_at(self, times_s: np.ndarray) -> np.ndarray:
         """(Q,) the foot W is pinned to: the foot alone down; in double support the one that
         carried before (the older); -1 in flight."""

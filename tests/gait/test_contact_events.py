@@ -141,3 +141,15 @@ def test_a_flight_between_two_samples_still_fails_the_support_check():
     assert r.time_s.size == 150 and not (~(r.contact[0] | r.contact[1])).any()  # no sample sees it
     assert r.summary.flight_fraction == pytest.approx(2 * 0.002 / T, rel=1e-3)
     assert not r.summary.stable and any(w.code == "no_support" for w in r.warnings)
+
+
+@pytest.mark.parametrize("amplitude", [5e-324, 1e-300, 1e-17])
+def test_a_vanishing_top_harmonic_leaves_the_schedule_as_it_is(amplitude):
+    # its leading coefficient once overflowed the companion matrix into NaN (a 500 in the API)
+    base = get_preset("forward_walk").model_dump(mode="json")
+    doc = get_preset("forward_walk").model_dump(mode="json")
+    doc["z"]["terms"].append({"amplitude": amplitude, "multiple": 5, "phase": 0.3})
+    a, b = contact_schedule(GaitParams.model_validate(base)), contact_schedule(GaitParams.model_validate(doc))
+    np.testing.assert_allclose(b.start_s, a.start_s, atol=1e-12)
+    np.testing.assert_array_equal(b.down, a.down)
+    assert analyze(doc).summary.ok == analyze(base).summary.ok
