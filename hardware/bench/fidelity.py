@@ -95,6 +95,26 @@ def support_class(double_support: float, flight: float) -> str:
     return CLASSES[1] if double_support > 0 else CLASSES[2]
 
 
+#: samples this close to a contact change are the support exchange [s]
+EXCHANGE_WINDOW_S = 0.06
+
+
+def margin_away_from_exchanges(plan) -> float:
+    """The least multi-mass margin [m] over the samples more than EXCHANGE_WINDOW_S from any
+    lift-off or touchdown (NaN when none is): the margin without the excursion at the support
+    exchange that the physics robot walks through. A score compared with the verdict's own
+    margin, not a verdict."""
+    from ...gait.contact_events import contact_schedule
+
+    period = plan.summary.period_s
+    events = np.array([t for t, _, _ in contact_schedule(plan.params).events()])
+    if not events.size:
+        return float(np.min(plan.margin_multimass))
+    gap = np.abs((plan.time_s[:, None] - events[None, :] + period / 2) % period - period / 2).min(axis=1)
+    far = gap > EXCHANGE_WINDOW_S
+    return float(np.min(plan.margin_multimass[far])) if far.any() else float("nan")
+
+
 # --- one gait (in a worker process) ------------------------------------------------------------
 _ROBOT: dict = {}
 
@@ -119,8 +139,9 @@ def judge_one(item: tuple[int, str, dict], walk_s: float) -> dict:
         out["error"] = f"{type(e).__name__}: {str(e)[:160]}"
         return out
     s = plan.summary
-    out.update(analytic_ok=s.ok, margin_m=s.min_zmp_margin_m, support=support_class(s.double_support_fraction,
-                                                                                      s.flight_fraction),
+    out.update(analytic_ok=s.ok, analytic_stable=s.stable, margin_m=s.min_zmp_margin_m,
+               margin_away_m=margin_away_from_exchanges(plan), margin_mean_m=float(np.mean(plan.margin_multimass)),
+               support=support_class(s.double_support_fraction, s.flight_fraction),
                double_support=s.double_support_fraction, codes=sorted({w.code for w in plan.warnings
                                                                       if w.severity == "error"}))
     options = SimulationOptions(walk_s=walk_s)
@@ -172,12 +193,12 @@ def auc(scores: np.ndarray, positive: np.ndarray) -> float:
     return float(greater / (pos.size * neg.size))
 
 
-def confusion(rows: list[dict]) -> dict:
-    """Analytic ok / not ok against walked / fell, and the balanced accuracy (mean hit rate on
-    walkers and on fallers)."""
+def confusion(rows: list[dict], key: str = "analytic_ok") -> dict:
+    """Analytic ok / not ok (``key``: the verdict, or its stability part alone) against walked /
+    fell, and the balanced accuracy (mean hit rate on walkers and on fallers)."""
     m = {"ok_walked": 0, "ok_fell": 0, "notok_walked": 0, "notok_fell": 0}
     for r in rows:
-        m[("ok" if r["analytic_ok"] else "notok") + ("_walked" if r["walked"] else "_fell")] += 1
+        m[("ok" if r[key] else "notok") + ("_walked" if r["walked"] else "_fell")] += 1
     walkers, fallers = m["ok_walked"] + m["notok_walked"], m["ok_fell"] + m["notok_fell"]
     hit_w = m["ok_walked"] / walkers if walkers else float("nan")
     hit_f = m["notok_fell"] / fallers if fallers else float("nan")
@@ -212,6 +233,18 @@ def run_fidelity(n: int = 200, seed: int = 0, walk_s: float = 10.0, workers: int
         "all": confusion(judged), "by_class": by_class,
         "by_family": {f: confusion([r for r in judged if r["family"].startswith(f)])
                       for f in ("perturbed", "one-harmonic")},
+        "stable_by_class": {c: confusion([r for r in judged if r["support"] == c], "analytic_stable")
+                            for c in CLASSES},
+        "score_auc": {name: {"all": auc(np.nan_to_num(np.array([r[key] for r in judged], dtype=float), nan=-1.0),
+                                        walked),
+                             "ds10": auc(np.nan_to_num(np.array([r[key] for r in judged if r["support"] == CLASSES[0]],
+                                                                dtype=float), nan=-1.0),
+                                         np.array([r["walked"] for r in judged if r["support"] == CLASSES[0]],
+                                                  dtype=bool))}
+                      for name, key in (("least margin (the verdict's)", "margin_m"),
+                                        (f"least margin > {EXCHANGE_WINDOW_S * 1000:.0f} ms from an exchange",
+                                         "margin_away_m"),
+                                        ("mean margin", "margin_mean_m"))},
         "margin_auc": auc(np.nan_to_num(margin, nan=-1.0), walked),
         "margin_auc_ds10": auc(np.nan_to_num(np.array([r["margin_m"] for r in judged if r["support"] == CLASSES[0]]),
                                              nan=-1.0),
@@ -249,8 +282,12 @@ def format_fidelity(r: dict) -> str:
             lines += [f"    {f}:"] + _cm(m)
     v = r["verdicts"]
     n = max(1, sum(v.values()))
+    stable = r["stable_by_class"][CLASSES[0]]
+    lines += ["  the verdict's stability part alone (summary.stable), double support >= 10 %:"] + _cm(stable)
     lines += [f"  AUC of the multi-mass margin as a walking score: {r['margin_auc']:.2f} (all), "
               f"{r['margin_auc_ds10']:.2f} (double support >= 10 %)",
+              "  AUC of other multi-mass scores (all / double support >= 10 %): " + "; ".join(
+                  f"{k} {v['all']:.2f} / {v['ds10']:.2f}" for k, v in r["score_auc"].items()),
               f"  physics verdicts: walks robustly {v['walks_robustly']}, marginal {v['marginal']} "
               f"({v['marginal'] / n * 100:.0f} %), falls {v['falls']}",
               "  marginal as the disturbance set grows: " + ", ".join(
@@ -265,4 +302,4 @@ def format_fidelity(r: dict) -> str:
 
 
 __all__ = ["run_fidelity", "format_fidelity", "draw_gaits", "auc", "confusion", "support_class", "CLASSES",
-           "DISTURBANCE_SETS", "marginal_by_disturbance_set"]
+           "DISTURBANCE_SETS", "EXCHANGE_WINDOW_S", "margin_away_from_exchanges", "marginal_by_disturbance_set"]

@@ -39,6 +39,29 @@ def test_the_confusion_matrix_and_balanced_accuracy():
     m = confusion(rows)
     assert (m["ok_walked"], m["ok_fell"], m["notok_walked"], m["notok_fell"]) == (3, 1, 2, 4)
     assert m["balanced_accuracy"] == pytest.approx((3 / 5 + 4 / 5) / 2)
+    for r in rows:
+        r["analytic_stable"] = r["walked"]  # a perfect score on the other key
+    assert confusion(rows, "analytic_stable")["balanced_accuracy"] == 1.0
+
+
+def test_the_margin_away_from_the_exchanges_leaves_out_the_samples_near_a_contact_change():
+    from gaitdeck.gait.analysis import analyze
+    from gaitdeck.gait.contact_events import contact_schedule
+    from gaitdeck.gait.presets import get_preset
+    from gaitdeck.hardware.bench.fidelity import EXCHANGE_WINDOW_S, margin_away_from_exchanges
+
+    r = analyze(get_preset("forward_walk"))
+    events = np.array([t for t, _, _ in contact_schedule(r.params).events()])
+    # independent: a sample is kept when no event, also one period away, is within the window
+    keep = [i for i, t in enumerate(r.time_s)
+            if all(abs(t - e + k * r.params.period_s) > EXCHANGE_WINDOW_S for e in events for k in (-1, 0, 1))]
+    assert 0 < len(keep) < r.time_s.size
+    assert margin_away_from_exchanges(r) == pytest.approx(r.margin_multimass[keep].min(), abs=1e-15)
+    assert margin_away_from_exchanges(r) >= r.summary.min_zmp_margin_m
+    from gaitdeck.gait.player import stand_params
+
+    stand = analyze(stand_params(get_preset("march_in_place")))
+    assert margin_away_from_exchanges(stand) == pytest.approx(stand.margin_multimass.min())  # no exchange
 
 
 def test_the_marginal_share_grows_with_the_disturbance_set():
@@ -71,3 +94,4 @@ def test_a_small_run_judges_every_gait(capsys):
     assert sum(r["verdicts"].values()) == r["all"]["n"]
     shares = list(r["marginal_by_disturbance_set"].values())
     assert shares == sorted(shares) and shares[3] == r["verdicts"]["marginal"]  # the verdict's own set
+    assert set(r["stable_by_class"]) == set(CLASSES) and len(r["score_auc"]) == 3
