@@ -213,7 +213,7 @@ def analyze(params, profile: RobotProfile | None = None, options: AnalysisOption
     nf, ends_margins = fix.size, np.empty((3, 0))
     if nf + ends_s.size:
         phases = np.concatenate([fix_phase, ends_phase])
-        st = stencil_states(params, profile, model, plan, np.concatenate([time[fix], ends_s]), phases, step)
+        st = stencil_states(profile, model, plan, np.concatenate([time[fix], ends_s]), phases, step)
         ends_down = plan.down[ends_phase].T
         vpin[fix], apin[fix], dq[:, fix], ddq[:, fix] = st.vpin[:nf], st.apin[:nf], st.dq[:, :nf], st.ddq[:, :nf]
         body_acc[fix], com_acc[fix] = st.body_acc[:nf], st.com_acc[:nf]
@@ -245,7 +245,7 @@ def analyze(params, profile: RobotProfile | None = None, options: AnalysisOption
     ends_at = np.mod(ends_s, period)
     minima_s, minima_margins = _minima_between_samples(
         np.stack([margin_m, margin_l, margin_x]), time, plan,
-        lambda t, ph: _exact_margins(params, profile, model, plan, t, ph, step))
+        lambda t, ph: _exact_margins(profile, model, plan, t, ph, step))
     warnings, summary = judge(Cycle(
         params=params, profile=profile, options=options, time_s=time, dt_s=dt,
         derivative_step_s=k * dt if exact_grid else step, contact=contact, schedule=schedule,
@@ -308,10 +308,10 @@ def _phase_ends(schedule: ContactSchedule, plan: WalkPlan) -> tuple[np.ndarray, 
     return times, phase
 
 
-def _exact_margins(params: GaitParams, profile: RobotProfile, model: RobotModel, plan: WalkPlan,
-                   times_s: np.ndarray, phase: np.ndarray, step_s: float) -> np.ndarray:
+def _exact_margins(profile: RobotProfile, model: RobotModel, plan: WalkPlan, times_s: np.ndarray,
+                   phase: np.ndarray, step_s: float) -> np.ndarray:
     """(3, Q) multi-mass, LIPM and exact margins [m] at ``times_s`` under each ``phase``'s law."""
-    st = stencil_states(params, profile, model, plan, times_s, phase, step_s)
+    st = stencil_states(profile, model, plan, times_s, phase, step_s)
     return _stencil_margins(st, profile, plan.down[phase].T, slice(None))
 
 

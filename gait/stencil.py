@@ -27,7 +27,6 @@ from ..kinematics.leg_ik import solve_legs_ik
 from ..kinematics.profile import RobotProfile
 from ..kinematics.robot_model import RobotModel
 from ..kinematics.zmp import GRAVITY, zmp_from_wrench, zmp_lipm
-from .params import GaitParams
 from .trajectory import LEGS, feet_trajectory
 from .world import WalkPlan, planar_compose
 
@@ -63,10 +62,12 @@ class StencilStates:
     tau: np.ndarray
 
 
-def stencil_states(params: GaitParams, profile: RobotProfile, model: RobotModel, plan: WalkPlan,
-                   centre_s: np.ndarray, phase: np.ndarray, step_s: float) -> StencilStates:
+def stencil_states(profile: RobotProfile, model: RobotModel, plan: WalkPlan, centre_s: np.ndarray,
+                   phase: np.ndarray, step_s: float) -> StencilStates:
     """The state at the instants ``centre_s`` (Q,) [s], each under the contact law of its
-    ``phase`` (Q,) of ``plan`` (its feet down, its walking-frame law); step_s: h [s]."""
+    ``phase`` (Q,) of ``plan`` (its feet down, its walking-frame law; the gait is
+    ``plan.params``); step_s: h [s]."""
+    params = plan.params
     count = centre_s.shape[0]
     times = (centre_s[:, None] + np.array([-step_s, 0.0, step_s])).ravel()  # (3Q,) t-h, t, t+h per centre
     feet = feet_trajectory(params, times)

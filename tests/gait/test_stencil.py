@@ -33,7 +33,7 @@ def test_away_from_contact_changes_the_stencil_is_the_window_difference(name):
            and np.min(np.abs((r.time_s[i] - changes + p.period_s / 2) % p.period_s - p.period_s / 2)) > 0.03]
     assert len(far) > 10 and any(r.contact[:, i].all() for i in far)
     plan = walk_plan(p, contact_schedule(p))
-    st = stencil_states(p, PROFILE, robot_model(PROFILE), plan, r.time_s[far], plan.phase_of(r.time_s[far])[0],
+    st = stencil_states(PROFILE, robot_model(PROFILE), plan, r.time_s[far], plan.phase_of(r.time_s[far])[0],
                         r.summary.derivative_step_s)
     np.testing.assert_allclose(st.com, r.com[far], atol=1e-9)
     np.testing.assert_allclose(st.com_acc, r.com_acceleration[far], atol=1e-6)
