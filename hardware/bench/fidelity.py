@@ -222,7 +222,6 @@ def run_fidelity(n: int = 200, seed: int = 0, walk_s: float = 10.0, workers: int
     judged = [r for r in rows if "error" not in r]
     by_class = {c: confusion([r for r in judged if r["support"] == c]) for c in CLASSES}
     walked = np.array([r["walked"] for r in judged], dtype=bool)
-    margin = np.array([r["margin_m"] for r in judged], dtype=float)
     cop = [r["cop_rms_m"]["multimass"] for r in judged if r.get("cop_rms_m")]
     verdicts = [r["verdict"] for r in judged]
     return {
@@ -245,10 +244,6 @@ def run_fidelity(n: int = 200, seed: int = 0, walk_s: float = 10.0, workers: int
                                         (f"least margin > {EXCHANGE_WINDOW_S * 1000:.0f} ms from an exchange",
                                          "margin_away_m"),
                                         ("mean margin", "margin_mean_m"))},
-        "margin_auc": auc(np.nan_to_num(margin, nan=-1.0), walked),
-        "margin_auc_ds10": auc(np.nan_to_num(np.array([r["margin_m"] for r in judged if r["support"] == CLASSES[0]]),
-                                             nan=-1.0),
-                               np.array([r["walked"] for r in judged if r["support"] == CLASSES[0]], dtype=bool)),
         "verdicts": {v: verdicts.count(v) for v in ("walks_robustly", "marginal", "falls")},
         "marginal_by_disturbance_set": marginal_by_disturbance_set(judged),
         "cop_rms_m_median": float(np.median(cop)) if cop else float("nan"),
@@ -284,9 +279,7 @@ def format_fidelity(r: dict) -> str:
     n = max(1, sum(v.values()))
     stable = r["stable_by_class"][CLASSES[0]]
     lines += ["  the verdict's stability part alone (summary.stable), double support >= 10 %:"] + _cm(stable)
-    lines += [f"  AUC of the multi-mass margin as a walking score: {r['margin_auc']:.2f} (all), "
-              f"{r['margin_auc_ds10']:.2f} (double support >= 10 %)",
-              "  AUC of other multi-mass scores (all / double support >= 10 %): " + "; ".join(
+    lines += ["  AUC of multi-mass margin scores as walking scores (all / double support >= 10 %): " + "; ".join(
                   f"{k} {v['all']:.2f} / {v['ds10']:.2f}" for k, v in r["score_auc"].items()),
               f"  physics verdicts: walks robustly {v['walks_robustly']}, marginal {v['marginal']} "
               f"({v['marginal'] / n * 100:.0f} %), falls {v['falls']}",
