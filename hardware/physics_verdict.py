@@ -269,10 +269,14 @@ def _yaw(quat_wxyz: np.ndarray) -> np.ndarray:
 
 
 def compare_with_plan(played: PlayedGoals, trace: Trace, plan: GaitResult, cycles: int, profile=None,
-                      stiffness_nm_per_rad: np.ndarray | None = None) -> PlanComparison | None:
+                      stiffness_nm_per_rad: np.ndarray | None = None,
+                      cop_cutoff_hz: float | None = None) -> PlanComparison | None:
     """The last ``cycles`` whole cycles walked against the plan (module doc), or None if the
     walk was shorter than one cycle. With the joints' ``stiffness_nm_per_rad`` (and the
-    ``profile``) the compliant multi-mass ZMP (``gait/compliance.py``) is compared too."""
+    ``profile``) the compliant multi-mass ZMP (``gait/compliance.py``) is compared too. With
+    ``cop_cutoff_hz`` the difference of the measured COP from each ZMP over the compared cycles
+    is low-passed there first (:func:`lowpass_path`), which filters both paths alike: how much
+    of it is slower than that."""
     steady = np.arange(played.steady_from, trace.time_s.shape[0] + 1)  # tick indices of the set alone
     if steady.size < 2:
         return None
@@ -294,7 +298,7 @@ def compare_with_plan(played: PlayedGoals, trace: Trace, plan: GaitResult, cycle
                              for leg in (0, 1)], 1) > 0.5
     com_plan = _periodic(plan.time_s, plan.com, period, t_plan)
     cop_err = {name: [] for name in predicted}
-    com_err, fit_err, cop_path, com_path, single = [], [], None, None, []
+    com_err, fit_err, cop_path, com_path, single, times = [], [], None, None, [], []
     for c in np.unique(whole[chosen]):
         sel = np.nonzero(whole == c)[0]
         r = rows[sel]
@@ -304,20 +308,43 @@ def compare_with_plan(played: PlayedGoals, trace: Trace, plan: GaitResult, cycle
         rot, shift = _rigid_2d(src, dst)
         fit_err.append(dst - (src @ rot.T + shift))
         cop = trace.cop_m[r]
-        loaded = np.isfinite(cop[:, 0])
         for name, z in predicted.items():
-            cop_err[name].append((cop - (z[sel] @ rot.T + shift))[loaded])
-        single.append(stance[loaded].sum(axis=1) == 1)
+            cop_err[name].append(cop - (z[sel] @ rot.T + shift))  # NaN where no foot is loaded
+        single.append(stance.sum(axis=1) == 1)
+        times.append(trace.time_s[r])
         com_xy = com_plan[sel][:, :2] @ rot.T + shift
         com_err.append(trace.com_m[r][:, :2] - com_xy)
         # the measured paths in the plan's frame: the inverse motion
         cop_path = (cop - shift) @ rot
         com_path = np.column_stack([(trace.com_m[r][:, :2] - shift) @ rot, trace.com_m[r][:, 2]])
-    rms = {name: _rms(np.concatenate(e)) for name, e in cop_err.items()}
-    mm, one = np.concatenate(cop_err["multimass"]), np.concatenate(single)
+    cop_err = {name: np.concatenate(e) for name, e in cop_err.items()}
+    loaded = np.isfinite(cop_err["multimass"][:, 0])
+    if cop_cutoff_hz is not None:  # filtering the difference filters both paths alike; whole cycles: it wraps
+        cop_err = {name: lowpass_path(np.concatenate(times), e, cop_cutoff_hz) for name, e in cop_err.items()}
+    rms = {name: _rms(e[loaded]) for name, e in cop_err.items()}
+    mm, one = cop_err["multimass"][loaded], np.concatenate(single)[loaded]
     by_support = {"single": _rms(mm[one]), "double": _rms(mm[~one])}
     return PlanComparison(rms, _rms(np.concatenate(com_err)), _rms(np.concatenate(fit_err)), cop_path, com_path,
                           by_support)
+
+
+def lowpass_path(time_s: np.ndarray, path: np.ndarray, cutoff_hz: float) -> np.ndarray:
+    """(K, D) ``path`` sampled at the evenly spaced ``time_s`` with every frequency above
+    ``cutoff_hz`` removed (an ideal FFT filter). NaN rows (no foot loaded) are bridged
+    linearly first; each column's straight line from its first to its last sample is taken
+    out before the transform and put back after (a walk moves on: its ends do not wrap)."""
+    t = np.asarray(time_s, dtype=float)
+    out = np.empty(path.shape, dtype=float)
+    k = np.arange(t.shape[0])
+    f = np.fft.rfftfreq(t.shape[0], float(np.median(np.diff(t)))) if t.shape[0] > 1 else np.zeros(1)
+    for j in range(path.shape[1]):
+        ok = np.isfinite(path[:, j])
+        x = np.interp(k, k[ok], path[ok, j]) if ok.any() else np.zeros(t.shape[0])
+        line = x[0] + (x[-1] - x[0]) * (k / max(k[-1], 1))
+        spectrum = np.fft.rfft(x - line)
+        spectrum[f > cutoff_hz] = 0.0
+        out[:, j] = np.fft.irfft(spectrum, n=t.shape[0]) + line
+    return out
 
 
 def _rms(d: np.ndarray) -> float:
@@ -462,4 +489,5 @@ def judge(robot: PhysicsRobot, params: GaitParams, plan: GaitResult, options: Si
 
 
 __all__ = ["VERDICTS", "Judgement", "judge", "agreement", "SimulationOptions", "PhysicsResult", "PlanComparison", "Robustness", "Outcome", "Verdict",
-           "simulate", "robustness", "verdict", "standard_disturbances", "compare_with_plan", "play", "join_mid_gait"]
+           "simulate", "robustness", "verdict", "standard_disturbances", "compare_with_plan", "play", "join_mid_gait",
+           "lowpass_path"]

@@ -8,6 +8,9 @@
 * ``timestep``: the physics step's effect on the verdict: the presets and random gaits of the
   fidelity benchmark walked at 1, 2 (the default) and 5 ms steps; how many outcomes (walked /
   fell) differ from the 2 ms one, and the time each step costs;
+* ``cop``: where forward_walk's measured COP parts from the predicted ZMP: the RMS in single
+  and double support, what is left below the step frequency (the measured COP low-passed),
+  and the same with the servos 2 and 4 times stiffer (a compliance slope of 8 and 4);
 * ``page``: the real app with its physics worker, one headless Chromium page: from a key on
   a slider to the page showing the new version's physics outcome (stage 1: walked or fell)
   and its three-valued verdict (stage 2), and the worker's own latencies;
@@ -116,6 +119,47 @@ def timestep_effect(n_random: int) -> dict:
     return out
 
 
+#: compliance slopes compared: the EX-106+'s default 16 (the profile's), 2x and 4x stiffer
+COP_SLOPES = (16.0, 8.0, 4.0)
+
+
+def cop_sources(preset: str = "forward_walk") -> dict:
+    """The measured COP against the multi-mass ZMP (Eq. 4.3) over the last 3 cycles of a
+    10 s walk, at each of :data:`COP_SLOPES`: all, single and double support, and with the
+    measured COP low-passed at the step frequency (2 / period) and at 1.5x it [m]."""
+    from dataclasses import replace
+
+    from ...gait.analysis import analyze
+    from ...gait.presets import get_preset
+    from ...hardware.backends.mujoco_model import ModelOptions, servo_joint_model
+    from ...hardware.physics_rollout import PhysicsRobot, RolloutSettings
+    from ...hardware.physics_verdict import SimulationOptions, compare_with_plan, play
+    from ...kinematics.profile import default_profile
+
+    profile = default_profile()
+    params = get_preset(preset)
+    plan = analyze(params, profile)
+    step_hz = 2.0 / plan.summary.period_s
+    options = SimulationOptions(walk_s=10.0)
+    out = {"preset": preset, "step_hz": step_hz, "by_slope": []}
+    for slope in COP_SLOPES:
+        model = replace(ModelOptions(), compliance_slope_ticks=slope)
+        robot = PhysicsRobot(profile, RolloutSettings(model=model))
+        played = play(robot, params, options)
+        trace = robot.rollout(played)[0]
+        row = {"slope": slope, "walked": trace.walked,
+               "ankle_kp_nm_per_rad": float(servo_joint_model(profile, model).kp_nm_per_rad[4])}
+        if trace.walked:
+            c = compare_with_plan(played, trace, plan, options.compare_cycles)
+            row.update(cop_rms_m=c.cop_rms_m["multimass"], com_rms_m=c.com_rms_m,
+                       single_m=c.cop_rms_by_support_m["single"], double_m=c.cop_rms_by_support_m["double"])
+            for key, factor in (("below_step_m", 1.0), ("below_1_5_step_m", 1.5)):
+                row[key] = compare_with_plan(played, trace, plan, options.compare_cycles,
+                                             cop_cutoff_hz=factor * step_hz).cop_rms_m["multimass"]
+        out["by_slope"].append(row)
+    return out
+
+
 def page_latency(app: _App, browser, n_changes: int) -> dict:
     """Key on a slider -> the page shows the new version's physics (stage 1, stage 2)."""
     from . import browser as br
@@ -171,6 +215,8 @@ def run_physics_benchmark(quick: bool, progress=None) -> dict:
     report["rollout"] = time_rollouts(3 if quick else 7)
     say("the physics step's effect on the verdict")
     report["timestep"] = timestep_effect(6 if quick else 30)
+    say("where the measured COP parts from the ZMP")
+    report["cop"] = cop_sources()
     if br.chromium_executable() is None:
         report["browser_error"] = "chromium is not installed (apt install chromium)"
         return report
@@ -233,6 +279,16 @@ def format_physics_benchmark(r: dict) -> str:
         lines.append(f"    {dt * 1000:g} ms: {walked} walk, {ts['seconds'][key]:.1f} s for all"
                      + ("" if differ is None else f"; {len(differ)} outcome(s) differ from 2 ms"
                         + (f" ({', '.join(differ[:5])}{' …' if len(differ) > 5 else ''})" if differ else "")))
+    cp = r.get("cop")
+    if cp:
+        lines.append(f"  {cp['preset']}: measured COP vs multi-mass ZMP, RMS [mm] (low-passed: both paths' frequencies "
+                     f"above the step's {cp['step_hz']:.2f} Hz or 1.5x it removed):")
+        for row in cp["by_slope"]:
+            head = f"    compliance slope {row['slope']:g} (ankle {row['ankle_kp_nm_per_rad']:.0f} N m/rad): "
+            lines.append(head + ("fell" if not row["walked"] else
+                                 f"{row['cop_rms_m'] * 1e3:.1f} (single {row['single_m'] * 1e3:.1f}, double "
+                                 f"{row['double_m'] * 1e3:.1f}); low-passed {row['below_step_m'] * 1e3:.1f} / "
+                                 f"{row['below_1_5_step_m'] * 1e3:.1f}; COM {row['com_rms_m'] * 1e3:.1f}"))
     if "page" in r:
         pg = r["page"]
         lines.append(" " * 52 + "n     p50      p95      max  [ms]")
@@ -268,4 +324,4 @@ def format_physics_benchmark(r: dict) -> str:
     return "\n".join(lines)
 
 
-__all__ = ["run_physics_benchmark", "format_physics_benchmark", "time_rollouts", "timestep_effect"]
+__all__ = ["run_physics_benchmark", "format_physics_benchmark", "time_rollouts", "timestep_effect", "cop_sources"]

@@ -4,6 +4,7 @@ and the three-valued rule on constructed outcomes."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -13,8 +14,8 @@ from gaitdeck.gait.analysis import analyze
 from gaitdeck.gait.presets import get_preset
 from gaitdeck.hardware.physics_rollout import PhysicsRobot, RolloutSettings, Trace, Variant
 from gaitdeck.hardware.physics_verdict import (
-    Outcome, Robustness, SimulationOptions, compare_with_plan, play, robustness, simulate, standard_disturbances,
-    verdict,
+    Outcome, Robustness, SimulationOptions, compare_with_plan, lowpass_path, play, robustness, simulate,
+    standard_disturbances, verdict,
 )
 
 
@@ -92,6 +93,27 @@ def test_the_plan_moved_rigidly_compares_to_zero(robot, profile):
     steady = cycle[played.steady_from - 1:]
     last = np.nonzero(cycle == steady.max() - 1)[0]
     np.testing.assert_allclose(c.cop_path_m, at(plan.zmp_multimass)[last], atol=1e-9)
+    # a 10 Hz, 20 mm wobble of the measured COP: RMS 14 mm, 1.8 mm left below 3 Hz (the window's
+    # ends leak), all of it kept below 20 Hz
+    wobble = 0.02 * np.sin(2 * np.pi * 10.0 * trace.time_s)
+    shaken = dataclasses.replace(trace, cop_m=trace.cop_m + np.column_stack([wobble, 0 * wobble]))
+    raw = compare_with_plan(played, shaken, plan, cycles=2).cop_rms_m["multimass"]
+    assert raw == pytest.approx(0.02 / math.sqrt(2), rel=0.02)
+    assert compare_with_plan(played, shaken, plan, cycles=2, cop_cutoff_hz=3.0).cop_rms_m["multimass"] < 3e-3  # leaks at the ends
+    assert compare_with_plan(played, shaken, plan, cycles=2, cop_cutoff_hz=20.0).cop_rms_m["multimass"] == \
+        pytest.approx(raw, rel=1e-3)
+
+
+def test_lowpass_path_keeps_the_trend_and_the_slow_part():
+    t = np.arange(401) / 100.0  # 0..4 s: the trend's line runs through both ends
+    slow, fast = 0.05 * np.sin(np.pi * t), 0.02 * np.sin(20 * np.pi * t)
+    path = np.column_stack([0.3 * t + slow + fast, -0.1 * t + fast])
+    path[[50, 51, 200], :] = np.nan  # no foot loaded: bridged
+    out = lowpass_path(t, path, 3.0)
+    assert np.isfinite(out).all()
+    np.testing.assert_allclose(out[:, 0], 0.3 * t + slow, atol=2e-3)
+    np.testing.assert_allclose(out[:, 1], -0.1 * t, atol=2e-3)
+    np.testing.assert_allclose(lowpass_path(t, np.nan_to_num(path), 1e3), np.nan_to_num(path), atol=1e-12)
 
 
 def test_the_standard_disturbances(robot, profile):
