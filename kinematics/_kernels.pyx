@@ -128,15 +128,15 @@ def dh_frames(const double[::1] theta_offset, const double[::1] alpha, const dou
 
 
 def body_positions(const double[:, :, ::1] pelvis, const double[::1] hip_y, const double[:, :, :, :, ::1] frames,
-                   const long[::1] frame_index, const double[:, ::1] com_local, const double[:, ::1] upper_com,
+                   const long[::1] frame_index, const double[:, :, ::1] com_local, const double[:, ::1] upper_com,
                    double[:, :, ::1] out):
     """World positions of the concentrated masses.
 
     pelvis: (M, 4, 4); hip_y: (2,) hip origin y in the pelvis frame; frames: (2, M, 8, 4, 4);
-    frame_index: (L,); com_local: (L, 4) homogeneous; upper_com: (U, 3) in the pelvis frame;
+    frame_index: (L,); com_local: (2, L, 4) homogeneous, per leg; upper_com: (U, 3) in the pelvis frame;
     out: (M, 2 L + U, 3) ordered right-leg bodies, left-leg bodies, upper body.
     """
-    cdef Py_ssize_t s, leg, b, r, f, nl = com_local.shape[0], nu = upper_com.shape[0], n = pelvis.shape[0]
+    cdef Py_ssize_t s, leg, b, r, f, nl = com_local.shape[1], nu = upper_com.shape[0], n = pelvis.shape[0]
     cdef double p0[3]
     cdef double x, y, z
     with nogil:
@@ -145,8 +145,9 @@ def body_positions(const double[:, :, ::1] pelvis, const double[::1] hip_y, cons
                 for b in range(nl):
                     f = frame_index[b]
                     for r in range(3):
-                        p0[r] = (frames[leg, s, f, r, 0] * com_local[b, 0] + frames[leg, s, f, r, 1] * com_local[b, 1]
-                                 + frames[leg, s, f, r, 2] * com_local[b, 2] + frames[leg, s, f, r, 3])
+                        p0[r] = (frames[leg, s, f, r, 0] * com_local[leg, b, 0]
+                                 + frames[leg, s, f, r, 1] * com_local[leg, b, 1]
+                                 + frames[leg, s, f, r, 2] * com_local[leg, b, 2] + frames[leg, s, f, r, 3])
                     x = p0[0]
                     y = p0[1] + hip_y[leg]
                     z = p0[2]

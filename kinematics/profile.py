@@ -28,7 +28,7 @@ from pydantic import ValidationError
 from .documents import DocumentError, parse_document
 from .errors import ProfileError
 from .leg_fk import foot_pose_in_hip
-from .profile_file import DEFAULT_REGISTERS, JOINTS, LEG_SIDE, LEGS, Links, ProfileFile
+from .profile_file import DEFAULT_REGISTERS, JOINTS, LEG_SIDE, LEGS, Links, ProfileFile, inertia_matrix
 
 
 def _mapping_proxy(d: dict) -> MappingProxyType:
@@ -40,7 +40,7 @@ def _mapping_proxy(d: dict) -> MappingProxyType:
 copyreg.pickle(MappingProxyType, lambda m: (_mapping_proxy, (dict(m),)))
 
 
-__all__ = ["DEFAULT_REGISTERS", "JOINTS", "LEGS", "LEG_SIDE", "JointActuator", "MappedServo", "RigidBody",
+__all__ = ["DEFAULT_REGISTERS", "JOINTS", "LEGS", "LEG_SIDE", "MIRROR_Y", "JointActuator", "MappedServo", "RigidBody",
            "RobotProfile", "ServoMap", "ServoModel", "default_profile", "load_profile", "profile_from_dict"]
 
 
@@ -175,13 +175,22 @@ def _servo_map(pf: ProfileFile) -> ServoMap | None:
                     servos=tuple(servos), source=sm.source, registers=MappingProxyType(dict(registers)))
 
 
+#: the sagittal mirror (y -> -y): the left leg's bodies are the right leg's seen in it
+MIRROR_Y = np.diag([1.0, -1.0, 1.0])
+
+
 @dataclass(frozen=True)
 class RigidBody:
     name: str
     mass_kg: float
-    inertia_diag_kg_m2: np.ndarray  # (3,) about the COM
+    inertia_kg_m2: np.ndarray  # (3, 3) about the COM, in the axes of com_m's frame
     com_m: np.ndarray  # (3,) leg bodies: in frame 0 at zero pose; upper body: in the pelvis frame
     joint_index: int | None  # index into JOINTS for leg bodies, None for upper-body parts
+
+    def mirrored(self) -> RigidBody:
+        """The same body seen in the sagittal mirror: COM y and the products Ixy, Iyz negated."""
+        return RigidBody(self.name, self.mass_kg, MIRROR_Y @ self.inertia_kg_m2 @ MIRROR_Y, MIRROR_Y @ self.com_m,
+                         self.joint_index)
 
 
 @dataclass(frozen=True)
@@ -215,6 +224,12 @@ class RobotProfile:
     @property
     def total_mass_kg(self) -> float:
         return 2 * sum(b.mass_kg for b in self.leg_bodies) + sum(b.mass_kg for b in self.upper_bodies)
+
+    def leg_bodies_of(self, leg: str) -> tuple[RigidBody, ...]:
+        """The bodies on one leg: ``leg_bodies`` as given (the right leg's) or, for the left
+        leg, their mirror images (a robot's legs mirror each other; the D-H chain of Table 2.1
+        lies in its own pitch plane, so the joint frames need no mirroring)."""
+        return self.leg_bodies if leg == LEGS[0] else tuple(b.mirrored() for b in self.leg_bodies)
 
     @property
     def leg_length_m(self) -> float:
@@ -341,7 +356,7 @@ def profile_from_dict(data: dict) -> RobotProfile:
     )
 
     def body(name: str, b, joint_index):
-        return RigidBody(name, b.mass.value, np.array(b.inertia.value), np.array(b.com.value), joint_index)
+        return RigidBody(name, b.mass.value, inertia_matrix(b.inertia.value), np.array(b.com.value), joint_index)
 
     rows = pf.dh.rows
     profile = RobotProfile(

@@ -66,6 +66,47 @@ class PositiveVec3(Vec3):
         return v
 
 
+def inertia_matrix(value) -> np.ndarray:
+    """(3, 3) from a profile's inertia: (Ixx, Iyy, Izz) or (Ixx, Iyy, Izz, Ixy, Ixz, Iyz) [kg m^2]."""
+    v = [float(x) for x in value]
+    ixx, iyy, izz = v[:3]
+    ixy, ixz, iyz = v[3:] if len(v) == 6 else (0.0, 0.0, 0.0)
+    return np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
+
+
+def inertia_problem(inertia: np.ndarray) -> str | None:
+    """Why a (3, 3) inertia about a COM is not physical, or None: symmetric positive definite
+    with principal moments obeying the triangle inequality (each <= the sum of the others)."""
+    if not np.allclose(inertia, inertia.T, rtol=0, atol=1e-15 + 1e-9 * np.abs(inertia).max()):
+        return "is not symmetric"
+    moments = np.linalg.eigvalsh(inertia)
+    if not moments[0] > 0:
+        return f"is not positive definite (principal moments {', '.join(f'{m:.3g}' for m in moments)} kg m^2)"
+    a, b, c = moments
+    if c > a + b + 1e-9 * c:
+        return (f"breaks the triangle inequality: principal moment {c:.3g} > {a:.3g} + {b:.3g} kg m^2 "
+                "(no mass distribution has it)")
+    return None
+
+
+class Inertia(_Strict):
+    """About the COM, in the axes the body's ``com`` is given in: 3 values (Ixx, Iyy, Izz, the
+    axes principal) or 6 (Ixx, Iyy, Izz, Ixy, Ixz, Iyz, URDF's products of inertia) [kg m^2]."""
+
+    value: Union[tuple[float, float, float], tuple[float, float, float, float, float, float]]
+    source: Source
+
+    _finite = field_validator("value")(_all_finite)
+
+    @field_validator("value")
+    @classmethod
+    def _physical(cls, v):
+        problem = inertia_problem(inertia_matrix(v))
+        if problem:
+            raise ValueError(problem)
+        return v
+
+
 LengthRef = Union[Literal["l3", "l4", "l6"], float]
 
 
@@ -126,7 +167,7 @@ class Joints(_Strict):
 
 class Body(_Strict):
     mass: PositiveScalar
-    inertia: PositiveVec3
+    inertia: Inertia
     com: Vec3
 
 

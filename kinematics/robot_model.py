@@ -90,24 +90,25 @@ def urdf_from_profile(profile: RobotProfile) -> str:
     lines = ['<?xml version="1.0"?>', f'<robot name="{escape(profile.name)}">']
 
     def inertial(mass, com, inertia):
-        ixx, iyy, izz = inertia
+        (ixx, ixy, ixz), (_, iyy, iyz), (_, _, izz) = inertia
         return (
             f"    <inertial><origin xyz=\"{_fmt(com)}\" rpy=\"0 0 0\"/><mass value=\"{mass:.9g}\"/>"
-            f"<inertia ixx=\"{ixx:.9g}\" ixy=\"0\" ixz=\"0\" iyy=\"{iyy:.9g}\" iyz=\"0\" izz=\"{izz:.9g}\"/></inertial>"
+            f"<inertia ixx=\"{ixx:.17g}\" ixy=\"{ixy:.17g}\" ixz=\"{ixz:.17g}\" iyy=\"{iyy:.17g}\" "
+            f"iyz=\"{iyz:.17g}\" izz=\"{izz:.17g}\"/></inertial>"
         )
 
     lines.append(f'  <link name="{PELVIS}"/>')
     for body in profile.upper_bodies:
         lines.append(f'  <link name="{body.name}">')
-        lines.append(inertial(body.mass_kg, [0, 0, 0], body.inertia_diag_kg_m2))
+        lines.append(inertial(body.mass_kg, [0, 0, 0], body.inertia_kg_m2))
         lines.append("  </link>")
         lines.append(
             f'  <joint name="{body.name}_mount" type="fixed"><parent link="{PELVIS}"/><child link="{body.name}"/>'
             f'<origin xyz="{_fmt(body.com_m)}" rpy="0 0 0"/></joint>'
         )
-    bodies_on = {b.joint_index: b for b in profile.leg_bodies}
     lo, hi = profile.joint_min_rad, profile.joint_max_rad
     for leg in LEGS:
+        bodies_on = {b.joint_index: b for b in profile.leg_bodies_of(leg)}
         hip = profile.hip_origin_in_pelvis(leg)
         parent, parent_origin = PELVIS, -hip  # position of the parent link frame in frame 0
         for i, joint in enumerate(JOINTS):
@@ -117,7 +118,7 @@ def urdf_from_profile(profile: RobotProfile) -> str:
             lines.append(f'  <link name="{child}">')
             body = bodies_on.get(i)
             if body is not None:
-                lines.append(inertial(body.mass_kg, body.com_m - origin, body.inertia_diag_kg_m2))
+                lines.append(inertial(body.mass_kg, body.com_m - origin, body.inertia_kg_m2))
             lines.append("  </link>")
             act = profile.actuators[i]
             lines.append(
@@ -142,17 +143,16 @@ class MassPoints:
     """The concentrated masses of Fig. 5.1 in a vectorisable layout.
 
     leg_mass_kg: (L,) masses on each leg; leg_frame_index: (L,) index into the frames of
-    :func:`leg_frames_in_hip` (the D-H frame the body rides on); leg_com_local: (L, 4)
-    homogeneous COM in that frame; upper_mass_kg: (U,); upper_com_in_pelvis: (U, 3).
+    :func:`leg_frames_in_hip` (the D-H frame the body rides on); leg_com_local: (2, L, 4)
+    homogeneous COM in that frame, per leg (the left's mirrored); upper_mass_kg: (U,);
+    upper_com_in_pelvis: (U, 3).
     """
 
     leg_mass_kg: np.ndarray
     leg_frame_index: np.ndarray
     leg_com_local: np.ndarray
-    leg_inertia_diag: np.ndarray
     upper_mass_kg: np.ndarray
     upper_com_in_pelvis: np.ndarray
-    upper_inertia_diag: np.ndarray
 
     @property
     def total_mass_kg(self) -> float:
@@ -184,21 +184,15 @@ class RobotModel:
         self.leg_v_index_c = np.ascontiguousarray(self.leg_v_index, dtype=np.int64)
         self._hip_y = profile.hip_y_m
         zero = zero_pose_frames(profile)
-        frame_index, com_local, masses, inertias = [], [], [], []
-        for b in profile.leg_bodies:
-            k = b.joint_index + 1  # D-H frame i rides on joint i (1-based); frames[k]
-            frame_index.append(k)
-            com_local.append(np.linalg.inv(zero[k]) @ np.append(b.com_m, 1.0))
-            masses.append(b.mass_kg)
-            inertias.append(b.inertia_diag_kg_m2)
+        frame_index = np.array([b.joint_index + 1 for b in profile.leg_bodies])  # D-H frame i rides on joint i
+        com_local = np.array([[np.linalg.inv(zero[k]) @ np.append(b.com_m, 1.0)
+                               for k, b in zip(frame_index, profile.leg_bodies_of(leg))] for leg in LEGS])
         self.mass_points = MassPoints(
-            leg_mass_kg=np.array(masses),
-            leg_frame_index=np.array(frame_index),
-            leg_com_local=np.array(com_local),
-            leg_inertia_diag=np.array(inertias),
+            leg_mass_kg=np.array([b.mass_kg for b in profile.leg_bodies]),
+            leg_frame_index=frame_index,
+            leg_com_local=com_local,
             upper_mass_kg=np.array([b.mass_kg for b in profile.upper_bodies]),
             upper_com_in_pelvis=np.array([b.com_m for b in profile.upper_bodies]),
-            upper_inertia_diag=np.array([b.inertia_diag_kg_m2 for b in profile.upper_bodies]),
         )
 
     # --- configuration ---------------------------------------------------------------

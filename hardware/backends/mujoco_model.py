@@ -159,8 +159,8 @@ class LinkInertial:
     inertia_kg_m2: np.ndarray  # (3, 3) about the COM, link axes (parallel to frame 0 at zero pose)
 
 
-def leg_link_inertials(profile: RobotProfile, options: ModelOptions) -> list[LinkInertial]:
-    """(6,) inertial of each leg link (JOINTS order), the massless ones given a small mass.
+def leg_link_inertials(profile: RobotProfile, options: ModelOptions, leg: str = "right") -> list[LinkInertial]:
+    """(6,) inertial of each link of ``leg`` (JOINTS order), the massless ones given a small mass.
 
     A massless link i gets a sphere of ``link_mass_kg`` at its joint origin o_i. The donor is
     the next link j > i that has a body such that every joint i+1..j passes through o_i: then
@@ -170,10 +170,10 @@ def leg_link_inertials(profile: RobotProfile, options: ModelOptions) -> list[Lin
     """
     zero = zero_pose_frames(profile)
     origins = zero[:6, :3, 3]  # o_{i-1}: where joint i sits, frame 0 at zero pose
-    bodies = {b.joint_index: b for b in profile.leg_bodies}
+    bodies = {b.joint_index: b for b in profile.leg_bodies_of(leg)}
     out: list[LinkInertial | None] = [None] * 6
     for i, b in bodies.items():
-        out[i] = LinkInertial(b.mass_kg, b.com_m.copy(), np.diag(b.inertia_diag_kg_m2))
+        out[i] = LinkInertial(b.mass_kg, b.com_m.copy(), b.inertia_kg_m2.copy())
     m_s = options.link_mass_kg
     radius = 0.02
     inertia_s = np.eye(3) * 0.4 * m_s * radius**2  # solid sphere
@@ -236,13 +236,13 @@ def build_spec(profile: RobotProfile, options: ModelOptions | None = None) -> mu
     pelvis.explicitinertial = True
     pelvis.mass = torso.mass_kg
     pelvis.ipos = torso.com_m.tolist()
-    pelvis.inertia = torso.inertia_diag_kg_m2.tolist()
+    pelvis.fullinertia = _full_inertia(torso.inertia_kg_m2)
     for b in upper.values():
         child = pelvis.add_body(name=b.name, pos=b.com_m.tolist())
         child.explicitinertial = True
         child.mass = b.mass_kg
         child.ipos = [0.0, 0.0, 0.0]  # set explicitly: MjSpec does not default it to the body origin here
-        child.inertia = b.inertia_diag_kg_m2.tolist()
+        child.fullinertia = _full_inertia(b.inertia_kg_m2)
         child.add_geom(type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[0.04, 0, 0], contype=0, conaffinity=0, group=1,
                        rgba=[0.3, 0.4, 0.8, 1])
     pelvis.add_geom(type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.08, profile.hip_spacing_m / 2 + 0.04, 0.2],
@@ -251,10 +251,10 @@ def build_spec(profile: RobotProfile, options: ModelOptions | None = None) -> mu
     pelvis.add_site(name=IMU_SITE, pos=torso.com_m.tolist(), size=[0.01, 0, 0])
 
     drive = servo_joint_model(profile, options)
-    inertials = leg_link_inertials(profile, options)
     zero = zero_pose_frames(profile)
     lo, hi = profile.joint_min_rad, profile.joint_max_rad
     for leg in LEGS:
+        inertials = leg_link_inertials(profile, options, leg)
         hip = profile.hip_origin_in_pelvis(leg)
         parent, parent_origin = pelvis, -hip  # the parent link frame's position in frame 0
         for i, joint in enumerate(JOINTS):

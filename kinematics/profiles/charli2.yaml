@@ -54,8 +54,10 @@ joints:
 bodies:
   # Leg bodies ride on the link after the named joint (Fig. 3.1's three concentrated masses).
   # com is the link's centre of mass in the hip origin frame 0 with every joint at zero
-  # (straight leg), so it does not depend on D-H frame orientations.
-  # inertia is the diagonal (Ixx, Iyy, Izz) about the COM in those axes (Table 5.2).
+  # (straight leg), so it does not depend on D-H frame orientations. They are the right leg's;
+  # the left leg carries their mirror images (y -> -y).
+  # inertia about the COM in those axes: (Ixx, Iyy, Izz) as here (Table 5.2), or with the
+  # products (Ixx, Iyy, Izz, Ixy, Ixz, Iyz).
   thigh:
     joint: hip_pitch
     mass: {value: 1.729, source: "Table 5.1"}

@@ -12,6 +12,7 @@ from gaitdeck.gait.analysis import central_differences
 from gaitdeck.kinematics.dynamics import cross
 from gaitdeck.kinematics.zmp import GRAVITY
 from gaitdeck.kinematics.profile import LEGS
+from gaitdeck.kinematics.leg_fk import leg_frames_in_hip
 from gaitdeck.kinematics.robot_model import RobotModel
 
 
@@ -28,7 +29,12 @@ def body_positions_reference(model: RobotModel, pelvis_in_world: np.ndarray, leg
         hip[:3, 3] = model.profile.hip_origin_in_pelvis(leg)
         hip_in_world = pelvis_in_world @ hip  # (N, 4, 4)
         frames = leg_frames[leg_i][:, mp.leg_frame_index]  # (N, L, 4, 4)
-        local = np.einsum("nlij,lj->nli", frames, mp.leg_com_local)  # in frame 0
+        # the profile's bodies are the right leg's; the left leg's are mirrored in y
+        side = np.array([1.0, 1.0 if leg == "right" else -1.0, 1.0])
+        zero = leg_frames_in_hip(model.profile, np.zeros((1, 6)))[0]
+        com_local = np.array([np.linalg.inv(zero[b.joint_index + 1]) @ np.append(side * b.com_m, 1.0)
+                              for b in model.profile.leg_bodies])
+        local = np.einsum("nlij,lj->nli", frames, com_local)  # in frame 0
         out.append(np.einsum("nij,nlj->nli", hip_in_world, local)[..., :3])
     upper = np.einsum("nij,uj->nui", pelvis_in_world[:, :3, :3], mp.upper_com_in_pelvis) + pelvis_in_world[:, None, :3, 3]
     out.append(upper)

@@ -69,12 +69,12 @@ def test_masses_and_inertias_are_table_5_1_and_5_2(profile):
     assert set(legs) == set(TABLE_5_1_LEG)
     for name, m in TABLE_5_1_LEG.items():
         assert legs[name].mass_kg == pytest.approx(m, abs=1e-12)
-        np.testing.assert_allclose(legs[name].inertia_diag_kg_m2, TABLE_5_2[name], atol=1e-12)
+        np.testing.assert_allclose(legs[name].inertia_kg_m2, np.diag(TABLE_5_2[name]), atol=1e-12)
     upper = {b.name: b for b in profile.upper_bodies}
     for name, b in upper.items():
         kind = name.replace("_left", "").replace("_right", "")
         assert b.mass_kg == pytest.approx(TABLE_5_1_UPPER[kind], abs=1e-12)
-        np.testing.assert_allclose(b.inertia_diag_kg_m2, TABLE_5_2[kind], atol=1e-12)
+        np.testing.assert_allclose(b.inertia_kg_m2, np.diag(TABLE_5_2[kind]), atol=1e-12)
     assert sum(b.mass_kg for b in profile.upper_bodies) == pytest.approx(5.343, abs=1e-9)  # Table 5.1 sub total
     assert profile.total_mass_kg == pytest.approx(TABLE_5_1_TOTAL, abs=1e-9)
     assert profile.summary()["masses_kg"]["total"] == pytest.approx(TABLE_5_1_TOTAL, abs=1e-9)
@@ -179,7 +179,13 @@ MALFORMED = [
     ("nan_com", _set(("bodies", "shin", "com", "value"), [0.0, float("nan"), -0.42]), "bodies.shin.com.value", "finite"),
     ("nan_joint_limit", _set(("joints", "knee", "max_deg"), float("nan")), "joints.knee.max_deg", "finite"),
     ("negative_inertia", _set(("bodies", "foot", "inertia", "value"), [0.001, -0.003, 0.003]),
-     "bodies.foot.inertia.value", "> 0"),
+     "bodies.foot.inertia.value", "not positive definite"),
+    ("triangle_inertia", _set(("bodies", "thigh", "inertia", "value"), [0.001, 0.001, 0.003]),
+     "bodies.thigh.inertia.value", "triangle inequality"),
+    ("products_not_definite", _set(("upper_body", "head", "inertia", "value"), [0.001, 0.001, 0.001, 0.002, 0, 0]),
+     "upper_body.head.inertia.value", "not positive definite"),
+    ("inertia_four_values", _set(("bodies", "foot", "inertia", "value"), [0.001, 0.001, 0.001, 0.0]),
+     "bodies.foot.inertia.value", "tuple"),
     ("foot_rotation_reflection", _set(("dh", "foot_rotation"), [[0, 0, 1], [0, 1, 0], [1, 0, 0]]),
      "dh.foot_rotation", "rotation"),
     ("foot_rotation_scaled", _set(("dh", "foot_rotation"), [[0, 0, -2], [0, 1, 0], [1, 0, 0]]),

@@ -103,7 +103,7 @@ def test_link_inertias_are_table_5_2(profile, robot):
         for i, b in on.items():
             inertia = m.inertias[m.getJointId(f"{leg}_{JOINTS[i]}")]
             assert inertia.mass == pytest.approx(b.mass_kg, abs=1e-12)
-            np.testing.assert_allclose(inertia.inertia, np.diag(b.inertia_diag_kg_m2), atol=1e-12)
+            np.testing.assert_allclose(inertia.inertia, b.inertia_kg_m2, atol=1e-12)
 
 
 def test_quaternions_keep_the_batch_shape_and_wxyz_is_xyzw_reordered(rng):
@@ -263,3 +263,32 @@ def test_static_inverse_dynamics_is_gravity(profile, robot, rng):
         np.testing.assert_allclose(tau[k], pin.computeGeneralizedGravity(model, data, q[k]), atol=1e-10)
         world_force = pelvis[k, :3, :3] @ tau[k, :3]
         np.testing.assert_allclose(world_force, [0, 0, 12.139 * 9.81], atol=1e-9)
+
+
+def test_left_leg_carries_the_mirror_of_the_right_legs_bodies(profile_dict, rng):
+    """A thigh COM off the pitch plane and a foot with products of inertia: the left leg's are
+    their mirror images, in the mass layout, in pinocchio's model and in its COM."""
+    from gaitdeck.kinematics.profile import profile_from_dict
+    from gaitdeck.kinematics.robot_model import RobotModel
+
+    profile_dict["bodies"]["thigh"]["com"]["value"] = [0.01, -0.015, -0.12]
+    profile_dict["bodies"]["foot"]["inertia"]["value"] = [0.0012, 0.0031, 0.0030, 0.0002, -0.0003, 0.0001]
+    prof = profile_from_dict(profile_dict)
+    robot = RobotModel(prof)
+    m = robot.model
+    flip = np.diag([1.0, -1.0, 1.0])
+    right, left = (m.inertias[m.getJointId(f"{leg}_ankle_roll")] for leg in LEGS)
+    np.testing.assert_allclose(left.inertia, flip @ right.inertia @ flip, atol=1e-15)
+    assert right.inertia[0, 1] == pytest.approx(0.0002) and left.inertia[0, 1] == pytest.approx(-0.0002)
+    # mirrored legs (yaw and roll negated on the left) under a symmetric upper body: COM y = 0
+    q = rng.uniform(-0.3, 0.3, size=(20, 6))
+    q_legs = np.stack([q, q * [-1, -1, 1, 1, 1, -1]])
+    pelvis = np.tile(np.eye(4), (20, 1, 1))
+    com = robot.center_of_mass(robot.body_positions(pelvis, robot.leg_frames(q_legs)))
+    np.testing.assert_allclose(com[:, 1], 0.0, atol=1e-15)
+    data = m.createData()
+    for k in range(20):
+        np.testing.assert_allclose(com[k], pin.centerOfMass(m, data, pin_configuration(m, pelvis[k], q_legs[:, k])),
+                                   atol=1e-12)
+    np.testing.assert_allclose(robot.body_positions(pelvis, robot.leg_frames(q_legs)),
+                               body_positions_reference(robot, pelvis, robot.leg_frames(q_legs)), atol=1e-13)

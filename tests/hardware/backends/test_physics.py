@@ -28,6 +28,7 @@ from gaitdeck.hardware.backends.mujoco_model import (
     LinkInertial, ModelOptions, build_model, foot_site_name, joint_name, leg_link_inertials, servo_joint_model,
     tilt_rad,
 )
+from gaitdeck.kinematics.robot_model import link_name
 from gaitdeck.hardware.backends.physics import PhysicsBackend, PhysicsOptions
 from gaitdeck.hardware.stabiliser import StabiliserGains, stabiliser_offsets
 from gaitdeck.kinematics.actuators import joint_current
@@ -150,7 +151,7 @@ def test_massless_links_borrow_mass_without_moving_mass_or_inertia(profile):
                                                     - np.outer(x.com_in_frame0, x.com_in_frame0)) for x in items)
         return mass, first, inertia
 
-    profile_links = [LinkInertial(b.mass_kg, b.com_m, np.diag(b.inertia_diag_kg_m2)) for b in profile.leg_bodies]
+    profile_links = [LinkInertial(b.mass_kg, b.com_m, b.inertia_kg_m2) for b in profile.leg_bodies]
     for got, want in zip(moments(links), moments(profile_links)):
         np.testing.assert_allclose(got, want, atol=1e-12)
 
@@ -386,3 +387,35 @@ def test_runs_well_over_10x_real_time_at_100_hz(profile):
 def test_a_physics_option_out_of_range_is_refused_by_name(name, value):
     with pytest.raises(BackendError, match=rf"^{name}: {value!r} is out of range"):
         PhysicsOptions(**{name: value})
+
+
+def test_the_mujoco_robot_mirrors_the_left_legs_bodies(profile_dict):
+    """Off-plane COMs and products of inertia reach MuJoCo as pinocchio has them: equal COM
+    and equal shin inertias (3x3, the body axes being the world's at the stand pose)."""
+    import pinocchio as pin
+
+    from gaitdeck.kinematics.profile import profile_from_dict
+    from gaitdeck.kinematics.robot_model import RobotModel
+
+    profile_dict["bodies"]["thigh"]["com"]["value"] = [0.01, -0.015, -0.12]
+    profile_dict["bodies"]["foot"]["inertia"]["value"] = [0.0012, 0.0031, 0.0030, 0.0002, -0.0003, 0.0001]
+    profile_dict["bodies"]["shin"]["inertia"]["value"] = [0.011, 0.0111, 0.0003, 0.0001, -0.0002, 0.0003]
+    prof = profile_from_dict(profile_dict)
+    model, _ = build_model(prof)
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    robot = RobotModel(prof)
+    pm = robot.model
+    pelvis = np.eye(4)
+    pelvis[:3, 3] = data.xpos[model.body("pelvis").id]
+    ref = pin.centerOfMass(pm, pm.createData(), robot.configuration(pelvis[None], np.zeros((2, 1, 6)))[0])
+    np.testing.assert_allclose(data.subtree_com[0], ref, atol=1e-9)
+    for leg in LEGS:  # the shin: no massless neighbour takes a share of it in MuJoCo
+        b = model.body(link_name(leg, 3))
+        np.testing.assert_allclose(data.xmat[b.id].reshape(3, 3), np.eye(3), atol=1e-12)  # straight legs
+        principal = np.zeros(9)
+        mujoco.mju_quat2Mat(principal, model.body_iquat[b.id])  # principal axes in the body's
+        principal = principal.reshape(3, 3)
+        world = principal @ np.diag(model.body_inertia[b.id]) @ principal.T
+        pin_i = pm.inertias[pm.getJointId(f"{leg}_knee")]
+        np.testing.assert_allclose(world, pin_i.inertia, atol=1e-12)
