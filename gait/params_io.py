@@ -67,15 +67,17 @@ def load_params(path: str | Path) -> GaitParams:
     return parse_params_text(text, fmt)
 
 
-def load_params_or_preset(arg: str) -> GaitParams:
+def load_params_or_preset(arg: str, profile=None) -> GaitParams:
     """A parameter file (.json / .yaml / .yml, or any existing path) or a built-in preset name,
-    as the command line takes them; ParamsError names the presets otherwise."""
+    as the command line takes them (a preset fitted to ``profile``, ``gait/scaled_presets.py``);
+    ParamsError names the presets otherwise."""
     from .presets import get_preset, preset_names
+    from .scaled_presets import fitted_preset
 
     if Path(arg).exists() or any(arg.endswith(s) for s in (".json", ".yaml", ".yml")):
         return load_params(arg)
     if arg in preset_names():
-        return get_preset(arg)
+        return get_preset(arg) if profile is None else fitted_preset(arg, profile)
     raise ParamsError("", f"{arg!r} is neither a parameter file nor a preset (presets: {', '.join(preset_names())})")
 
 

@@ -269,6 +269,51 @@ class ServoMapFile(_Strict):
         return v
 
 
+class ImportedJoint(_Strict):
+    """One leg joint of the source URDF: Table 2.1 angle = sign * URDF angle + offset_deg."""
+
+    joint: str = Field(min_length=1)
+    sign: Literal[-1, 1]
+    offset_deg: float = Field(allow_inf_nan=False)
+
+
+class ImportedLeg(_Strict):
+    hip_yaw: ImportedJoint
+    hip_roll: ImportedJoint
+    hip_pitch: ImportedJoint
+    knee: ImportedJoint
+    ankle_pitch: ImportedJoint
+    ankle_roll: ImportedJoint
+    foot_link: str = Field(min_length=1)
+    #: the foot link's pose in Table 2.1's foot frame (xyz [m], URDF rpy [rad])
+    foot_xyz: tuple[float, float, float]
+    foot_rpy: tuple[float, float, float]
+    #: the hip centre (frame 0's origin) in the trunk link's frame [m]
+    hip_centre: tuple[float, float, float]
+
+
+class ImportedLegs(_Strict):
+    right: ImportedLeg
+    left: ImportedLeg
+
+
+class Imported(_Strict):
+    """Where an imported profile came from (``gaitdeck profile import``): the file, its trunk
+    link (the pelvis frame's axes; its origin is the midpoint of the hip centres), how each
+    leg joint maps onto Table 2.1, the stance of the joints outside the legs, the kinematics
+    path, and what was assumed or warned about."""
+
+    file: str = Field(min_length=1)
+    robot: str
+    trunk_link: str = Field(min_length=1)
+    legs: ImportedLegs
+    stance_deg: dict[str, float] = Field(default_factory=dict)
+    kinematics: Literal["closed_form"]
+    kinematics_reason: str
+    assumed: list[str] = Field(default_factory=list)
+    warnings: list[str] = Field(default_factory=list)
+
+
 class ProfileFile(_Strict):
     """The profile file as written (YAML or JSON)."""
 
@@ -284,6 +329,7 @@ class ProfileFile(_Strict):
     upper_body: dict[str, Body] = Field(min_length=1)
     actuators: Actuators
     servo_map: ServoMapFile | None = None  # only the bus backends need it
+    imported: Imported | None = None  # set by ``gaitdeck profile import``
 
     @model_validator(mode="after")
     def _cross_checks(self):

@@ -6,8 +6,9 @@
                     [--host H --port P] [--token-file FILE] [--rate HZ] [--gate physics|analytic]
     gaitdeck push PARAMS --bridge ws://HOST:PORT [--token-file FILE] [--start] [--wait S] [--hold S]
     gaitdeck analyze PARAMS.json|yaml|PRESET [--profile FILE] [--rate HZ] [--json] [--physics [--walk S]]
-    gaitdeck presets [NAME] [--format json|yaml]
+    gaitdeck presets [NAME] [--format json|yaml] [--profile FILE]
     gaitdeck urdf [--profile FILE] [-o FILE]
+    gaitdeck profile import ROBOT.urdf [-o robot.yaml] [--map MAP.yaml] [--stance JOINT=DEG ...]
     gaitdeck calibrate --joint LEG.JOINT [--device DEV] [--degrees D] [--torque-limit F] [--at-zero] [--answer y|n]
     gaitdeck bench [--repeat N] [--json] [--quick]
 
@@ -137,7 +138,7 @@ def cmd_analyze(args) -> int:
 
     try:
         profile = _load_profile(args.profile)
-        params = load_params_or_preset(args.params)
+        params = load_params_or_preset(args.params, profile)
         try:
             options = AnalysisOptions(sample_rate_hz=args.rate)
         except ValidationError as e:
@@ -175,6 +176,8 @@ def cmd_presets(args) -> int:
     from ..gait.errors import ParamsError
     from ..gait.params_io import dump_params
     from ..gait.presets import PRESET_DESCRIPTIONS, get_preset, preset_names
+    from ..gait.scaled_presets import fitted_preset
+    from ..kinematics.errors import InputError
 
     if args.name is None:
         width = max(len(n) for n in preset_names())
@@ -182,8 +185,9 @@ def cmd_presets(args) -> int:
             print(f"{name:<{width}}  {PRESET_DESCRIPTIONS.get(name, '')}")
         return EXIT_OK
     try:
-        params = get_preset(args.name)
-    except ParamsError as e:
+        get_preset(args.name)  # an unknown name: the presets' error
+        params = get_preset(args.name) if args.profile is None else fitted_preset(args.name, _load_profile(args.profile))
+    except (ParamsError, InputError) as e:
         return bad_input(e)
     sys.stdout.write(dump_params(params, args.format, args.name))
     return EXIT_OK
@@ -199,6 +203,64 @@ def cmd_urdf(args) -> int:
         return bad_input(e)
     if args.output:
         Path(args.output).write_text(text)
+    else:
+        sys.stdout.write(text)
+    return EXIT_OK
+
+
+def _stance(items) -> dict[str, float]:
+    from ..kinematics.urdf_file import UrdfError
+
+    out = {}
+    for item in items or ():
+        name, sep, deg = item.partition("=")
+        try:
+            out[name] = float(deg)
+        except ValueError:
+            raise UrdfError(f"stance.{name[:80]}", f"expected JOINT=DEGREES, got {item[:80]!r}") from None
+        if not sep or not name or not math.isfinite(out[name]):
+            raise UrdfError(f"stance.{name[:80]}", f"expected JOINT=DEGREES, got {item[:80]!r}")
+    return out
+
+
+def cmd_profile_import(args) -> int:
+    """A profile from a URDF: the guessed legs printed, the profile checked by loading it, then
+    written whole (a temporary file renamed) or printed."""
+    from ..kinematics.documents import DocumentError, parse_document
+    from ..kinematics.errors import InputError
+    from ..kinematics.profile import profile_from_dict
+    from ..kinematics.urdf_import import import_urdf_file, profile_yaml
+    from .store import atomic_write_text
+
+    try:
+        mapping = None
+        if args.map:
+            try:
+                mapping = parse_document(Path(args.map).read_text(), what=f"map {args.map}")
+            except OSError as e:
+                raise DocumentError("map", f"cannot read {args.map}: {e.strerror or e}") from None
+        result = import_urdf_file(args.urdf, mapping, _stance(args.stance))
+        profile = profile_from_dict(result.document)  # what is written loads
+    except InputError as e:
+        return bad_input(e)
+    out = sys.stderr if not args.output else sys.stdout
+    rec = profile.source_file.imported
+    print(f"{args.urdf}: robot {rec.robot}, trunk link {rec.trunk_link}, {profile.total_mass_kg:.3f} kg", file=out)
+    for side in ("right", "left"):
+        leg = getattr(rec.legs, side)
+        print(f"  {side} leg: " + ", ".join(f"{j} = {getattr(leg, j).joint}" for j in
+                                            ("hip_yaw", "hip_roll", "hip_pitch", "knee", "ankle_pitch", "ankle_roll")),
+              file=out)
+    print(f"  l3 {profile.l3:.4f} m, l4 {profile.l4:.4f} m, l6 {profile.l6:.4f} m, hips {profile.hip_spacing_m:.4f} m "
+          f"apart; sole {profile.sole_length_m:.3f} x {profile.sole_width_m:.3f} m", file=out)
+    print(f"  kinematics: {rec.kinematics}: {rec.kinematics_reason}", file=out)
+    for key in ("assumed", "warnings"):
+        for item in getattr(rec, key):
+            print(f"  {key[:-1] if key == 'warnings' else key}: {item}", file=out)
+    text = profile_yaml(result)
+    if args.output:
+        atomic_write_text(Path(args.output), text)
+        print(f"  written to {args.output}", file=out)
     else:
         sys.stdout.write(text)
     return EXIT_OK
@@ -272,6 +334,7 @@ def build_parser() -> argparse.ArgumentParser:
     pr = sub.add_parser("presets", help="list the built-in presets, or print one as a parameter file")
     pr.add_argument("name", nargs="?")
     pr.add_argument("--format", choices=("json", "yaml"), default="json")
+    pr.add_argument("--profile", help="robot profile: the preset scaled and fitted to it (default: CHARLI-2's own)")
     pr.set_defaults(func=cmd_presets)
 
     s = sub.add_parser("serve", help="run the dashboard (3D view, sliders, API) and print its URL")
@@ -349,6 +412,19 @@ def build_parser() -> argparse.ArgumentParser:
     u.add_argument("--profile", help="robot profile file (default: CHARLI-2)")
     u.add_argument("-o", "--output", help="write to this file instead of stdout")
     u.set_defaults(func=cmd_urdf)
+
+    pf = sub.add_parser("profile", help="robot profiles: import one from a URDF")
+    pf_sub = pf.add_subparsers(dest="profile_command", required=True)
+    pi = pf_sub.add_parser("import", help="write a profile from a URDF: the legs found whatever their joint names, "
+                                          "masses, inertias, limits and the sole from the file, the rest marked "
+                                          "assumed")
+    pi.add_argument("urdf", help="the robot's URDF (meshes are looked up next to it)")
+    pi.add_argument("-o", "--output", help="write the profile here (YAML) instead of stdout")
+    pi.add_argument("--map", help="YAML/JSON {right: {hip_yaw: JOINT, ...}, left: {...}} naming each leg's joints "
+                                  "instead of the guess")
+    pi.add_argument("--stance", action="append", metavar="JOINT=DEG",
+                    help="angle of a joint outside the legs (arms, head, waist) while walking; repeatable; default 0")
+    pi.set_defaults(func=cmd_profile_import)
 
     sub.add_parser("bench", help="benchmark the analysis against a per-sample pinocchio baseline "
                                  "(gaitdeck bench --help for its options)")

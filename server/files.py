@@ -28,7 +28,7 @@ def store_of(ctx):
     if ctx.store is None:
         from .store import PresetStore
 
-        ctx.store = PresetStore(ctx.data_dir)
+        ctx.store = PresetStore(ctx.data_dir, ctx.profile)
     return ctx.store
 
 

@@ -48,7 +48,7 @@ def build(host: str, profile_path: str | None, data_dir: str | None, dashboard: 
                      security=policy if policy is not None else serve_policy(host, 8080))
     from .store import PresetStore
 
-    ctx.store = PresetStore(ddir)
+    ctx.store = PresetStore(ddir, profile)
     if physics:
         from .physics_service import PhysicsService
 

@@ -22,7 +22,7 @@ from typing import Callable
 
 from ..gait.analysis import AnalysisOptions, GaitResult, analyze, coerce_params
 from ..gait.params import GaitParams
-from ..gait.presets import get_preset
+from ..gait.scaled_presets import fitted_preset
 from ..kinematics.errors import GaitdeckError, InputError, UnreachablePoseError
 from ..kinematics.profile import RobotProfile, default_profile
 
@@ -98,7 +98,7 @@ class TuningSession:
         self._wake = threading.Condition(self._lock)
         self._listeners: list[Callable[[SessionState], None]] = []
         self._history = _History()
-        initial = params or get_preset(START_NAME)
+        initial = params or fitted_preset(START_NAME, self.profile)
         self._history.push(initial, "start", name or (START_NAME if params is None else UNNAMED))
         self._version = 1
         self._set_version, self._set_label = 1, "start"

@@ -33,6 +33,7 @@ from ..gait.errors import ParamsError
 from ..gait.params import SCHEMA_VERSION, GaitParams
 from ..gait.params_io import KIND, parse_params_document, params_document
 from ..gait.presets import PRESET_DESCRIPTIONS, get_preset, preset_names
+from ..gait.scaled_presets import fitted_preset
 from ..kinematics.errors import GaitdeckError, InputError
 
 #: A preset name: letters, digits, ``_ . -``, 1-64 characters, not starting with a dot
@@ -194,8 +195,9 @@ def _write_replace(path: Path, text: str) -> None:
 class PresetStore:
     """Saved presets in ``data_dir/presets`` and the read-only built-ins."""
 
-    def __init__(self, data_dir: str | Path):
+    def __init__(self, data_dir: str | Path, profile=None):
         self.data_dir = Path(data_dir)
+        self.profile = profile  # the built-ins are fitted to it (gait/scaled_presets.py); None: CHARLI-2
         self.directory = self.data_dir / "presets"
         self._lock = threading.Lock()
         self._remove_stale_temp_files()
@@ -280,7 +282,8 @@ class PresetStore:
         """A built-in or saved preset; PresetNotFoundError, PresetUnreadableError, PresetNameError."""
         check_name(name)
         if self.is_builtin(name):
-            return Preset(PresetInfo(name=name, builtin=True, description=PRESET_DESCRIPTIONS[name]), get_preset(name))
+            params = get_preset(name) if self.profile is None else fitted_preset(name, self.profile)
+            return Preset(PresetInfo(name=name, builtin=True, description=PRESET_DESCRIPTIONS[name]), params)
         return self._read_saved(name)
 
     def params(self, name: str) -> GaitParams:

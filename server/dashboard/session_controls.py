@@ -9,7 +9,8 @@ from typing import TYPE_CHECKING, Callable
 import viser
 
 from ...gait.params import GaitParams
-from ...gait.presets import PRESET_DESCRIPTIONS, get_preset, preset_names
+from ...gait.presets import PRESET_DESCRIPTIONS, preset_names
+from ...gait.scaled_presets import fitted_preset
 from ...kinematics.errors import GaitdeckError
 from ._props import assign
 
@@ -77,7 +78,7 @@ class SessionControls:
     def _params_of(self, name: str) -> GaitParams:
         if name.startswith("saved: "):
             return self._saved[name[len("saved: "):]]()
-        return get_preset(name)
+        return fitted_preset(name, self.session.profile)
 
     def _on_preset_pick(self, event) -> None:
         self.preset_info.content = self._describe(self.preset.value)

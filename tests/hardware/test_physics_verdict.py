@@ -167,3 +167,21 @@ def test_the_three_valued_rule(nominal, model, expected):
 def test_bad_simulation_options_are_refused_by_name(key, value):
     with pytest.raises(ValueError, match=key):
         SimulationOptions(**{key: value})
+
+
+def test_an_imported_robot_walks_its_fitted_presets_in_physics():
+    """A robot imported from its URDF (tests/kinematics/urdf_robots.py): the MuJoCo robot built
+    from the profile walks the fitted march and forward walk for 10 s, about as far as planned."""
+    from gaitdeck.gait.scaled_presets import fitted_preset
+    from gaitdeck.kinematics.profile import profile_from_dict
+    from gaitdeck.kinematics.urdf_import import import_urdf
+
+    from ..kinematics.urdf_robots import Variant, humanoid_urdf
+
+    bot = profile_from_dict(import_urdf(humanoid_urdf(Variant(seed=3, arms_and_head=True)), "t.urdf").document)
+    robot = PhysicsRobot(bot)
+    for name in ("march_in_place", "forward_walk"):
+        params = fitted_preset(name, bot)
+        result = simulate(robot, params, analyze(params, bot))
+        assert result.walked, (name, result.fell_at_s, result.fall_kind)
+        assert result.distance_m == pytest.approx(result.planned_distance_m, abs=0.1 + 0.15 * result.planned_distance_m)

@@ -187,3 +187,50 @@ def test_physics_refuses_what_physics_cannot_excuse(capsys):
 def test_a_bad_walk_time_is_refused_by_name(capsys, walk):
     code, _, err = run(capsys, "analyze", "forward_walk", "--physics", "--walk", walk)
     assert code == EXIT_BAD_INPUT and "--walk" in err
+
+
+def test_profile_import_writes_a_profile_that_loads_and_reports_the_legs(capsys, tmp_path):
+    from gaitdeck.kinematics.profile import load_profile
+
+    from ..kinematics.urdf_robots import Variant, humanoid_urdf
+
+    urdf = tmp_path / "bot.urdf"
+    urdf.write_text(humanoid_urdf(Variant(seed=5, rotated_frames=True, reversed_axes=True, arms_and_head=True)))
+    code, out, _ = run(capsys, "profile", "import", str(urdf), "-o", str(tmp_path / "bot.yaml"),
+                       "--stance", "r_elbow=-30", "--stance", "l_elbow=-30")
+    assert code == EXIT_OK
+    assert "right leg: hip_yaw = r_hip_yaw, hip_roll = r_hip_roll" in out and "kinematics: closed_form" in out
+    assert "assumed: servo_map: none" in out
+    profile = load_profile(tmp_path / "bot.yaml")
+    assert profile.name == "testbot" and profile.source_file.imported.stance_deg == {"r_elbow": -30.0,
+                                                                                   "l_elbow": -30.0}
+    text = (tmp_path / "bot.yaml").read_text()
+    assert text.startswith("# Robot profile imported from bot.urdf") and "from bot.urdf link" in text
+    # the presets come fitted to the robot (gait/scaled_presets.py): march_in_place passes on it
+    code, out, _ = run(capsys, "analyze", "march_in_place", "--profile", str(tmp_path / "bot.yaml"))
+    assert code == EXIT_OK and out.startswith("gaitdeck analysis, profile testbot: OK")
+    code, out, _ = run(capsys, "presets", "forward_walk", "--profile", str(tmp_path / "bot.yaml"))
+    fitted = parse_params_document(json.loads(out))
+    assert code == EXIT_OK and fitted.hip_height < get_preset("forward_walk").hip_height * 0.8
+    # the same to stdout, with a map file
+    (tmp_path / "map.yaml").write_text(yaml.safe_dump({s: {j: f"{s[0]}_{j}" for j in (
+        "hip_yaw", "hip_roll", "hip_pitch", "knee", "ankle_pitch", "ankle_roll")} for s in ("right", "left")}))
+    code, out, err = run(capsys, "profile", "import", str(urdf), "--map", str(tmp_path / "map.yaml"))
+    assert code == EXIT_OK and yaml.safe_load(out)["imported"]["trunk_link"] == "trunk"
+    assert "left leg: hip_yaw = l_hip_yaw" in err
+
+
+@pytest.mark.parametrize("variant, args, field", [
+    ({"drop_joint": "knee"}, (), "legs."),
+    ({"continuous": ("ankle_pitch",)}, (), "joint r_ankle_pitch.limit"),
+    ({}, ("--stance", "r_knee=5"), "stance.r_knee"),
+    ({}, ("--stance", "r_elbow"), "stance.r_elbow"),
+])
+def test_profile_import_bad_input_exits_2_naming_the_field(capsys, tmp_path, variant, args, field):
+    from ..kinematics.urdf_robots import Variant, humanoid_urdf
+
+    urdf = tmp_path / "bad.urdf"
+    urdf.write_text(humanoid_urdf(Variant(arms_and_head=True, **variant)))
+    code, out, err = run(capsys, "profile", "import", str(urdf), "-o", str(tmp_path / "bad.yaml"), *args)
+    assert code == EXIT_BAD_INPUT and f"bad input: {field}" in err
+    assert not (tmp_path / "bad.yaml").exists()  # nothing half-written

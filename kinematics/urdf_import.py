@@ -1,0 +1,460 @@
+"""A robot profile from a URDF: ``gaitdeck profile import ROBOT.urdf``.
+
+The legs are found and mapped onto Table 2.1 by :mod:`.urdf_legs`; this module takes the rest
+from the file and writes the profile document (today's format, :mod:`.profile_file`):
+
+* l3, l4, l6 and the hip spacing from the legs' geometry; the joint limits in Table 2.1's
+  angles (the two legs' intersected where they differ); effort and velocity limits as each
+  joint's servo (stall torque, no-load speed);
+* every link's mass, COM and inertia: the links each leg joint carries (with the links fixed
+  to them) merged into one body on that joint, in frame 0 at the straight-leg pose (the right
+  leg's; the left carries their mirror images); every other link (trunk, arms, head) a rigid
+  upper-body part at a stance you choose (``stance_deg``; the joints outside the legs at 0
+  otherwise), in the pelvis frame (the trunk link's axes, its origin midway between the hip
+  centres);
+* the sole from the foot's collision geometry (boxes, cylinders, spheres, and meshes' bounds
+  when the mesh files are there).
+
+Every number carries its source ("from ROBOT.urdf link X"). What the file lacks (the servo's
+electrical model, the bus map, a sole without geometry) is marked "assumed" and listed in
+``imported.assumed``; doubtful values (inertias with a unit slip, legs that do not quite
+mirror) are kept and listed in ``imported.warnings``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .profile_file import JOINTS, LEGS, inertia_problem
+from .urdf_file import UrdfError, UrdfRobot, parse_urdf
+from .urdf_legs import LegChain, LegMap, find_legs, table_2_1_map
+
+#: a link's radius of gyration outside this band is implausible for a humanoid [m]
+GYRATION_BAND_M = (5e-4, 1.0)
+#: the legs mirror each other when their lengths agree to this [m] and their masses to MASS_MIRROR_REL
+MIRROR_TOL_M = 1e-4
+MASS_MIRROR_REL = 0.01
+#: the assumed servo electrical model where the URDF gives only effort and velocity
+ASSUMED_SUPPLY_V = 12.0
+ASSUMED_TORQUE_CONSTANT = 1.0  # [N m / A] at the joint
+ASSUMED_STANDBY_A = 0.05
+ASSUMED_RESOLUTION_DEG = 0.088  # a 4096-tick encoder
+
+
+@dataclass(frozen=True)
+class ImportResult:
+    """The profile ``document`` (a dict ready for ``profile_from_dict`` or YAML), the legs'
+    maps, and what was assumed or warned about."""
+
+    document: dict
+    trunk: str
+    chains: dict[str, LegChain]
+    maps: dict[str, LegMap]
+    assumed: tuple[str, ...]
+    warnings: tuple[str, ...]
+
+
+def _src(value, source: str) -> dict:
+    return {"value": value, "source": source}
+
+
+def _parallel_axis(d: np.ndarray) -> np.ndarray:
+    return float(d @ d) * np.eye(3) - np.outer(d, d)
+
+
+def _merge(parts: list[tuple[float, np.ndarray, np.ndarray]]):
+    """(mass, COM, inertia about it) of rigid parts (mass, COM, inertia about their COM, one frame)."""
+    mass = sum(m for m, _, _ in parts)
+    com = sum(m * c for m, c, _ in parts) / mass
+    inertia = sum(i + m * _parallel_axis(c - com) for m, c, i in parts)
+    return mass, com, inertia
+
+
+def _inertia_values(inertia: np.ndarray) -> list[float]:
+    """The profile's 6-value form, rounded to 1e-12 kg m^2 (products that are round-off: 0)."""
+    v = [inertia[0, 0], inertia[1, 1], inertia[2, 2], inertia[0, 1], inertia[0, 2], inertia[1, 2]]
+    return [float(round(x, 12)) + 0.0 for x in v]
+
+
+def _check_link_inertials(robot: UrdfRobot, file_name: str, warnings: list[str]) -> None:
+    total = 0.0
+    for name, link in robot.links.items():
+        ine = link.inertial
+        if ine is None or ine.mass_kg == 0:
+            continue
+        total += ine.mass_kg
+        problem = inertia_problem(ine.inertia_kg_m2)
+        if problem:
+            raise UrdfError(f"link {name}.inertial.inertia", f"{problem}; {file_name} needs a physical inertia here")
+        r = math.sqrt(float(np.linalg.eigvalsh(ine.inertia_kg_m2)[-1]) / ine.mass_kg)
+        lo, hi = GYRATION_BAND_M
+        if not lo <= r <= hi:
+            k = round(math.log10(0.05 / r) * 2 / 3)  # powers of 1000: g, mm and their squares
+            factor = 10.0 ** (3 * k)
+            warnings.append(f"link {name}: radius of gyration {r:.3g} m for {ine.mass_kg:.3g} kg is implausible "
+                            f"(the inertia is likely in other units); x {factor:.0e} would make it "
+                            f"{r * math.sqrt(factor):.3g} m")
+        if ine.mass_kg > 200:
+            warnings.append(f"link {name}: mass {ine.mass_kg:g} kg is implausible for a humanoid link "
+                            "(grams written as kilograms?)")
+    if total <= 0:
+        raise UrdfError("links", "no link has a mass: the profile needs the robot's masses")
+
+
+def _link_parts(robot: UrdfRobot, links: list[str], poses: dict[str, np.ndarray], origin: np.ndarray):
+    parts, names = [], []
+    for name in links:
+        ine = robot.links[name].inertial
+        if ine is None or ine.mass_kg <= 0:
+            continue
+        frame = poses[name] @ ine.origin
+        rot = frame[:3, :3]
+        parts.append((ine.mass_kg, frame[:3, 3] - origin, rot @ ine.inertia_kg_m2 @ rot.T))
+        names.append(name)
+    return parts, names
+
+
+def _leg_links(robot: UrdfRobot, chain: LegChain) -> list[list[str]]:
+    """For each of the six joints, the links it carries up to the next moving joint."""
+    out = []
+    for k, name in enumerate(chain.joints):
+        below = set(robot.subtree(robot.joints[name].child))
+        if k < 5:
+            below -= set(robot.subtree(robot.joints[chain.joints[k + 1]].child))
+        out.append(sorted(below))
+    return out
+
+
+def _resolve_mesh(filename: str, base_dir: Path | None) -> Path | None:
+    if base_dir is None:
+        return None
+    if filename.startswith("file://"):
+        p = Path(filename[len("file://"):])
+        return p if p.is_file() else None
+    if filename.startswith("package://"):
+        package, _, rest = filename[len("package://"):].partition("/")
+        for d in (base_dir, *base_dir.parents[:4]):
+            for cand in (d / package / rest, d / rest):
+                if cand.is_file():
+                    return cand
+        return None
+    p = base_dir / filename
+    return p if p.is_file() else None
+
+
+def _shape_points(shape, base_dir: Path | None, notes: list[str], where: str) -> np.ndarray | None:
+    """(K, 3) points of a shape's bounding box in its own frame, or None (a mesh not found)."""
+    if shape.kind == "box":
+        half = np.array(shape.size) / 2
+    elif shape.kind == "cylinder":
+        half = np.array([shape.size[0], shape.size[0], shape.size[1] / 2])
+    elif shape.kind == "sphere":
+        half = np.full(3, shape.size[0])
+    else:
+        path = _resolve_mesh(shape.filename, base_dir)
+        if path is None:
+            notes.append(f"{where}: mesh {shape.filename} not found")
+            return None
+        try:
+            import trimesh
+
+            mesh = trimesh.load(str(path), force="mesh")
+            lo, hi = np.asarray(mesh.bounds) * np.array(shape.scale)
+        except Exception as e:  # a mesh file trimesh cannot read: the sole is then assumed
+            notes.append(f"{where}: mesh {shape.filename} unreadable ({type(e).__name__})")
+            return None
+        return np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
+    return np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * half
+
+
+def _foot_points(robot: UrdfRobot, chain: LegChain, poses: dict[str, np.ndarray], base_dir: Path | None,
+                 notes: list[str]) -> np.ndarray:
+    pts = []
+    for name in robot.subtree(chain.foot):
+        for k, shape in enumerate(robot.links[name].collisions):
+            local = _shape_points(shape, base_dir, notes, f"link {name}.collision[{k}]")
+            if local is not None:
+                frame = poses[name] @ shape.origin
+                pts.append(local @ frame[:3, :3].T + frame[:3, 3])
+    return np.concatenate(pts) if pts else np.zeros((0, 3))
+
+
+def _limits(robot: UrdfRobot, chain: LegChain, leg: LegMap) -> tuple[np.ndarray, np.ndarray]:
+    lo, hi = np.zeros(6), np.zeros(6)
+    for k, name in enumerate(chain.joints):
+        j = robot.joints[name]
+        if j.type == "continuous" or j.limit is None or j.limit.lower is None or j.limit.upper is None:
+            raise UrdfError(f"joint {name}.limit", "a leg joint needs lower and upper limits (the analysis checks "
+                                                   "every sample against them)")
+        if not j.limit.lower < j.limit.upper:
+            raise UrdfError(f"joint {name}.limit", f"lower {j.limit.lower:g} is not below upper {j.limit.upper:g}")
+        a, b = sorted((leg.sign[k] * j.limit.lower + leg.offset_rad[k], leg.sign[k] * j.limit.upper + leg.offset_rad[k]))
+        lo[k], hi[k] = a, b
+    return lo, hi
+
+
+def _drive(robot: UrdfRobot, name: str) -> tuple[float, float]:
+    lim = robot.joints[name].limit
+    for key in ("effort", "velocity"):
+        v = getattr(lim, key) if lim is not None else None
+        if v is None or not v > 0:
+            raise UrdfError(f"joint {name}.limit.{key}", "missing or not > 0: the torque and speed checks need it")
+    return float(lim.effort), float(lim.velocity)
+
+
+def import_urdf(text: str | bytes, file_name: str = "robot.urdf", base_dir: str | Path | None = None,
+                mapping: dict | None = None, stance_deg: dict[str, float] | None = None) -> ImportResult:
+    """The profile of the URDF ``text`` (module doc). ``base_dir``: where mesh paths are
+    resolved; ``mapping``: {"right": {role: joint}, "left": ...} instead of the guess;
+    ``stance_deg``: angles of joints outside the legs. Raises :class:`UrdfError`."""
+    robot = parse_urdf(text, file_name)
+    base = Path(base_dir) if base_dir is not None else None
+    warnings: list[str] = []
+    assumed: list[str] = []
+    _check_link_inertials(robot, file_name, warnings)
+    trunk, chains = find_legs(robot, mapping)
+    leg_joints = {j for c in chains.values() for j in c.joints}
+    stance = {}
+    for name, deg in (stance_deg or {}).items():
+        if name not in robot.joints or not robot.joints[name].moving:
+            raise UrdfError(f"stance.{name}", "no moving joint of that name")
+        if name in leg_joints:
+            raise UrdfError(f"stance.{name}", "is a leg joint (the gait moves it)")
+        stance[name] = float(deg)
+    stance_q = {n: math.radians(d) if robot.joints[n].type != "prismatic" else d for n, d in stance.items()}
+    notes: dict[str, list[str]] = {side: [] for side in LEGS}
+
+    def sole_bottom(robot_, chain, poses):
+        pts = _foot_points(robot_, chain, poses, base, notes[chain.side])
+        if not pts.size:
+            return None, ""
+        return float(pts[:, 2].min()), f"from {file_name}: the bottom of link {chain.foot}'s collision geometry"
+
+    maps = {side: table_2_1_map(robot, trunk, chains[side], sole_bottom) for side in LEGS}
+    right, left = maps["right"], maps["left"]
+    for key in ("l3", "l4", "l6"):
+        a, b = getattr(right, key), getattr(left, key)
+        if abs(a - b) > MIRROR_TOL_M:
+            raise UrdfError(f"legs.{key}", f"the legs do not mirror: {a:.4f} m on the right, {b:.4f} m on the left")
+    hr, hl = right.hip_centre_m, left.hip_centre_m
+    if abs(hr[0] - hl[0]) > MIRROR_TOL_M or abs(hr[2] - hl[2]) > MIRROR_TOL_M or not hl[1] > hr[1]:
+        raise UrdfError("legs", f"the hip centres do not mirror: right at {np.round(hr, 4).tolist()}, left at "
+                                f"{np.round(hl, 4).tolist()} (trunk link {trunk}'s frame)")
+    pelvis_origin = (hr + hl) / 2
+    hip_spacing = float(hl[1] - hr[1])
+
+    # the straight-leg pose in the file's angles, the stance elsewhere
+    q = dict(stance_q)
+    for side in LEGS:
+        q.update({n: float(v) for n, v in zip(maps[side].joints, maps[side].urdf_angles(np.zeros(6)))})
+    poses = robot.link_poses(q)
+    t_inv = np.linalg.inv(poses[trunk])
+    poses = {n: t_inv @ p for n, p in poses.items()}
+
+    # legs: the right leg's bodies, each in frame 0 (its hip centre, trunk axes)
+    bodies = {}
+    for k, links in enumerate(_leg_links(robot, chains["right"])):
+        parts, names = _link_parts(robot, links, poses, hr)
+        if parts:
+            m, c, inertia = _merge(parts)
+            key = names[0] if names[0] not in bodies else f"{names[0]}_{JOINTS[k]}"
+            bodies[key] = {"joint": JOINTS[k], "mass": _src(float(m), f"from {file_name} link(s) {', '.join(names)}"),
+                           "inertia": _src(_inertia_values(inertia), f"from {file_name} link(s) {', '.join(names)}, "
+                                                                      "about their COM in frame 0 axes"),
+                           "com": _src([float(x) for x in c], f"from {file_name}: in frame 0 at the straight-leg pose")}
+    if not bodies:
+        raise UrdfError("legs.right", "no link of the leg has a mass")
+    left_parts = [_link_parts(robot, links, poses, hl)[0] for links in _leg_links(robot, chains["left"])]
+    right_parts = [_link_parts(robot, links, poses, hr)[0] for links in _leg_links(robot, chains["right"])]
+    for k, (rp, lp) in enumerate(zip(right_parts, left_parts)):
+        mr, ml = sum(p[0] for p in rp), sum(p[0] for p in lp)
+        if abs(mr - ml) > MASS_MIRROR_REL * max(mr, ml, 1e-9):
+            warnings.append(f"legs.{JOINTS[k]}: the right leg's links weigh {mr:.4g} kg, the left's {ml:.4g} kg; "
+                            "the profile carries the right leg's on both (mirrored)")
+        elif rp and lp:
+            cr, cl = _merge(rp)[1], _merge(lp)[1]
+            if np.abs(cr * [1, -1, 1] - cl).max() > 1e-3:
+                warnings.append(f"legs.{JOINTS[k]}: the left leg's COM is not the right's mirror image (by "
+                                f"{np.abs(cr * [1, -1, 1] - cl).max() * 1000:.1f} mm); the right leg's is used")
+
+    # the rest of the robot: rigid on the trunk at the stance
+    leg_links = {n for side in LEGS for n in robot.subtree(robot.joints[chains[side].joints[0]].child)}
+    others = [trunk] + sorted(n for n in robot.links if n not in leg_links and n != trunk)
+    upper = {}
+    for name in others:
+        parts, _ = _link_parts(robot, [name], poses, pelvis_origin)
+        if not parts:
+            continue
+        m, c, inertia = parts[0]
+        where = f"from {file_name} link {name}"
+        upper[name] = {"mass": _src(float(m), where),
+                       "inertia": _src(_inertia_values(inertia), f"{where}, about its COM in the trunk's axes"),
+                       "com": _src([float(x) for x in c], f"{where}, in the pelvis frame at the stance")}
+    if not upper:
+        raise UrdfError("links", f"no mass above the legs (the trunk {trunk}, arms, head)")
+
+    # the sole, at the straight-leg pose in the right foot frame
+    foot_origin = hr + np.array([0.0, 0.0, -(right.l3 + right.l4 + right.l6)])
+    side_notes = notes["right"]
+    pts = _foot_points(robot, chains["right"], poses, base, side_notes)
+    sole_src = f"from {file_name}: link {chains['right'].foot}'s collision geometry"
+    if pts.size:
+        local = pts - foot_origin
+        (x0, y0, _), (x1, y1, z1) = local.min(axis=0), local.max(axis=0)
+        length, width, height = float(x1 - x0), float(y1 - y0), float(min(z1, right.l6))
+        cx, cy = float((x0 + x1) / 2), float((y0 + y1) / 2)
+        if abs(cy) > 1e-3:
+            warnings.append(f"sole: the right sole's centre is {cy * 1000:.1f} mm from the ankle sideways; the "
+                            "profile's sole is one rectangle for both feet, so it is centred (y offset 0)")
+            cy = 0.0
+        if height <= 0:
+            height = 0.2 * length
+        sole = {"length": _src(length, sole_src), "width": _src(width, sole_src),
+                "center_offset": _src([cx, cy], sole_src), "height": _src(height, sole_src)}
+    else:
+        leg_length = right.l3 + right.l4 + right.l6
+        why = "; ".join(side_notes) or "no collision geometry on the foot"
+        text_ = f"assumed: {why}; proportions of CHARLI-2's sole scaled to the leg length"
+        sole = {"length": _src(0.36 * leg_length, text_), "width": _src(0.21 * leg_length, text_),
+                "center_offset": _src([0.0, 0.0], text_), "height": _src(0.09 * leg_length, text_)}
+        assumed.append(f"sole: {why}")
+    warnings.extend(n for n in side_notes if n not in warnings and pts.size)
+
+    # joint limits in Table 2.1's angles: both legs' intersected
+    lo_r, hi_r = _limits(robot, chains["right"], right)
+    lo_l, hi_l = _limits(robot, chains["left"], left)
+    joints = {}
+    for k, role in enumerate(JOINTS):
+        lo, hi = max(lo_r[k], lo_l[k]), min(hi_r[k], hi_l[k])
+        if abs(lo_r[k] - lo_l[k]) > 1e-6 or abs(hi_r[k] - hi_l[k]) > 1e-6:
+            warnings.append(f"joints.{role}: the legs' limits differ ({math.degrees(lo_r[k]):.1f}..."
+                            f"{math.degrees(hi_r[k]):.1f} deg right, {math.degrees(lo_l[k]):.1f}..."
+                            f"{math.degrees(hi_l[k]):.1f} left, in Table 2.1's angles); both get their overlap")
+        if not lo < hi:
+            raise UrdfError(f"joints.{role}", "the two legs' limits do not overlap")
+        joints[role] = {"min_deg": math.degrees(lo), "max_deg": math.degrees(hi),
+                        "source": f"from {file_name} joints {chains['right'].joints[k]}, {chains['left'].joints[k]} "
+                                  "limits, in Table 2.1's angles"}
+
+    # a servo per joint from its effort and velocity limits
+    models, drives = {}, {}
+    for k, role in enumerate(JOINTS):
+        name = chains["right"].joints[k]
+        effort, velocity = _drive(robot, name)
+        span = math.degrees(max(hi_r[k] - lo_r[k], hi_l[k] - lo_l[k]))
+        models[f"urdf_{role}"] = {
+            "stall_torque": _src(effort, f"from {file_name} joint {name} limit effort"),
+            "stall_current": _src(effort / ASSUMED_TORQUE_CONSTANT,
+                                  f"assumed: {ASSUMED_TORQUE_CONSTANT:g} N m/A (the URDF has no electrical model)"),
+            "rated_voltage": _src(ASSUMED_SUPPLY_V, "assumed: the supply voltage (the URDF has none)"),
+            "no_load_speed_rpm": _src(velocity * 60 / (2 * math.pi), f"from {file_name} joint {name} limit velocity"),
+            "standby_current": _src(ASSUMED_STANDBY_A, "assumed: a Dynamixel's standby current"),
+            "range_deg": _src(max(360.0, span), "assumed: the joint's travel fits the servo's"),
+            "resolution_deg": _src(ASSUMED_RESOLUTION_DEG, "assumed: a 4096-tick encoder"),
+        }
+        drives[role] = {"model": f"urdf_{role}", "servos": 1, "gear_ratio": 1,
+                        "source": "assumed: one servo, direct drive (the URDF gives the joint's limits only)"}
+    assumed.append("servos: stall current, rated voltage, standby current, range and resolution (the URDF gives "
+                   "effort and velocity only)")
+    assumed.append("servo_map: none (the bridge's Dynamixel backend needs one: IDs, directions, offsets)")
+
+    doc = {
+        "schema_version": 1,
+        "name": robot.name,
+        "description": f"Imported from {file_name} by gaitdeck profile import.",
+        "dh": {"source": f"Table 2.1's chain, mapped from {file_name}'s legs (signs and offsets in imported.legs)",
+               "rows": [{"theta_offset_deg": 90, "alpha_deg": 90, "a": 0, "d": 0},
+                        {"theta_offset_deg": -90, "alpha_deg": -90, "a": 0, "d": 0},
+                        {"theta_offset_deg": 0, "alpha_deg": 0, "a": "l3", "d": 0},
+                        {"theta_offset_deg": 0, "alpha_deg": 0, "a": "l4", "d": 0},
+                        {"theta_offset_deg": 0, "alpha_deg": 90, "a": 0, "d": 0},
+                        {"theta_offset_deg": 0, "alpha_deg": 0, "a": "l6", "d": 0}],
+               "foot_rotation": [[0, 0, -1], [0, 1, 0], [1, 0, 0]]},
+        "links": {"l3": _src(right.l3, f"from {file_name}: hip centre to the knee axis ({chains['right'].joints[3]})"),
+                  "l4": _src(right.l4, f"from {file_name}: knee axis to the ankle centre"),
+                  "l6": _src(right.l6, right.l6_source or f"from {file_name}: ankle centre to the sole")},
+        "hip_spacing": _src(hip_spacing, f"from {file_name}: between the hip centres"),
+        "sole": sole,
+        "joints": joints,
+        "bodies": bodies,
+        "upper_body": upper,
+        "actuators": {"supply_voltage": _src(ASSUMED_SUPPLY_V, "assumed: the URDF has no supply voltage"),
+                      "models": models, "joints": drives},
+        "imported": {
+            "file": file_name, "robot": robot.name, "trunk_link": trunk,
+            "legs": {side: _imported_leg(chains[side], maps[side]) for side in LEGS},
+            "stance_deg": stance, "kinematics": "closed_form",
+            "kinematics_reason": ("each leg meets section 2.2's conditions (hip axes meet, pitch axes parallel, "
+                                  "ankle axes meet, the leg in one pitch plane); Table 2.1 with these signs and "
+                                  f"offsets reproduces the file's FK to {max(right.map_error, left.map_error):.1e}"),
+            "assumed": assumed, "warnings": warnings,
+        },
+    }
+    if right.l6_source.startswith("assumed"):
+        assumed.append(f"l6: {right.l6_source}")
+    return ImportResult(doc, trunk, chains, maps, tuple(assumed), tuple(warnings))
+
+
+def _rpy(rot: np.ndarray) -> list[float]:
+    """URDF rpy of a rotation (R = Rz Ry Rx)."""
+    pitch = math.asin(max(-1.0, min(1.0, -rot[2, 0])))
+    if abs(rot[2, 0]) < 1 - 1e-12:
+        roll, yaw = math.atan2(rot[2, 1], rot[2, 2]), math.atan2(rot[1, 0], rot[0, 0])
+    else:  # gimbal lock: all of the rotation about z
+        roll, yaw = 0.0, math.atan2(-rot[0, 1], rot[1, 1])
+    return [roll, pitch, yaw]
+
+
+def _imported_leg(chain: LegChain, leg: LegMap) -> dict:
+    out = {role: {"joint": name, "sign": int(leg.sign[k]), "offset_deg": math.degrees(leg.offset_rad[k])}
+           for k, (role, name) in enumerate(zip(JOINTS, chain.joints))}
+    out.update(foot_link=chain.foot, foot_xyz=[float(x) for x in leg.foot_in_table_foot[:3, 3]],
+               foot_rpy=_rpy(leg.foot_in_table_foot[:3, :3]), hip_centre=[float(x) for x in leg.hip_centre_m])
+    return out
+
+
+def profile_yaml(result: ImportResult) -> str:
+    """The profile document as YAML, with a header saying where it came from and what to check."""
+    import yaml
+
+    rec = result.document["imported"]
+    lines = [f"# Robot profile imported from {rec['file']} by gaitdeck profile import.",
+             "# Every number says where it comes from; 'assumed' ones are not in the URDF: replace them with the",
+             "# robot's real values (the servo model, the servo map, a sole without collision geometry).",
+             f"# Kinematics: {rec['kinematics']} ({rec['kinematics_reason']}).",
+             "# Legs found (Table 2.1 role: URDF joint):"]
+    for side in LEGS:
+        lines.append(f"#   {side}: " + ", ".join(f"{role} {rec['legs'][side][role]['joint']}" for role in JOINTS))
+    for key, title in (("assumed", "Assumed"), ("warnings", "Warnings")):
+        if rec[key]:
+            lines.append(f"# {title}:")
+            lines.extend(f"#   - {item}" for item in rec[key])
+    return "\n".join(lines) + "\n" + yaml.safe_dump(result.document, sort_keys=False, width=120, allow_unicode=True)
+
+
+def import_urdf_file(path: str | Path, mapping: dict | None = None, stance_deg: dict[str, float] | None = None,
+                     xacro_args: dict[str, str] | None = None) -> ImportResult:
+    """:func:`import_urdf` of a file (meshes resolved next to it); a ``.xacro`` is expanded
+    first (:mod:`.xacro_expand`, with ``xacro_args``)."""
+    from .xacro_expand import expand_xacro, is_xacro
+
+    p = Path(path)
+    if is_xacro(p):
+        return import_urdf(expand_xacro(p, xacro_args), p.name, p.parent, mapping, stance_deg)
+    try:
+        size = p.stat().st_size
+        from .urdf_file import MAX_BYTES
+
+        if size > MAX_BYTES:
+            raise UrdfError("", f"{p.name} is larger than {MAX_BYTES // (1024 * 1024)} MB")
+        text = p.read_bytes()
+    except OSError as e:
+        raise UrdfError("", f"cannot read {p}: {e.strerror or e}") from None
+    return import_urdf(text, p.name, p.parent, mapping, stance_deg)
+
+
+__all__ = ["ImportResult", "import_urdf", "import_urdf_file", "profile_yaml"]

@@ -1,0 +1,335 @@
+"""The two legs of a URDF robot, and each leg as Table 2.1's chain with constant signs and offsets.
+
+Finding the legs (:func:`find_legs`): the feet are the lowest leaves of the tree at the
+all-zero pose (by their collision geometry where they have one), one on each side; the trunk
+is the deepest link both hang from; a leg is the moving joints between the trunk and its foot,
+whatever their names. Six are expected, in Table 2.1's order: hip yaw, roll, pitch, the knee,
+ankle pitch, ankle roll. A ``mapping`` (role -> joint name, per leg) overrides the guess.
+
+Mapping a leg onto Table 2.1 (:func:`table_2_1_map`). In the trunk's frame at the all-zero
+pose the leg satisfies the closed form's conditions when
+
+* the hip yaw axis is the trunk's z; the hip roll axis is perpendicular to it; the three
+  pitch axes are parallel and perpendicular to the roll axis; the ankle roll axis is
+  perpendicular to them;
+* the three hip axes meet in one point (the hip centre), the ankle's two axes in another
+  (the ankle centre), and the hip centre, the knee axis and the ankle centre lie in one
+  plane perpendicular to the pitch axes.
+
+Then the leg is Table 2.1's with l3 = the hip centre's distance from the knee axis, l4 = the
+knee axis's from the ankle centre, l6 = the ankle centre's height above the sole, and each
+joint's Table 2.1 angle is ``sign * q_urdf + offset``: the signs from the axis directions, the
+yaw and roll offsets from where the roll and pitch axes point at q = 0, the pitch offsets from
+the thigh's, the shin's and the foot's pitch at q = 0 (a bent knee or a thigh set forward in
+the file). The foot link's pose in Table 2.1's foot frame is a constant. The map is then
+checked: Table 2.1's FK at the mapped angles against the file's chain at random angles.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .profile_file import JOINTS, LEGS
+from .urdf_file import UrdfError, UrdfRobot
+
+#: directions closer than this are parallel / perpendicular [rad]; points closer than POINT_TOL_M coincide
+ANGLE_TOL_RAD = 1e-6
+POINT_TOL_M = 1e-6
+#: the closed form is used when the mapped FK reproduces the file's to this [m, and rad for rotations]
+CLOSED_FORM_TOL = 1e-6
+EXPECTED_AXIS = {"hip_yaw": "z", "hip_roll": "x", "hip_pitch": "y", "knee": "y", "ankle_pitch": "y", "ankle_roll": "x"}
+_UNIT = {"x": np.array([1.0, 0, 0]), "y": np.array([0, 1.0, 0]), "z": np.array([0, 0, 1.0])}
+
+
+@dataclass(frozen=True)
+class LegChain:
+    """One leg: ``joints`` the six moving joints in Table 2.1's order, ``foot`` the link the
+    ankle roll carries, ``leaf`` the lowest link below it (where it was found)."""
+
+    side: str
+    joints: tuple[str, ...]
+    foot: str
+    leaf: str
+
+
+@dataclass(frozen=True)
+class LegMap:
+    """A leg as Table 2.1's chain: theta_table = sign * q_urdf + offset_rad (JOINTS order);
+    ``hip_centre_m`` in the trunk's frame; ``foot_in_table_foot`` (4, 4) the foot link's pose
+    in the Table 2.1 foot frame; ``map_error`` the largest FK difference of the check."""
+
+    side: str
+    joints: tuple[str, ...]
+    sign: np.ndarray
+    offset_rad: np.ndarray
+    l3: float
+    l4: float
+    l6: float
+    hip_centre_m: np.ndarray
+    ankle_centre_m: np.ndarray  # in frame 0 (at the hip centre, trunk axes) at the Table 2.1 zero pose
+    foot_in_table_foot: np.ndarray
+    map_error: float
+    l6_source: str
+
+    def table_angles(self, q_urdf: np.ndarray) -> np.ndarray:
+        return self.sign * np.asarray(q_urdf) + self.offset_rad
+
+    def urdf_angles(self, theta: np.ndarray) -> np.ndarray:
+        return (np.asarray(theta) - self.offset_rad) * self.sign
+
+
+class NotClosedFormError(UrdfError):
+    """A leg that Table 2.1's closed form cannot solve; ``reason`` says which condition fails."""
+
+
+def _lowest_z(robot: UrdfRobot, link: str, pose: np.ndarray) -> float:
+    z = []
+    for shape in robot.links[link].collisions:
+        centre = pose @ shape.origin
+        if shape.kind == "box":
+            half = np.array(shape.size) / 2
+            corners = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * half
+            z.extend((centre[:3, :3] @ corners.T + centre[:3, 3:4])[2])
+        elif shape.kind == "sphere":
+            z.append(centre[2, 3] - shape.size[0])
+        else:
+            z.append(centre[2, 3])
+    return min(z) if z else float(pose[2, 3])
+
+
+def _moving_between(robot: UrdfRobot, top: str, link: str) -> list[str]:
+    path = robot.path_from_root(link)
+    start = robot.path_from_root(top)
+    return [j for j in path[len(start):] if robot.joints[j].moving]
+
+
+def _chain_of(robot: UrdfRobot, side: str, joints: list[str], leaf: str, trunk: str) -> LegChain:
+    if len(joints) != 6:
+        found = ", ".join(joints) if joints else "none"
+        raise UrdfError(f"legs.{side}", f"{len(joints)} moving joints between the trunk {trunk} and the foot "
+                                        f"({leaf}): {found}; a leg needs six: hip yaw, roll, pitch, knee, "
+                                        "ankle pitch, ankle roll")
+    for j in joints:
+        if robot.joints[j].type == "prismatic":
+            raise UrdfError(f"joint {j}", f"is prismatic: a leg of the {side} side must have revolute joints")
+    return LegChain(side, tuple(joints), robot.joints[joints[-1]].child, leaf)
+
+
+def find_legs(robot: UrdfRobot, mapping: dict[str, dict[str, str]] | None = None) -> tuple[str, dict[str, LegChain]]:
+    """(trunk link, {"right": chain, "left": chain}) (module doc). Raises :class:`UrdfError`."""
+    if mapping is not None:
+        return _mapped_legs(robot, mapping)
+    poses = robot.link_poses()
+    leaves = [name for name in robot.links if not robot.children.get(name)
+              and any(robot.joints[j].moving for j in robot.path_from_root(name))]
+    if len(leaves) < 2:
+        raise UrdfError("legs", f"no two legs found: {len(leaves)} chain(s) of moving joints end in a leaf link")
+    by_height = sorted(leaves, key=lambda n: (_lowest_z(robot, n, poses[n]), n))
+    first = by_height[0]
+    y0 = poses[first][1, 3]
+    other = next((n for n in by_height[1:] if abs(poses[n][1, 3]) > POINT_TOL_M and np.sign(poses[n][1, 3]) != np.sign(y0)
+                  and n not in robot.subtree(robot.joints[robot.parent_joint[first]].child)), None)
+    if other is None or abs(y0) <= POINT_TOL_M:
+        raise UrdfError("legs", f"no two legs found: the lowest link {first} has no counterpart on the other side "
+                                "(give the legs' joints with --map)")
+    a, b = robot.path_from_root(first), robot.path_from_root(other)
+    common = 0
+    while common < min(len(a), len(b)) and a[common] == b[common]:
+        common += 1
+    trunk = robot.joints[a[common - 1]].child if common else robot.root
+    chains = {}
+    for leaf in (first, other):
+        side = "left" if poses[leaf][1, 3] - poses[trunk][1, 3] > 0 else "right"
+        chains[side] = _chain_of(robot, side, _moving_between(robot, trunk, leaf), leaf, trunk)
+    if set(chains) != set(LEGS):
+        raise UrdfError("legs", "both feet found on the same side of the trunk")
+    return trunk, chains
+
+
+def _mapped_legs(robot: UrdfRobot, mapping: dict[str, dict[str, str]]) -> tuple[str, dict[str, LegChain]]:
+    chains, tops = {}, set()
+    for side in LEGS:
+        roles = mapping.get(side)
+        if not isinstance(roles, dict) or set(roles) != set(JOINTS):
+            raise UrdfError(f"map.{side}", f"must name a joint for each of {', '.join(JOINTS)}")
+        names = [roles[r] for r in JOINTS]
+        for role, name in zip(JOINTS, names):
+            if name not in robot.joints or not robot.joints[name].moving:
+                raise UrdfError(f"map.{side}.{role}", f"no moving joint named {name}")
+        path = robot.path_from_root(robot.joints[names[-1]].child)
+        idx = [path.index(n) if n in path else -1 for n in names]
+        if -1 in idx or idx != sorted(idx):
+            raise UrdfError(f"map.{side}", "the joints do not form one chain in Table 2.1's order from the trunk down")
+        between = [j for j in path[idx[0]:idx[-1] + 1] if robot.joints[j].moving]
+        if between != names:
+            extra = sorted(set(between) - set(names))
+            raise UrdfError(f"map.{side}", f"moving joints between the mapped ones: {', '.join(extra)}")
+        tops.add(robot.joints[names[0]].parent)
+        foot = robot.joints[names[-1]].child
+        chains[side] = _chain_of(robot, side, names, foot, robot.joints[names[0]].parent)
+    # the trunk: the deepest link above both hips
+    a, b = (robot.path_from_root(robot.joints[chains[s].joints[0]].parent) for s in LEGS)
+    common = 0
+    while common < min(len(a), len(b)) and a[common] == b[common]:
+        common += 1
+    trunk = robot.joints[a[common - 1]].child if common else robot.root
+    return trunk, chains
+
+
+def _intersection(points: list[np.ndarray], axes: list[np.ndarray]) -> tuple[np.ndarray, float]:
+    """The point nearest to every line (p, a) in the least-squares sense, and its largest distance."""
+    m, rhs = np.zeros((3, 3)), np.zeros(3)
+    for p, a in zip(points, axes):
+        proj = np.eye(3) - np.outer(a, a)
+        m += proj
+        rhs += proj @ p
+    x = np.linalg.lstsq(m, rhs, rcond=None)[0]
+    dist = max(float(np.linalg.norm((np.eye(3) - np.outer(a, a)) @ (x - p))) for p, a in zip(points, axes))
+    return x, dist
+
+
+def _fold(angle: float) -> tuple[float, float]:
+    """(sign, offset) with |offset| <= pi/2: an axis pointing the other way is a sign flip."""
+    if abs(angle) > math.pi / 2:
+        return -1.0, math.remainder(angle + math.pi, 2 * math.pi)
+    return 1.0, angle
+
+
+def _rot(axis: str, angle: float) -> np.ndarray:
+    c, s = math.cos(angle), math.sin(angle)
+    return {"x": np.array([[1, 0, 0], [0, c, -s], [0, s, c]]), "y": np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]]),
+            "z": np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])}[axis]
+
+
+def joint_frames_in_trunk(robot: UrdfRobot, trunk: str, joints: tuple[str, ...], q: dict[str, float] | None = None):
+    """(axes (6, 3), origins (6, 3)) of the joints in the trunk's frame at ``q`` (others 0)."""
+    poses = robot.link_poses(q)
+    inv = np.linalg.inv(poses[trunk])
+    axes, origins = [], []
+    for name in joints:
+        j = robot.joints[name]
+        frame = inv @ poses[j.parent] @ j.origin
+        axes.append(frame[:3, :3] @ j.axis)
+        origins.append(frame[:3, 3])
+    return np.array(axes), np.array(origins)
+
+
+def table_2_1_map(robot: UrdfRobot, trunk: str, chain: LegChain, sole_bottom, rng_seed: int = 11) -> LegMap:
+    """The leg as Table 2.1's chain (module doc). ``sole_bottom(robot, chain, pose_of_foot)``
+    returns (lowest z of the foot's geometry in the trunk's frame, or None; its source).
+    Raises :class:`NotClosedFormError` naming the condition that fails."""
+    side, names = chain.side, chain.joints
+    axes, pts = joint_frames_in_trunk(robot, trunk, names)
+
+    def fail(role: str, why: str):
+        raise NotClosedFormError(f"legs.{side}.{role}", f"joint {names[JOINTS.index(role)]}: {why}; the closed form of "
+                                                        "section 2.2 does not apply")
+
+    sign, offset = np.ones(6), np.zeros(6)
+    yaw = axes[0]
+    if abs(abs(yaw[2]) - 1) > ANGLE_TOL_RAD:
+        fail("hip_yaw", f"the axis {np.round(yaw, 6).tolist()} is not the trunk's z")
+    sign[0] = math.copysign(1.0, yaw[2])
+    roll = axes[1]
+    if abs(roll[2]) > ANGLE_TOL_RAD:
+        fail("hip_roll", "the axis is not perpendicular to hip yaw's")
+    sign[1], offset[0] = _fold(math.atan2(roll[1], roll[0]))
+    f1 = _rot("z", offset[0])
+    b = f1.T @ axes[2]
+    if abs(b[0]) > ANGLE_TOL_RAD:
+        fail("hip_pitch", "the axis is not perpendicular to hip roll's")
+    sign[2], offset[1] = _fold(math.atan2(b[2], b[1]))
+    f2 = f1 @ _rot("x", offset[1])  # the pitch plane's axes: its y along the pitch axes
+    local = (f2.T @ axes.T).T
+    for k, role in ((3, "knee"), (4, "ankle_pitch")):
+        if np.linalg.norm(local[k][[0, 2]]) > ANGLE_TOL_RAD:
+            fail(role, "the axis is not parallel to hip pitch's")
+        sign[k] = math.copysign(1.0, local[k][1])
+    if abs(local[5][1]) > ANGLE_TOL_RAD:
+        fail("ankle_roll", "the axis is not perpendicular to the pitch axes")
+    hip, spread = _intersection(list(pts[:3]), list(axes[:3]))
+    if spread > POINT_TOL_M:
+        fail("hip_pitch", f"the three hip axes do not meet in one point (they miss by {spread * 1000:.3f} mm)")
+    ankle, spread = _intersection(list(pts[4:6]), list(axes[4:6]))
+    if spread > POINT_TOL_M:
+        fail("ankle_roll", f"the two ankle axes do not meet (they miss by {spread * 1000:.3f} mm)")
+    knee = f2.T @ (pts[3] - hip)  # any point of the knee axis: its x, z are the axis's in the plane
+    ankle_l = f2.T @ (ankle - hip)
+    if abs(ankle_l[1]) > POINT_TOL_M:
+        fail("ankle_roll", f"the ankle centre is {ankle_l[1] * 1000:.3f} mm off the hip's pitch plane")
+    thigh, shin = knee[[0, 2]], ankle_l[[0, 2]] - knee[[0, 2]]
+    l3, l4 = float(np.linalg.norm(thigh)), float(np.linalg.norm(shin))
+    if not (l3 > POINT_TOL_M and l4 > POINT_TOL_M):
+        fail("knee", "the knee axis passes through the hip or the ankle centre")
+    phi_thigh = math.atan2(-thigh[0], -thigh[1])
+    phi_shin = math.atan2(-shin[0], -shin[1])
+    roll_l = local[5]
+    sign[5], phi_foot = _fold(math.atan2(-roll_l[2], roll_l[0]))
+    offset[2], offset[3], offset[4] = phi_thigh, phi_shin - phi_thigh, phi_foot - phi_shin
+    offset[:] = [math.remainder(o, 2 * math.pi) for o in offset]
+    # the sole: at Table 2.1's zero pose (theta = 0) the leg hangs straight and the foot is level
+    straight = {n: float(v) for n, v in zip(names, -offset * sign)}
+    poses = robot.link_poses(straight)
+    t_inv = np.linalg.inv(poses[trunk])
+    axes0, pts0 = joint_frames_in_trunk(robot, trunk, names, straight)
+    ankle0 = _intersection(list(pts0[4:6]), list(axes0[4:6]))[0] - hip
+    bottom, l6_source = sole_bottom(robot, chain, {n: t_inv @ p for n, p in poses.items()})
+    l6 = float(ankle0[2] + hip[2] - bottom) if bottom is not None else 0.0
+    if not l6 > POINT_TOL_M:
+        foot_origin = (t_inv @ poses[chain.foot])[:3, 3] - hip
+        l6 = float(ankle0[2] - foot_origin[2])
+        l6_source = f"assumed: the foot link {chain.foot}'s origin as the sole (no collision geometry below the ankle)"
+        if not l6 > POINT_TOL_M:
+            l6 = 0.125 * (l3 + l4)
+            l6_source = "assumed: a quarter of the mean of l3 and l4 (the foot link has no geometry below the ankle)"
+    leg_map = LegMap(side, names, sign, offset, l3, l4, l6, hip, ankle0, np.eye(4), float("nan"), l6_source)
+    return _with_foot_frame(robot, trunk, chain, leg_map, rng_seed)
+
+
+def table_fk(l3: float, l4: float, l6: float, theta: np.ndarray) -> np.ndarray:
+    """(N, 4, 4) Table 2.1's foot frame in frame 0 (axes z, x, y, y, y, x; links straight down)."""
+    theta = np.atleast_2d(theta)
+    out = np.tile(np.eye(4), (theta.shape[0], 1, 1))
+    drops = (0.0, 0.0, 0.0, l3, l4, 0.0)
+    for k, axis in enumerate("zxyyyx"):
+        step = np.tile(np.eye(4), (theta.shape[0], 1, 1))
+        step[:, :3, :3] = np.array([_rot(axis, t) for t in theta[:, k]])
+        step[:, 2, 3] = -drops[k]
+        out = out @ step
+    sole = np.eye(4)
+    sole[2, 3] = -l6
+    return out @ sole
+
+
+def urdf_foot_in_frame0(robot: UrdfRobot, trunk: str, leg: LegMap, foot: str, q_urdf: np.ndarray) -> np.ndarray:
+    """(N, 4, 4) the foot link in frame 0 (the hip centre, trunk axes) at (N, 6) leg angles."""
+    out = []
+    for q in np.atleast_2d(q_urdf):
+        poses = robot.link_poses(dict(zip(leg.joints, map(float, q))))
+        pose = np.linalg.inv(poses[trunk]) @ poses[foot]
+        pose[:3, 3] -= leg.hip_centre_m
+        out.append(pose)
+    return np.array(out)
+
+
+def _with_foot_frame(robot: UrdfRobot, trunk: str, chain: LegChain, leg: LegMap, seed: int) -> LegMap:
+    zero = np.zeros(6)
+    table0 = table_fk(leg.l3, leg.l4, leg.l6, leg.table_angles(zero))[0]
+    foot0 = urdf_foot_in_frame0(robot, trunk, leg, chain.foot, zero)[0]
+    x = np.linalg.inv(table0) @ foot0
+    q = np.random.default_rng(seed).uniform(-1.2, 1.2, size=(24, 6))
+    mapped = table_fk(leg.l3, leg.l4, leg.l6, leg.table_angles(q)) @ x
+    err = float(np.abs(mapped - urdf_foot_in_frame0(robot, trunk, leg, chain.foot, q)).max())
+    out = LegMap(leg.side, leg.joints, leg.sign, leg.offset_rad, leg.l3, leg.l4, leg.l6, leg.hip_centre_m,
+                 leg.ankle_centre_m, x, err, leg.l6_source)
+    if not err < CLOSED_FORM_TOL:
+        raise NotClosedFormError(f"legs.{leg.side}", f"Table 2.1's chain mapped onto the file's differs by {err:.3g} "
+                                                     "(m or rad) at random angles; the closed form does not apply")
+    return out
+
+
+__all__ = ["LegChain", "LegMap", "NotClosedFormError", "find_legs", "table_2_1_map", "table_fk",
+           "urdf_foot_in_frame0", "joint_frames_in_trunk", "EXPECTED_AXIS", "CLOSED_FORM_TOL"]
