@@ -336,7 +336,9 @@ def import_urdf(text: str | bytes, file_name: str = "robot.urdf", base_dir: str 
                             f"{math.degrees(hi_l[k]):.1f} left, in Table 2.1's angles); both get their overlap")
         if not lo < hi:
             raise UrdfError(f"joints.{role}", "the two legs' limits do not overlap")
-        joints[role] = {"min_deg": math.degrees(lo), "max_deg": math.degrees(hi),
+        # to 1e-6 deg: a file's printed digits leave noise (a knee stop at -2e-14 deg would open
+        # the negative-knee branches to the IK)
+        joints[role] = {"min_deg": round(math.degrees(lo), 6) + 0.0, "max_deg": round(math.degrees(hi), 6) + 0.0,
                         "source": f"from {file_name} joints {chains['right'].joints[k]}, {chains['left'].joints[k]} "
                                   "limits, in Table 2.1's angles"}
 

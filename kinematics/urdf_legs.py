@@ -278,10 +278,10 @@ def table_2_1_map(robot: UrdfRobot, trunk: str, chain: LegChain, sole_bottom, rn
     ankle0 = _intersection(list(pts0[4:6]), list(axes0[4:6]))[0] - hip
     bottom, l6_source = sole_bottom(robot, chain, {n: t_inv @ p for n, p in poses.items()})
     l6 = float(ankle0[2] + hip[2] - bottom) if bottom is not None else 0.0
-    if not l6 > POINT_TOL_M:
-        foot_origin = (t_inv @ poses[chain.foot])[:3, 3] - hip
-        l6 = float(ankle0[2] - foot_origin[2])
-        l6_source = f"assumed: the foot link {chain.foot}'s origin as the sole (no collision geometry below the ankle)"
+    if not l6 > POINT_TOL_M:  # no geometry: the lowest link origin of the foot (a sole frame, often)
+        lowest = min(robot.subtree(chain.foot), key=lambda n: (t_inv @ poses[n])[2, 3])
+        l6 = float(ankle0[2] + hip[2] - (t_inv @ poses[lowest])[2, 3])
+        l6_source = f"assumed: the origin of link {lowest} as the sole (no collision geometry below the ankle)"
         if not l6 > POINT_TOL_M:
             l6 = 0.125 * (l3 + l4)
             l6_source = "assumed: a quarter of the mean of l3 and l4 (the foot link has no geometry below the ankle)"

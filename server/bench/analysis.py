@@ -305,8 +305,13 @@ def run(repeat: int = DEFAULT_REPEAT, quick: bool = False, progress=None) -> dic
         {"name": "cost per sample flat within 2x from 1x to 100x (max/min)", "limit": TARGET_FLATNESS, "value": flat,
          "unit": "", "met": flat <= TARGET_FLATNESS},
     ]
+    from .imported import time_imported
+
+    say("timing an imported robot against the shipped profile")
+    imported = time_imported(10 if quick else 60)
     return {
         "preset": PRESET,
+        "imported": imported,
         "period_s": float(results[1].params.period_s),
         "quick": quick,
         "analysis": analysis,
@@ -374,6 +379,10 @@ def format_report(report: dict) -> str:
     if report["analyze_returned_cached_result"]:
         lines.append("NOTE: analyze returned the same object for repeated calls (a result cache): the timings "
                      "above measure the cache, not the analysis")
+    if "imported" in report:
+        from .imported import format_imported
+
+        lines.append(format_imported(report["imported"]))
     lines.append("")
     lines.append("targets:")
     for t in report["targets"]:

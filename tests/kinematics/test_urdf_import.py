@@ -290,3 +290,33 @@ def test_xacro_with_properties_macros_and_args_is_expanded_without_ros(tmp_path,
     with pytest.raises(UrdfError) as e:
         import_urdf_file(bad)
     assert e.value.reason.startswith("xacro: bad.urdf.xacro:") and "undefined_name" in e.value.reason
+
+
+def test_charli2_through_its_own_urdf_comes_back_as_itself(profile):
+    """``gaitdeck urdf`` then ``profile import``: the same legs, limits, masses and analysis
+    (the URDF prints 9 significant digits; the sole, absent from that URDF, is assumed)."""
+    from gaitdeck.gait.analysis import analyze
+    from gaitdeck.gait.presets import get_preset
+    from gaitdeck.kinematics.robot_model import urdf_from_profile
+
+    result = import_urdf(urdf_from_profile(profile), "charli2.urdf")
+    back = profile_from_dict(result.document)
+    assert result.trunk == "pelvis"
+    for key in ("l3", "l4", "l6", "hip_spacing_m", "total_mass_kg"):
+        assert getattr(back, key) == pytest.approx(getattr(profile, key), abs=1e-8), key
+    np.testing.assert_allclose(back.joint_min_rad, profile.joint_min_rad, atol=1e-7)
+    np.testing.assert_allclose(back.joint_max_rad, profile.joint_max_rad, atol=1e-7)
+    assert back.joint_min_rad[3] == 0.0  # the knee's stop exactly (no round-off opening the other branch)
+    mine = {b.joint_index: b for b in back.leg_bodies}
+    for b in profile.leg_bodies:
+        assert mine[b.joint_index].mass_kg == pytest.approx(b.mass_kg)
+        np.testing.assert_allclose(mine[b.joint_index].com_m, b.com_m, atol=1e-8)
+        np.testing.assert_allclose(mine[b.joint_index].inertia_kg_m2, b.inertia_kg_m2, atol=1e-9)
+    upper = {b.name: b for b in back.upper_bodies}
+    for b in profile.upper_bodies:
+        np.testing.assert_allclose(upper[b.name].com_m, b.com_m, atol=1e-8)
+    assert any(a.startswith("l6: assumed: the origin of link right_foot") for a in result.assumed)
+    params = get_preset("forward_walk")
+    a, b = analyze(params, profile), analyze(params, back)
+    np.testing.assert_allclose(b.joint_angles, a.joint_angles, atol=1e-7)
+    np.testing.assert_allclose(b.zmp_multimass, a.zmp_multimass, atol=1e-7)

@@ -56,6 +56,9 @@ def test_quick_json_report(capsys):
     assert _positive(fl["max_over_min"]) and fl["max_over_min"] >= 1.0
     assert set(fl["vs_1x"]) == set(cases)
 
+    im = report["imported"]  # CHARLI-2 through its own URDF, timed beside the shipped profile
+    assert im["kinematics"] == "closed_form" and _positive(im["ratio"]) and _positive(im["import_ms"])
+
     names = [t["name"] for t in report["targets"]]
     assert len(names) == 3
     for t in report["targets"]:
