@@ -92,7 +92,7 @@ class BridgeCommand:
     backend: ``dynamixel``, ``servo-sim`` or ``physics``; device, baud, protocol: the bus (None:
     the profile's); host, port: where to listen (port 0: a free one); token_file: None, the
     default path; rate_hz: the control loop [Hz]; profile_path: None, CHARLI-2; params: the set
-    whose stand pose the robot holds at start (None: march_in_place); min_margin_m: the smallest
+    whose stand pose the robot holds at start (None: march_in_place, fitted to the profile); min_margin_m: the smallest
     ZMP margin a pushed set must keep [m] (None: the safety default); inject: servo-sim fault
     drills ``FAULT:ID@SECONDS``; child: the bridge of a dashboard (see :func:`run_bridge`);
     gate: the push gate's policy, "physics" or "analytic" (None: physics when a MuJoCo model of
@@ -164,7 +164,7 @@ def run_bridge(cmd: BridgeCommand) -> int:
             profile = profile_from_dict(handover["profile"])
         else:
             profile = default_profile() if cmd.profile_path is None else load_profile(cmd.profile_path)
-        initial = load_params_or_preset(cmd.params or "march_in_place")
+        initial = load_params_or_preset(cmd.params or "march_in_place", profile)  # fitted to the robot
         if not 10.0 <= rate_hz <= 1000.0:
             raise InputError("rate", f"{rate_hz:g} Hz is outside 10-1000 Hz")
         drills = [parse_inject(x) for x in cmd.inject]

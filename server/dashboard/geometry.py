@@ -126,20 +126,35 @@ def robot_parts(result: GaitResult, profile: RobotProfile, samples=slice(None)) 
     rot = [seg_rot[:, next(it)] if r is None else r for r in rot]
     pelvis = result.pelvis_in_world[samples]
     pr, pp = pelvis[:, :3, :3], pelvis[:, :3, 3]
-    upper = [("pelvis", np.zeros(3), (0.11, profile.hip_spacing_m + 0.09, 0.07))]
+    upper = [("pelvis", np.zeros(3), (0.11, profile.hip_spacing_m + 0.09, 0.07), np.eye(3))]
     for body in profile.upper_bodies:
         if body.name in UPPER_BODY_BOXES:
-            upper.append((body.name, np.asarray(body.com_m, dtype=float), UPPER_BODY_BOXES[body.name]))
-    centres = np.array([c for _, c, _ in upper])  # (U, 3) in the pelvis frame
+            upper.append((body.name, np.asarray(body.com_m, dtype=float), UPPER_BODY_BOXES[body.name], np.eye(3)))
+        else:  # an imported robot's part: the box of its mass and inertia
+            dims, axes = equivalent_box(body.mass_kg, body.inertia_kg_m2)
+            upper.append((body.name, np.asarray(body.com_m, dtype=float), dims, axes))
+    centres = np.array([c for _, c, _, _ in upper])  # (U, 3) in the pelvis frame
     pos.extend(np.moveaxis(pp[:, None] + np.einsum("nij,uj->nui", pr, centres), 1, 0))
-    for name, _, dims in upper:
+    for name, _, dims, axes in upper:
         names.append(name)
         scales.append(dims)
         colors.append((200, 200, 205) if name != "pelvis" else (120, 120, 130))
-        rot.append(pr)
+        rot.append(pr @ axes)
     return RobotParts(tuple(names), np.asarray(scales, dtype=np.float64),
                       np.clip(np.asarray(colors), 0, 255).astype(np.uint8), np.stack(pos, axis=1),
                       np.stack(rot, axis=1))
+
+
+def equivalent_box(mass_kg: float, inertia_kg_m2: np.ndarray) -> tuple[tuple[float, float, float], np.ndarray]:
+    """Edges (3,) [m] and axes (3, 3) of the uniform box with this mass and inertia about its
+    centre: I_x = m (b^2 + c^2) / 12 and so on, so a^2 = 6 (I_y + I_z - I_x) / m; edges kept
+    within 1 cm .. 0.6 m (a point mass, a slab)."""
+    moments, axes = np.linalg.eigh(inertia_kg_m2)
+    if np.linalg.det(axes) < 0:
+        axes[:, 0] = -axes[:, 0]
+    total = moments.sum()
+    edges = [float(np.sqrt(max(6.0 * (total - 2.0 * i) / mass_kg, 0.0))) for i in moments]
+    return tuple(min(max(e, 0.01), 0.6) for e in edges), axes
 
 
 def robot_poses(result: GaitResult, profile: RobotProfile, samples=slice(None)) -> RobotPoses:

@@ -603,3 +603,15 @@ def test_a_scrub_while_playing_is_not_overwritten_by_the_animation():
         assert pc.time.value == pytest.approx(0.3)
     finally:
         server.stop()
+
+
+def test_an_equivalent_box_has_the_bodys_inertia():
+    """An imported robot's upper-body part is drawn as the uniform box of its mass and inertia."""
+    m, (a, b, c) = 1.3, (0.12, 0.2, 0.05)
+    inertia = m / 12 * np.diag([b * b + c * c, a * a + c * c, a * a + b * b])
+    rot = geo.wxyz_to_rotation(np.array([[0.9, 0.1, -0.3, 0.2]]) / np.linalg.norm([0.9, 0.1, -0.3, 0.2]))[0]
+    dims, axes = geo.equivalent_box(m, rot @ inertia @ rot.T)
+    back = axes @ (m / 12 * np.diag([dims[1] ** 2 + dims[2] ** 2, dims[0] ** 2 + dims[2] ** 2,
+                                     dims[0] ** 2 + dims[1] ** 2])) @ axes.T
+    np.testing.assert_allclose(back, rot @ inertia @ rot.T, atol=1e-12)
+    assert sorted(dims) == pytest.approx(sorted((a, b, c))) and np.linalg.det(axes) == pytest.approx(1.0)
