@@ -179,6 +179,10 @@ def solve_leg_ik(
         bad = int(np.argmax(~np.all(np.isfinite(poses), axis=(1, 2))))
         raise UnreachablePoseError(leg, None if times_s is None else float(times_s[bad]), float("nan"),
                                    "the pose is not finite")
+    if profile.ik_solver == "numerical":
+        from .leg_ik_numerical import solve_leg
+
+        return solve_leg(profile, poses, leg, times_s, seed)
     # Compiled principal branch (the loop form of _branches with no flips; tests compare them).
     poses_c = np.ascontiguousarray(poses)
     q = np.empty((poses.shape[0], 6))
@@ -242,6 +246,9 @@ def solve_legs_ik(profile: RobotProfile, poses: np.ndarray, times_s: np.ndarray,
     another branch goes through :func:`solve_leg_ik`. Errors name the leg as there.
     """
     n = poses.shape[1]
+    if profile.ik_solver == "numerical":  # each leg through Newton's method (leg_ik_numerical.py)
+        sols = [solve_leg_ik(profile, poses[leg], leg=legs[leg], times_s=times_s) for leg in range(2)]
+        return np.stack([s.q for s in sols]), np.stack([s.limit_excess_rad for s in sols])
     flat = np.ascontiguousarray(poses.reshape(2 * n, 4, 4))
     q = np.empty((2 * n, 6))
     deficit = np.empty(2 * n)

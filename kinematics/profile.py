@@ -220,6 +220,7 @@ class RobotProfile:
     supply_voltage_v: float
     source_file: ProfileFile = field(repr=False, compare=False)
     servo_map: ServoMap | None = None  # joint -> Dynamixel servos; None if the profile has none
+    ik_solver: str = "closed_form"  # or "numerical" (dh.solver)
 
     @property
     def total_mass_kg(self) -> float:
@@ -383,8 +384,10 @@ def profile_from_dict(data: dict) -> RobotProfile:
         supply_voltage_v=pf.actuators.supply_voltage.value,
         source_file=pf,
         servo_map=_servo_map(pf),
+        ik_solver=pf.dh.solver,
     )
-    _check_structure(profile)
+    if profile.ik_solver == "closed_form":
+        _check_structure(profile)
     return profile
 
 

@@ -118,7 +118,13 @@ class DHRow(_Strict):
 
 
 class DHTable(_Strict):
+    """The leg's D-H rows (Eq. 2.1), the foot frame's rotation (Eq. 2.8) and the IK that solves
+    them: ``closed_form`` (section 2.2; the rows must be Table 2.1's chain) or ``numerical``
+    (any rows with the hip yaw axis vertical: Newton's method, ``kinematics/leg_ik_numerical.py``;
+    l3, l4, l6 are then the hip-knee, knee-ankle and ankle-sole distances, used for reach)."""
+
     source: Source
+    solver: Literal["closed_form", "numerical"] = "closed_form"
     rows: list[DHRow] = Field(min_length=6, max_length=6)
     foot_rotation: tuple[tuple[float, float, float], tuple[float, float, float], tuple[float, float, float]]
 
@@ -308,7 +314,7 @@ class Imported(_Strict):
     trunk_link: str = Field(min_length=1)
     legs: ImportedLegs
     stance_deg: dict[str, float] = Field(default_factory=dict)
-    kinematics: Literal["closed_form"]
+    kinematics: Literal["closed_form", "numerical"]
     kinematics_reason: str
     assumed: list[str] = Field(default_factory=list)
     warnings: list[str] = Field(default_factory=list)

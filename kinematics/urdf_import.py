@@ -31,7 +31,7 @@ import numpy as np
 
 from .profile_file import JOINTS, LEGS, inertia_problem
 from .urdf_file import UrdfError, UrdfRobot, parse_urdf
-from .urdf_legs import LegChain, LegMap, find_legs, table_2_1_map
+from .urdf_legs import LegChain, LegMap, find_legs, leg_map
 
 #: a link's radius of gyration outside this band is implausible for a humanoid [m]
 GYRATION_BAND_M = (5e-4, 1.0)
@@ -234,8 +234,12 @@ def import_urdf(text: str | bytes, file_name: str = "robot.urdf", base_dir: str 
             return None, ""
         return float(pts[:, 2].min()), f"from {file_name}: the bottom of link {chain.foot}'s collision geometry"
 
-    maps = {side: table_2_1_map(robot, trunk, chains[side], sole_bottom) for side in LEGS}
+    maps = {side: leg_map(robot, trunk, chains[side], sole_bottom) for side in LEGS}
     right, left = maps["right"], maps["left"]
+    if right.kinematics != left.kinematics or np.abs(right.dh - left.dh).max() > 1e-6:
+        raise UrdfError("legs", f"the legs do not mirror: the right leg's chain is {right.kinematics}"
+                                f"{' (' + right.why + ')' if right.why else ''}, the left's {left.kinematics}"
+                                f"{' (' + left.why + ')' if left.why else ''}")
     for key in ("l3", "l4", "l6"):
         a, b = getattr(right, key), getattr(left, key)
         if abs(a - b) > MIRROR_TOL_M:
@@ -298,7 +302,7 @@ def import_urdf(text: str | bytes, file_name: str = "robot.urdf", base_dir: str 
         raise UrdfError("links", f"no mass above the legs (the trunk {trunk}, arms, head)")
 
     # the sole, at the straight-leg pose in the right foot frame
-    foot_origin = hr + np.array([0.0, 0.0, -(right.l3 + right.l4 + right.l6)])
+    foot_origin = hr + np.array([right.ankle_centre_m[0], 0.0, right.ankle_centre_m[2] - right.l6])
     side_notes = notes["right"]
     pts = _foot_points(robot, chains["right"], poses, base, side_notes)
     sole_src = f"from {file_name}: link {chains['right'].foot}'s collision geometry"
@@ -368,14 +372,7 @@ def import_urdf(text: str | bytes, file_name: str = "robot.urdf", base_dir: str 
         "schema_version": 1,
         "name": robot.name,
         "description": f"Imported from {file_name} by gaitdeck profile import.",
-        "dh": {"source": f"Table 2.1's chain, mapped from {file_name}'s legs (signs and offsets in imported.legs)",
-               "rows": [{"theta_offset_deg": 90, "alpha_deg": 90, "a": 0, "d": 0},
-                        {"theta_offset_deg": -90, "alpha_deg": -90, "a": 0, "d": 0},
-                        {"theta_offset_deg": 0, "alpha_deg": 0, "a": "l3", "d": 0},
-                        {"theta_offset_deg": 0, "alpha_deg": 0, "a": "l4", "d": 0},
-                        {"theta_offset_deg": 0, "alpha_deg": 90, "a": 0, "d": 0},
-                        {"theta_offset_deg": 0, "alpha_deg": 0, "a": "l6", "d": 0}],
-               "foot_rotation": [[0, 0, -1], [0, 1, 0], [1, 0, 0]]},
+        "dh": _dh_section(right, file_name),
         "links": {"l3": _src(right.l3, f"from {file_name}: hip centre to the knee axis ({chains['right'].joints[3]})"),
                   "l4": _src(right.l4, f"from {file_name}: knee axis to the ankle centre"),
                   "l6": _src(right.l6, right.l6_source or f"from {file_name}: ankle centre to the sole")},
@@ -389,16 +386,41 @@ def import_urdf(text: str | bytes, file_name: str = "robot.urdf", base_dir: str 
         "imported": {
             "file": file_name, "robot": robot.name, "trunk_link": trunk,
             "legs": {side: _imported_leg(chains[side], maps[side]) for side in LEGS},
-            "stance_deg": stance, "kinematics": "closed_form",
-            "kinematics_reason": ("each leg meets section 2.2's conditions (hip axes meet, pitch axes parallel, "
-                                  "ankle axes meet, the leg in one pitch plane); Table 2.1 with these signs and "
-                                  f"offsets reproduces the file's FK to {max(right.map_error, left.map_error):.1e}"),
+            "stance_deg": stance, "kinematics": right.kinematics,
+            "kinematics_reason": _reason(right, left),
             "assumed": assumed, "warnings": warnings,
         },
     }
     if right.l6_source.startswith("assumed"):
         assumed.append(f"l6: {right.l6_source}")
     return ImportResult(doc, trunk, chains, maps, tuple(assumed), tuple(warnings))
+
+
+def _dh_section(leg: LegMap, file_name: str) -> dict:
+    if leg.kinematics == "closed_form":
+        return {"source": f"Table 2.1's chain, mapped from {file_name}'s legs (signs and offsets in imported.legs)",
+                "rows": [{"theta_offset_deg": 90, "alpha_deg": 90, "a": 0, "d": 0},
+                         {"theta_offset_deg": -90, "alpha_deg": -90, "a": 0, "d": 0},
+                         {"theta_offset_deg": 0, "alpha_deg": 0, "a": "l3", "d": 0},
+                         {"theta_offset_deg": 0, "alpha_deg": 0, "a": "l4", "d": 0},
+                         {"theta_offset_deg": 0, "alpha_deg": 90, "a": 0, "d": 0},
+                         {"theta_offset_deg": 0, "alpha_deg": 0, "a": "l6", "d": 0}],
+                "foot_rotation": [[0, 0, -1], [0, 1, 0], [1, 0, 0]]}
+    return {"source": f"from {file_name}: the legs' joint axes at the straight pose as D-H rows (Eq. 2.1), frame 0 "
+                      "on the hip yaw axis, the foot frame on the sole under the ankle pitch axis",
+            "solver": "numerical",
+            "rows": [{"theta_offset_deg": float(np.degrees(t)), "alpha_deg": float(np.degrees(al)), "a": float(a),
+                      "d": float(d)} for t, al, a, d in leg.dh],
+            "foot_rotation": [[float(x) for x in row] for row in leg.foot_rotation]}
+
+
+def _reason(right: LegMap, left: LegMap) -> str:
+    err = max(right.map_error, left.map_error)
+    if right.kinematics == "closed_form":
+        return ("each leg meets section 2.2's conditions (hip axes meet, pitch axes parallel, ankle axes meet, the "
+                f"leg in one pitch plane); Table 2.1 with these signs and offsets reproduces the file's FK to {err:.1e}")
+    return (f"{right.why}: the closed form of section 2.2 does not apply; the D-H chain of the file's axes "
+            f"reproduces its FK to {err:.1e}, solved by Newton's method (kinematics/leg_ik_numerical.py)")
 
 
 def _rpy(rot: np.ndarray) -> list[float]:

@@ -28,7 +28,7 @@ checked: Table 2.1's FK at the mapped angles against the file's chain at random 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -40,6 +40,10 @@ ANGLE_TOL_RAD = 1e-6
 POINT_TOL_M = 1e-6
 #: the closed form is used when the mapped FK reproduces the file's to this [m, and rad for rotations]
 CLOSED_FORM_TOL = 1e-6
+#: Table 2.1's rows (theta_offset, alpha, a, d) with l3, l4, l6 put in by :func:`table_rows`
+TABLE_2_1_ROWS = np.array([[math.pi / 2, math.pi / 2, 0, 0], [-math.pi / 2, -math.pi / 2, 0, 0], [0, 0, 1, 0],
+                           [0, 0, 1, 0], [0, math.pi / 2, 0, 0], [0, 0, 1, 0]], dtype=float)
+TABLE_2_1_FOOT = np.array([[0, 0, -1], [0, 1, 0], [1, 0, 0]], dtype=float)
 EXPECTED_AXIS = {"hip_yaw": "z", "hip_roll": "x", "hip_pitch": "y", "knee": "y", "ankle_pitch": "y", "ankle_roll": "x"}
 _UNIT = {"x": np.array([1.0, 0, 0]), "y": np.array([0, 1.0, 0]), "z": np.array([0, 0, 1.0])}
 
@@ -73,6 +77,10 @@ class LegMap:
     foot_in_table_foot: np.ndarray
     map_error: float
     l6_source: str
+    kinematics: str = "closed_form"  # or "numerical" (module doc)
+    why: str = ""  # why the closed form does not apply, for a numerical leg
+    dh: np.ndarray = field(default_factory=lambda: TABLE_2_1_ROWS.copy())  # (6, 4) theta_offset, alpha [rad], a, d [m]
+    foot_rotation: np.ndarray = field(default_factory=lambda: TABLE_2_1_FOOT.copy())  # Eq. 2.8's role
 
     def table_angles(self, q_urdf: np.ndarray) -> np.ndarray:
         return self.sign * np.asarray(q_urdf) + self.offset_rad
@@ -217,16 +225,17 @@ def joint_frames_in_trunk(robot: UrdfRobot, trunk: str, joints: tuple[str, ...],
     return np.array(axes), np.array(origins)
 
 
-def table_2_1_map(robot: UrdfRobot, trunk: str, chain: LegChain, sole_bottom, rng_seed: int = 11) -> LegMap:
-    """The leg as Table 2.1's chain (module doc). ``sole_bottom(robot, chain, pose_of_foot)``
-    returns (lowest z of the foot's geometry in the trunk's frame, or None; its source).
-    Raises :class:`NotClosedFormError` naming the condition that fails."""
+def leg_map(robot: UrdfRobot, trunk: str, chain: LegChain, sole_bottom, rng_seed: int = 11) -> LegMap:
+    """The leg as Table 2.1's chain, or as a D-H chain for the numerical IK (module doc).
+    ``sole_bottom(robot, chain, poses_in_trunk)`` returns (lowest z of the foot's geometry in
+    the trunk's frame, or None; its source). Raises :class:`NotClosedFormError` naming the
+    condition that neither path meets."""
     side, names = chain.side, chain.joints
     axes, pts = joint_frames_in_trunk(robot, trunk, names)
 
     def fail(role: str, why: str):
         raise NotClosedFormError(f"legs.{side}.{role}", f"joint {names[JOINTS.index(role)]}: {why}; the closed form of "
-                                                        "section 2.2 does not apply")
+                                                        "section 2.2 does not apply, nor the numerical path")
 
     sign, offset = np.ones(6), np.zeros(6)
     yaw = axes[0]
@@ -250,43 +259,92 @@ def table_2_1_map(robot: UrdfRobot, trunk: str, chain: LegChain, sole_bottom, rn
         sign[k] = math.copysign(1.0, local[k][1])
     if abs(local[5][1]) > ANGLE_TOL_RAD:
         fail("ankle_roll", "the axis is not perpendicular to the pitch axes")
-    hip, spread = _intersection(list(pts[:3]), list(axes[:3]))
-    if spread > POINT_TOL_M:
-        fail("hip_pitch", f"the three hip axes do not meet in one point (they miss by {spread * 1000:.3f} mm)")
-    ankle, spread = _intersection(list(pts[4:6]), list(axes[4:6]))
-    if spread > POINT_TOL_M:
-        fail("ankle_roll", f"the two ankle axes do not meet (they miss by {spread * 1000:.3f} mm)")
+    hip_c, hip_miss = _intersection(list(pts[:3]), list(axes[:3]))
+    ankle_c, ankle_miss = _intersection(list(pts[4:6]), list(axes[4:6]))
+    # the hip's reference point: on the yaw axis, nearest the roll axis (the hip centre when they meet)
+    hip = _nearest_on(pts[0], axes[0], pts[1], axes[1])
     knee = f2.T @ (pts[3] - hip)  # any point of the knee axis: its x, z are the axis's in the plane
-    ankle_l = f2.T @ (ankle - hip)
-    if abs(ankle_l[1]) > POINT_TOL_M:
-        fail("ankle_roll", f"the ankle centre is {ankle_l[1] * 1000:.3f} mm off the hip's pitch plane")
-    thigh, shin = knee[[0, 2]], ankle_l[[0, 2]] - knee[[0, 2]]
+    ankle_p = f2.T @ (pts[4] - hip)  # the ankle pitch axis, likewise
+    thigh, shin = knee[[0, 2]], ankle_p[[0, 2]] - knee[[0, 2]]
     l3, l4 = float(np.linalg.norm(thigh)), float(np.linalg.norm(shin))
     if not (l3 > POINT_TOL_M and l4 > POINT_TOL_M):
-        fail("knee", "the knee axis passes through the hip or the ankle centre")
+        fail("knee", "the knee axis passes through the hip or the ankle")
     phi_thigh = math.atan2(-thigh[0], -thigh[1])
     phi_shin = math.atan2(-shin[0], -shin[1])
-    roll_l = local[5]
-    sign[5], phi_foot = _fold(math.atan2(-roll_l[2], roll_l[0]))
+    sign[5], phi_foot = _fold(math.atan2(-local[5][2], local[5][0]))
     offset[2], offset[3], offset[4] = phi_thigh, phi_shin - phi_thigh, phi_foot - phi_shin
     offset[:] = [math.remainder(o, 2 * math.pi) for o in offset]
-    # the sole: at Table 2.1's zero pose (theta = 0) the leg hangs straight and the foot is level
+    # Table 2.1's zero pose (theta = 0): the leg hangs straight and the foot is level
     straight = {n: float(v) for n, v in zip(names, -offset * sign)}
     poses = robot.link_poses(straight)
     t_inv = np.linalg.inv(poses[trunk])
     axes0, pts0 = joint_frames_in_trunk(robot, trunk, names, straight)
-    ankle0 = _intersection(list(pts0[4:6]), list(axes0[4:6]))[0] - hip
+    axes0 = axes0 * sign[:, None]  # Table 2.1's directions: z, x, y, y, y, x
+    lateral = {"hip_roll": pts0[1][1], "ankle_roll": pts0[5][1]}
+    for role, y in lateral.items():
+        if abs(y - hip[1]) > POINT_TOL_M:
+            fail(role, f"the axis runs {(y - hip[1]) * 1000:.3f} mm beside the hip yaw axis: the legs' chains "
+                       "would not mirror in one D-H table (a lateral offset is not supported yet)")
+    closed = hip_miss <= POINT_TOL_M and ankle_miss <= POINT_TOL_M
+    why = "; ".join(w for w, bad in ((f"the hip axes miss each other by {hip_miss * 1000:.3f} mm", hip_miss > POINT_TOL_M),
+                                     (f"the ankle axes miss each other by {ankle_miss * 1000:.3f} mm",
+                                      ankle_miss > POINT_TOL_M)) if bad)
+    ankle_ref = (_intersection(list(pts0[4:6]), list(axes0[4:6]))[0] if closed
+                 else _nearest_on(pts0[4], axes0[4], pts0[5], axes0[5]))
     bottom, l6_source = sole_bottom(robot, chain, {n: t_inv @ p for n, p in poses.items()})
-    l6 = float(ankle0[2] + hip[2] - bottom) if bottom is not None else 0.0
+    l6 = float(ankle_ref[2] - bottom) if bottom is not None else 0.0
     if not l6 > POINT_TOL_M:  # no geometry: the lowest link origin of the foot (a sole frame, often)
         lowest = min(robot.subtree(chain.foot), key=lambda n: (t_inv @ poses[n])[2, 3])
-        l6 = float(ankle0[2] + hip[2] - (t_inv @ poses[lowest])[2, 3])
+        l6 = float(ankle_ref[2] - (t_inv @ poses[lowest])[2, 3])
         l6_source = f"assumed: the origin of link {lowest} as the sole (no collision geometry below the ankle)"
         if not l6 > POINT_TOL_M:
             l6 = 0.125 * (l3 + l4)
             l6_source = "assumed: a quarter of the mean of l3 and l4 (the foot link has no geometry below the ankle)"
-    leg_map = LegMap(side, names, sign, offset, l3, l4, l6, hip, ankle0, np.eye(4), float("nan"), l6_source)
-    return _with_foot_frame(robot, trunk, chain, leg_map, rng_seed)
+    leg = LegMap(side, names, sign, offset, l3, l4, l6, hip if not closed else hip_c, ankle_ref - hip, np.eye(4),
+                 float("nan"), l6_source)
+    if closed:
+        return _with_foot_frame(robot, trunk, chain, replace(leg, dh=table_rows(l3, l4, l6)), rng_seed)
+    # the numerical path: the D-H chain of the lines at the straight pose, frame 0 at the hip's point
+    from .dh_extract import dh_rows
+
+    end = np.eye(4)
+    end[:3, 3] = [ankle_ref[0] - hip[0], 0.0, ankle_ref[2] - l6 - hip[2]]  # the sole, under the ankle
+    lines = pts0 - hip
+    lines[0] = 0.0  # frame 0's origin: the hip's point, on the yaw axis
+    rows, foot_rotation = dh_rows(lines, axes0, np.array([1.0, 0.0, 0.0]), end)
+    leg = replace(leg, kinematics="numerical", why=why, dh=rows, foot_rotation=foot_rotation)
+    return _with_foot_frame(robot, trunk, chain, leg, rng_seed)
+
+
+def _nearest_on(p: np.ndarray, a: np.ndarray, q: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """The point of line (p, a) nearest line (q, b) (p itself when they are parallel)."""
+    w, c = p - q, float(a @ b)
+    den = 1.0 - c * c
+    if den < 1e-12:
+        return np.asarray(p, dtype=float)
+    s = (c * float(b @ w) - float(a @ w)) / den
+    return p + s * a
+
+
+def table_rows(l3: float, l4: float, l6: float) -> np.ndarray:
+    """(6, 4) Table 2.1's D-H rows with its link lengths."""
+    rows = TABLE_2_1_ROWS.copy()
+    rows[[2, 3, 5], 2] = (l3, l4, l6)
+    return rows
+
+
+def dh_fk(leg: LegMap, theta: np.ndarray) -> np.ndarray:
+    """(N, 4, 4) the leg's foot frame in frame 0 (Eq. 2.1-2.9 with its rows)."""
+    from .leg_fk import dh_transforms
+
+    theta = np.atleast_2d(theta)
+    local = dh_transforms(theta + leg.dh[:, 0], leg.dh[:, 1], leg.dh[:, 2], leg.dh[:, 3])
+    out = local[:, 0]
+    for i in range(1, 6):
+        out = out @ local[:, i]
+    foot = np.eye(4)
+    foot[:3, :3] = leg.foot_rotation
+    return out @ foot
 
 
 def table_fk(l3: float, l4: float, l6: float, theta: np.ndarray) -> np.ndarray:
@@ -317,19 +375,18 @@ def urdf_foot_in_frame0(robot: UrdfRobot, trunk: str, leg: LegMap, foot: str, q_
 
 def _with_foot_frame(robot: UrdfRobot, trunk: str, chain: LegChain, leg: LegMap, seed: int) -> LegMap:
     zero = np.zeros(6)
-    table0 = table_fk(leg.l3, leg.l4, leg.l6, leg.table_angles(zero))[0]
+    table0 = dh_fk(leg, leg.table_angles(zero))[0]
     foot0 = urdf_foot_in_frame0(robot, trunk, leg, chain.foot, zero)[0]
     x = np.linalg.inv(table0) @ foot0
     q = np.random.default_rng(seed).uniform(-1.2, 1.2, size=(24, 6))
-    mapped = table_fk(leg.l3, leg.l4, leg.l6, leg.table_angles(q)) @ x
+    mapped = dh_fk(leg, leg.table_angles(q)) @ x
     err = float(np.abs(mapped - urdf_foot_in_frame0(robot, trunk, leg, chain.foot, q)).max())
-    out = LegMap(leg.side, leg.joints, leg.sign, leg.offset_rad, leg.l3, leg.l4, leg.l6, leg.hip_centre_m,
-                 leg.ankle_centre_m, x, err, leg.l6_source)
     if not err < CLOSED_FORM_TOL:
-        raise NotClosedFormError(f"legs.{leg.side}", f"Table 2.1's chain mapped onto the file's differs by {err:.3g} "
-                                                     "(m or rad) at random angles; the closed form does not apply")
-    return out
+        what = "Table 2.1's chain" if leg.kinematics == "closed_form" else "the D-H chain"
+        raise NotClosedFormError(f"legs.{leg.side}", f"{what} mapped onto the file's differs by {err:.3g} "
+                                                     "(m or rad) at random angles")
+    return replace(leg, foot_in_table_foot=x, map_error=err)
 
 
-__all__ = ["LegChain", "LegMap", "NotClosedFormError", "find_legs", "table_2_1_map", "table_fk",
+__all__ = ["LegChain", "LegMap", "NotClosedFormError", "find_legs", "leg_map", "table_fk", "table_rows", "dh_fk",
            "urdf_foot_in_frame0", "joint_frames_in_trunk", "EXPECTED_AXIS", "CLOSED_FORM_TOL"]

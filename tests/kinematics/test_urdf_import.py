@@ -27,7 +27,11 @@ GOOD = {
                                                     knee_bent_rad=0.5, foot_pitch_rad=-0.15),
     "fixed joints, arms and a head": Variant(seed=3, rotated_frames=True, reversed_axes=True, fixed_joints=True,
                                              arms_and_head=True, knee_forward_m=0.01, knee_bent_rad=0.3),
+    "numerical: hip and ankle axes apart": Variant(seed=4, rotated_frames=True, reversed_axes=True, arms_and_head=True,
+                                                   roll_below_m=0.02, ankle_gap_m=0.015, knee_forward_m=0.01,
+                                                   knee_bent_rad=0.2),
 }
+NUMERICAL = "numerical: hip and ankle axes apart"
 
 
 def _imported(v: Variant):
@@ -116,6 +120,27 @@ def test_com_equals_pinocchio_on_the_file(name, rng):
     assert profile.total_mass_kg == pytest.approx(sum(i.mass for i in model.inertias), abs=1e-9)
 
 
+def test_the_kinematics_path_is_chosen_and_said():
+    for name in GOOD:
+        _, result, profile, _ = _imported(GOOD[name])
+        rec = profile.source_file.imported
+        assert profile.ik_solver == rec.kinematics == ("numerical" if name == NUMERICAL else "closed_form"), name
+    assert rec.kinematics_reason.startswith("the hip axes miss each other by 10.000 mm; the ankle axes miss")
+    assert "Newton" in rec.kinematics_reason
+
+
+def test_the_numerical_ik_says_leg_time_and_deficit_out_of_reach(rng):
+    from gaitdeck.kinematics.errors import UnreachablePoseError
+
+    _, _, profile, _ = _imported(GOOD[NUMERICAL])
+    theta = np.tile([0.0, 0.0, -0.4, 0.8, -0.4, 0.0], (5, 1))
+    poses = foot_pose_in_hip(profile, theta)
+    poses[3, 2, 3] -= 0.2  # 20 cm lower: beyond the straight leg
+    with pytest.raises(UnreachablePoseError) as e:
+        solve_leg_ik(profile, poses, leg="left", times_s=np.arange(5) * 0.1)
+    assert e.value.leg == "left" and e.value.time_s == pytest.approx(0.3) and e.value.deficit_m > 0.05
+
+
 def test_the_guessed_mapping_and_the_sources_are_reported():
     _, result, profile, _ = _imported(GOOD["fixed joints, arms and a head"])
     assert result.trunk == "trunk"
@@ -170,7 +195,7 @@ BAD = [
     ("continuous knee", Variant(continuous=("knee",)), "joint r_knee.limit", "lower and upper"),
     ("loop", Variant(loop=True), "", "loop"),
     ("tilted hip yaw", Variant(tilt_yaw_rad=0.3), "legs.right.hip_yaw", "not the trunk's z"),
-    ("ankle off the plane", Variant(ankle_side_m=0.01), "legs.right.ankle_roll", "off the hip's pitch plane"),
+    ("ankle off the plane", Variant(ankle_side_m=0.01), "legs.right.ankle_roll", "beside the hip yaw axis"),
 ]
 
 

@@ -39,7 +39,9 @@ class Variant:
     shin_m: float = 0.21
     sole_drop_m: float = 0.035  # ankle centre to the sole
     tilt_yaw_rad: float = 0.0  # > 0 breaks the closed form (hip yaw axis tilted, NAO-like)
-    ankle_side_m: float = 0.0  # != 0 breaks the closed form (the ankle off the hip's pitch plane)
+    ankle_side_m: float = 0.0  # != 0: the ankle off the hip's pitch plane (no path applies yet)
+    roll_below_m: float = 0.0  # > 0: the hip roll axis below the yaw-pitch point (the numerical path)
+    ankle_gap_m: float = 0.0  # > 0: the ankle roll axis below the pitch axis (the numerical path)
     drop_joint: str | None = None  # make this leg joint fixed (a 5-joint leg)
     inertia_scale: dict = field(default_factory=dict)  # link -> factor (units slips)
     inertia_override: dict = field(default_factory=dict)  # link -> (ixx, iyy, izz, ixy, ixz, iyz)
@@ -156,9 +158,9 @@ def humanoid_urdf(v: Variant | None = None) -> str:
         axes = {"hip_yaw": yaw_axis, "hip_roll": np.array([1.0, 0, 0]), "hip_pitch": ph @ [0, 1.0, 0],
                 "knee": ph @ [0, 1.0, 0], "ankle_pitch": ph @ [0, 1.0, 0], "ankle_roll": foot_rot @ [1.0, 0, 0]}
         # each joint frame somewhere on its axis (as CAD exports put them)
-        points = {"hip_yaw": hip + 0.03 * yaw_axis, "hip_roll": hip + [-0.02, 0, 0], "hip_pitch": hip + [0, -0.01, 0],
-                  "knee": knee + [0, 0.015, 0], "ankle_pitch": ankle + [0, 0.01, 0],
-                  "ankle_roll": ankle + foot_rot @ [0.01, 0, 0]}
+        points = {"hip_yaw": hip + 0.03 * yaw_axis, "hip_roll": hip + [-0.02, 0, -v.roll_below_m],
+                  "hip_pitch": hip + [0, -0.01, 0], "knee": knee + [0, 0.015, 0], "ankle_pitch": ankle + [0, 0.01, 0],
+                  "ankle_roll": ankle + foot_rot @ [0.01, 0, -v.ankle_gap_m]}
         masses = {
             "hip_yaw": (0.1, hip + [0, 0, 0.02], (0.04, 0.04, 0.04)),
             "hip_roll": (0.2, hip + [0.0, 0.01, 0.0], (0.05, 0.05, 0.05)),

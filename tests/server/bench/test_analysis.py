@@ -58,6 +58,7 @@ def test_quick_json_report(capsys):
 
     im = report["imported"]  # CHARLI-2 through its own URDF, timed beside the shipped profile
     assert im["kinematics"] == "closed_form" and _positive(im["ratio"]) and _positive(im["import_ms"])
+    assert im["numerical"]["kinematics"] == "numerical" and _positive(im["numerical"]["ratio"])
 
     names = [t["name"] for t in report["targets"]]
     assert len(names) == 3
