@@ -57,13 +57,20 @@ def leg_frames_in_hip(profile: RobotProfile, q: np.ndarray) -> np.ndarray:
 
 def foot_pose_in_hip(profile: RobotProfile, q: np.ndarray) -> np.ndarray:
     """H_F^0 of Eq. 2.9: (N, 4, 4) foot poses in frame 0 for (N, 6) joint angles [rad]."""
-    q = np.asarray(q, dtype=float)
-    local = dh_transforms(q + profile.dh_theta_offset_rad, profile.dh_alpha_rad, profile.dh_a_m, profile.dh_d_m)
+    rows = np.column_stack([profile.dh_theta_offset_rad, profile.dh_alpha_rad, profile.dh_a_m, profile.dh_d_m])
+    return foot_pose_of_rows(rows, profile.foot_rotation, q)
+
+
+def foot_pose_of_rows(rows: np.ndarray, foot_rotation: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """Eq. 2.9 for (6, 4) D-H rows (theta_offset, alpha [rad], a, d [m]) and the foot frame's
+    rotation (Eq. 2.8): (N, 4, 4) from (N, 6) joint angles [rad]."""
+    q = np.atleast_2d(np.asarray(q, dtype=float))
+    local = dh_transforms(q + rows[:, 0], rows[:, 1], rows[:, 2], rows[:, 3])
     out = local[:, 0]
     for i in range(1, 6):
         out = out @ local[:, i]
     foot = np.eye(4)
-    foot[:3, :3] = profile.foot_rotation
+    foot[:3, :3] = foot_rotation
     return out @ foot
 
 

@@ -335,31 +335,9 @@ def table_rows(l3: float, l4: float, l6: float) -> np.ndarray:
 
 def dh_fk(leg: LegMap, theta: np.ndarray) -> np.ndarray:
     """(N, 4, 4) the leg's foot frame in frame 0 (Eq. 2.1-2.9 with its rows)."""
-    from .leg_fk import dh_transforms
+    from .leg_fk import foot_pose_of_rows
 
-    theta = np.atleast_2d(theta)
-    local = dh_transforms(theta + leg.dh[:, 0], leg.dh[:, 1], leg.dh[:, 2], leg.dh[:, 3])
-    out = local[:, 0]
-    for i in range(1, 6):
-        out = out @ local[:, i]
-    foot = np.eye(4)
-    foot[:3, :3] = leg.foot_rotation
-    return out @ foot
-
-
-def table_fk(l3: float, l4: float, l6: float, theta: np.ndarray) -> np.ndarray:
-    """(N, 4, 4) Table 2.1's foot frame in frame 0 (axes z, x, y, y, y, x; links straight down)."""
-    theta = np.atleast_2d(theta)
-    out = np.tile(np.eye(4), (theta.shape[0], 1, 1))
-    drops = (0.0, 0.0, 0.0, l3, l4, 0.0)
-    for k, axis in enumerate("zxyyyx"):
-        step = np.tile(np.eye(4), (theta.shape[0], 1, 1))
-        step[:, :3, :3] = np.array([_rot(axis, t) for t in theta[:, k]])
-        step[:, 2, 3] = -drops[k]
-        out = out @ step
-    sole = np.eye(4)
-    sole[2, 3] = -l6
-    return out @ sole
+    return foot_pose_of_rows(leg.dh, leg.foot_rotation, theta)
 
 
 def urdf_foot_in_frame0(robot: UrdfRobot, trunk: str, leg: LegMap, foot: str, q_urdf: np.ndarray) -> np.ndarray:
@@ -388,5 +366,5 @@ def _with_foot_frame(robot: UrdfRobot, trunk: str, chain: LegChain, leg: LegMap,
     return replace(leg, foot_in_table_foot=x, map_error=err)
 
 
-__all__ = ["LegChain", "LegMap", "NotClosedFormError", "find_legs", "leg_map", "table_fk", "table_rows", "dh_fk",
+__all__ = ["LegChain", "LegMap", "NotClosedFormError", "find_legs", "leg_map", "table_rows", "dh_fk",
            "urdf_foot_in_frame0", "joint_frames_in_trunk", "EXPECTED_AXIS", "CLOSED_FORM_TOL"]

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from gaitdeck.kinematics.dh_extract import dh_rows
-from gaitdeck.kinematics.leg_fk import dh_transforms
+from gaitdeck.kinematics.leg_fk import foot_pose_of_rows  # Eq. 2.9, itself checked against pinocchio
 from gaitdeck.kinematics.urdf_file import axis_angle
 
 
@@ -23,16 +23,6 @@ def _poe(points, axes, end, q):
             t = t @ m
         out.append(t @ end)
     return np.array(out)
-
-
-def _dh_fk(rows, end_rot, q):
-    local = dh_transforms(q + rows[:, 0], rows[:, 1], rows[:, 2], rows[:, 3])
-    out = local[:, 0]
-    for i in range(1, 6):
-        out = out @ local[:, i]
-    tail = np.eye(4)
-    tail[:3, :3] = end_rot
-    return out @ tail
 
 
 def _random_rotation(rng):
@@ -69,5 +59,5 @@ def test_dh_rows_reproduce_the_chain(kind, rng):
         base[:3, :3] = np.column_stack([x0, np.cross(axes[0], x0), axes[0]])
         base[:3, 3] = points[0]
         # the chain in frame 0's coordinates: D-H gives the end in frame 0
-        np.testing.assert_allclose(base @ _dh_fk(rows, end_rot, q), _poe(points, axes, end, q), atol=1e-9)
-        np.testing.assert_allclose(base @ _dh_fk(rows, end_rot, np.zeros((1, 6)))[0], end, atol=1e-12)
+        np.testing.assert_allclose(base @ foot_pose_of_rows(rows, end_rot, q), _poe(points, axes, end, q), atol=1e-9)
+        np.testing.assert_allclose(base @ foot_pose_of_rows(rows, end_rot, np.zeros((1, 6)))[0], end, atol=1e-12)
