@@ -206,11 +206,24 @@ def _drive(robot: UrdfRobot, name: str) -> tuple[float, float]:
     return float(lim.effort), float(lim.velocity)
 
 
+@dataclass(frozen=True)
+class ServoChoice:
+    """The Dynamixel servo every leg joint has (``--servo``): its name, its profile entry
+    (``actuators.models`` form, from its e-manual) and its bus protocol."""
+
+    name: str
+    entry: dict
+    protocol: int
+
+
 def import_urdf(text: str | bytes, file_name: str = "robot.urdf", base_dir: str | Path | None = None,
-                mapping: dict | None = None, stance_deg: dict[str, float] | None = None) -> ImportResult:
+                mapping: dict | None = None, stance_deg: dict[str, float] | None = None,
+                servo: ServoChoice | None = None) -> ImportResult:
     """The profile of the URDF ``text`` (module doc). ``base_dir``: where mesh paths are
     resolved; ``mapping``: {"right": {role: joint}, "left": ...} instead of the guess;
-    ``stance_deg``: angles of joints outside the legs. Raises :class:`UrdfError`."""
+    ``stance_deg``: angles of joints outside the legs; ``servo``: the servo on every joint
+    (its datasheet replaces the URDF's effort and velocity, and an assumed servo map is
+    written). Raises :class:`UrdfError`."""
     robot = parse_urdf(text, file_name)
     base = Path(base_dir) if base_dir is not None else None
     warnings: list[str] = []
@@ -364,9 +377,27 @@ def import_urdf(text: str | bytes, file_name: str = "robot.urdf", base_dir: str 
         }
         drives[role] = {"model": f"urdf_{role}", "servos": 1, "gear_ratio": 1,
                         "source": "assumed: one servo, direct drive (the URDF gives the joint's limits only)"}
-    assumed.append("servos: stall current, rated voltage, standby current, range and resolution (the URDF gives "
-                   "effort and velocity only)")
-    assumed.append("servo_map: none (the bridge's Dynamixel backend needs one: IDs, directions, offsets)")
+    supply = ASSUMED_SUPPLY_V
+    servo_map = None
+    if servo is None:
+        assumed.append("servos: stall current, rated voltage, standby current, range and resolution (the URDF gives "
+                       "effort and velocity only)")
+        assumed.append("servo_map: none (the bridge's Dynamixel backend needs one: IDs, directions, offsets; "
+                       "--servo MODEL writes an assumed one)")
+    else:
+        stall = float(servo.entry["stall_torque"]["value"])
+        for k, role in enumerate(JOINTS):
+            effort = _drive(robot, chains["right"].joints[k])[0]
+            if abs(effort - stall) > 0.25 * stall:
+                warnings.append(f"actuators.{role}: the URDF's effort limit {effort:g} N m is not the {servo.name}'s "
+                                f"stall torque {stall:g} N m (geared or paired servos? set servos and gear_ratio)")
+        models = {servo.name: servo.entry}
+        drives = {role: {"model": servo.name, "servos": 1, "gear_ratio": 1,
+                         "source": f"assumed: one {servo.name} per joint, direct drive (--servo)"} for role in JOINTS}
+        supply = float(servo.entry["rated_voltage"]["value"])
+        servo_map = _servo_map(maps, servo)
+        assumed.append("servo_map: IDs 1-6 right, 11-16 left, each servo's angle the URDF joint's (directions and "
+                       "offsets from the file); check every joint with gaitdeck calibrate before walking")
 
     doc = {
         "schema_version": 1,
@@ -381,7 +412,8 @@ def import_urdf(text: str | bytes, file_name: str = "robot.urdf", base_dir: str 
         "joints": joints,
         "bodies": bodies,
         "upper_body": upper,
-        "actuators": {"supply_voltage": _src(ASSUMED_SUPPLY_V, "assumed: the URDF has no supply voltage"),
+        "actuators": {"supply_voltage": _src(supply, "assumed: the URDF has no supply voltage"
+                                             + (f"; the {servo.name}'s rated voltage" if servo else "")),
                       "models": models, "joints": drives},
         "imported": {
             "file": file_name, "robot": robot.name, "trunk_link": trunk,
@@ -391,9 +423,27 @@ def import_urdf(text: str | bytes, file_name: str = "robot.urdf", base_dir: str 
             "assumed": assumed, "warnings": warnings,
         },
     }
+    if servo_map is not None:
+        doc["servo_map"] = servo_map
     if right.l6_source.startswith("assumed"):
         assumed.append(f"l6: {right.l6_source}")
     return ImportResult(doc, trunk, chains, maps, tuple(assumed), tuple(warnings))
+
+
+def _servo_map(maps: dict[str, LegMap], servo: ServoChoice) -> dict:
+    """One servo per joint whose angle from its centre is the URDF joint's: with the Table 2.1
+    angle theta = s q + c, the servo angle is s theta - s c (direction s, offset -s c)."""
+    legs = {}
+    for side, first in (("right", 1), ("left", 11)):
+        leg = maps[side]
+        legs[side] = {role: [{"id": first + k, "direction": int(leg.sign[k]),
+                              "offset_deg": float(round(-leg.sign[k] * math.degrees(leg.offset_rad[k]), 6)) + 0.0}]
+                      for k, role in enumerate(JOINTS)}
+    return {"source": "assumed: gaitdeck profile import --servo; IDs 1-6 right, 11-16 left; directions and offsets "
+                      "from the URDF's joint axes and zero pose",
+            "bus": {"protocol": servo.protocol, "baud": 1_000_000,
+                    "source": "assumed: 1 Mbps (the factory rate of most current Dynamixels is 57 600: set it)"},
+            "legs": legs}
 
 
 def _dh_section(leg: LegMap, file_name: str) -> dict:
@@ -461,14 +511,14 @@ def profile_yaml(result: ImportResult) -> str:
 
 
 def import_urdf_file(path: str | Path, mapping: dict | None = None, stance_deg: dict[str, float] | None = None,
-                     xacro_args: dict[str, str] | None = None) -> ImportResult:
+                     xacro_args: dict[str, str] | None = None, servo: ServoChoice | None = None) -> ImportResult:
     """:func:`import_urdf` of a file (meshes resolved next to it); a ``.xacro`` is expanded
     first (:mod:`.xacro_expand`, with ``xacro_args``)."""
     from .xacro_expand import expand_xacro, is_xacro
 
     p = Path(path)
     if is_xacro(p):
-        return import_urdf(expand_xacro(p, xacro_args), p.name, p.parent, mapping, stance_deg)
+        return import_urdf(expand_xacro(p, xacro_args), p.name, p.parent, mapping, stance_deg, servo)
     try:
         size = p.stat().st_size
         from .urdf_file import MAX_BYTES
@@ -478,7 +528,7 @@ def import_urdf_file(path: str | Path, mapping: dict | None = None, stance_deg: 
         text = p.read_bytes()
     except OSError as e:
         raise UrdfError("", f"cannot read {p}: {e.strerror or e}") from None
-    return import_urdf(text, p.name, p.parent, mapping, stance_deg)
+    return import_urdf(text, p.name, p.parent, mapping, stance_deg, servo)
 
 
-__all__ = ["ImportResult", "import_urdf", "import_urdf_file", "profile_yaml"]
+__all__ = ["ImportResult", "ServoChoice", "import_urdf", "import_urdf_file", "profile_yaml"]

@@ -8,7 +8,7 @@
     gaitdeck analyze PARAMS.json|yaml|PRESET [--profile FILE] [--rate HZ] [--json] [--physics [--walk S]]
     gaitdeck presets [NAME] [--format json|yaml] [--profile FILE]
     gaitdeck urdf [--profile FILE] [-o FILE]
-    gaitdeck profile import ROBOT.urdf [-o robot.yaml] [--map MAP.yaml] [--stance JOINT=DEG ...]
+    gaitdeck profile import ROBOT.urdf [-o robot.yaml] [--map MAP.yaml] [--servo MODEL] [--stance JOINT=DEG ...]
     gaitdeck calibrate --joint LEG.JOINT [--device DEV] [--degrees D] [--torque-limit F] [--at-zero] [--answer y|n]
     gaitdeck bench [--repeat N] [--json] [--quick]
 
@@ -223,6 +223,21 @@ def _stance(items) -> dict[str, float]:
     return out
 
 
+def _servo_choice(name):
+    """``--servo MODEL``: the Dynamixel model's e-manual data for every leg joint (or None)."""
+    if name is None:
+        return None
+    from ..hardware.dynamixel.models import UnknownModelError, get_model, profile_entry
+    from ..kinematics.errors import InputError
+    from ..kinematics.urdf_import import ServoChoice
+
+    try:
+        model = get_model(name)
+    except UnknownModelError as e:
+        raise InputError("--servo", str(e)[:200]) from None
+    return ServoChoice(model.name, profile_entry(model), int(model.protocol))
+
+
 def cmd_profile_import(args) -> int:
     """A profile from a URDF: the guessed legs printed, the profile checked by loading it, then
     written whole (a temporary file renamed) or printed."""
@@ -239,7 +254,7 @@ def cmd_profile_import(args) -> int:
                 mapping = parse_document(Path(args.map).read_text(), what=f"map {args.map}")
             except OSError as e:
                 raise DocumentError("map", f"cannot read {args.map}: {e.strerror or e}") from None
-        result = import_urdf_file(args.urdf, mapping, _stance(args.stance))
+        result = import_urdf_file(args.urdf, mapping, _stance(args.stance), servo=_servo_choice(args.servo))
         profile = profile_from_dict(result.document)  # what is written loads
     except InputError as e:
         return bad_input(e)
@@ -422,6 +437,9 @@ def build_parser() -> argparse.ArgumentParser:
     pi.add_argument("-o", "--output", help="write the profile here (YAML) instead of stdout")
     pi.add_argument("--map", help="YAML/JSON {right: {hip_yaw: JOINT, ...}, left: {...}} naming each leg's joints "
                                   "instead of the guess")
+    pi.add_argument("--servo", metavar="MODEL",
+                    help="the Dynamixel on every leg joint (EX-106+, RX-64, RX-28, MX-106(2.0)): its e-manual motor "
+                         "data, and an assumed servo map (IDs 1-6 right, 11-16 left) for the bridge")
     pi.add_argument("--stance", action="append", metavar="JOINT=DEG",
                     help="angle of a joint outside the legs (arms, head, waist) while walking; repeatable; default 0")
     pi.set_defaults(func=cmd_profile_import)

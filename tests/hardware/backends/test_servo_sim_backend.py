@@ -150,3 +150,26 @@ def test_step_time_benchmark_runs(capsys):
     with capsys.disabled():
         print(f"\nservo-sim step(), protocol 1, 60 ticks: median {r['step_median_ms']:.2f} ms, "
               f"p99 {r['step_p99_ms']:.2f} ms, {r['reads_per_tick']:.1f} reads per tick")
+
+
+def test_an_imported_robot_with_its_servo_map_runs_on_the_emulated_bus(sim, rng):
+    """``profile import --servo MX-106(2.0)``: the assumed servo map puts each servo's angle at
+    its URDF joint's, and the emulated chain built from it holds the robot where it is told."""
+    from gaitdeck.hardware.dynamixel.models import MX_106_2, profile_entry
+    from gaitdeck.kinematics.urdf_import import ServoChoice, import_urdf
+
+    from ...kinematics.urdf_robots import Variant, humanoid_urdf
+
+    result = import_urdf(humanoid_urdf(Variant(seed=1, rotated_frames=True, reversed_axes=True, knee_bent_rad=0.3)),
+                         "t.urdf", servo=ServoChoice("MX-106(2.0)", profile_entry(MX_106_2), 2))
+    prof = profile_from_dict(result.document)
+    theta = rng.uniform(prof.joint_min_rad, prof.joint_max_rad, size=(6,))
+    for s in prof.servo_map.servos:
+        leg = result.maps[s.leg]
+        assert s.servo_rad(theta[s.joint_index]) == pytest.approx(leg.urdf_angles(theta)[s.joint_index], abs=1e-7)
+    stand = np.tile([0.0, 0.0, -0.3, 0.6, -0.3, 0.0], (2, 1))
+    b = sim(prof)
+    m = b.open(stand)
+    assert sorted(b.chain.ids) == list(range(1, 7)) + list(range(11, 17)) and b.chain.protocol == 2
+    assert {s.model for s in b.chain.states().values()} == {"MX-106(2.0)"}
+    np.testing.assert_allclose(m.position_rad, stand, atol=2e-3)
