@@ -49,6 +49,7 @@ class Variant:
     with_collision: bool = True
     foot_mesh: str | None = None  # the foot's collision as this mesh file (a 0.2 x 0.11 x 0.03 m box centred)
     one_leg: bool = False
+    toe: bool = False  # a toe joint below the foot: a 7-joint leg
     loop: bool = False
     limits_deg: dict = field(default_factory=lambda: {"hip_yaw": (-40, 40), "hip_roll": (-25, 35),
                                                       "hip_pitch": (-80, 30), "knee": (-5, 120),
@@ -203,6 +204,12 @@ def humanoid_urdf(v: Variant | None = None) -> str:
         sole = f"{s}sole"
         w.link(sole, w.frame(m_ @ (ankle + foot_rot @ [0, 0, -v.sole_drop_m]), v.rotated_frames))
         w.joint(f"{s}sole_joint", "fixed", parent, sole)
+        if v.toe:
+            toe = f"{s}toe"
+            at = m_ @ (ankle + foot_rot @ [0.1, 0, -v.sole_drop_m + 0.01])
+            w.link(toe, w.frame(at, v.rotated_frames), 0.05, at, _box_inertia(0.05, (0.05, 0.1, 0.02)),
+                   ((0.05, 0.1, 0.03), at + [0, 0, -0.01], np.eye(3)))
+            w.joint(f"{s}toe_joint", "revolute", parent, toe, [0, 1.0, 0], (-0.5, 0.5))
     if v.arms_and_head:
         for side, y in (("right", -1.0), ("left", 1.0)):
             s = f"{side[0]}_"
