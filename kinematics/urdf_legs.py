@@ -117,7 +117,7 @@ def _moving_between(robot: UrdfRobot, top: str, link: str) -> list[str]:
 def _chain_of(robot: UrdfRobot, side: str, joints: list[str], leaf: str, trunk: str) -> LegChain:
     if len(joints) != 6:
         found = ", ".join(joints) if joints else "none"
-        raise UrdfError(f"legs.{side}", f"{len(joints)} moving joints between the trunk {trunk} and the foot "
+        raise UrdfError(f"legs.{side}", f"{len(joints)} moving joints between the trunk link {trunk} and the foot "
                                         f"({leaf}): {found}; a leg needs six: hip yaw, roll, pitch, knee, "
                                         "ankle pitch, ankle roll")
     for j in joints:

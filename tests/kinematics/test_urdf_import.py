@@ -187,7 +187,7 @@ def test_a_map_overrides_the_guess():
 
 BAD = [
     ("five joints", Variant(drop_joint="ankle_roll"), "legs.", "5 moving joints"),
-    ("seven joints", Variant(toe=True), "legs.", "7 moving joints between the trunk trunk and the foot"),
+    ("seven joints", Variant(toe=True), "legs.", "7 moving joints between the trunk link trunk and the foot"),
     ("one leg", Variant(one_leg=True), "legs", "no two legs"),
     ("negative inertia", Variant(inertia_override={"r_knee_link": (0.01, -0.01, 0.001, 0, 0, 0)}),
      "link r_knee_link.inertial.inertia", "not positive definite"),
