@@ -3,7 +3,9 @@
 Scaling (:func:`scaled_preset`) keeps the gait dynamically similar (Froude): every length
 (the x, y, z amplitudes, stance width, hip height, x offset, ground offset) times
 r = leg length / CHARLI-2's leg length, every time times sqrt(r) (the frequency over sqrt(r)),
-so the LIPM's ZMP pattern (Eq. 4.5) scales by r too. Yaw amplitudes and phases are kept.
+so the LIPM's ZMP pattern (Eq. 4.5) scales by r too. Yaw amplitudes and phases are kept. A
+robot whose soles are wider than similarity gives keeps CHARLI-2's gap between its feet
+(scaled): the stance widens so that the soles do not overlap.
 
 A robot of other proportions (sole, hip spacing, mass distribution, servo torques) needs more
 than similarity: :func:`fitted_preset` then searches the sway amplitude and the hip height, as
@@ -49,9 +51,13 @@ def scaled_preset(name: str, profile: RobotProfile, sway: float = 1.0, hip: floa
         for term in doc[axis]["terms"]:
             sway_term = axis == "y" and term.get("legs", doc[axis]["legs"]) == "in_phase"
             term["amplitude"] *= r * (sway if sway_term else 1.0)
+    stance = doc["stance_width"]
     for key in LENGTH_KEYS:
         if key in doc:
             doc[key] *= r * (hip if key == "hip_height" else 1.0)
+    # wider soles than similarity gives keep CHARLI-2's gap between the feet, scaled
+    gap = r * (stance - default_profile().sole_width_m)
+    doc["stance_width"] = max(doc["stance_width"], profile.sole_width_m + gap)
     return GaitParams.model_validate(doc)
 
 

@@ -68,3 +68,15 @@ def test_a_smaller_robot_of_other_proportions_gets_sets_that_pass(tmp_path):
         assert s.ok, (name, [w.code for w in analyze(params, bot).warnings])
         assert params.hip_height < bot.leg_length_m
     assert fitted_preset("forward_walk", bot) is fitted_preset("forward_walk", bot)  # fitted once
+
+
+def test_wider_soles_widen_the_stance_so_the_feet_keep_their_gap(profile_dict, profile):
+    r = 0.5
+    doc = _scaled_profile(profile_dict, r)
+    doc["sole"]["width"]["value"] *= 1.6  # wider than similarity: the soles would overlap at r x stance
+    wide = profile_from_dict(doc)
+    params = scaled_preset("march_in_place", wide)
+    gap = r * (get_preset("march_in_place").stance_width - profile.sole_width_m)
+    assert params.stance_width == pytest.approx(wide.sole_width_m + gap)
+    assert params.stance_width > r * get_preset("march_in_place").stance_width
+    assert "foot_collision" not in [w.code for w in analyze(params, wide).warnings]
