@@ -229,7 +229,7 @@ def analyze(params, profile: RobotProfile | None = None, options: AnalysisOption
 
     feet_world = feet_world_all[:, inner]
     contact = contact_w[:, inner]
-    corners_local = profile.sole_corners_in_foot()  # (4, 2)
+    corners_local = profile.sole_corners_in_foot()  # (2, 4, 2)
     corners, sole_center, (margin_m, margin_l, margin_x), hull = _support(
         feet_world, corners_local, contact, np.stack([zmp_m, zmp_l, zmp_x]))
     share, cop = np.empty((2, n)), np.empty((2, n, 2))  # the split of kinematics/dynamics.py
@@ -392,7 +392,8 @@ def _rnea_inputs(model: RobotModel, pelvis: np.ndarray, yaw: np.ndarray, torso_p
 
 
 def _support(feet_world: np.ndarray, corners_local: np.ndarray, contact: np.ndarray, zmps: np.ndarray):
-    """Soles in the world and the support polygon: corners (2, n, 4, 2), sole centres (2, n, 2),
+    """Soles in the world and the support polygon (``corners_local`` (2, 4, 2): each leg's sole
+    in its foot frame): corners (2, n, 4, 2), sole centres (2, n, 2),
     the signed margins (3, n) [m] of the (3, n, 2) ZMPs, and the hull (n, 8, 2)."""
     n = feet_world.shape[1]
     corners = np.empty((2, n, 4, 2))

@@ -102,7 +102,7 @@ def check_stance(profile: RobotProfile, hip_height, stance_width, x_offset, tors
     worst = np.argmax(deficit, axis=0)
     far = l05[worst, np.arange(m)] > profile.l3 + profile.l4
     return StanceCheck(deficit.max(axis=0), far, limit, np.stack([np.where(joint >= 0, worse_leg, -1), joint], axis=1),
-                       w - profile.sole_width_m)  # same sole rectangle on both feet, yaw 0
+                       w - 2 * profile.sole_centre_of("right")[1] - profile.sole_width_m)  # mirrored soles, yaw 0
 
 
 @dataclass(frozen=True)

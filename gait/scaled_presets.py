@@ -57,7 +57,7 @@ def scaled_preset(name: str, profile: RobotProfile, sway: float = 1.0, hip: floa
             doc[key] *= r * (hip if key == "hip_height" else 1.0)
     # wider soles than similarity gives keep CHARLI-2's gap between the feet, scaled
     gap = r * (stance - default_profile().sole_width_m)
-    doc["stance_width"] = max(doc["stance_width"], profile.sole_width_m + gap)
+    doc["stance_width"] = max(doc["stance_width"], profile.sole_width_m + 2 * profile.sole_centre_of("right")[1] + gap)
     return GaitParams.model_validate(doc)
 
 

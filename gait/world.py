@@ -312,7 +312,7 @@ def footprints(plan: WalkPlan, time_s: np.ndarray, feet_world: np.ndarray,
     pinned (its world pose at its exact touchdown) from its touchdown to its lift-off (exact
     instants; a contact across t = 0 or T is the same contact a cycle away). slip_m: how far
     the foot moves from there over the samples ``time_s`` (n,) of the contact, feet_world
-    (2, n, 4) (a sliding double support)."""
+    (2, n, 4) (a sliding double support); corners_local (2, 4, 2): each leg's sole corners."""
     period, count = plan.period_s, len(plan.start_s)
     out = []
     for leg in (0, 1):
@@ -335,7 +335,7 @@ def footprints(plan: WalkPlan, time_s: np.ndarray, feet_world: np.ndarray,
                 pin = _repeat(plan.displacement, np.array([j]), plan.pins[i0, leg][None])[0]
                 x, y, yaw = (float(v) for v in pin)
                 c_, sn = math.cos(yaw), math.sin(yaw)
-                corners = corners_local @ np.array([[c_, sn], [-sn, c_]]) + (x, y)
+                corners = corners_local[leg] @ np.array([[c_, sn], [-sn, c_]]) + (x, y)
                 inside = (time_s >= on) & (time_s < off)
                 seg = feet_world[leg, inside, :2]
                 slip = float(np.hypot(seg[:, 0] - x, seg[:, 1] - y).max()) if len(seg) else 0.0

@@ -436,9 +436,10 @@ def leg_torques(const double[:, :, ::1] pelvis, const double[::1] hip_y, const d
     return out_a
 
 
-def sole_corners(const double[:, :, ::1] feet_world, const double[:, ::1] corners_local,
+def sole_corners(const double[:, :, ::1] feet_world, const double[:, :, ::1] corners_local,
                  double[:, :, :, ::1] corners, double[:, :, ::1] centers):
-    """World sole corners (2, N, 4, 2) and centres (2, N, 2) from feet (2, N, 4) = x, y, z, yaw."""
+    """World sole corners (2, N, 4, 2) and centres (2, N, 2) from feet (2, N, 4) = x, y, z, yaw
+    and each leg's sole corners in its foot frame (2, 4, 2)."""
     cdef Py_ssize_t s, leg, k, n = feet_world.shape[1]
     cdef double c, sn, cx, cy
     with nogil:
@@ -447,8 +448,10 @@ def sole_corners(const double[:, :, ::1] feet_world, const double[:, ::1] corner
                 c = cos(feet_world[leg, s, 3]); sn = sin(feet_world[leg, s, 3])
                 cx = 0.0; cy = 0.0
                 for k in range(4):
-                    corners[leg, s, k, 0] = feet_world[leg, s, 0] + c * corners_local[k, 0] - sn * corners_local[k, 1]
-                    corners[leg, s, k, 1] = feet_world[leg, s, 1] + sn * corners_local[k, 0] + c * corners_local[k, 1]
+                    corners[leg, s, k, 0] = (feet_world[leg, s, 0] + c * corners_local[leg, k, 0]
+                                             - sn * corners_local[leg, k, 1])
+                    corners[leg, s, k, 1] = (feet_world[leg, s, 1] + sn * corners_local[leg, k, 0]
+                                             + c * corners_local[leg, k, 1])
                     cx += corners[leg, s, k, 0]; cy += corners[leg, s, k, 1]
                 centers[leg, s, 0] = cx / 4.0; centers[leg, s, 1] = cy / 4.0
 
@@ -561,13 +564,14 @@ def rnea_inputs(const double[:, :, ::1] pelvis, const double[::1] yaw, double to
     return qpin_a, vpin_a, apin_a, dq_a, ddq_a
 
 
-cdef inline void _clip_to_sole(const double[:, :, ::1] feet, const double[::1] box, Py_ssize_t leg, Py_ssize_t s,
+cdef inline void _clip_to_sole(const double[:, :, ::1] feet, const double[:, ::1] box, Py_ssize_t leg, Py_ssize_t s,
                                double px, double py, double* out) nogil:
-    """The point of the sole rectangle ``box`` (x min, x max, y min, y max, foot frame) of foot
-    ``leg`` at sample ``s`` nearest to (px, py) (world)."""
+    """The point of the sole rectangle ``box[leg]`` (x min, x max, y min, y max, foot frame) of
+    foot ``leg`` at sample ``s`` nearest to (px, py) (world)."""
     cdef double c = cos(feet[leg, s, 3]), sn = sin(feet[leg, s, 3])
     cdef double dx = px - feet[leg, s, 0], dy = py - feet[leg, s, 1]
-    cdef double lx = _clip(c * dx + sn * dy, box[0], box[1]), ly = _clip(-sn * dx + c * dy, box[2], box[3])
+    cdef double lx = _clip(c * dx + sn * dy, box[leg, 0], box[leg, 1])
+    cdef double ly = _clip(-sn * dx + c * dy, box[leg, 2], box[leg, 3])
     out[0] = feet[leg, s, 0] + c * lx - sn * ly
     out[1] = feet[leg, s, 1] + sn * lx + c * ly
 
@@ -580,12 +584,13 @@ ctypedef struct _Sole:
     double box[4]
 
 
-cdef inline _Sole _sole_of(const double[:, :, ::1] feet, const double[::1] box, Py_ssize_t leg, Py_ssize_t s) nogil:
+cdef inline _Sole _sole_of(const double[:, :, ::1] feet, const double[:, ::1] box, Py_ssize_t leg,
+                           Py_ssize_t s) nogil:
     cdef _Sole out
     cdef int i
     out.x = feet[leg, s, 0]; out.y = feet[leg, s, 1]; out.c = cos(feet[leg, s, 3]); out.s = sin(feet[leg, s, 3])
     for i in range(4):
-        out.box[i] = box[i]
+        out.box[i] = box[leg, i]
     return out
 
 
@@ -616,26 +621,34 @@ cdef inline bint _ray_in_sole(const _Sole* sole, const double* z, double ux, dou
     return True
 
 
-cdef inline bint _sole_cone(const _Sole* sole, const double* z, double rx, double ry, double* lo, double* hi) nogil:
-    """The angles [lo, hi] (from the unit direction r, counter-clockwise) under which the sole
-    is seen from z: the whole turn when z is on it; False when the sole lies across the
-    direction opposite r (no cone about r)."""
-    cdef double lx, ly, wx, wy, ang
+cdef inline int _sole_cone(const _Sole* sole, const double* z, double rx, double ry, double* iv) nogil:
+    """The angles (from the unit direction r, counter-clockwise, in [-pi, pi]) under which the
+    sole is seen from z, as intervals iv[0..1], iv[2..3]: the whole turn when z is on it; two
+    when the cone contains the direction opposite r (it is cut at +/- pi). Returns how many."""
+    cdef double lx, ly, wx, wy, ang, lo = INFINITY, hi = -INFINITY, pos_lo = INFINITY, neg_hi = -INFINITY
     cdef int i
     lx = sole.c * (z[0] - sole.x) + sole.s * (z[1] - sole.y)
     ly = -sole.s * (z[0] - sole.x) + sole.c * (z[1] - sole.y)
     if sole.box[0] <= lx <= sole.box[1] and sole.box[2] <= ly <= sole.box[3]:
-        lo[0] = -M_PI; hi[0] = M_PI
-        return True
-    lo[0] = INFINITY; hi[0] = -INFINITY
+        iv[0] = -M_PI; iv[1] = M_PI
+        return 1
     for i in range(4):
         lx = sole.box[0] if i % 3 == 0 else sole.box[1]
         ly = sole.box[2] if i < 2 else sole.box[3]
         wx = sole.x + sole.c * lx - sole.s * ly - z[0]
         wy = sole.y + sole.s * lx + sole.c * ly - z[1]
         ang = atan2(rx * wy - ry * wx, rx * wx + ry * wy)
-        lo[0] = fmin(lo[0], ang); hi[0] = fmax(hi[0], ang)
-    return hi[0] - lo[0] < M_PI
+        lo = fmin(lo, ang); hi = fmax(hi, ang)
+        if ang >= 0.0:
+            pos_lo = fmin(pos_lo, ang)
+        else:
+            neg_hi = fmax(neg_hi, ang)
+    if hi - lo < M_PI:  # a convex sole not containing z is seen under less than half a turn
+        iv[0] = lo; iv[1] = hi
+        return 1
+    iv[0] = pos_lo; iv[1] = M_PI  # across the direction opposite r
+    iv[2] = -M_PI; iv[3] = neg_hi
+    return 2
 
 
 cdef inline bint _split_through(const _Sole* sole0, const _Sole* sole1, const double* z, const double* want0,
@@ -645,16 +658,23 @@ cdef inline bint _split_through(const _Sole* sole0, const _Sole* sole1, const do
     the point of its sole's chord nearest the wanted centre of pressure. False when no line
     through z meets both soles on either side of it (z outside their hull)."""
     cdef double rx = want0[0] - want1[0], ry = want0[1] - want1[1], r = sqrt(rx * rx + ry * ry)
-    cdef double lo0, hi0, lo1, hi1, lo, hi, th, ux, uy, a_in, a_out, b_in, b_out, ta, tb
+    cdef double lo, hi, t, th = INFINITY, ux, uy, a_in, a_out, b_in, b_out, ta, tb
+    cdef double iv0[4], iv1[4]
+    cdef int n0, n1, i, j
     if r <= 0.0:
         return False
     rx /= r; ry /= r
-    if not _sole_cone(sole0, z, rx, ry, &lo0, &hi0) or not _sole_cone(sole1, z, -rx, -ry, &lo1, &hi1):
+    n0 = _sole_cone(sole0, z, rx, ry, iv0)
+    n1 = _sole_cone(sole1, z, -rx, -ry, iv1)  # the ray's other half: sole 1 seen along -u
+    for i in range(n0):  # the direction nearest r that sees sole 0 ahead and sole 1 behind
+        for j in range(n1):
+            lo = fmax(iv0[2 * i], iv1[2 * j]); hi = fmin(iv0[2 * i + 1], iv1[2 * j + 1])
+            if lo <= hi:
+                t = _clip(0.0, lo, hi)
+                if fabs(t) < fabs(th):
+                    th = t
+    if th == INFINITY:
         return False
-    lo = fmax(lo0, lo1); hi = fmin(hi0, hi1)
-    if lo > hi:
-        return False
-    th = _clip(0.0, lo, hi)
     ux = cos(th) * rx - sin(th) * ry; uy = sin(th) * rx + cos(th) * ry
     if not _ray_in_sole(sole0, z, ux, uy, &a_in, &a_out) or not _ray_in_sole(sole1, z, -ux, -uy, &b_in, &b_out):
         return False
@@ -666,15 +686,15 @@ cdef inline bint _split_through(const _Sole* sole0, const _Sole* sole1, const do
     return True
 
 
-def contact_split(const double[:, ::1] zmp, const double[:, :, ::1] feet, const double[::1] box,
+def contact_split(const double[:, ::1] zmp, const double[:, :, ::1] feet, const double[:, ::1] box,
                   const double[:, :, ::1] centers, const unsigned char[:, ::1] contact, double[:, ::1] share,
                   double[:, :, ::1] cop):
     """The ground wrench split between the feet (the rule of kinematics/dynamics.py; loop form
     of references.contact_split): ``share`` (2, N) of the force each foot carries and ``cop``
     (2, N, 2) where [m, world x-y]; NaN for a foot off the ground.
 
-    zmp: (N, 2) of the whole wrench; feet: (2, N, 4) x, y, z, yaw; box: the sole rectangle in
-    the foot frame (x min, x max, y min, y max); centers: (2, N, 2) sole centres."""
+    zmp: (N, 2) of the whole wrench; feet: (2, N, 4) x, y, z, yaw; box: (2, 4) each leg's sole
+    rectangle in its foot frame (x min, x max, y min, y max); centers: (2, N, 2) sole centres."""
     cdef Py_ssize_t s, leg, n = zmp.shape[0]
     cdef double dx, dy, dd, lam, zx, zy, ex, ey, p0[2], p1[2], w0[2], w1[2], zz[2]
     cdef _Sole sole0, sole1

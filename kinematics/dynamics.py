@@ -46,7 +46,8 @@ def ground_wrench(tau_base: np.ndarray, pelvis_in_world: np.ndarray) -> tuple[np
 
 
 def sole_box(corners_in_foot: np.ndarray) -> np.ndarray:
-    """The sole rectangle of ``profile.sole_corners_in_foot()`` (4, 2) as (x min, x max, y min,
-    y max) in the foot frame [m], the form the split kernel clips to."""
-    return np.array([corners_in_foot[:, 0].min(), corners_in_foot[:, 0].max(),
-                     corners_in_foot[:, 1].min(), corners_in_foot[:, 1].max()])
+    """Each leg's sole rectangle of ``profile.sole_corners_in_foot()`` (2, 4, 2) as (2, 4) rows
+    (x min, x max, y min, y max) in its foot frame [m], the form the split kernel clips to."""
+    c = np.asarray(corners_in_foot, dtype=float)
+    return np.ascontiguousarray(np.stack([c[:, :, 0].min(1), c[:, :, 0].max(1), c[:, :, 1].min(1), c[:, :, 1].max(1)],
+                                         axis=1))

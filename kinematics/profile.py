@@ -265,11 +265,21 @@ class RobotProfile:
         """(6,) no-load speed at each joint [rad/s]."""
         return np.array([a.max_speed_rad_s for a in self.actuators])
 
-    def sole_corners_in_foot(self) -> np.ndarray:
-        """(4, 2) sole rectangle corners in the foot frame, counter-clockwise [m]."""
+    def sole_centre_of(self, leg: str) -> np.ndarray:
+        """(2,) the sole's centre in a leg's foot frame [m]: ``sole_center_offset_m`` on the
+        right foot, its mirror image (y negated) on the left."""
         cx, cy = self.sole_center_offset_m
+        return np.array([cx, cy if leg == LEGS[0] else -cy])
+
+    def sole_corners_in_foot(self) -> np.ndarray:
+        """(2, 4, 2) each leg's sole rectangle corners in its foot frame, counter-clockwise [m]
+        (right, left: the left sole the right one's mirror image)."""
         hl, hw = self.sole_length_m / 2, self.sole_width_m / 2
-        return np.array([[cx + hl, cy + hw], [cx - hl, cy + hw], [cx - hl, cy - hw], [cx + hl, cy - hw]])
+        out = []
+        for leg in LEGS:
+            cx, cy = self.sole_centre_of(leg)
+            out.append([[cx + hl, cy + hw], [cx - hl, cy + hw], [cx - hl, cy - hw], [cx + hl, cy - hw]])
+        return np.ascontiguousarray(out, dtype=float)
 
     def summary(self) -> dict:
         """JSON-ready description for the API and the dashboard."""

@@ -323,11 +323,7 @@ def import_urdf(text: str | bytes, file_name: str = "robot.urdf", base_dir: str 
         local = pts - foot_origin
         (x0, y0, _), (x1, y1, z1) = local.min(axis=0), local.max(axis=0)
         length, width, height = float(x1 - x0), float(y1 - y0), float(min(z1, right.l6))
-        cx, cy = float((x0 + x1) / 2), float((y0 + y1) / 2)
-        if abs(cy) > 1e-3:
-            warnings.append(f"sole: the right sole's centre is {cy * 1000:.1f} mm from the ankle sideways; the "
-                            "profile's sole is one rectangle for both feet, so it is centred (y offset 0)")
-            cy = 0.0
+        cx, cy = float((x0 + x1) / 2), float((y0 + y1) / 2)  # the right sole's; the left is its mirror image
         if height <= 0:
             height = 0.2 * length
         sole = {"length": _src(length, sole_src), "width": _src(width, sole_src),

@@ -276,7 +276,7 @@ def build_spec(profile: RobotProfile, options: ModelOptions | None = None) -> mu
                               contype=0, conaffinity=0, group=1, rgba=[0.6, 0.6, 0.65, 1])
             parent, parent_origin = body, origin
         foot_in_link = zero[7, :3, 3] - parent_origin
-        cx, cy = profile.sole_center_offset_m
+        cx, cy = profile.sole_centre_of(leg)
         h = profile.foot_height_m
         half = [profile.sole_length_m / 2, profile.sole_width_m / 2, h / 2]
         box_pos = (foot_in_link + [cx, cy, h / 2]).tolist()  # sole on the foot frame, box above it

@@ -37,7 +37,7 @@ hip_spacing: {value: 0.16, source: "assumed: lateral distance between the two hi
 sole:
   length: {value: 0.24, source: "assumed: foot sole length (x)"}
   width:  {value: 0.14, source: "assumed: foot sole width (y)"}
-  center_offset: {value: [0.02, 0.0], source: "assumed: sole centre 2 cm ahead of the ankle axis, in the foot frame (x, y)"}
+  center_offset: {value: [0.02, 0.0], source: "assumed: sole centre 2 cm ahead of the ankle axis, in the right foot's frame (x, y; the left sole mirrors it)"}
   height: {value: 0.06, source: "assumed: height of the foot box used for foot-foot collision"}
 
 joints:

@@ -629,10 +629,10 @@ def test_standing_symmetric_each_foot_carries_its_half_under_its_own_sole():
 def _cop_outside_own_sole_m(r, profile) -> float:
     """How far the worst centre of pressure lies outside its own sole over the double support [m]."""
     local = profile.sole_corners_in_foot()
-    lo, hi = local.min(axis=0), local.max(axis=0)
     both = r.contact[0] & r.contact[1]
     worst = 0.0
     for leg in range(2):
+        lo, hi = local[leg].min(axis=0), local[leg].max(axis=0)
         feet = r.feet_in_world[leg, both]
         c, s = np.cos(feet[:, 3]), np.sin(feet[:, 3])
         d = r.contact_cop[leg, both] - feet[:, :2]

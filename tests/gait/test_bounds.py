@@ -69,9 +69,9 @@ def stance_has_solution(profile, values):
 
 
 def soles_overlap(profile, stance_width):
-    corners = profile.sole_corners_in_foot()
-    right_top = -stance_width / 2 + corners[:, 1].max()
-    left_bottom = stance_width / 2 + corners[:, 1].min()
+    corners = profile.sole_corners_in_foot()  # (right, left)
+    right_top = -stance_width / 2 + corners[0, :, 1].max()
+    left_bottom = stance_width / 2 + corners[1, :, 1].min()
     return right_top > left_bottom
 
 

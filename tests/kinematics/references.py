@@ -133,56 +133,75 @@ def polygon_signed_distance(polygon: np.ndarray, query: np.ndarray) -> np.ndarra
     return np.where(inside, line.min(axis=1), -seg.min(axis=1))
 
 
-def _segment_through(z, wanted, origin, rot, lo, hi, steps=720000):
-    """The held case of the split: among the lines through z that meet sole 0 on one side and
-    sole 1 on the other, the one nearest the direction wanted[0] - wanted[1]; on it each centre
-    of pressure the point of its sole's chord nearest the wanted one. Worked here by trying
-    ``steps`` directions over the turn at once (to ~1e-5 rad) and clipping the rays to each
-    rectangle (Liang-Barsky); None when no such line exists. Returns ((2, 2) cops, share of foot 0)."""
-    r = wanted[0] - wanted[1]
-    dth = np.linspace(-np.pi, np.pi, steps + 1)
-    ang = np.arctan2(r[1], r[0]) + dth
-    u = np.stack([np.cos(ang), np.sin(ang)], axis=1)  # (S, 2)
-    chords, ok = [], np.ones(dth.size, dtype=bool)
+def _chords(z, origin, rot, lo, hi, u):
+    """For directions u (S, 2): whether the ray z + t u meets sole 0 and z - t u sole 1 (S,),
+    and the two chords (t0, t1) each (Liang-Barsky on each rectangle)."""
+    chords, ok = [], np.ones(u.shape[0], dtype=bool)
     for leg, sign in ((0, 1.0), (1, -1.0)):
         o = rot[leg].T @ (z - origin[leg])
         d = sign * u @ rot[leg]  # R^T (sign u), row form
-        t0, t1 = np.zeros(dth.size), np.full(dth.size, np.inf)
+        t0, t1 = np.zeros(u.shape[0]), np.full(u.shape[0], np.inf)
         for ax in range(2):
             flat = np.abs(d[:, ax]) < 1e-15
-            ok &= ~flat | ((lo[ax] <= o[ax]) & (o[ax] <= hi[ax]))
+            ok &= ~flat | ((lo[leg, ax] <= o[ax]) & (o[ax] <= hi[leg, ax]))
             with np.errstate(divide="ignore", invalid="ignore"):
-                a, b = (lo[ax] - o[ax]) / d[:, ax], (hi[ax] - o[ax]) / d[:, ax]
+                a, b = (lo[leg, ax] - o[ax]) / d[:, ax], (hi[leg, ax] - o[ax]) / d[:, ax]
             t0 = np.where(flat, t0, np.maximum(t0, np.minimum(a, b)))
             t1 = np.where(flat, t1, np.minimum(t1, np.maximum(a, b)))
         ok &= t0 <= t1
         chords.append((t0, t1))
-    if not ok.any():
-        return None
-    j = np.flatnonzero(ok)[np.argmin(np.abs(dth[ok]))]
-    (a0, a1), (b0, b1) = ((t0[j], t1[j]) for t0, t1 in chords)
-    ta = np.clip((wanted[0] - z) @ u[j], a0, a1)
-    tb = np.clip(-(wanted[1] - z) @ u[j], b0, b1)
-    return np.stack([z + ta * u[j], z - tb * u[j]]), (tb / (ta + tb) if ta + tb > 0 else 0.5)
+    return ok, chords
+
+
+def _segment_through(z, wanted, origin, rot, lo, hi, steps=72000):
+    """The held case of the split: among the lines through z that meet sole 0 on one side and
+    sole 1 on the other, the one nearest the direction wanted[0] - wanted[1]; on it each centre
+    of pressure the point of its sole's chord nearest the wanted one. Worked here by trying
+    ``steps`` directions over the turn at once, then twice again 2000 times finer around the
+    best (to ~1e-11 rad), clipping the rays to each rectangle; None when no such line exists.
+    Returns ((2, 2) cops, share of foot 0)."""
+    r = wanted[0] - wanted[1]
+    base = np.arctan2(r[1], r[0])
+    dth = np.linspace(-np.pi, np.pi, steps + 1)
+    step = dth[1] - dth[0]
+    best = None
+    for _ in range(3):
+        u = np.stack([np.cos(base + dth), np.sin(base + dth)], axis=1)
+        ok, chords = _chords(z, origin, rot, lo, hi, u)
+        if not ok.any():
+            if best is None:
+                return None
+            break
+        k = np.flatnonzero(ok)[np.argmin(np.abs(dth[ok]))]
+        best = (dth[k], [(t0[k], t1[k]) for t0, t1 in chords])
+        dth = np.clip(np.linspace(dth[k] - 2 * step, dth[k] + 2 * step, 8001), -np.pi, np.pi)
+        step = dth[1] - dth[0]
+    th, ((a0, a1), (b0, b1)) = best
+    u = np.array([np.cos(base + th), np.sin(base + th)])
+    ta = np.clip((wanted[0] - z) @ u, a0, a1)
+    tb = np.clip(-(wanted[1] - z) @ u, b0, b1)
+    return np.stack([z + ta * u, z - tb * u]), (tb / (ta + tb) if ta + tb > 0 else 0.5)
 
 
 def contact_split(zmp: np.ndarray, feet_world: np.ndarray, corners_in_foot: np.ndarray,
                   contact: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """numpy form of the centre-line split (kinematics/dynamics.py): (share (2, N), cop (2, N, 2)).
 
-    zmp: (N, 2); feet_world: (2, N, 4) x, y, z, yaw; corners_in_foot: (4, 2) the sole;
-    contact: (2, N). A foot off the ground has share 0 and a NaN centre of pressure.
+    zmp: (N, 2); feet_world: (2, N, 4) x, y, z, yaw; corners_in_foot: (2, 4, 2) each leg's
+    sole, or (4, 2) one for both; contact: (2, N). A foot off the ground has share 0 and a NaN
+    centre of pressure.
     """
+    corners_in_foot = np.broadcast_to(corners_in_foot, (2, 4, 2))
     n = zmp.shape[0]
     yaw = feet_world[..., 3]
     rot = np.stack([np.stack([np.cos(yaw), -np.sin(yaw)], -1), np.stack([np.sin(yaw), np.cos(yaw)], -1)], -2)
     origin = feet_world[..., :2]
-    centre = origin + np.einsum("lnij,j->lni", rot, corners_in_foot.mean(axis=0))
-    lo, hi = corners_in_foot.min(axis=0), corners_in_foot.max(axis=0)
+    centre = origin + np.einsum("lnij,lj->lni", rot, corners_in_foot.mean(axis=1))
+    lo, hi = corners_in_foot.min(axis=1), corners_in_foot.max(axis=1)  # (2, 2) each leg's bounds
 
     def into_sole(points):  # (2, N, 2) world -> the nearest point of each sole
         local = np.einsum("lnji,lnj->lni", rot, points - origin)  # R^T (p - o)
-        return origin + np.einsum("lnij,lnj->lni", rot, np.clip(local, lo, hi))
+        return origin + np.einsum("lnij,lnj->lni", rot, np.clip(local, lo[:, None], hi[:, None]))
 
     both = contact[0] & contact[1]
     z = np.where(np.isnan(zmp), centre.mean(axis=0), zmp)

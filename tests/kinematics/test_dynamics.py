@@ -302,9 +302,10 @@ def test_the_split_keeps_any_zmp_inside_the_feet_s_hull_with_each_pressure_in_it
     lam = rng.uniform(0, 1, n)[:, None]
     zmp = np.ascontiguousarray(lam * world[0] + (1 - lam) * world[1])
     corners, centers = np.empty((2, n, 4, 2)), np.empty((2, n, 2))
-    _kernels.sole_corners(feet, BOX, corners, centers)
+    soles = np.ascontiguousarray(np.stack([BOX, BOX]))
+    _kernels.sole_corners(feet, soles, corners, centers)
     share, cop = np.empty((2, n)), np.empty((2, n, 2))
-    _kernels.contact_split(zmp, feet, sole_box(BOX), centers, np.ones((2, n), dtype=np.uint8), share, cop)
+    _kernels.contact_split(zmp, feet, sole_box(soles), centers, np.ones((2, n), dtype=np.uint8), share, cop)
     np.testing.assert_allclose((share[..., None] * cop).sum(axis=0), zmp, atol=1e-12)
     assert share.min() >= 0.0 and share.max() <= 1.0
     d = cop - feet[..., :2]

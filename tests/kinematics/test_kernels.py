@@ -102,11 +102,12 @@ def test_leg_torques_equal_leg_joint_torques(profile, robot, rng):
 def test_sole_corners(profile, rng):
     feet = rng.normal(size=(2, 25, 4))
     corners, centers = np.empty((2, 25, 4, 2)), np.empty((2, 25, 2))
-    local = profile.sole_corners_in_foot()
-    _kernels.sole_corners(feet, local, corners, centers)
+    local = profile.sole_corners_in_foot() + np.array([[0.0, -0.015], [0.0, 0.015]])[:, None]  # mirrored offsets
+    _kernels.sole_corners(feet, np.ascontiguousarray(local), corners, centers)
     c, s = np.cos(feet[..., 3]), np.sin(feet[..., 3])
-    ref = np.stack([feet[..., None, 0] + c[..., None] * local[:, 0] - s[..., None] * local[:, 1],
-                    feet[..., None, 1] + s[..., None] * local[:, 0] + c[..., None] * local[:, 1]], axis=-1)
+    lx, ly = local[:, None, :, 0], local[:, None, :, 1]  # (2, 1, 4): each leg its own sole
+    ref = np.stack([feet[..., None, 0] + c[..., None] * lx - s[..., None] * ly,
+                    feet[..., None, 1] + s[..., None] * lx + c[..., None] * ly], axis=-1)
     np.testing.assert_allclose(corners, ref, atol=1e-14)
     np.testing.assert_allclose(centers, ref.mean(axis=2), atol=1e-14)
 
@@ -128,7 +129,7 @@ def test_contact_split_kernel(profile, rng):
     feet = np.concatenate([rng.normal(scale=0.12, size=(2, n, 2)), np.zeros((2, n, 1)),
                            rng.normal(scale=0.4, size=(2, n, 1))], axis=2)
     feet[1, ::13] = feet[0, ::13]  # coincident soles: split evenly
-    local = profile.sole_corners_in_foot()
+    local = np.ascontiguousarray(profile.sole_corners_in_foot() + np.array([[0.0, -0.015], [0.0, 0.015]])[:, None])
     corners, centers = np.empty((2, n, 4, 2)), np.empty((2, n, 2))
     _kernels.sole_corners(feet, local, corners, centers)
     contact = rng.uniform(size=(2, n)) < 0.7
@@ -136,9 +137,11 @@ def test_contact_split_kernel(profile, rng):
     _kernels.contact_split(zmp, feet, sole_box(local), centers, np.ascontiguousarray(contact).view(np.uint8), share,
                            cop)
     ref_share, ref_cop = contact_split(zmp, feet, local, contact)
-    # the reference finds a held split's segment by trying directions 9e-6 rad apart
-    np.testing.assert_allclose(share, ref_share, atol=1e-5)
-    np.testing.assert_allclose(cop, ref_cop, atol=1e-5)  # NaN in the same places
+    # the reference finds a held split's segment by trying directions, refined to ~1e-11 rad;
+    # the soles are mirrored 15 mm off their ankles (some segments then turn past the direction
+    # opposite the centre line: the kernel's viewing cones are cut at +/- pi)
+    np.testing.assert_allclose(share, ref_share, atol=1e-8)
+    np.testing.assert_allclose(cop, ref_cop, atol=1e-8)  # NaN in the same places
     same = np.abs(share - ref_share).max(axis=0) < 1e-12
     assert same.mean() > 0.9
     both = contact[0] & contact[1]
@@ -203,7 +206,7 @@ def quad_distance_reference(a: np.ndarray, b: np.ndarray) -> float:
 
 
 def test_quad_distance(profile, rng):
-    local = profile.sole_corners_in_foot()
+    local = profile.sole_corners_in_foot()[0]
     n = 300
     poses = np.concatenate([rng.normal(scale=0.15, size=(n, 2)), rng.uniform(-1, 1, (n, 1))], axis=1)
     rot = lambda th: np.array([[math.cos(th), -math.sin(th)], [math.sin(th), math.cos(th)]])  # noqa: E731

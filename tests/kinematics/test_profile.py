@@ -113,13 +113,19 @@ def test_actuator_values_from_datasheet(profile):
     assert profile.supply_voltage_v == 14.8
 
 
-def test_sole_corners_ccw_around_centre(profile):
-    """The four sole corners are counter-clockwise (positive shoelace area = length x width)."""
-    c = profile.sole_corners_in_foot()
-    x, y = c[:, 0], c[:, 1]
-    area = 0.5 * np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y)
-    assert area == pytest.approx(profile.sole_length_m * profile.sole_width_m, rel=1e-12)
-    np.testing.assert_allclose(c.mean(axis=0), profile.sole_center_offset_m, atol=1e-15)
+def test_sole_corners_ccw_around_centre(profile_dict):
+    """Each foot's four sole corners are counter-clockwise (positive shoelace area = length x
+    width) around its centre; the left sole is the right one's mirror image."""
+    profile_dict["sole"]["center_offset"]["value"] = [0.02, -0.015]  # the right sole 15 mm outboard
+    profile = profile_from_dict(profile_dict)
+    corners = profile.sole_corners_in_foot()
+    assert corners.shape == (2, 4, 2)
+    for leg, c in zip(LEGS, corners):
+        x, y = c[:, 0], c[:, 1]
+        area = 0.5 * np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y)
+        assert area == pytest.approx(profile.sole_length_m * profile.sole_width_m, rel=1e-12)
+        np.testing.assert_allclose(c.mean(axis=0), profile.sole_centre_of(leg), atol=1e-15)
+    np.testing.assert_allclose(profile.sole_centre_of("left"), [0.02, 0.015])
 
 
 def test_summary_is_json_ready(profile):

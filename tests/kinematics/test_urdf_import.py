@@ -162,6 +162,24 @@ def test_the_guessed_mapping_and_the_sources_are_reported():
     assert profile.l6 == pytest.approx(0.035)
 
 
+def test_an_outboard_sole_is_kept_and_mirrored():
+    """Feet whose soles sit outboard of the ankles (OP3's do, by 12.5 mm): the right sole's
+    centre as found, the left one's its mirror image, in the analysis and the MuJoCo robot."""
+    import mujoco
+
+    from gaitdeck.hardware.backends.mujoco_model import build_model, foot_geom_name
+
+    _, result, profile, _ = _imported(Variant(seed=2, sole_out_m=0.012))
+    np.testing.assert_allclose(profile.sole_centre_of("right"), [0.02, -0.012], atol=1e-12)
+    np.testing.assert_allclose(profile.sole_centre_of("left"), [0.02, 0.012], atol=1e-12)
+    model, _ = build_model(profile)
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    y = {leg: data.geom_xpos[model.geom(foot_geom_name(leg)).id][1] for leg in LEGS}
+    assert y["left"] == pytest.approx(-y["right"], abs=1e-9)
+    assert abs(y["right"]) == pytest.approx(profile.hip_spacing_m / 2 + 0.012, abs=1e-9)
+
+
 def test_a_stance_for_the_arms_moves_their_masses(rng):
     v = GOOD["fixed joints, arms and a head"]
     text = humanoid_urdf(v)

@@ -47,6 +47,7 @@ class Variant:
     inertia_override: dict = field(default_factory=dict)  # link -> (ixx, iyy, izz, ixy, ixz, iyz)
     continuous: tuple = ()  # leg joints written as continuous (no limits)
     with_collision: bool = True
+    sole_out_m: float = 0.0  # the sole's centre this far outboard of the ankle
     foot_mesh: str | None = None  # the foot's collision as this mesh file (a 0.2 x 0.11 x 0.03 m box centred)
     one_leg: bool = False
     toe: bool = False  # a toe joint below the foot: a 7-joint leg
@@ -179,7 +180,7 @@ def humanoid_urdf(v: Variant | None = None) -> str:
             inertia = m_ @ (_box_inertia(m, size) + m * 0.05 * extra) @ m_
             box = None
             if role == "ankle_roll" and v.with_collision:
-                sole_centre = ankle + foot_rot @ [0.02, 0.0, -v.sole_drop_m + 0.015]
+                sole_centre = ankle + foot_rot @ [0.02, -v.sole_out_m, -v.sole_drop_m + 0.015]
                 box = ((0.2, 0.11, 0.03), m_ @ sole_centre, m_ @ foot_rot @ m_)
             w.link(link, frame, m, m_ @ com, inertia, box, v.foot_mesh)
             name = f"{s}{role}"
