@@ -35,30 +35,32 @@ def dh_transforms(theta: np.ndarray, alpha: np.ndarray, a: np.ndarray, d: np.nda
     return out
 
 
-def leg_frames_in_hip(profile: RobotProfile, q: np.ndarray) -> np.ndarray:
-    """D-H frames 0..6 and the foot frame F, each in frame 0.
+def leg_frames_in_hip(profile: RobotProfile, q: np.ndarray, leg: str = "right") -> np.ndarray:
+    """D-H frames 0..6 and the foot frame F of ``leg``, each in frame 0.
 
     q: (N, 6) joint angles [rad]. Returns (N, 8, 4, 4): index 0 is frame 0 (identity),
     i is frame i of Table 2.1 (joint i+1 rotates about its z axis), 7 is the foot frame
-    H_F^0 (Eq. 2.9).
+    H_F^0 (Eq. 2.9). The legs share one table unless the profile gives the left its own
+    (``RobotProfile.dh_rows_of``).
     """
     q = np.asarray(q, dtype=float)
     n = q.shape[0]
-    local = dh_transforms(q + profile.dh_theta_offset_rad, profile.dh_alpha_rad, profile.dh_a_m, profile.dh_d_m)
+    rows, foot_rotation = profile.dh_rows_of(leg)
+    local = dh_transforms(q + rows[:, 0], rows[:, 1], rows[:, 2], rows[:, 3])
     frames = np.empty((n, 8, 4, 4))
     frames[:, 0] = np.eye(4)
     for i in range(6):  # Eq. 2.9: H_i^0 = H_{i-1}^0 H_i^{i-1}
         frames[:, i + 1] = frames[:, i] @ local[:, i]
     foot = np.eye(4)
-    foot[:3, :3] = profile.foot_rotation  # Eq. 2.8
+    foot[:3, :3] = foot_rotation  # Eq. 2.8
     frames[:, 7] = frames[:, 6] @ foot
     return frames
 
 
-def foot_pose_in_hip(profile: RobotProfile, q: np.ndarray) -> np.ndarray:
-    """H_F^0 of Eq. 2.9: (N, 4, 4) foot poses in frame 0 for (N, 6) joint angles [rad]."""
-    rows = np.column_stack([profile.dh_theta_offset_rad, profile.dh_alpha_rad, profile.dh_a_m, profile.dh_d_m])
-    return foot_pose_of_rows(rows, profile.foot_rotation, q)
+def foot_pose_in_hip(profile: RobotProfile, q: np.ndarray, leg: str = "right") -> np.ndarray:
+    """H_F^0 of Eq. 2.9: (N, 4, 4) foot poses of ``leg`` in frame 0 for (N, 6) joint angles [rad]."""
+    rows, foot_rotation = profile.dh_rows_of(leg)
+    return foot_pose_of_rows(rows, foot_rotation, q)
 
 
 def foot_pose_of_rows(rows: np.ndarray, foot_rotation: np.ndarray, q: np.ndarray) -> np.ndarray:
@@ -74,6 +76,6 @@ def foot_pose_of_rows(rows: np.ndarray, foot_rotation: np.ndarray, q: np.ndarray
     return out @ foot
 
 
-def zero_pose_frames(profile: RobotProfile) -> np.ndarray:
+def zero_pose_frames(profile: RobotProfile, leg: str = "right") -> np.ndarray:
     """(8, 4, 4) the frames of :func:`leg_frames_in_hip` with every joint at zero."""
-    return leg_frames_in_hip(profile, np.zeros((1, 6)))[0]
+    return leg_frames_in_hip(profile, np.zeros((1, 6)), leg)[0]

@@ -221,6 +221,21 @@ class RobotProfile:
     source_file: ProfileFile = field(repr=False, compare=False)
     servo_map: ServoMap | None = None  # joint -> Dynamixel servos; None if the profile has none
     ik_solver: str = "closed_form"  # or "numerical" (dh.solver)
+    left_dh: np.ndarray | None = None  # (6, 4) the left leg's own rows (dh.left_rows); None: the right's
+    left_foot_rotation: np.ndarray | None = None
+
+    def dh_rows_of(self, leg: str) -> tuple[np.ndarray, np.ndarray]:
+        """((6, 4) D-H rows theta_offset, alpha [rad], a, d [m]; (3, 3) the foot rotation) of a
+        leg: the table's, or the left leg's own where its chain is not the right's (a lateral
+        offset makes the mirrored chains differ)."""
+        if leg != LEGS[0] and self.left_dh is not None:
+            return self.left_dh, self.left_foot_rotation
+        return np.column_stack([self.dh_theta_offset_rad, self.dh_alpha_rad, self.dh_a_m, self.dh_d_m]), \
+            self.foot_rotation
+
+    @property
+    def legs_share_chain(self) -> bool:
+        return self.left_dh is None
 
     @property
     def total_mass_kg(self) -> float:
@@ -395,6 +410,10 @@ def profile_from_dict(data: dict) -> RobotProfile:
         source_file=pf,
         servo_map=_servo_map(pf),
         ik_solver=pf.dh.solver,
+        left_dh=None if pf.dh.left_rows is None else np.array(
+            [[math.radians(r.theta_offset_deg), math.radians(r.alpha_deg), _length(r.a, pf.links), _length(r.d, pf.links)]
+             for r in pf.dh.left_rows]),
+        left_foot_rotation=None if pf.dh.left_rows is None else np.array(pf.dh.left_foot_rotation, dtype=float),
     )
     if profile.ik_solver == "closed_form":
         _check_structure(profile)

@@ -127,14 +127,29 @@ class DHTable(_Strict):
     solver: Literal["closed_form", "numerical"] = "closed_form"
     rows: list[DHRow] = Field(min_length=6, max_length=6)
     foot_rotation: tuple[tuple[float, float, float], tuple[float, float, float], tuple[float, float, float]]
+    #: the left leg's own chain, where it is not the right one's (numerical legs with a lateral offset)
+    left_rows: list[DHRow] | None = Field(default=None, min_length=6, max_length=6)
+    left_foot_rotation: tuple[tuple[float, float, float], tuple[float, float, float],
+                              tuple[float, float, float]] | None = None
 
-    @field_validator("foot_rotation")
+    @field_validator("foot_rotation", "left_foot_rotation")
     @classmethod
     def _rotation(cls, v):
+        if v is None:
+            return v
         r = np.asarray(v, dtype=float)
         if not np.all(np.isfinite(r)) or not np.allclose(r @ r.T, np.eye(3), atol=1e-9) or np.linalg.det(r) < 0:
             raise ValueError("must be a proper rotation matrix (orthonormal, det +1)")
         return v
+
+    @model_validator(mode="after")
+    def _left(self):
+        if (self.left_rows is None) != (self.left_foot_rotation is None):
+            raise ValueError("left_rows: give left_rows and left_foot_rotation together")
+        if self.left_rows is not None and self.solver != "numerical":
+            raise ValueError("left_rows: a left leg of its own needs solver: numerical (the closed form solves "
+                             "Table 2.1's chain, the same for both legs)")
+        return self
 
 
 class Links(_Strict):

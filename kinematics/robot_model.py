@@ -86,7 +86,6 @@ def _fmt(v) -> str:
 
 def urdf_from_profile(profile: RobotProfile) -> str:
     """URDF text of the whole robot (pelvis + upper body fixed masses + two legs)."""
-    zero = zero_pose_frames(profile)  # (8, 4, 4) in frame 0
     lines = ['<?xml version="1.0"?>', f'<robot name="{escape(profile.name)}">']
 
     def inertial(mass, com, inertia):
@@ -108,6 +107,7 @@ def urdf_from_profile(profile: RobotProfile) -> str:
         )
     lo, hi = profile.joint_min_rad, profile.joint_max_rad
     for leg in LEGS:
+        zero = zero_pose_frames(profile, leg)  # (8, 4, 4) in frame 0
         bodies_on = {b.joint_index: b for b in profile.leg_bodies_of(leg)}
         hip = profile.hip_origin_in_pelvis(leg)
         parent, parent_origin = PELVIS, -hip  # position of the parent link frame in frame 0
@@ -183,9 +183,8 @@ class RobotModel:
         self.leg_q_index_c = np.ascontiguousarray(self.leg_q_index, dtype=np.int64)  # for the kernels
         self.leg_v_index_c = np.ascontiguousarray(self.leg_v_index, dtype=np.int64)
         self._hip_y = profile.hip_y_m
-        zero = zero_pose_frames(profile)
         frame_index = np.array([b.joint_index + 1 for b in profile.leg_bodies])  # D-H frame i rides on joint i
-        com_local = np.array([[np.linalg.inv(zero[k]) @ np.append(b.com_m, 1.0)
+        com_local = np.array([[np.linalg.inv(zero_pose_frames(profile, leg)[k]) @ np.append(b.com_m, 1.0)
                                for k, b in zip(frame_index, profile.leg_bodies_of(leg))] for leg in LEGS])
         self.mass_points = MassPoints(
             leg_mass_kg=np.array([b.mass_kg for b in profile.leg_bodies]),
@@ -229,10 +228,19 @@ class RobotModel:
         """
         n = q_legs.shape[1]
         p = self.profile
-        out = np.empty((2 * n, 8, 4, 4))
-        _kernels.dh_frames(p.dh_theta_offset_rad, p.dh_alpha_rad, p.dh_a_m, p.dh_d_m,
-                           np.ascontiguousarray(p.foot_rotation), np.ascontiguousarray(q_legs.reshape(2 * n, 6)), out)
-        return out.reshape(2, n, 8, 4, 4)
+        if p.legs_share_chain:  # one compiled pass for both legs
+            out = np.empty((2 * n, 8, 4, 4))
+            _kernels.dh_frames(p.dh_theta_offset_rad, p.dh_alpha_rad, p.dh_a_m, p.dh_d_m,
+                               np.ascontiguousarray(p.foot_rotation), np.ascontiguousarray(q_legs.reshape(2 * n, 6)),
+                               out)
+            return out.reshape(2, n, 8, 4, 4)
+        out = np.empty((2, n, 8, 4, 4))
+        for k, leg in enumerate(LEGS):
+            rows, foot = p.dh_rows_of(leg)
+            rows = np.ascontiguousarray(rows.T)
+            _kernels.dh_frames(rows[0], rows[1], rows[2], rows[3], np.ascontiguousarray(foot),
+                               np.ascontiguousarray(q_legs[k]), out[k])
+        return out
 
     def body_positions(self, pelvis_in_world: np.ndarray, leg_frames: np.ndarray) -> np.ndarray:
         """World positions of every concentrated mass, (N, B, 3) [m] (compiled).

@@ -249,7 +249,7 @@ def import_urdf(text: str | bytes, file_name: str = "robot.urdf", base_dir: str 
 
     maps = {side: leg_map(robot, trunk, chains[side], sole_bottom) for side in LEGS}
     right, left = maps["right"], maps["left"]
-    if right.kinematics != left.kinematics or np.abs(right.dh - left.dh).max() > 1e-6:
+    if right.kinematics != left.kinematics or not _mirror_chains(right, left):
         raise UrdfError("legs", f"the legs do not mirror: the right leg's chain is {right.kinematics}"
                                 f"{' (' + right.why + ')' if right.why else ''}, the left's {left.kinematics}"
                                 f"{' (' + left.why + ')' if left.why else ''}")
@@ -315,7 +315,7 @@ def import_urdf(text: str | bytes, file_name: str = "robot.urdf", base_dir: str 
         raise UrdfError("links", f"no mass above the legs (the trunk {trunk}, arms, head)")
 
     # the sole, at the straight-leg pose in the right foot frame
-    foot_origin = hr + np.array([right.ankle_centre_m[0], 0.0, right.ankle_centre_m[2] - right.l6])
+    foot_origin = hr + np.array([right.ankle_centre_m[0], right.ankle_centre_m[1], right.ankle_centre_m[2] - right.l6])
     side_notes = notes["right"]
     pts = _foot_points(robot, chains["right"], poses, base, side_notes)
     sole_src = f"from {file_name}: link {chains['right'].foot}'s collision geometry"
@@ -399,7 +399,7 @@ def import_urdf(text: str | bytes, file_name: str = "robot.urdf", base_dir: str 
         "schema_version": 1,
         "name": robot.name,
         "description": f"Imported from {file_name} by gaitdeck profile import.",
-        "dh": _dh_section(right, file_name),
+        "dh": _dh_section(right, file_name, left),
         "links": {"l3": _src(right.l3, f"from {file_name}: hip centre to the knee axis ({chains['right'].joints[3]})"),
                   "l4": _src(right.l4, f"from {file_name}: knee axis to the ankle centre"),
                   "l6": _src(right.l6, right.l6_source or f"from {file_name}: ankle centre to the sole")},
@@ -442,7 +442,21 @@ def _servo_map(maps: dict[str, LegMap], servo: ServoChoice) -> dict:
             "legs": legs}
 
 
-def _dh_section(leg: LegMap, file_name: str) -> dict:
+#: a mirrored leg at Table 2.1's angles: yaw and both rolls turn the other way
+MIRROR_ANGLES = np.array([-1.0, -1.0, 1.0, 1.0, 1.0, -1.0])
+
+
+def _mirror_chains(right: LegMap, left: LegMap, seed: int = 5) -> bool:
+    """True when the left chain is the right one's mirror image: FK_left(theta) = M FK_right(theta') M
+    with theta' the mirrored angles (Table 2.1's one convention for both legs)."""
+    from .urdf_legs import dh_fk
+
+    theta = np.random.default_rng(seed).uniform(-1.0, 1.0, size=(16, 6))
+    m = np.diag([1.0, -1.0, 1.0, 1.0])
+    return bool(np.abs(dh_fk(left, theta) - m @ dh_fk(right, theta * MIRROR_ANGLES) @ m).max() < 1e-9)
+
+
+def _dh_section(leg: LegMap, file_name: str, left: LegMap | None = None) -> dict:
     if leg.kinematics == "closed_form":
         return {"source": f"Table 2.1's chain, mapped from {file_name}'s legs (signs and offsets in imported.legs)",
                 "rows": [{"theta_offset_deg": 90, "alpha_deg": 90, "a": 0, "d": 0},
@@ -452,12 +466,18 @@ def _dh_section(leg: LegMap, file_name: str) -> dict:
                          {"theta_offset_deg": 0, "alpha_deg": 90, "a": 0, "d": 0},
                          {"theta_offset_deg": 0, "alpha_deg": 0, "a": "l6", "d": 0}],
                 "foot_rotation": [[0, 0, -1], [0, 1, 0], [1, 0, 0]]}
-    return {"source": f"from {file_name}: the legs' joint axes at the straight pose as D-H rows (Eq. 2.1), frame 0 "
-                      "on the hip yaw axis, the foot frame on the sole under the ankle pitch axis",
-            "solver": "numerical",
-            "rows": [{"theta_offset_deg": float(np.degrees(t)), "alpha_deg": float(np.degrees(al)), "a": float(a),
-                      "d": float(d)} for t, al, a, d in leg.dh],
-            "foot_rotation": [[float(x) for x in row] for row in leg.foot_rotation]}
+    def rows(m: LegMap):
+        return [{"theta_offset_deg": float(np.degrees(t)), "alpha_deg": float(np.degrees(al)), "a": float(a),
+                 "d": float(d)} for t, al, a, d in m.dh]
+
+    out = {"source": f"from {file_name}: the legs' joint axes at the straight pose as D-H rows (Eq. 2.1), frame 0 "
+                     "on the hip yaw axis, the foot frame on the sole under the ankle",
+           "solver": "numerical", "rows": rows(leg),
+           "foot_rotation": [[float(x) for x in row] for row in leg.foot_rotation]}
+    if left is not None and np.abs(left.dh - leg.dh).max() > 1e-9:  # a lateral offset: mirrored, not equal
+        out["left_rows"] = rows(left)
+        out["left_foot_rotation"] = [[float(x) for x in row] for row in left.foot_rotation]
+    return out
 
 
 def _reason(right: LegMap, left: LegMap) -> str:

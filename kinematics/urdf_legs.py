@@ -280,15 +280,15 @@ def leg_map(robot: UrdfRobot, trunk: str, chain: LegChain, sole_bottom, rng_seed
     t_inv = np.linalg.inv(poses[trunk])
     axes0, pts0 = joint_frames_in_trunk(robot, trunk, names, straight)
     axes0 = axes0 * sign[:, None]  # Table 2.1's directions: z, x, y, y, y, x
-    lateral = {"hip_roll": pts0[1][1], "ankle_roll": pts0[5][1]}
-    for role, y in lateral.items():
-        if abs(y - hip[1]) > POINT_TOL_M:
-            fail(role, f"the axis runs {(y - hip[1]) * 1000:.3f} mm beside the hip yaw axis: the legs' chains "
-                       "would not mirror in one D-H table (a lateral offset is not supported yet)")
-    closed = hip_miss <= POINT_TOL_M and ankle_miss <= POINT_TOL_M
-    why = "; ".join(w for w, bad in ((f"the hip axes miss each other by {hip_miss * 1000:.3f} mm", hip_miss > POINT_TOL_M),
-                                     (f"the ankle axes miss each other by {ankle_miss * 1000:.3f} mm",
-                                      ankle_miss > POINT_TOL_M)) if bad)
+    lateral = {role: float(pts0[k][1] - hip[1]) for k, role in ((1, "hip roll"), (5, "ankle roll"))}
+    beside = {role: y for role, y in lateral.items() if abs(y) > POINT_TOL_M}
+    closed = hip_miss <= POINT_TOL_M and ankle_miss <= POINT_TOL_M and not beside
+    reasons = [f"the {role} axis runs {abs(y) * 1000:.3f} mm beside the hip yaw axis" for role, y in beside.items()]
+    if hip_miss > POINT_TOL_M and not beside:
+        reasons.insert(0, f"the hip axes miss each other by {hip_miss * 1000:.3f} mm")
+    if ankle_miss > POINT_TOL_M and "ankle roll" not in beside:
+        reasons.append(f"the ankle axes miss each other by {ankle_miss * 1000:.3f} mm")
+    why = "; ".join(reasons)
     ankle_ref = (_intersection(list(pts0[4:6]), list(axes0[4:6]))[0] if closed
                  else _nearest_on(pts0[4], axes0[4], pts0[5], axes0[5]))
     bottom, l6_source = sole_bottom(robot, chain, {n: t_inv @ p for n, p in poses.items()})
@@ -308,7 +308,7 @@ def leg_map(robot: UrdfRobot, trunk: str, chain: LegChain, sole_bottom, rng_seed
     from .dh_extract import dh_rows
 
     end = np.eye(4)
-    end[:3, 3] = [ankle_ref[0] - hip[0], 0.0, ankle_ref[2] - l6 - hip[2]]  # the sole, under the ankle
+    end[:3, 3] = [ankle_ref[0] - hip[0], ankle_ref[1] - hip[1], ankle_ref[2] - l6 - hip[2]]  # the sole, under the ankle
     lines = pts0 - hip
     lines[0] = 0.0  # frame 0's origin: the hip's point, on the yaw axis
     rows, foot_rotation = dh_rows(lines, axes0, np.array([1.0, 0.0, 0.0]), end)

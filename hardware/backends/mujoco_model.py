@@ -168,7 +168,7 @@ def leg_link_inertials(profile: RobotProfile, options: ModelOptions, leg: str = 
     COM to c' = (m c - m_s o_i) / (m - m_s) and removing m m_s / (m - m_s) P(c - o_i) + I_s
     from its inertia keeps mass, first and second moments of the pair unchanged at every pose.
     """
-    zero = zero_pose_frames(profile)
+    zero = zero_pose_frames(profile, leg)
     origins = zero[:6, :3, 3]  # o_{i-1}: where joint i sits, frame 0 at zero pose
     bodies = {b.joint_index: b for b in profile.leg_bodies_of(leg)}
     out: list[LinkInertial | None] = [None] * 6
@@ -251,9 +251,9 @@ def build_spec(profile: RobotProfile, options: ModelOptions | None = None) -> mu
     pelvis.add_site(name=IMU_SITE, pos=torso.com_m.tolist(), size=[0.01, 0, 0])
 
     drive = servo_joint_model(profile, options)
-    zero = zero_pose_frames(profile)
     lo, hi = profile.joint_min_rad, profile.joint_max_rad
     for leg in LEGS:
+        zero = zero_pose_frames(profile, leg)
         inertials = leg_link_inertials(profile, options, leg)
         hip = profile.hip_origin_in_pelvis(leg)
         parent, parent_origin = pelvis, -hip  # the parent link frame's position in frame 0

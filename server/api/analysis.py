@@ -194,7 +194,7 @@ def inverse_kinematics(req: IKRequest, ctx: AppContext = Depends(get_ctx)) -> IK
     seed = None if req.seed is None else np.array(req.seed, dtype=float)
     sol = solve_leg_ik(ctx.profile, pose[None], leg=req.leg, seed=seed)
     q, excess = sol.q[0], sol.limit_excess_rad[0]
-    fk = foot_pose_in_hip(ctx.profile, q[None])[0]
+    fk = foot_pose_in_hip(ctx.profile, q[None], req.leg)[0]
     return IKResponse(leg=req.leg, joint_names=list(JOINTS), q_rad=[float(v) for v in q],
                       joints_rad={j: float(q[k]) for k, j in enumerate(JOINTS)}, within_limits=sol.within_limits,
                       limit_excess_rad={j: float(excess[k]) for k, j in enumerate(JOINTS)},

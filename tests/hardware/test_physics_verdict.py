@@ -169,21 +169,24 @@ def test_bad_simulation_options_are_refused_by_name(key, value):
         SimulationOptions(**{key: value})
 
 
-@pytest.mark.parametrize("numerical", [False, True], ids=["closed form", "numerical IK"])
-def test_an_imported_robot_walks_its_fitted_presets_in_physics(numerical):
+@pytest.mark.parametrize("offsets", [{}, {"roll_below_m": 0.02, "ankle_gap_m": 0.015},
+                                     {"ankle_side_m": 0.012, "knee_forward_m": 0.01}],
+                         ids=["closed form", "numerical IK", "numerical IK, each leg its own chain"])
+def test_an_imported_robot_walks_its_fitted_presets_in_physics(offsets):
     """A robot imported from its URDF (tests/kinematics/urdf_robots.py): the MuJoCo robot built
     from the profile walks the fitted march and forward walk for 10 s, about as far as planned;
-    one whose hip and ankle axes do not meet too (the numerical IK's goals)."""
+    one whose hip and ankle axes do not meet too (the numerical IK's goals), and one whose
+    ankles sit beside the hips' pitch planes (the left leg's chain the right one's mirror)."""
     from gaitdeck.gait.scaled_presets import fitted_preset
     from gaitdeck.kinematics.profile import profile_from_dict
     from gaitdeck.kinematics.urdf_import import import_urdf
 
     from ..kinematics.urdf_robots import Variant, humanoid_urdf
 
-    offsets = {"roll_below_m": 0.02, "ankle_gap_m": 0.015} if numerical else {}
     bot = profile_from_dict(import_urdf(humanoid_urdf(Variant(seed=3, arms_and_head=True, **offsets)),
                                         "t.urdf").document)
-    assert bot.ik_solver == ("numerical" if numerical else "closed_form")
+    assert bot.ik_solver == ("numerical" if offsets else "closed_form")
+    assert bot.legs_share_chain == ("ankle_side_m" not in offsets)
     robot = PhysicsRobot(bot)
     for name in ("march_in_place", "forward_walk"):
         params = fitted_preset(name, bot)

@@ -30,8 +30,11 @@ GOOD = {
     "numerical: hip and ankle axes apart": Variant(seed=4, rotated_frames=True, reversed_axes=True, arms_and_head=True,
                                                    roll_below_m=0.02, ankle_gap_m=0.015, knee_forward_m=0.01,
                                                    knee_bent_rad=0.2),
+    "numerical: knee and ankle beside the hip's plane": Variant(seed=6, rotated_frames=True, reversed_axes=True,
+                                                                 ankle_side_m=0.012, knee_forward_m=0.01),
 }
 NUMERICAL = "numerical: hip and ankle axes apart"
+LATERAL = "numerical: knee and ankle beside the hip's plane"
 
 
 def _imported(v: Variant):
@@ -68,7 +71,7 @@ def _foot_in_trunk(profile, side: str, theta: np.ndarray) -> np.ndarray:
     foot = np.eye(4)
     foot[:3, :3] = rpy_matrix(*leg.foot_rpy)
     foot[:3, 3] = leg.foot_xyz
-    return hip @ foot_pose_in_hip(profile, theta) @ foot
+    return hip @ foot_pose_in_hip(profile, theta, side) @ foot
 
 
 def _table_angles(profile, side: str, q: np.ndarray) -> np.ndarray:
@@ -99,8 +102,16 @@ def test_ik_round_trips_on_random_configurations_in_limits(name, rng):
     theta = rng.uniform(lo, hi, size=(200, 6))
     theta[:, 3] = rng.uniform(max(lo[3], 0.2), hi[3], size=200)  # away from the straight knee's other branch
     for side in LEGS:
-        sol = solve_leg_ik(profile, foot_pose_in_hip(profile, theta), leg=side)
-        np.testing.assert_allclose(sol.q, theta, atol=1e-9)
+        poses = foot_pose_in_hip(profile, theta, side)
+        sol = solve_leg_ik(profile, poses, leg=side)
+        if name != LATERAL:
+            np.testing.assert_allclose(sol.q, theta, atol=1e-9)
+            continue
+        # a leg with a lateral offset can reach a pose two ways inside the limits (measured: 3 of
+        # these 200): the IK gives one of them, exactly, and the same angles when they are its start
+        np.testing.assert_allclose(foot_pose_in_hip(profile, sol.q, side), poses, atol=1e-9)
+        assert sol.within_limits
+        assert (np.abs(sol.q - theta).max(axis=1) < 1e-9).mean() > 0.95
 
 
 @pytest.mark.parametrize("name", GOOD)
@@ -124,9 +135,14 @@ def test_the_kinematics_path_is_chosen_and_said():
     for name in GOOD:
         _, result, profile, _ = _imported(GOOD[name])
         rec = profile.source_file.imported
-        assert profile.ik_solver == rec.kinematics == ("numerical" if name == NUMERICAL else "closed_form"), name
-    assert rec.kinematics_reason.startswith("the hip axes miss each other by 10.000 mm; the ankle axes miss")
-    assert "Newton" in rec.kinematics_reason
+        numerical = name in (NUMERICAL, LATERAL)
+        assert profile.ik_solver == rec.kinematics == ("numerical" if numerical else "closed_form"), name
+        assert profile.legs_share_chain == (name != LATERAL), name  # a lateral offset: the left leg its own rows
+        if name == NUMERICAL:
+            assert rec.kinematics_reason.startswith("the hip axes miss each other by 10.000 mm; the ankle axes miss")
+            assert "Newton" in rec.kinematics_reason
+        if name == LATERAL:
+            assert rec.kinematics_reason.startswith("the ankle roll axis runs 12.000 mm beside the hip yaw axis")
 
 
 def test_the_numerical_ik_says_leg_time_and_deficit_out_of_reach(rng):
@@ -214,7 +230,6 @@ BAD = [
     ("continuous knee", Variant(continuous=("knee",)), "joint r_knee.limit", "lower and upper"),
     ("loop", Variant(loop=True), "", "loop"),
     ("tilted hip yaw", Variant(tilt_yaw_rad=0.3), "legs.right.hip_yaw", "not the trunk's z"),
-    ("ankle off the plane", Variant(ankle_side_m=0.01), "legs.right.ankle_roll", "beside the hip yaw axis"),
 ]
 
 
@@ -224,7 +239,7 @@ def test_bad_files_name_the_link_or_joint(name, v, field, reason):
         import_urdf(humanoid_urdf(v), "bad.urdf")
     assert e.value.field.startswith(field), e.value
     assert reason in e.value.reason, e.value
-    if name in ("tilted hip yaw", "ankle off the plane"):
+    if name == "tilted hip yaw":
         assert isinstance(e.value, NotClosedFormError)
 
 
