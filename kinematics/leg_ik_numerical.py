@@ -29,7 +29,9 @@ from .leg_fk import leg_frames_in_hip
 
 TOLERANCE = 1e-12  # [m and rad]: converged
 MAX_ITERATIONS = 40
-DAMPING = 1e-9
+#: the damping of the least-squares step [m]: a straight knee makes J singular; 1e-5 keeps the
+#: step finite there and costs nothing at the solution (the error, not the step, decides)
+DAMPING = 1e-5
 #: a pose whose error stays above this after the iterations is out of reach [m]
 REACH_TOL_M = 1e-9
 

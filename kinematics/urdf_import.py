@@ -29,12 +29,11 @@ from pathlib import Path
 
 import numpy as np
 
-from .profile_file import JOINTS, LEGS, inertia_problem
+from .profile_file import JOINTS, LEGS
 from .urdf_file import UrdfError, UrdfRobot, parse_urdf
+from .urdf_geometry import check_link_inertials, foot_points
 from .urdf_legs import LegChain, LegMap, find_legs, leg_map
 
-#: a link's radius of gyration outside this band is implausible for a humanoid [m]
-GYRATION_BAND_M = (5e-4, 1.0)
 #: the legs mirror each other when their lengths agree to this [m] and their masses to MASS_MIRROR_REL
 MIRROR_TOL_M = 1e-4
 MASS_MIRROR_REL = 0.01
@@ -80,31 +79,6 @@ def _inertia_values(inertia: np.ndarray) -> list[float]:
     return [float(round(x, 12)) + 0.0 for x in v]
 
 
-def _check_link_inertials(robot: UrdfRobot, file_name: str, warnings: list[str]) -> None:
-    total = 0.0
-    for name, link in robot.links.items():
-        ine = link.inertial
-        if ine is None or ine.mass_kg == 0:
-            continue
-        total += ine.mass_kg
-        problem = inertia_problem(ine.inertia_kg_m2)
-        if problem:
-            raise UrdfError(f"link {name}.inertial.inertia", f"{problem}; {file_name} needs a physical inertia here")
-        r = math.sqrt(float(np.linalg.eigvalsh(ine.inertia_kg_m2)[-1]) / ine.mass_kg)
-        lo, hi = GYRATION_BAND_M
-        if not lo <= r <= hi:
-            k = round(math.log10(0.05 / r) * 2 / 3)  # powers of 1000: g, mm and their squares
-            factor = 10.0 ** (3 * k)
-            warnings.append(f"link {name}: radius of gyration {r:.3g} m for {ine.mass_kg:.3g} kg is implausible "
-                            f"(the inertia is likely in other units); x {factor:.0e} would make it "
-                            f"{r * math.sqrt(factor):.3g} m")
-        if ine.mass_kg > 200:
-            warnings.append(f"link {name}: mass {ine.mass_kg:g} kg is implausible for a humanoid link "
-                            "(grams written as kilograms?)")
-    if total <= 0:
-        raise UrdfError("links", "no link has a mass: the profile needs the robot's masses")
-
-
 def _link_parts(robot: UrdfRobot, links: list[str], poses: dict[str, np.ndarray], origin: np.ndarray):
     parts, names = [], []
     for name in links:
@@ -127,60 +101,6 @@ def _leg_links(robot: UrdfRobot, chain: LegChain) -> list[list[str]]:
             below -= set(robot.subtree(robot.joints[chain.joints[k + 1]].child))
         out.append(sorted(below))
     return out
-
-
-def _resolve_mesh(filename: str, base_dir: Path | None) -> Path | None:
-    if base_dir is None:
-        return None
-    if filename.startswith("file://"):
-        p = Path(filename[len("file://"):])
-        return p if p.is_file() else None
-    if filename.startswith("package://"):
-        package, _, rest = filename[len("package://"):].partition("/")
-        for d in (base_dir, *base_dir.parents[:4]):
-            for cand in (d / package / rest, d / rest):
-                if cand.is_file():
-                    return cand
-        return None
-    p = base_dir / filename
-    return p if p.is_file() else None
-
-
-def _shape_points(shape, base_dir: Path | None, notes: list[str], where: str) -> np.ndarray | None:
-    """(K, 3) points of a shape's bounding box in its own frame, or None (a mesh not found)."""
-    if shape.kind == "box":
-        half = np.array(shape.size) / 2
-    elif shape.kind == "cylinder":
-        half = np.array([shape.size[0], shape.size[0], shape.size[1] / 2])
-    elif shape.kind == "sphere":
-        half = np.full(3, shape.size[0])
-    else:
-        path = _resolve_mesh(shape.filename, base_dir)
-        if path is None:
-            notes.append(f"{where}: mesh {shape.filename} not found")
-            return None
-        try:
-            import trimesh
-
-            mesh = trimesh.load(str(path), force="mesh")
-            lo, hi = np.asarray(mesh.bounds) * np.array(shape.scale)
-        except Exception as e:  # a mesh file trimesh cannot read: the sole is then assumed
-            notes.append(f"{where}: mesh {shape.filename} unreadable ({type(e).__name__})")
-            return None
-        return np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
-    return np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * half
-
-
-def _foot_points(robot: UrdfRobot, chain: LegChain, poses: dict[str, np.ndarray], base_dir: Path | None,
-                 notes: list[str]) -> np.ndarray:
-    pts = []
-    for name in robot.subtree(chain.foot):
-        for k, shape in enumerate(robot.links[name].collisions):
-            local = _shape_points(shape, base_dir, notes, f"link {name}.collision[{k}]")
-            if local is not None:
-                frame = poses[name] @ shape.origin
-                pts.append(local @ frame[:3, :3].T + frame[:3, 3])
-    return np.concatenate(pts) if pts else np.zeros((0, 3))
 
 
 def _limits(robot: UrdfRobot, chain: LegChain, leg: LegMap) -> tuple[np.ndarray, np.ndarray]:
@@ -228,7 +148,7 @@ def import_urdf(text: str | bytes, file_name: str = "robot.urdf", base_dir: str 
     base = Path(base_dir) if base_dir is not None else None
     warnings: list[str] = []
     assumed: list[str] = []
-    _check_link_inertials(robot, file_name, warnings)
+    check_link_inertials(robot, file_name, warnings)
     trunk, chains = find_legs(robot, mapping)
     leg_joints = {j for c in chains.values() for j in c.joints}
     stance = {}
@@ -242,7 +162,7 @@ def import_urdf(text: str | bytes, file_name: str = "robot.urdf", base_dir: str 
     notes: dict[str, list[str]] = {side: [] for side in LEGS}
 
     def sole_bottom(robot_, chain, poses):
-        pts = _foot_points(robot_, chain, poses, base, notes[chain.side])
+        pts = foot_points(robot_, chain, poses, base, notes[chain.side])
         if not pts.size:
             return None, ""
         return float(pts[:, 2].min()), f"from {file_name}: the bottom of link {chain.foot}'s collision geometry"
@@ -317,7 +237,7 @@ def import_urdf(text: str | bytes, file_name: str = "robot.urdf", base_dir: str 
     # the sole, at the straight-leg pose in the right foot frame
     foot_origin = hr + np.array([right.ankle_centre_m[0], right.ankle_centre_m[1], right.ankle_centre_m[2] - right.l6])
     side_notes = notes["right"]
-    pts = _foot_points(robot, chains["right"], poses, base, side_notes)
+    pts = foot_points(robot, chains["right"], poses, base, side_notes)
     sole_src = f"from {file_name}: link {chains['right'].foot}'s collision geometry"
     if pts.size:
         local = pts - foot_origin
