@@ -1,8 +1,9 @@
-"""The robot profile: GET /api/profile (its numbers) and GET /api/urdf (its model)."""
+"""The robot profile: GET /api/profile (its numbers), GET /api/urdf (its model), and
+POST /api/profile/import (a profile for another robot, from its URDF)."""
 
 from __future__ import annotations
 
-from fastapi import APIRouter, Depends
+from fastapi import APIRouter, Depends, Query, Request
 from fastapi.responses import Response
 from pydantic import Field
 
@@ -10,6 +11,7 @@ from ...gait.jsonable import to_jsonable
 from ..context import AppContext
 from ..export import safe_file_stem
 from .deps import get_ctx
+from .errors import error_responses
 from .json_models import JsonFloat, ResponseModel
 
 router = APIRouter(tags=["robot"])
@@ -94,3 +96,60 @@ def get_urdf(ctx: AppContext = Depends(get_ctx)) -> Response:
     return Response(urdf, media_type="application/xml",
                     headers={"Content-Disposition": f'inline; filename="{filename}"'})
 
+
+
+# --- import -----------------------------------------------------------------------------
+
+_XML_TYPES = ("application/xml", "text/xml", "application/urdf+xml")
+
+
+class RobotImportDoc(ResponseModel):
+    """What ``gaitdeck profile import`` prints, and the profile it writes."""
+
+    robot: str
+    trunk_link: str
+    mass_kg: float
+    legs: dict[str, dict[str, str]] = Field(description="per leg, each Table 2.1 role and the URDF joint found for it")
+    kinematics: str = Field(description="closed_form or numerical")
+    kinematics_reason: str
+    links_m: Links
+    hip_spacing_m: float
+    sole_m: dict[str, float | list[float]]
+    assumed: list[str] = Field(description="what the file lacks and the profile assumes")
+    warnings: list[str]
+    profile_file: str = Field(description="a file name for the profile")
+    profile_yaml: str = Field(description="the profile, for gaitdeck serve --profile FILE")
+
+
+async def _urdf_body(request: Request) -> bytes:
+    from ..limits import MAX_BODY_BYTES
+    from .errors import PayloadTooLargeError
+
+    media = request.headers.get("content-type", "").split(";", 1)[0].strip().lower()
+    if media not in _XML_TYPES:
+        from ...kinematics.errors import InputError
+
+        raise InputError("content-type", f"send the URDF as {', '.join(_XML_TYPES)} (got {media[:60]!r})")
+    data = bytearray()
+    async for chunk in request.stream():
+        data += chunk
+        if len(data) > MAX_BODY_BYTES:
+            raise PayloadTooLargeError("", f"the URDF is larger than {MAX_BODY_BYTES} bytes; import a larger one "
+                                           "with gaitdeck profile import on the command line")
+    return bytes(data)
+
+
+@router.post("/profile/import", response_model=RobotImportDoc, openapi_extra={"requestBody": {
+    "required": True, "description": "the robot's URDF (plain XML; a xacro is expanded on the command line only)",
+    "content": {t: {"schema": {"type": "string"}} for t in _XML_TYPES}}},
+    responses=error_responses(413, 422))
+def import_profile(body: bytes = Depends(_urdf_body),
+                   filename: str = Query(default="robot.urdf", max_length=200, description="the file's name"),
+                   ) -> dict:
+    """A profile for your own robot from its URDF (``gaitdeck profile import``): the legs found
+    whatever the joint names, masses, inertias, limits and the sole from the file, what the
+    file lacks assumed. Nothing is stored: the answer holds the profile as YAML."""
+    from ..robot_import import import_robot
+
+    out = import_robot(body, filename)
+    return {**to_jsonable(out.report), "profile_yaml": out.yaml_text}

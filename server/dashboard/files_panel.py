@@ -1,5 +1,7 @@
 """The Files tab: export the live set as a download, import a parameter file by upload
-(apply it, or save it under a name), save the live set as a name, delete a saved set.
+(apply it, or save it under a name), save the live set as a name, delete a saved set, and
+make a profile for another robot from its URDF (``server/robot_import.py``, the rule of
+``POST /api/profile/import``): what was found shown, the profile offered as a download.
 
 Every action goes through ``server/files.py``, the functions behind ``GET /api/export``,
 ``POST /api/import`` and ``PUT`` / ``DELETE /api/presets/{name}``: the same names, file
@@ -31,6 +33,8 @@ log = logging.getLogger("gaitdeck.dashboard")
 NO_SAVED = "(no saved sets)"
 #: What the upload dialog offers (the browser's ``accept``): parameter files.
 ACCEPT = ".yaml,.yml,.json,application/json,application/yaml,text/yaml"
+#: ... and for a robot: its URDF
+ACCEPT_URDF = ".urdf,.xml,application/xml,text/xml"
 
 
 def _e(text) -> str:
@@ -52,6 +56,23 @@ def refusal_html(action: str, exc: Exception) -> str:
                    f"{_e(str(e.get('reason', ''))[:300])}</li>" for e in field_errors(exc)[:12])
     return (f'<div class="gd-panel gd-files-message" data-kind="refused"><p><b style="color:{BAD}">✗ {_e(action)} '
             f'refused:</b></p><ul>{rows}</ul></div>')
+
+
+def robot_html(filename: str, report: dict) -> str:
+    """What the import of a robot's URDF found (``server/robot_import.py``'s report)."""
+    legs = "".join(f"<li>{_e(side)} leg: " + ", ".join(f"{_e(role)} <code>{_e(joint)}</code>"
+                                                      for role, joint in roles.items()) + "</li>"
+                   for side, roles in report["legs"].items())
+    links = report["links_m"]
+    notes = "".join(f"<li>{_e(kind)}: {_e(item)}</li>" for kind in ("assumed", "warnings")
+                    for item in report[kind][:12])
+    return (f'<div class="gd-panel gd-robot-import" data-kinematics="{_e(report["kinematics"])}"><p>Read '
+            f'<code>{_e(filename)}</code>: robot <b>{_e(report["robot"])}</b>, trunk link '
+            f'<code>{_e(report["trunk_link"])}</code>, {report["mass_kg"]:.3f} kg; l3 {links["l3"]:.4f} m, '
+            f'l4 {links["l4"]:.4f} m, l6 {links["l6"]:.4f} m; kinematics <b>{_e(report["kinematics"])}</b> '
+            f'({_e(report["kinematics_reason"])}).</p><ul>{legs}{notes}</ul><p>Download the profile and run '
+            f'<code>gaitdeck serve --profile {_e(report["profile_file"])}</code> (this page stays on its robot).</p>'
+            '</div>')
 
 
 def imported_html(filename: str, file: ParamsFile) -> str:
@@ -84,6 +105,15 @@ class FilesPanel:
                                         hint="make the imported set the live set (undoable)")
             self.save_imported = gui.add_button("Save imported set as name", icon=viser.Icon.DEVICE_FLOPPY,
                                                 disabled=True, hint="save the imported set under the name below")
+        with gui.add_folder("Another robot"):
+            self.robot_upload = gui.add_upload_button("Import a robot (URDF)", icon=viser.Icon.UPLOAD,
+                                                      mime_type=ACCEPT_URDF,
+                                                      hint="its URDF: the legs, masses, limits and sole found, "
+                                                           "the rest marked assumed (a xacro: on the command line)")
+            self.robot_report = gui.add_html("")
+            self.robot_download = gui.add_button("Download robot profile", icon=viser.Icon.DOWNLOAD, disabled=True,
+                                                 hint="the profile file, for gaitdeck serve --profile FILE")
+        self._robot = None  # the last good robot import
         with gui.add_folder("Saved sets"):
             self.name = gui.add_text("set name", "", hint="1-64 of A-Z a-z 0-9 _ . - (not starting with a dot); "
                                                           "built-in preset names are read-only")
@@ -97,6 +127,8 @@ class FilesPanel:
         self.export.on_click(lambda e: self._act(e, "Export", self._export))
         self.upload.on_upload(lambda e: self._act(e, f"Import of {e.target.value.name}", self._read_upload))
         self.apply.on_click(lambda e: self._act(e, "Apply", self._apply))
+        self.robot_upload.on_upload(lambda e: self._act(e, f"Import of {e.target.value.name}", self._read_robot))
+        self.robot_download.on_click(lambda e: self._act(e, "Download", self._download_robot))
         self.save_imported.on_click(lambda e: self._act(e, "Save", self._save_imported))
         self.save_live.on_click(lambda e: self._act(e, "Save", self._save_live))
         self.delete.on_click(lambda e: self._act(e, "Delete", self._delete))
@@ -142,6 +174,26 @@ class FilesPanel:
         out = export_set(self.ctx, self.format.value)
         client.send_file_download(out.filename, out.content, save_immediately=True)
         return done_html(f"exported {out.filename} ({len(out.content)} bytes)")
+
+    def _read_robot(self, client) -> str:
+        from ..robot_import import import_robot
+
+        uploaded = self.robot_upload.value
+        self._robot = None
+        assign(self.robot_download, "disabled", True)
+        assign(self.robot_report, "content", "")
+        out = import_robot(uploaded.content, uploaded.name)
+        self._robot = out
+        self.robot_report.content = robot_html(uploaded.name, out.report)
+        self.robot_download.disabled = False
+        return done_html(f"read {uploaded.name}: a profile for {out.report['robot']}")
+
+    def _download_robot(self, client) -> str:
+        out = self._robot
+        if out is None:
+            raise LookupError("no robot imported yet: import its URDF first")
+        client.send_file_download(out.filename, out.yaml_text.encode("utf-8"), save_immediately=True)
+        return done_html(f"downloaded {out.filename}")
 
     def _read_upload(self, client) -> str:
         uploaded = self.upload.value  # viser sets it before calling back

@@ -818,3 +818,31 @@ def jsonschema_validator(spec: dict):
     def of(schema: dict):
         return jsonschema.Draft202012Validator({**schema, "components": spec["components"]})
     return of
+
+
+def test_a_robot_profile_from_its_urdf(client):
+    """POST /api/profile/import: the legs found, the kinematics path, and a profile that loads;
+    a bad file is 422 naming the joint, a xacro is refused (it would run), a form is 415."""
+    from gaitdeck.kinematics.profile import profile_from_dict
+
+    from ..kinematics.urdf_robots import Variant, humanoid_urdf
+
+    text = humanoid_urdf(Variant(seed=2, rotated_frames=True, arms_and_head=True, ankle_gap_m=0.01))
+    r = client.post("/api/profile/import?filename=bot.urdf", content=text, headers={"content-type": "application/xml"})
+    assert r.status_code == 200, r.text
+    doc = r.json()
+    assert doc["legs"]["right"]["knee"] == "r_knee" and doc["kinematics"] == "numerical"
+    assert doc["profile_file"] == "bot.yaml" and any("servo_map" in a for a in doc["assumed"])
+    profile = profile_from_dict(yaml.safe_load(doc["profile_yaml"]))
+    assert profile.name == "testbot" and profile.ik_solver == "numerical"
+    bad = client.post("/api/profile/import", content=humanoid_urdf(Variant(continuous=("knee",))),
+                      headers={"content-type": "text/xml"})
+    assert bad.status_code == 422 and bad.json()["errors"][0]["field"] == "joint r_knee.limit"
+    xacro = client.post("/api/profile/import?filename=bot.urdf.xacro", content=text,
+                        headers={"content-type": "application/xml"})
+    assert xacro.status_code == 422 and "xacro" in xacro.json()["errors"][0]["reason"]
+    form = client.post("/api/profile/import", content=text, headers={"content-type": "text/plain"})
+    assert form.status_code == 415
+    big = client.post("/api/profile/import", content=b"<robot>" + b" " * (1 << 20) + b"</robot>",
+                      headers={"content-type": "application/xml"})
+    assert big.status_code == 413

@@ -94,9 +94,10 @@ def _export(page, srv, fmt: str):
         return download.suggested_filename, f.read()
 
 
-def _upload(page, filename: str, content: bytes, mime: str = "application/yaml") -> None:
+def _upload(page, filename: str, content: bytes, mime: str = "application/yaml", which: int = 0) -> None:
+    """Upload through the tab's ``which``-th upload button (0: a parameter file, 1: a robot's URDF)."""
     br.pause()
-    page.locator("input[type=file][id^=file_upload_]").set_input_files(
+    page.locator("input[type=file][id^=file_upload_]").nth(which).set_input_files(
         files=[{"name": filename, "mimeType": mime, "buffer": content}])
 
 
@@ -215,3 +216,29 @@ def test_refusals_are_shown_in_the_page_with_the_field_and_the_reason(page, live
     text = _message(page, "Import of notes.yaml refused")
     assert "not valid YAML" in text
     assert live_server.session.params == get_preset("forward_walk")  # nothing was applied
+
+
+def test_a_robot_urdf_uploaded_gives_its_profile_to_download(page, live_server):
+    """Another robot from its URDF in the page: what was found shown, the profile downloaded
+    loads; a bad file is refused in words naming the joint, and nothing is offered."""
+    from gaitdeck.kinematics.profile import profile_from_dict
+
+    from ..kinematics.urdf_robots import Variant, humanoid_urdf
+
+    panel = live_server.dashboard.files_panel
+    _upload(page, "bot.urdf", humanoid_urdf(Variant(seed=2, arms_and_head=True)).encode(), "application/xml", which=1)
+    _message(page, "read bot.urdf: a profile for testbot")
+    report = page.locator(".gd-robot-import").inner_text()
+    assert "right leg: hip_yaw r_hip_yaw" in report and "kinematics closed_form" in report
+    assert "gaitdeck serve --profile bot.yaml" in report
+    with page.expect_download(timeout=20_000) as info:
+        _click(page, "Download robot profile")
+    download = info.value
+    with open(download.path(), "rb") as f:
+        profile = profile_from_dict(yaml.safe_load(f.read()))
+    assert download.suggested_filename == "bot.yaml" and profile.name == "testbot"
+    assert live_server.ctx.profile.name == "CHARLI-2"  # the page stays on its robot
+    _upload(page, "bad.urdf", humanoid_urdf(Variant(continuous=("knee",))).encode(), "application/xml", which=1)
+    text = _message(page, "refused")
+    assert "joint r_knee.limit" in text and "lower and upper" in text
+    _wait(lambda: panel.robot_download.disabled, what="the download to be withdrawn")
