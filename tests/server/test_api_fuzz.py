@@ -79,7 +79,8 @@ def check_answer(spec: dict, case, response) -> None:
 def _operations():
     # The labels are fixed by the app; listing them here keeps the test ids readable and
     # makes a forgotten endpoint fail test_every_operation_is_fuzzed.
-    return ["GET /api/health", "GET /api/csrf", "GET /api/profile", "GET /api/urdf", "GET /api/params", "PUT /api/params",
+    return ["GET /api/health", "GET /api/csrf", "GET /api/profile", "GET /api/urdf", "POST /api/profile/import",
+            "GET /api/params", "PUT /api/params",
             "POST /api/params/undo", "POST /api/params/redo", "POST /api/params/reset", "POST /api/analyze",
             "POST /api/ik", "GET /api/bounds", "POST /api/bounds", "GET /api/presets", "GET /api/presets/{name}", "PUT /api/presets/{name}",
             "DELETE /api/presets/{name}", "GET /api/export", "POST /api/import",
