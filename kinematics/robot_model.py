@@ -184,7 +184,8 @@ class RobotModel:
         self.leg_v_index_c = np.ascontiguousarray(self.leg_v_index, dtype=np.int64)
         self._hip_y = profile.hip_y_m
         frame_index = np.array([b.joint_index + 1 for b in profile.leg_bodies])  # D-H frame i rides on joint i
-        com_local = np.array([[np.linalg.inv(zero_pose_frames(profile, leg)[k]) @ np.append(b.com_m, 1.0)
+        zeros = {leg: zero_pose_frames(profile, leg) for leg in LEGS}
+        com_local = np.array([[np.linalg.inv(zeros[leg][k]) @ np.append(b.com_m, 1.0)
                                for k, b in zip(frame_index, profile.leg_bodies_of(leg))] for leg in LEGS])
         self.mass_points = MassPoints(
             leg_mass_kg=np.array([b.mass_kg for b in profile.leg_bodies]),

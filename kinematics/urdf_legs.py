@@ -38,8 +38,9 @@ from .urdf_file import UrdfError, UrdfRobot
 #: directions closer than this are parallel / perpendicular [rad]; points closer than POINT_TOL_M coincide
 ANGLE_TOL_RAD = 1e-6
 POINT_TOL_M = 1e-6
-#: the closed form is used when the mapped FK reproduces the file's to this [m, and rad for rotations]
-CLOSED_FORM_TOL = 1e-6
+#: a leg's map (Table 2.1's chain or its D-H rows) is used when its FK reproduces the file's to this
+#: at random angles [m, and rad for rotations]
+MAP_CHECK_TOL = 1e-6
 #: Table 2.1's rows (theta_offset, alpha, a, d) with l3, l4, l6 put in by :func:`table_rows`
 TABLE_2_1_ROWS = np.array([[math.pi / 2, math.pi / 2, 0, 0], [-math.pi / 2, -math.pi / 2, 0, 0], [0, 0, 1, 0],
                            [0, 0, 1, 0], [0, math.pi / 2, 0, 0], [0, 0, 1, 0]], dtype=float)
@@ -359,7 +360,7 @@ def _with_foot_frame(robot: UrdfRobot, trunk: str, chain: LegChain, leg: LegMap,
     q = np.random.default_rng(seed).uniform(-1.2, 1.2, size=(24, 6))
     mapped = dh_fk(leg, leg.table_angles(q)) @ x
     err = float(np.abs(mapped - urdf_foot_in_frame0(robot, trunk, leg, chain.foot, q)).max())
-    if not err < CLOSED_FORM_TOL:
+    if not err < MAP_CHECK_TOL:
         what = "Table 2.1's chain" if leg.kinematics == "closed_form" else "the D-H chain"
         raise NotClosedFormError(f"legs.{leg.side}", f"{what} mapped onto the file's differs by {err:.3g} "
                                                      "(m or rad) at random angles")
@@ -367,4 +368,4 @@ def _with_foot_frame(robot: UrdfRobot, trunk: str, chain: LegChain, leg: LegMap,
 
 
 __all__ = ["LegChain", "LegMap", "NotClosedFormError", "find_legs", "leg_map", "table_rows", "dh_fk",
-           "urdf_foot_in_frame0", "joint_frames_in_trunk", "EXPECTED_AXIS", "CLOSED_FORM_TOL"]
+           "urdf_foot_in_frame0", "joint_frames_in_trunk", "EXPECTED_AXIS", "MAP_CHECK_TOL"]
