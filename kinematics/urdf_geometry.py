@@ -11,9 +11,13 @@ from pathlib import Path
 
 import numpy as np
 
+from typing import TYPE_CHECKING
+
 from .profile_file import inertia_problem
 from .urdf_file import UrdfError, UrdfRobot
-from .urdf_legs import LegChain
+
+if TYPE_CHECKING:  # annotations only: urdf_legs uses this module to find the feet
+    from .urdf_legs import LegChain
 
 #: a link's radius of gyration outside this band is implausible for a humanoid [m]
 GYRATION_BAND_M = (5e-4, 1.0)
@@ -61,8 +65,10 @@ def _resolve_mesh(filename: str, base_dir: Path | None) -> Path | None:
     return p if p.is_file() else None
 
 
-def _shape_points(shape, base_dir: Path | None, notes: list[str], where: str) -> np.ndarray | None:
-    """(K, 3) points of a shape's bounding box in its own frame, or None (a mesh not found)."""
+def shape_points(shape, base_dir: Path | None = None, notes: list[str] | None = None,
+                 where: str = "") -> np.ndarray | None:
+    """(K, 3) points of a shape's bounding box in its own frame, or None (a mesh not found,
+    said in ``notes``)."""
     if shape.kind == "box":
         half = np.array(shape.size) / 2
     elif shape.kind == "cylinder":
@@ -72,7 +78,8 @@ def _shape_points(shape, base_dir: Path | None, notes: list[str], where: str) ->
     else:
         path = _resolve_mesh(shape.filename, base_dir)
         if path is None:
-            notes.append(f"{where}: mesh {shape.filename} not found")
+            if notes is not None:
+                notes.append(f"{where}: mesh {shape.filename} not found")
             return None
         try:
             import trimesh
@@ -80,7 +87,8 @@ def _shape_points(shape, base_dir: Path | None, notes: list[str], where: str) ->
             mesh = trimesh.load(str(path), force="mesh")
             lo, hi = np.asarray(mesh.bounds) * np.array(shape.scale)
         except Exception as e:  # a mesh file trimesh cannot read: the sole is then assumed
-            notes.append(f"{where}: mesh {shape.filename} unreadable ({type(e).__name__})")
+            if notes is not None:
+                notes.append(f"{where}: mesh {shape.filename} unreadable ({type(e).__name__})")
             return None
         return np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
     return np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * half
@@ -91,11 +99,11 @@ def foot_points(robot: UrdfRobot, chain: LegChain, poses: dict[str, np.ndarray],
     pts = []
     for name in robot.subtree(chain.foot):
         for k, shape in enumerate(robot.links[name].collisions):
-            local = _shape_points(shape, base_dir, notes, f"link {name}.collision[{k}]")
+            local = shape_points(shape, base_dir, notes, f"link {name}.collision[{k}]")
             if local is not None:
                 frame = poses[name] @ shape.origin
                 pts.append(local @ frame[:3, :3].T + frame[:3, 3])
     return np.concatenate(pts) if pts else np.zeros((0, 3))
 
 
-__all__ = ["check_link_inertials", "foot_points", "GYRATION_BAND_M"]
+__all__ = ["check_link_inertials", "foot_points", "shape_points", "GYRATION_BAND_M"]

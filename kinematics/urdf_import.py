@@ -194,8 +194,8 @@ def import_urdf(text: str | bytes, file_name: str = "robot.urdf", base_dir: str 
 
     # legs: the right leg's bodies, each in frame 0 (its hip centre, trunk axes)
     bodies = {}
-    for k, links in enumerate(_leg_links(robot, chains["right"])):
-        parts, names = _link_parts(robot, links, poses, hr)
+    right_parts = [_link_parts(robot, links, poses, hr) for links in _leg_links(robot, chains["right"])]
+    for k, (parts, names) in enumerate(right_parts):
         if parts:
             m, c, inertia = _merge(parts)
             key = names[0] if names[0] not in bodies else f"{names[0]}_{JOINTS[k]}"
@@ -206,8 +206,7 @@ def import_urdf(text: str | bytes, file_name: str = "robot.urdf", base_dir: str 
     if not bodies:
         raise UrdfError("legs.right", "no link of the leg has a mass")
     left_parts = [_link_parts(robot, links, poses, hl)[0] for links in _leg_links(robot, chains["left"])]
-    right_parts = [_link_parts(robot, links, poses, hr)[0] for links in _leg_links(robot, chains["right"])]
-    for k, (rp, lp) in enumerate(zip(right_parts, left_parts)):
+    for k, ((rp, _), lp) in enumerate(zip(right_parts, left_parts)):
         mr, ml = sum(p[0] for p in rp), sum(p[0] for p in lp)
         if abs(mr - ml) > MASS_MIRROR_REL * max(mr, ml, 1e-9):
             warnings.append(f"legs.{JOINTS[k]}: the right leg's links weigh {mr:.4g} kg, the left's {ml:.4g} kg; "

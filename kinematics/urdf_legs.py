@@ -45,8 +45,6 @@ MAP_CHECK_TOL = 1e-6
 TABLE_2_1_ROWS = np.array([[math.pi / 2, math.pi / 2, 0, 0], [-math.pi / 2, -math.pi / 2, 0, 0], [0, 0, 1, 0],
                            [0, 0, 1, 0], [0, math.pi / 2, 0, 0], [0, 0, 1, 0]], dtype=float)
 TABLE_2_1_FOOT = np.array([[0, 0, -1], [0, 1, 0], [1, 0, 0]], dtype=float)
-EXPECTED_AXIS = {"hip_yaw": "z", "hip_roll": "x", "hip_pitch": "y", "knee": "y", "ankle_pitch": "y", "ankle_roll": "x"}
-_UNIT = {"x": np.array([1.0, 0, 0]), "y": np.array([0, 1.0, 0]), "z": np.array([0, 0, 1.0])}
 
 
 @dataclass(frozen=True)
@@ -95,18 +93,25 @@ class NotClosedFormError(UrdfError):
 
 
 def _lowest_z(robot: UrdfRobot, link: str, pose: np.ndarray) -> float:
+    """The lowest point of a link's collision shapes' bounding boxes (a mesh: its origin; no
+    file is read to find the feet) at ``pose``, or the link's origin."""
+    from .urdf_geometry import shape_points
+
     z = []
     for shape in robot.links[link].collisions:
-        centre = pose @ shape.origin
-        if shape.kind == "box":
-            half = np.array(shape.size) / 2
-            corners = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * half
-            z.extend((centre[:3, :3] @ corners.T + centre[:3, 3:4])[2])
-        elif shape.kind == "sphere":
-            z.append(centre[2, 3] - shape.size[0])
-        else:
-            z.append(centre[2, 3])
+        frame = pose @ shape.origin
+        local = shape_points(shape) if shape.kind != "mesh" else np.zeros((1, 3))
+        z.extend((frame[:3, :3] @ local.T + frame[:3, 3:4])[2])
     return min(z) if z else float(pose[2, 3])
+
+
+def _common_link(robot: UrdfRobot, a: str, b: str) -> str:
+    """The deepest link both ``a`` and ``b`` hang from."""
+    pa, pb = robot.path_from_root(a), robot.path_from_root(b)
+    common = 0
+    while common < min(len(pa), len(pb)) and pa[common] == pb[common]:
+        common += 1
+    return robot.joints[pa[common - 1]].child if common else robot.root
 
 
 def _moving_between(robot: UrdfRobot, top: str, link: str) -> list[str]:
@@ -144,11 +149,7 @@ def find_legs(robot: UrdfRobot, mapping: dict[str, dict[str, str]] | None = None
     if other is None or abs(y0) <= POINT_TOL_M:
         raise UrdfError("legs", f"no two legs found: the lowest link {first} has no counterpart on the other side "
                                 "(give the legs' joints with --map)")
-    a, b = robot.path_from_root(first), robot.path_from_root(other)
-    common = 0
-    while common < min(len(a), len(b)) and a[common] == b[common]:
-        common += 1
-    trunk = robot.joints[a[common - 1]].child if common else robot.root
+    trunk = _common_link(robot, first, other)
     chains = {}
     for leaf in (first, other):
         side = "left" if poses[leaf][1, 3] - poses[trunk][1, 3] > 0 else "right"
@@ -159,7 +160,7 @@ def find_legs(robot: UrdfRobot, mapping: dict[str, dict[str, str]] | None = None
 
 
 def _mapped_legs(robot: UrdfRobot, mapping: dict[str, dict[str, str]]) -> tuple[str, dict[str, LegChain]]:
-    chains, tops = {}, set()
+    chains = {}
     for side in LEGS:
         roles = mapping.get(side)
         if not isinstance(roles, dict) or set(roles) != set(JOINTS):
@@ -176,16 +177,10 @@ def _mapped_legs(robot: UrdfRobot, mapping: dict[str, dict[str, str]]) -> tuple[
         if between != names:
             extra = sorted(set(between) - set(names))
             raise UrdfError(f"map.{side}", f"moving joints between the mapped ones: {', '.join(extra)}")
-        tops.add(robot.joints[names[0]].parent)
         foot = robot.joints[names[-1]].child
         chains[side] = _chain_of(robot, side, names, foot, robot.joints[names[0]].parent)
     # the trunk: the deepest link above both hips
-    a, b = (robot.path_from_root(robot.joints[chains[s].joints[0]].parent) for s in LEGS)
-    common = 0
-    while common < min(len(a), len(b)) and a[common] == b[common]:
-        common += 1
-    trunk = robot.joints[a[common - 1]].child if common else robot.root
-    return trunk, chains
+    return _common_link(robot, *(robot.joints[chains[s].joints[0]].parent for s in LEGS)), chains
 
 
 def _intersection(points: list[np.ndarray], axes: list[np.ndarray]) -> tuple[np.ndarray, float]:
@@ -368,4 +363,4 @@ def _with_foot_frame(robot: UrdfRobot, trunk: str, chain: LegChain, leg: LegMap,
 
 
 __all__ = ["LegChain", "LegMap", "NotClosedFormError", "find_legs", "leg_map", "table_rows", "dh_fk",
-           "urdf_foot_in_frame0", "joint_frames_in_trunk", "EXPECTED_AXIS", "MAP_CHECK_TOL"]
+           "urdf_foot_in_frame0", "joint_frames_in_trunk", "MAP_CHECK_TOL"]
